@@ -1,0 +1,177 @@
+//! Measured or simulated input/output records.
+
+use crate::error::{CoreError, Result};
+use serde::{Deserialize, Serialize};
+use std::ops::Range;
+
+/// One signal: samples with a name and a unit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Channel {
+    pub name: String,
+    /// Unit as text, e.g. "V" or "rad/s"; empty when unknown.
+    pub unit: String,
+    pub data: Vec<f64>,
+}
+
+impl Channel {
+    pub fn new(name: impl Into<String>, unit: impl Into<String>, data: Vec<f64>) -> Self {
+        Channel {
+            name: name.into(),
+            unit: unit.into(),
+            data,
+        }
+    }
+}
+
+/// An input/output record sampled uniformly at `fs` Hz. Built only through [`Dataset::new`],
+/// so every instance has at least one input and one output, equal lengths and finite samples.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dataset {
+    name: String,
+    fs: f64,
+    inputs: Vec<Channel>,
+    outputs: Vec<Channel>,
+}
+
+impl Dataset {
+    /// Checks and builds a data set.
+    pub fn new(
+        name: impl Into<String>,
+        fs: f64,
+        inputs: Vec<Channel>,
+        outputs: Vec<Channel>,
+    ) -> Result<Self> {
+        if !(fs.is_finite() && fs > 0.0) {
+            return Err(CoreError::setting(
+                "fs",
+                format!("sample rate must be a positive number of Hz, got {fs}"),
+            ));
+        }
+        if inputs.is_empty() || outputs.is_empty() {
+            return Err(CoreError::InvalidData(
+                "a data set needs at least one input and one output channel".into(),
+            ));
+        }
+        let len = inputs[0].data.len();
+        for ch in inputs.iter().chain(&outputs) {
+            if ch.data.len() != len {
+                return Err(CoreError::InvalidData(format!(
+                    "channel `{}` has {} samples but `{}` has {len}",
+                    ch.name,
+                    ch.data.len(),
+                    inputs[0].name
+                )));
+            }
+            if let Some(i) = ch.data.iter().position(|v| !v.is_finite()) {
+                return Err(CoreError::InvalidData(format!(
+                    "channel `{}` sample {i} is {} (not finite)",
+                    ch.name, ch.data[i]
+                )));
+            }
+        }
+        if len == 0 {
+            return Err(CoreError::InvalidData("the data set has no samples".into()));
+        }
+        Ok(Dataset {
+            name: name.into(),
+            fs,
+            inputs,
+            outputs,
+        })
+    }
+
+    /// A single-input single-output data set with unnamed units.
+    pub fn siso(name: impl Into<String>, fs: f64, u: Vec<f64>, y: Vec<f64>) -> Result<Self> {
+        Dataset::new(
+            name,
+            fs,
+            vec![Channel::new("u", "", u)],
+            vec![Channel::new("y", "", y)],
+        )
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// Sample rate in Hz.
+    pub fn fs(&self) -> f64 {
+        self.fs
+    }
+    pub fn len(&self) -> usize {
+        self.inputs[0].data.len()
+    }
+    /// Always false: a data set holds at least one sample.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+    pub fn inputs(&self) -> &[Channel] {
+        &self.inputs
+    }
+    pub fn outputs(&self) -> &[Channel] {
+        &self.outputs
+    }
+    pub fn n_inputs(&self) -> usize {
+        self.inputs.len()
+    }
+    pub fn n_outputs(&self) -> usize {
+        self.outputs.len()
+    }
+
+    /// The samples `range` (0-based, half-open) as a new data set.
+    pub fn slice(&self, range: Range<usize>) -> Result<Self> {
+        if range.start >= range.end || range.end > self.len() {
+            return Err(CoreError::setting(
+                "range",
+                format!(
+                    "{}:{} is not a non-empty range inside the {} samples of `{}`",
+                    range.start,
+                    range.end,
+                    self.len(),
+                    self.name
+                ),
+            ));
+        }
+        let cut = |chs: &[Channel]| {
+            chs.iter()
+                .map(|c| {
+                    Channel::new(
+                        c.name.clone(),
+                        c.unit.clone(),
+                        c.data[range.clone()].to_vec(),
+                    )
+                })
+                .collect()
+        };
+        Dataset::new(
+            format!("{}[{}:{}]", self.name, range.start, range.end),
+            self.fs,
+            cut(&self.inputs),
+            cut(&self.outputs),
+        )
+    }
+}
+
+/// Parses a half-open index range `START:END` (either side may be empty: `:END`, `START:`).
+pub fn parse_range(text: &str, len: usize) -> Result<Range<usize>> {
+    let bad = |why: &str| CoreError::setting("range", format!("`{text}`: {why}"));
+    let (a, b) = text
+        .split_once(':')
+        .ok_or_else(|| bad("expected START:END"))?;
+    let parse = |s: &str, default: usize| -> Result<usize> {
+        let s = s.trim();
+        if s.is_empty() {
+            Ok(default)
+        } else {
+            s.parse::<usize>()
+                .map_err(|_| bad("START and END must be non-negative integers"))
+        }
+    };
+    let (start, end) = (parse(a, 0)?, parse(b, len)?);
+    if start >= end {
+        return Err(bad("START must be below END"));
+    }
+    if end > len {
+        return Err(bad(&format!("END is past the {len} samples of the data")));
+    }
+    Ok(start..end)
+}

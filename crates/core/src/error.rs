@@ -1,0 +1,29 @@
+//! The error type of the numerical core.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in the core: bad settings, bad data, numerical failure.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum CoreError {
+    /// A setting is out of its domain; `field` names it as the user wrote it.
+    #[error("invalid setting `{field}`: {reason}")]
+    InvalidSetting { field: String, reason: String },
+    /// The data cannot serve the request (too short, mismatched, non-finite).
+    #[error("invalid data: {0}")]
+    InvalidData(String),
+    /// A computation produced a non-finite value or failed to converge.
+    #[error("numerical failure: {0}")]
+    Numerical(String),
+}
+
+impl CoreError {
+    /// Shorthand for [`CoreError::InvalidSetting`].
+    pub fn setting(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        CoreError::InvalidSetting {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+pub type Result<T> = std::result::Result<T, CoreError>;

@@ -1,0 +1,20 @@
+//! Numerical core of gimbal-sysid: excitation signals, data sets, neural model structures,
+//! training (Levenberg-Marquardt and the thesis's other trainers) and evaluation.
+//!
+//! Conventions, stated once:
+//! - **Units**: SI inside (V, A, rad, rad/s, s, Hz). Sample time `ts = 1 / fs`.
+//! - **Lag ordering**: regressors list lags in increasing order, `u(n), u(n-1), ...` then
+//!   `y(n-1), y(n-2), ...`; input lag 0 is allowed, output lags start at 1.
+//! - **Scaling**: each input and output channel is mapped to [-1, 1] by min-max scaling fitted
+//!   on the training data (MATLAB `mapminmax`); networks see and produce scaled values only.
+//! - **Seeds**: every random draw comes from [`rng::seeded`], a ChaCha8 generator whose stream
+//!   is fixed by the seed on every platform.
+//! - **No I/O** and no printing here; the `sysid-io` crate and the CLI do that.
+
+pub mod dataset;
+pub mod error;
+pub mod rng;
+pub mod signal;
+
+pub use dataset::{Channel, Dataset};
+pub use error::{CoreError, Result};

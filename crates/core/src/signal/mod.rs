@@ -1,0 +1,1 @@
+//! Excitation signals (to be written).

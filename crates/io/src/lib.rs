@@ -1,0 +1,1 @@
+//! File formats of gimbal-sysid (to be written).
