@@ -13,8 +13,18 @@
 
 pub mod dataset;
 pub mod error;
+pub mod metrics;
+pub mod model;
+pub mod net;
 pub mod rng;
+pub mod scaling;
 pub mod signal;
+pub mod structure;
+pub mod train;
 
 pub use dataset::{Channel, Dataset};
 pub use error::{CoreError, Result};
+pub use metrics::Metrics;
+pub use model::{Mode, NeuralModel, Prediction};
+pub use net::{Activation, Topology};
+pub use structure::{Structure, StructureKind};

@@ -1,0 +1,56 @@
+//! Min-max scaling to [-1, 1], as MATLAB's `mapminmax`.
+
+use serde::{Deserialize, Serialize};
+
+/// Maps `[min, max]` of the training data onto [-1, 1]. A constant channel (`min == max`)
+/// is only shifted, to 0, as scaling it would divide by zero.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MinMax {
+    pub min: f64,
+    pub max: f64,
+}
+
+impl MinMax {
+    /// Fits the scaling to the samples of `data` (which must be finite and non-empty).
+    pub fn fit<'a>(data: impl IntoIterator<Item = &'a f64>) -> Self {
+        let (min, max) = data
+            .into_iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
+        MinMax { min, max }
+    }
+
+    fn gain(&self) -> f64 {
+        if self.max > self.min {
+            2.0 / (self.max - self.min)
+        } else {
+            1.0
+        }
+    }
+
+    fn center(&self) -> f64 {
+        0.5 * (self.max + self.min)
+    }
+
+    /// Physical value to scaled value.
+    #[inline]
+    pub fn apply(&self, x: f64) -> f64 {
+        (x - self.center()) * self.gain()
+    }
+
+    /// Scaled value to physical value.
+    #[inline]
+    pub fn invert(&self, s: f64) -> f64 {
+        s / self.gain() + self.center()
+    }
+
+    /// Factor from a scaled error to a physical one.
+    pub fn unit(&self) -> f64 {
+        1.0 / self.gain()
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.min.is_finite() && self.max.is_finite() && self.min <= self.max
+    }
+}

@@ -1,0 +1,410 @@
+//! Training: settings checked once, a loop that owns stopping, several trials.
+
+mod optim;
+mod problem;
+
+pub use optim::{Algorithm, GdmSettings, LmSettings, RpropSettings};
+pub use problem::{LeastSquares, SeriesParallel};
+
+use crate::dataset::Dataset;
+use crate::error::{CoreError, Result};
+use crate::model::{scale_all, NeuralModel};
+use crate::net::{Activation, Topology};
+use crate::rng::seeded;
+use crate::scaling::MinMax;
+use crate::structure::{Structure, StructureKind};
+use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
+
+/// Why a training run stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StopReason {
+    /// The epoch limit was reached.
+    Epochs,
+    /// The MSE reached the goal.
+    Goal,
+    /// The gradient norm fell below the minimum.
+    MinGrad,
+    /// Levenberg-Marquardt's mu exceeded its maximum: no step lowers the error.
+    MuMax,
+    /// The time limit ran out.
+    Time,
+    /// The observer asked to stop.
+    Cancelled,
+    /// The error became NaN or infinite.
+    NonFinite,
+}
+
+impl StopReason {
+    pub fn describe(self) -> &'static str {
+        match self {
+            StopReason::Epochs => "maximum epoch reached",
+            StopReason::Goal => "performance goal met",
+            StopReason::MinGrad => "minimum gradient reached",
+            StopReason::MuMax => "maximum mu reached",
+            StopReason::Time => "maximum time elapsed",
+            StopReason::Cancelled => "cancelled",
+            StopReason::NonFinite => "error became non-finite",
+        }
+    }
+}
+
+/// When to stop (MATLAB names: `epochs`, `time`, `goal`, `min_grad`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StopRules {
+    pub epochs: usize,
+    /// Wall-clock limit per trial, seconds; `None` for none.
+    pub time_limit_s: Option<f64>,
+    /// Stop once the training MSE (scaled targets) is at or below this.
+    pub goal: f64,
+    /// Stop once the gradient norm `2 |J^T e|` is below this.
+    pub min_grad: f64,
+}
+
+impl Default for StopRules {
+    fn default() -> Self {
+        StopRules {
+            epochs: 200,
+            time_limit_s: None,
+            goal: 0.0,
+            min_grad: 1e-7,
+        }
+    }
+}
+
+/// What the observer tells the loop after each epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Control {
+    Continue,
+    Cancel,
+}
+
+/// One line of the training record.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    pub epoch: usize,
+    /// Training MSE on scaled targets.
+    pub mse: f64,
+    /// Levenberg-Marquardt's mu after the epoch; absent for other algorithms.
+    pub mu: Option<f64>,
+    pub grad_norm: f64,
+    /// Seconds since the trial started.
+    pub time_s: f64,
+}
+
+/// The loop's result for one set of initial weights.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunOutcome {
+    pub params: Vec<f64>,
+    pub record: Vec<EpochRecord>,
+    pub stop: StopReason,
+}
+
+/// Runs `algorithm` on `problem` from `params` until a stop rule fires. `observer` sees
+/// every epoch (epoch 0 is the initial point) and may cancel.
+pub fn run(
+    problem: &dyn LeastSquares,
+    mut params: Vec<f64>,
+    algorithm: &Algorithm,
+    rules: &StopRules,
+    observer: &mut dyn FnMut(&EpochRecord) -> Control,
+) -> Result<RunOutcome> {
+    let start = Instant::now();
+    let n = problem.n_residuals() as f64;
+    let time_limit = rules.time_limit_s.map(Duration::from_secs_f64);
+    let mut opt = algorithm.start(problem, &params);
+    let mut record = Vec::with_capacity(rules.epochs + 1);
+    let mut epoch = 0;
+    let stop = loop {
+        let entry = EpochRecord {
+            epoch,
+            mse: opt.sse() / n,
+            mu: opt.mu(),
+            grad_norm: opt.grad_norm(),
+            time_s: start.elapsed().as_secs_f64(),
+        };
+        record.push(entry);
+        if !entry.mse.is_finite() {
+            break StopReason::NonFinite;
+        }
+        if observer(&entry) == Control::Cancel {
+            break StopReason::Cancelled;
+        }
+        if entry.mse <= rules.goal {
+            break StopReason::Goal;
+        }
+        if epoch >= rules.epochs {
+            break StopReason::Epochs;
+        }
+        if time_limit.is_some_and(|t| start.elapsed() >= t) {
+            break StopReason::Time;
+        }
+        if entry.grad_norm < rules.min_grad {
+            break StopReason::MinGrad;
+        }
+        let before = params.clone();
+        if let Some(reason) = opt.step(problem, &mut params)? {
+            if reason == StopReason::NonFinite {
+                // Keep the last finite weights.
+                params = before;
+            }
+            break reason;
+        }
+        epoch += 1;
+    };
+    Ok(RunOutcome {
+        params,
+        record,
+        stop,
+    })
+}
+
+/// Everything needed to train a neural model, as the user gave it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainSettings {
+    pub structure: StructureKind,
+    pub input_lags: Vec<usize>,
+    pub output_lags: Vec<usize>,
+    pub hidden: Vec<usize>,
+    /// One per layer (hidden layers and the output layer); empty means tanh hidden layers
+    /// and a linear output, as the thesis.
+    pub activations: Vec<Activation>,
+    pub algorithm: Algorithm,
+    pub stop: StopRules,
+    /// Independent starts from fresh initial weights; the best (lowest training MSE) is kept.
+    pub trials: usize,
+    /// Trial `i` draws its initial weights from seed `seed + i`.
+    pub seed: u64,
+}
+
+impl TrainSettings {
+    /// The thesis's setting for a structure: one tanh hidden layer, linear output, trainlm.
+    pub fn thesis(
+        structure: StructureKind,
+        hidden: usize,
+        input_lags: Vec<usize>,
+        output_lags: Vec<usize>,
+    ) -> Self {
+        TrainSettings {
+            structure,
+            input_lags,
+            output_lags,
+            hidden: vec![hidden],
+            activations: Vec::new(),
+            algorithm: Algorithm::Lm(LmSettings::default()),
+            stop: StopRules::default(),
+            trials: 1,
+            seed: 1,
+        }
+    }
+
+    /// Checks every setting against the data's channel counts; errors name the field.
+    pub fn check(&self, n_inputs: usize, n_outputs: usize) -> Result<CheckedSettings> {
+        let structure = Structure::new(
+            self.structure,
+            self.input_lags.clone(),
+            self.output_lags.clone(),
+            n_inputs,
+            n_outputs,
+        )?;
+        let activations = if self.activations.is_empty() {
+            let mut a = vec![Activation::Tanh; self.hidden.len()];
+            a.push(Activation::Linear);
+            a
+        } else {
+            self.activations.clone()
+        };
+        let topology = Topology::new(
+            structure.n_regressors(),
+            &self.hidden,
+            n_outputs,
+            &activations,
+        )?;
+        self.algorithm.check()?;
+        if self.trials == 0 || self.trials > 10_000 {
+            return Err(CoreError::setting("trials", "must be between 1 and 10000"));
+        }
+        if self.stop.epochs > 100_000_000 {
+            return Err(CoreError::setting(
+                "epochs",
+                "more than 1e8 epochs is not a sensible limit",
+            ));
+        }
+        if let Some(t) = self.stop.time_limit_s {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(CoreError::setting(
+                    "time-limit",
+                    "must be a positive number of seconds",
+                ));
+            }
+        }
+        if !(self.stop.goal >= 0.0 && self.stop.goal.is_finite()) {
+            return Err(CoreError::setting("goal", "must be a non-negative MSE"));
+        }
+        if !(self.stop.min_grad >= 0.0 && self.stop.min_grad.is_finite()) {
+            return Err(CoreError::setting("min-grad", "must be non-negative"));
+        }
+        Ok(CheckedSettings {
+            settings: self.clone(),
+            structure,
+            topology,
+        })
+    }
+}
+
+/// Settings that passed [`TrainSettings::check`]; training takes only this.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedSettings {
+    settings: TrainSettings,
+    structure: Structure,
+    topology: Topology,
+}
+
+impl CheckedSettings {
+    pub fn settings(&self) -> &TrainSettings {
+        &self.settings
+    }
+    pub fn structure(&self) -> &Structure {
+        &self.structure
+    }
+    pub fn topology(&self) -> &Topology {
+        &self.topology
+    }
+}
+
+/// One trial's account.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialReport {
+    pub seed: u64,
+    pub stop: StopReason,
+    /// Final training MSE on scaled targets.
+    pub mse: f64,
+    pub wall_time_s: f64,
+    pub record: Vec<EpochRecord>,
+}
+
+/// The result of training: the best model and every trial's report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainOutcome {
+    pub model: NeuralModel,
+    pub trials: Vec<TrialReport>,
+    /// Index of the kept trial.
+    pub best: usize,
+}
+
+/// Progress as the observer sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress<'a> {
+    pub trial: usize,
+    pub trials: usize,
+    pub epochs: usize,
+    pub epoch: &'a EpochRecord,
+}
+
+/// Trains series-parallel (measured outputs fed in) on one or more records. Min-max
+/// scaling is fitted on all records together; no regressor crosses a record boundary.
+pub fn train(
+    checked: &CheckedSettings,
+    data: &[&Dataset],
+    observer: &mut dyn FnMut(&Progress) -> Control,
+) -> Result<TrainOutcome> {
+    let s = &checked.settings;
+    let structure = &checked.structure;
+    if data.is_empty() {
+        return Err(CoreError::InvalidData("no training data given".into()));
+    }
+    for ds in data {
+        if ds.n_inputs() != structure.n_inputs() || ds.n_outputs() != structure.n_outputs() {
+            return Err(CoreError::InvalidData(format!(
+                "`{}` has {} input(s) and {} output(s); the first record has {} and {}",
+                ds.name(),
+                ds.n_inputs(),
+                ds.n_outputs(),
+                structure.n_inputs(),
+                structure.n_outputs()
+            )));
+        }
+        if ds.len() <= structure.max_lag() {
+            return Err(CoreError::InvalidData(format!(
+                "`{}` has {} samples, but delays up to {} need at least {}",
+                ds.name(),
+                ds.len(),
+                structure.max_lag(),
+                structure.max_lag() + 1
+            )));
+        }
+    }
+    let fit = |pick: &dyn Fn(&Dataset) -> Vec<&[f64]>, count: usize| -> Vec<MinMax> {
+        (0..count)
+            .map(|c| MinMax::fit(data.iter().flat_map(|ds| pick(ds)[c].iter())))
+            .collect()
+    };
+    let input_scaling = fit(
+        &|ds| ds.inputs().iter().map(|c| &c.data[..]).collect(),
+        structure.n_inputs(),
+    );
+    let output_scaling = fit(
+        &|ds| ds.outputs().iter().map(|c| &c.data[..]).collect(),
+        structure.n_outputs(),
+    );
+    let records: Vec<_> = data
+        .iter()
+        .map(|ds| {
+            (
+                scale_all(ds.inputs().iter().map(|c| &c.data[..]), &input_scaling),
+                scale_all(ds.outputs().iter().map(|c| &c.data[..]), &output_scaling),
+            )
+        })
+        .collect();
+    let problem = SeriesParallel::new(structure, checked.topology.clone(), &records)?;
+    let mut trials = Vec::with_capacity(s.trials);
+    let mut best: Option<(usize, f64, Vec<f64>)> = None;
+    for trial in 0..s.trials {
+        let seed = s.seed.wrapping_add(trial as u64);
+        let init = checked.topology.init_params(&mut seeded(seed));
+        let started = Instant::now();
+        let outcome = run(&problem, init, &s.algorithm, &s.stop, &mut |e| {
+            observer(&Progress {
+                trial,
+                trials: s.trials,
+                epochs: s.stop.epochs,
+                epoch: e,
+            })
+        })?;
+        let mse = outcome.record.last().map_or(f64::NAN, |r| r.mse);
+        let mse = if outcome.stop == StopReason::NonFinite {
+            problem.sse(&outcome.params) / problem.n_residuals() as f64
+        } else {
+            mse
+        };
+        if mse.is_finite() && best.as_ref().is_none_or(|(_, b, _)| mse < *b) {
+            best = Some((trial, mse, outcome.params));
+        }
+        let cancelled = outcome.stop == StopReason::Cancelled;
+        trials.push(TrialReport {
+            seed,
+            stop: outcome.stop,
+            mse,
+            wall_time_s: started.elapsed().as_secs_f64(),
+            record: outcome.record,
+        });
+        if cancelled {
+            break;
+        }
+    }
+    let (best, _, params) = best
+        .ok_or_else(|| CoreError::Numerical("every trial ended with a non-finite error".into()))?;
+    let model = NeuralModel::new(
+        structure.clone(),
+        checked.topology.clone(),
+        params,
+        input_scaling,
+        output_scaling,
+    )?;
+    Ok(TrainOutcome {
+        model,
+        trials,
+        best,
+    })
+}

@@ -1,0 +1,211 @@
+//! Training against problems with known answers.
+
+use rand::RngExt;
+use sysid_core::net::{forward, Activation, Topology};
+use sysid_core::rng::seeded;
+use sysid_core::structure::{Structure, StructureKind};
+use sysid_core::train::{
+    self, Algorithm, Control, GdmSettings, RpropSettings, StopReason, TrainSettings,
+};
+use sysid_core::{Dataset, Mode};
+
+fn uniform(n: usize, amp: f64, seed: u64) -> Vec<f64> {
+    let mut rng = seeded(seed);
+    (0..n).map(|_| rng.random_range(-amp..amp)).collect()
+}
+
+/// Simulates a narx teacher y(n) = f(u(n), u(n-1), u(n-2), y(n-1), y(n-2)) from rest.
+fn teacher_data(topo: &Topology, params: &[f64], u: &[f64]) -> Vec<f64> {
+    let s = Structure::new(StructureKind::NarxSp, vec![0, 1, 2], vec![1, 2], 1, 1).unwrap();
+    let mut y = vec![0.0; u.len()];
+    let mut x = vec![0.0; s.n_regressors()];
+    let mut acts = vec![0.0; topo.n_neurons()];
+    for n in 2..u.len() {
+        s.regressor(&[u], &[&y], n, &mut x);
+        forward(topo, params, &x, &mut acts);
+        y[n] = acts[topo.n_neurons() - 1];
+    }
+    y
+}
+
+#[test]
+fn teacher_student_narx_sp_reaches_scaled_mse_below_1e_12() {
+    let topo = Topology::new(5, &[2], 1, &[Activation::Tanh, Activation::Linear]).unwrap();
+    let mut rng = seeded(2024);
+    let teacher: Vec<f64> = (0..topo.n_params())
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let u = uniform(2000, 1.0, 5);
+    let y = teacher_data(&topo, &teacher, &u);
+    let ds = Dataset::siso("teacher", 2500.0, u, y).unwrap();
+    let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 2, vec![0, 1, 2], vec![1, 2]);
+    settings.stop.min_grad = 0.0;
+    settings.stop.goal = 1e-13;
+    let mut reached = 0;
+    for seed in [1, 2, 3] {
+        settings.seed = seed;
+        let checked = settings.check(1, 1).unwrap();
+        let out = train::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
+        let t = &out.trials[0];
+        let best = t.record.iter().map(|r| r.mse).fold(f64::INFINITY, f64::min);
+        assert!(t.record.len() <= 201);
+        eprintln!(
+            "seed {seed}: {} epochs, stop {:?}, mse {best:e}",
+            t.record.len() - 1,
+            t.stop
+        );
+        if best < 1e-12 {
+            reached += 1;
+        }
+    }
+    assert!(reached >= 2, "only {reached} of 3 seeds reached 1e-12");
+}
+
+/// y(n) = 0.5 y(n-1) - 0.2 y(n-2) + tanh(u(n-1)) + 0.1 u(n-2)^2, measured with noise.
+fn known_system(u: &[f64], noise_seed: u64) -> (Vec<f64>, Vec<f64>) {
+    let mut y = vec![0.0; u.len()];
+    for n in 2..u.len() {
+        y[n] = 0.5 * y[n - 1] - 0.2 * y[n - 2] + u[n - 1].tanh() + 0.1 * u[n - 2] * u[n - 2];
+    }
+    let mut rng = seeded(noise_seed);
+    let measured = y
+        .iter()
+        .map(|v| {
+            // Sum of 12 uniforms minus 6: unit-variance, near-Gaussian.
+            let g: f64 = (0..12).map(|_| rng.random::<f64>()).sum::<f64>() - 6.0;
+            v + 1e-3 * g
+        })
+        .collect();
+    (y, measured)
+}
+
+#[test]
+fn narx_sp_identifies_a_known_nonlinear_system_on_held_out_data() {
+    let u_train = uniform(3000, 1.5, 10);
+    let (_, y_train) = known_system(&u_train, 11);
+    let u_test = uniform(3000, 1.5, 20);
+    let (_, y_test) = known_system(&u_test, 21);
+    let train_ds = Dataset::siso("train", 1.0, u_train, y_train).unwrap();
+    let test_ds = Dataset::siso("test", 1.0, u_test, y_test).unwrap();
+    let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 6, vec![0, 1, 2], vec![1, 2]);
+    settings.trials = 2;
+    let checked = settings.check(1, 1).unwrap();
+    let out = train::train(&checked, &[&train_ds], &mut |_| Control::Continue).unwrap();
+    let m = out.model.evaluate(&test_ds, Mode::OneStep, 0).unwrap()[0];
+    eprintln!("held-out one-step: R2 {} rmse {}", m.r2, m.rmse);
+    assert!(m.r2 > 0.9999, "one-step R2 {}", m.r2);
+    // The same model simulates the system too (it is stable and well excited).
+    let sim = out.model.evaluate(&test_ds, Mode::FreeRun, 0).unwrap()[0];
+    assert!(sim.r2 > 0.999, "free-run R2 {}", sim.r2);
+    // A horizon spanning the record is a free run, through the k-step code path.
+    let free = out.model.predict(&test_ds, Mode::FreeRun, 0).unwrap();
+    let long = out
+        .model
+        .predict(&test_ds, Mode::KStep(test_ds.len() - 1), 0)
+        .unwrap();
+    assert_eq!(free, long);
+    let k5 = out.model.evaluate(&test_ds, Mode::KStep(5), 0).unwrap()[0];
+    assert!(k5.r2 > 0.999, "5-step R2 {}", k5.r2);
+}
+
+#[test]
+fn first_order_trainers_lower_the_error() {
+    let u = uniform(800, 1.5, 30);
+    let (_, y) = known_system(&u, 31);
+    let ds = Dataset::siso("fo", 1.0, u, y).unwrap();
+    for algorithm in [
+        Algorithm::Gdm(GdmSettings::default()),
+        Algorithm::Gdm(GdmSettings {
+            sequential: true,
+            lr: 0.005,
+            ..GdmSettings::default()
+        }),
+        Algorithm::Rprop(RpropSettings::default()),
+    ] {
+        let mut settings =
+            TrainSettings::thesis(StructureKind::NarxSp, 4, vec![0, 1, 2], vec![1, 2]);
+        settings.algorithm = algorithm;
+        settings.stop.epochs = 60;
+        let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+            Control::Continue
+        })
+        .unwrap();
+        let rec = &out.trials[0].record;
+        let (first, last) = (rec[0].mse, rec.last().unwrap().mse);
+        assert!(last < 0.5 * first, "{algorithm:?}: mse {first} -> {last}");
+        assert!(rec.iter().all(|r| r.mu.is_none()));
+    }
+}
+
+#[test]
+fn lm_record_and_stop_rules_behave_like_trainlm() {
+    let u = uniform(500, 1.0, 40);
+    let (_, y) = known_system(&u, 41);
+    let ds = Dataset::siso("rules", 1.0, u, y).unwrap();
+    let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 3, vec![0, 1, 2], vec![1, 2]);
+    settings.stop.epochs = 7;
+    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    let t = &out.trials[0];
+    assert_eq!(t.stop, StopReason::Epochs);
+    assert_eq!(t.record.len(), 8);
+    // Accepted steps never raise the error; mu starts at 1e-3 and moves by factors of 10.
+    assert!(t.record.windows(2).all(|w| w[1].mse <= w[0].mse));
+    assert_eq!(t.record[0].mu, Some(1e-3));
+    for r in &t.record {
+        let l = r.mu.unwrap().log10();
+        assert!((l - l.round()).abs() < 1e-9);
+    }
+    // A goal that the start already meets stops at epoch 0; cancelling stops at once.
+    settings.stop.goal = 1e9;
+    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    assert_eq!(out.trials[0].stop, StopReason::Goal);
+    settings.stop.goal = 0.0;
+    settings.trials = 3;
+    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        Control::Cancel
+    })
+    .unwrap();
+    assert_eq!(out.trials.len(), 1);
+    assert_eq!(out.trials[0].stop, StopReason::Cancelled);
+    // Several trials: all reported, the best kept, seeds consecutive, results repeatable.
+    settings.stop.epochs = 5;
+    let checked = settings.check(1, 1).unwrap();
+    let a = train::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
+    let b = train::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
+    assert_eq!(a.trials.len(), 3);
+    assert_eq!(a.model, b.model);
+    let best = a.trials.iter().map(|t| t.mse).fold(f64::INFINITY, f64::min);
+    assert_eq!(a.trials[a.best].mse, best);
+    assert_eq!(
+        a.trials.iter().map(|t| t.seed).collect::<Vec<_>>(),
+        vec![1, 2, 3]
+    );
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let u = uniform(9000, 1.0, 50);
+    let (_, y) = known_system(&u, 51);
+    let ds = Dataset::siso("threads", 1.0, u, y).unwrap();
+    let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 3, vec![0, 1, 2], vec![1, 2]);
+    settings.stop.epochs = 5;
+    let checked = settings.check(1, 1).unwrap();
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            train::train(&checked, &[&ds], &mut |_| Control::Continue)
+                .unwrap()
+                .model
+        })
+    };
+    assert_eq!(run(1).params(), run(2).params());
+}
