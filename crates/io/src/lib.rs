@@ -1,1 +1,83 @@
-//! File formats of gimbal-sysid (to be written).
+//! File formats of gimbal-sysid: measured data from delimited text, Excel and MATLAB files
+//! into a [`Dataset`], and tables written back atomically with floats that round-trip exactly.
+//!
+//! Errors name the file and, where a cell is at fault, its line and column counted from 1.
+//! No input makes these functions panic.
+
+mod atomic;
+mod delimited;
+mod error;
+mod excel;
+mod mat;
+mod select;
+mod table;
+
+pub use atomic::{atomic_write, sha256_file};
+pub use error::{IoError, Place, RowKind};
+pub use select::{ColumnSel, FsSource, Loaded, ReadOptions, ASSUMED_FS};
+
+use std::path::Path;
+use sysid_core::Dataset;
+
+/// The lower-case extension of `path`, for choosing a format.
+fn extension(path: &Path) -> String {
+    path.extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default()
+}
+
+/// Reads a data set, choosing the format by extension: spreadsheets (.xlsx, also .xlsm,
+/// .xlsb, .xls, .ods), MATLAB level-5 .mat, and delimited text for anything else.
+pub fn read_dataset(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> {
+    match extension(path).as_str() {
+        "xlsx" | "xlsm" | "xlsb" | "xls" | "ods" => {
+            excel::read_grid(path, opts.sheet.as_deref())?.into_loaded(opts)
+        }
+        "mat" => mat::read(path, opts),
+        _ => delimited::read_grid(path)?.into_loaded(opts),
+    }
+}
+
+/// Writes named columns of equal length with a header row: .xlsx by extension, else CSV.
+pub fn write_table(path: &Path, columns: &[(&str, &[f64])]) -> Result<(), IoError> {
+    if let Some((first, data)) = columns.first() {
+        if let Some((name, c)) = columns.iter().find(|(_, c)| c.len() != data.len()) {
+            return Err(IoError::UnequalColumns {
+                file: path.to_path_buf(),
+                column: name.to_string(),
+                len: c.len(),
+                first: first.to_string(),
+                first_len: data.len(),
+            });
+        }
+    }
+    if extension(path) == "xlsx" {
+        let bytes = excel::xlsx_bytes(path, columns)?;
+        atomic_write(path, |w| w.write_all(&bytes))
+    } else {
+        atomic_write(path, |w| delimited::write_csv(w, columns))
+    }
+}
+
+/// Writes a data set as a table: `t` in seconds, then the inputs, then the outputs, headed
+/// `name [unit]` where a unit is known, so that [`read_dataset`] reads names, units and rate
+/// back (channels named `u*`/`y*` are found without being selected).
+pub fn write_dataset(path: &Path, ds: &Dataset) -> Result<(), IoError> {
+    let t: Vec<f64> = (0..ds.len()).map(|i| i as f64 / ds.fs()).collect();
+    let channels: Vec<_> = ds.inputs().iter().chain(ds.outputs()).collect();
+    let headers: Vec<String> = channels
+        .iter()
+        .map(|c| match c.unit.as_str() {
+            "" => c.name.clone(),
+            unit => format!("{} [{unit}]", c.name),
+        })
+        .collect();
+    let mut columns: Vec<(&str, &[f64])> = vec![("t", &t)];
+    columns.extend(
+        headers
+            .iter()
+            .zip(&channels)
+            .map(|(h, c)| (h.as_str(), &c.data[..])),
+    );
+    write_table(path, &columns)
+}
