@@ -23,6 +23,7 @@ pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> {
             "this is a v7.3 (HDF5) file, which is not supported; save it with `save -v7`".into(),
         ));
     }
+    check_complete(&bytes).map_err(mat_err)?;
     // The parser trusts sizes in the file (a product of dimensions can overflow); a corrupt
     // file must give an error, not end the program.
     let mat = std::panic::catch_unwind(|| MatFile::parse(bytes.as_slice()))
@@ -70,6 +71,48 @@ pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> {
         notes: chosen.notes,
     };
     finish(path, picked, opts)
+}
+
+/// Walks the top-level elements, because the parser silently drops a truncated last one and
+/// the user would then be told a variable is missing rather than that the file is cut short.
+fn check_complete(bytes: &[u8]) -> Result<(), String> {
+    let little = match bytes.get(126..128) {
+        Some(b"IM") => true,
+        Some(b"MI") => false,
+        _ => return Err("not a level-5 MAT file (no MATLAB header)".into()),
+    };
+    let word = |at: usize| -> Option<u64> {
+        let b: [u8; 4] = bytes.get(at..at + 4)?.try_into().ok()?;
+        Some(
+            if little {
+                u32::from_le_bytes(b)
+            } else {
+                u32::from_be_bytes(b)
+            }
+            .into(),
+        )
+    };
+    let len = bytes.len() as u64;
+    let mut at = 128u64;
+    while at < len {
+        let (Some(kind), Some(size)) = (word(at as usize), word(at as usize + 4)) else {
+            return Err(format!("the file is truncated at byte {at}"));
+        };
+        if at + 8 + size > len {
+            return Err(format!(
+                "the file is truncated: the element at byte {at} needs {size} bytes, {} remain",
+                len - (at + 8).min(len)
+            ));
+        }
+        // Compressed elements (type 15) are not padded; others end on an 8-byte boundary.
+        let padded = if kind == 15 {
+            size
+        } else {
+            size.div_ceil(8) * 8
+        };
+        at += 8 + padded;
+    }
+    Ok(())
 }
 
 /// A real vector (1-by-n or n-by-1) as finite f64 samples.

@@ -314,7 +314,9 @@ pub(crate) fn finish(file: &Path, picked: Picked, opts: &ReadOptions) -> Result<
 }
 
 /// The sample rate given by a time column: 1 / median step, after checking that every step is
-/// positive and within 1e-3 of the mean step (identification assumes uniform sampling).
+/// positive and within 1e-3 (relative) of the median step, as identification assumes uniform
+/// sampling. The median rather than the mean is the reference so that the message points at
+/// the odd step itself: one gap shifts the mean and makes every step look wrong.
 /// Rounded to 12 significant digits, more than time stamps carry, so that a file written at
 /// 2500 Hz reads back as exactly 2500 Hz. `None` for a single sample.
 fn time_rate(
@@ -323,31 +325,30 @@ fn time_rate(
     lines: &[usize],
     time: &TimeData,
 ) -> Result<Option<f64>, IoError> {
-    let t = &time.values;
-    if t.len() < 2 {
+    let steps: Vec<f64> = time.values.windows(2).map(|w| w[1] - w[0]).collect();
+    if steps.is_empty() {
         return Ok(None);
     }
-    let mean = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
-    let mut steps = Vec::with_capacity(t.len() - 1);
-    for (i, w) in t.windows(2).enumerate() {
-        let step = w[1] - w[0];
-        if !(step > 0.0 && (step - mean).abs() <= 1e-3 * mean.abs()) {
-            return Err(IoError::NonUniformTime {
-                file: file.to_path_buf(),
-                place: Place {
-                    kind,
-                    row: lines[i + 1],
-                    column: time.column,
-                    header: time.header.clone(),
-                },
-                step,
-                expected: mean.abs(),
-            });
-        }
-        steps.push(step);
+    let mut sorted = steps.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    if let Some(i) = steps
+        .iter()
+        .position(|&d| !(d > 0.0 && (d - median).abs() <= 1e-3 * median.abs()))
+    {
+        return Err(IoError::NonUniformTime {
+            file: file.to_path_buf(),
+            place: Place {
+                kind,
+                row: lines[i + 1],
+                column: time.column,
+                header: time.header.clone(),
+            },
+            step: steps[i],
+            expected: median.abs(),
+        });
     }
-    steps.sort_by(f64::total_cmp);
-    let fs = 1.0 / steps[steps.len() / 2];
+    let fs = 1.0 / median;
     let scale = 10f64.powi(11 - fs.log10().floor() as i32);
     let rounded = (fs * scale).round() / scale;
     Ok(Some(if rounded.is_finite() { rounded } else { fs }))
