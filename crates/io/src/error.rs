@@ -55,7 +55,7 @@ pub enum IoError {
     },
     #[error("{}: the file holds no data rows", file.display())]
     Empty { file: PathBuf },
-    #[error("{}: {place}: `{text}` is not a number", file.display())]
+    #[error("{}: {place}: {} is not a number", file.display(), quoted_cell(text))]
     NotNumeric {
         file: PathBuf,
         place: Place,
@@ -144,6 +144,15 @@ pub enum IoError {
     },
     #[error("{}: {source}", file.display())]
     Data { file: PathBuf, source: CoreError },
+}
+
+/// A cell's text for a message; an empty cell (a gap in a sheet) is said so.
+fn quoted_cell(text: &str) -> String {
+    if text.is_empty() {
+        "an empty cell".into()
+    } else {
+        format!("`{text}`")
+    }
 }
 
 fn available_list(names: &[String]) -> String {

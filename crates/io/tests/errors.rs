@@ -28,7 +28,11 @@ fn assert_has(msg: &str, parts: &[&str]) {
 #[test]
 fn missing_file() {
     let path = PathBuf::from("/nonexistent/dir/run1.csv");
-    for p in [path.clone(), path.with_extension("xlsx"), path.with_extension("mat")] {
+    for p in [
+        path.clone(),
+        path.with_extension("xlsx"),
+        path.with_extension("mat"),
+    ] {
         let err = read_dataset(&p, &ReadOptions::default()).unwrap_err();
         assert!(matches!(err, IoError::Open { .. }), "{err:?}");
         assert_has(&err.to_string(), &["cannot read", &p.display().to_string()]);
@@ -56,7 +60,11 @@ fn nan_and_infinite_cells() {
         let msg = message(&format!("u,y\n1,2\n{bad},3\n"), &ReadOptions::default());
         assert_has(
             &msg,
-            &["line 3, column 1 (`u`)", &format!("`{bad}`"), "not a finite number"],
+            &[
+                "line 3, column 1 (`u`)",
+                &format!("`{bad}`"),
+                "not a finite number",
+            ],
         );
     }
 }
@@ -77,9 +85,17 @@ fn non_uniform_time_names_the_odd_step() {
     );
     assert_has(
         &msg,
-        &["line 5, column 1 (`t`)", "step 0.2", "0.1 was expected", "uniformly"],
+        &[
+            "line 5, column 1 (`t`)",
+            "step 0.2",
+            "0.1 was expected",
+            "uniformly",
+        ],
     );
-    let msg = message("t,u,y\n0,1,1\n1,1,1\n1,1,1\n2,1,1\n", &ReadOptions::default());
+    let msg = message(
+        "t,u,y\n0,1,1\n1,1,1\n1,1,1\n2,1,1\n",
+        &ReadOptions::default(),
+    );
     assert_has(&msg, &["line 4", "step 0 found", "increasing"]);
     let msg = message("t,u,y\n2,1,1\n1,1,1\n0,1,1\n", &ReadOptions::default());
     assert_has(&msg, &["line 3", "step -1 found where 1 was expected"]);
@@ -154,7 +170,10 @@ fn unequal_columns_are_not_written() {
     let dir = TempDir::new().unwrap();
     let path = dir.path().join("out.csv");
     let err = write_table(&path, &[("u", &[1.0, 2.0]), ("y", &[1.0])]).unwrap_err();
-    assert_has(&err.to_string(), &["out.csv", "`y` has 1 values but `u` has 2"]);
+    assert_has(
+        &err.to_string(),
+        &["out.csv", "`y` has 1 values but `u` has 2"],
+    );
     assert!(!path.exists());
 }
 
@@ -194,13 +213,36 @@ fn excel_cell_errors_name_row_and_column() {
         .unwrap_err()
         .to_string();
     assert_has(&msg, &["cells.xlsx", "row 3, column 2 (`y`)", "`oops`"]);
+
+    // A gap in a used column is reported as such (row 4 is empty and skipped).
+    sheet_gap(&path);
+    let msg = read_dataset(&path, &ReadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert_has(
+        &msg,
+        &["row 5, column 1 (`u`): an empty cell is not a number"],
+    );
+}
+
+fn sheet_gap(path: &std::path::Path) {
+    let mut book = rust_xlsxwriter::Workbook::new();
+    let sheet = book.add_worksheet();
+    sheet.write_string(0, 0, "u").unwrap();
+    sheet.write_string(0, 1, "y").unwrap();
+    sheet.write_number(1, 0, 1.0).unwrap();
+    sheet.write_number(1, 1, 2.0).unwrap();
+    sheet.write_number(4, 1, 5.0).unwrap();
+    book.save(path).unwrap();
 }
 
 #[test]
 fn binary_garbage_as_text_is_an_error_not_a_panic() {
     let dir = TempDir::new().unwrap();
     let path = dir.path().join("noise.dat");
-    let bytes: Vec<u8> = (0..4000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect();
+    let bytes: Vec<u8> = (0..4000u32)
+        .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+        .collect();
     std::fs::write(&path, bytes).unwrap();
     let msg = read_dataset(&path, &ReadOptions::default())
         .unwrap_err()

@@ -25,7 +25,10 @@ fn outputs(l: &Loaded) -> Vec<Vec<f64>> {
 
 #[test]
 fn header_and_time_column_give_names_and_rate() {
-    let l = read("t,u,y\n0,1,2\n0.001,3,4\n0.002,5,6\n", &ReadOptions::default());
+    let l = read(
+        "t,u,y\n0,1,2\n0.001,3,4\n0.002,5,6\n",
+        &ReadOptions::default(),
+    );
     assert_eq!(l.fs_source, FsSource::TimeColumn);
     assert_eq!(l.dataset.fs(), 1000.0);
     assert_eq!(inputs(&l), [[1.0, 3.0, 5.0]]);
@@ -70,7 +73,9 @@ fn given_rate_is_used_without_time_column_and_checked_with_one() {
 
 #[test]
 fn time_column_names_are_recognised() {
-    for name in ["t", "T", "time", "Time", "time_s", "t_s", "time (s)", "t [s]"] {
+    for name in [
+        "t", "T", "time", "Time", "time_s", "t_s", "time (s)", "t [s]",
+    ] {
         let l = read(
             &format!("{name},u,y\n1,1,2\n1.5,3,4\n2,3,4\n"),
             &ReadOptions::default(),
@@ -130,7 +135,11 @@ fn u_and_y_headers_are_inputs_and_outputs_and_y_true_is_ignored() {
     let names = |c: &[sysid_core::Channel]| c.iter().map(|c| c.name.clone()).collect::<Vec<_>>();
     assert_eq!(names(l.dataset.inputs()), ["u1", "u2"]);
     assert_eq!(names(l.dataset.outputs()), ["y1", "y2"]);
-    assert!(l.notes.iter().any(|n| n.contains("`u1` (column 4)")), "{:?}", l.notes);
+    assert!(
+        l.notes.iter().any(|n| n.contains("`u1` (column 4)")),
+        "{:?}",
+        l.notes
+    );
 }
 
 #[test]

@@ -37,11 +37,18 @@ fn tables_round_trip_bit_exactly_through_csv_and_xlsx() {
 fn data_sets_round_trip_with_rate_names_and_units() {
     let dir = TempDir::new().unwrap();
     let n = 500;
-    let wave = |k: f64| (0..n).map(|i| (i as f64 * k).sin() / 7.0).collect::<Vec<_>>();
+    let wave = |k: f64| {
+        (0..n)
+            .map(|i| (i as f64 * k).sin() / 7.0)
+            .collect::<Vec<_>>()
+    };
     let ds = Dataset::new(
         "run",
         2500.0,
-        vec![Channel::new("u", "V", wave(0.01)), Channel::new("u2", "", wave(0.02))],
+        vec![
+            Channel::new("u", "V", wave(0.01)),
+            Channel::new("u2", "", wave(0.02)),
+        ],
         vec![Channel::new("y", "rad/s", wave(0.03))],
     )
     .unwrap();
@@ -66,7 +73,9 @@ fn excel_sheet_can_be_chosen_and_table_may_start_anywhere() {
     for (j, h) in ["t", "u", "y"].iter().enumerate() {
         sheet.write_string(2, j as u16 + 1, *h).unwrap();
         for i in 0..4u32 {
-            sheet.write_number(3 + i, j as u16 + 1, f64::from(i) * 0.5).unwrap();
+            sheet
+                .write_number(3 + i, j as u16 + 1, f64::from(i) * 0.5)
+                .unwrap();
         }
     }
     book.save(&path).unwrap();
