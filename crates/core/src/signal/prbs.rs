@@ -1,5 +1,6 @@
-//! Maximum-length pseudo-random binary sequence (not in the thesis tool): a flat spectrum
-//! up to about `0.44 fs / clock_samples` with the lowest possible crest factor.
+//! Maximum-length pseudo-random binary sequence (not in the thesis tool): a known, nearly
+//! flat spectrum (-3 dB near `0.44 fs / clock_samples`) at crest factor 1, the most power
+//! for a given peak voltage.
 
 use super::{finite, sample_count, seconds_to_samples};
 use crate::error::{CoreError, Result};
