@@ -1,1 +1,49 @@
-fn main() {}
+//! `gimbal-sysid`: identify models of gyro-stabilized gimbals and other servo systems.
+//!
+//! A thin layer: parse the command line, call the libraries, print.
+
+mod data_args;
+mod demo;
+mod eval;
+mod progress;
+mod signal;
+mod train;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "gimbal-sysid", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// End-to-end demo on a built-in nonlinear test system: excite, simulate, train, evaluate.
+    Demo(demo::DemoArgs),
+    /// Generate an excitation signal and write it as CSV or .xlsx (columns t, u).
+    Signal(signal::SignalArgs),
+    /// Train a neural model on measured data and save it as a model file (JSON).
+    Train(train::TrainArgs),
+    /// Evaluate a saved model on data: one-step, k-step or free-run metrics.
+    Eval(eval::EvalArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Demo(a) => demo::run(&a),
+        Command::Signal(a) => signal::run(&a),
+        Command::Train(a) => train::run(&a),
+        Command::Eval(a) => eval::run(&a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -20,6 +20,7 @@ pub mod rng;
 pub mod scaling;
 pub mod signal;
 pub mod structure;
+pub mod testsystem;
 pub mod train;
 
 pub use dataset::{Channel, Dataset};

@@ -144,6 +144,17 @@ pub enum IoError {
     },
     #[error("{}: {source}", file.display())]
     Data { file: PathBuf, source: CoreError },
+    #[error("{}: not a gimbal-sysid model file: {reason}", file.display())]
+    NotAModel { file: PathBuf, reason: String },
+    #[error(
+        "{}: model format version {found} is newer than this program reads (up to {supported}); \
+         upgrade gimbal-sysid", file.display()
+    )]
+    FutureModel {
+        file: PathBuf,
+        found: u64,
+        supported: u32,
+    },
 }
 
 /// A cell's text for a message; an empty cell (a gap in a sheet) is said so.

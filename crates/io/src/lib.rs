@@ -9,11 +9,13 @@ mod delimited;
 mod error;
 mod excel;
 mod mat;
+mod model_file;
 mod select;
 mod table;
 
 pub use atomic::{atomic_write, sha256_file};
 pub use error::{IoError, Place, RowKind};
+pub use model_file::{DataRef, ModelFile, Training, FORMAT, FORMAT_VERSION};
 pub use select::{ColumnSel, FsSource, Loaded, ReadOptions, ASSUMED_FS};
 
 use std::path::Path;

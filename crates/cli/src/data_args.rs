@@ -1,0 +1,101 @@
+//! Flags that pick a data file and the part of it to use, shared by `train` and `eval`.
+
+use anyhow::{Context, Result};
+use clap::Args;
+use std::path::{Path, PathBuf};
+use sysid_core::dataset::parse_range;
+use sysid_core::Dataset;
+use sysid_io::{read_dataset, ColumnSel, ReadOptions};
+
+#[derive(Args, Debug, Clone)]
+pub struct DataArgs {
+    /// Data file: delimited text (CSV, semicolon, tab or whitespace separated; header
+    /// optional), Excel .xlsx or MATLAB v5 .mat. Without a header, column 1 is the input and
+    /// column 2 the output (the thesis layout).
+    #[arg(long, required = true, value_name = "FILE")]
+    pub data: Vec<PathBuf>,
+    /// Input columns (or .mat variables), by header name or by number counted from 1;
+    /// comma-separated. Default: columns named u, u1, u2, ... else the first column.
+    #[arg(long, value_delimiter = ',', value_name = "COLS")]
+    pub inputs: Vec<String>,
+    /// Output columns, as --inputs. Default: columns named y, y1, ... (not y_true), else the
+    /// second column.
+    #[arg(long, value_delimiter = ',', value_name = "COLS")]
+    pub outputs: Vec<String>,
+    /// Time column (s) from which the sample rate is inferred and checked for uniformity.
+    /// Default: a column named t or time.
+    #[arg(long, value_name = "COL")]
+    pub time: Option<String>,
+    /// Sample rate (Hz) when the file has no time column (default 2500 Hz, the thesis's rate,
+    /// with a note); checked against the time column when both exist.
+    #[arg(long, value_name = "HZ")]
+    pub fs: Option<f64>,
+    /// Samples to use, 0-based half-open START:END (either side may be empty), e.g.
+    /// 40650:105712.
+    #[arg(long, value_name = "START:END")]
+    pub range: Option<String>,
+    /// Excel sheet name (default: the first sheet).
+    #[arg(long, value_name = "NAME")]
+    pub sheet: Option<String>,
+}
+
+/// One loaded record and where it came from.
+pub struct Record {
+    pub path: PathBuf,
+    pub dataset: Dataset,
+    pub range: Option<(usize, usize)>,
+}
+
+impl DataArgs {
+    fn options(&self) -> ReadOptions {
+        let sel = |v: &[String]| v.iter().map(|s| ColumnSel::parse(s)).collect();
+        ReadOptions {
+            inputs: sel(&self.inputs),
+            outputs: sel(&self.outputs),
+            time: self.time.as_deref().map(ColumnSel::parse),
+            fs: self.fs,
+            sheet: self.sheet.clone(),
+        }
+    }
+
+    /// Loads every `--data` file, applying the range; notes (assumed rate, default columns)
+    /// go to stderr.
+    pub fn load(&self) -> Result<Vec<Record>> {
+        self.data.iter().map(|p| self.load_one(p)).collect()
+    }
+
+    fn load_one(&self, path: &Path) -> Result<Record> {
+        let loaded = read_dataset(path, &self.options())?;
+        for note in &loaded.notes {
+            eprintln!("note: {}: {note}", path.display());
+        }
+        let (dataset, range) = match &self.range {
+            None => (loaded.dataset, None),
+            Some(text) => {
+                let r = parse_range(text, loaded.dataset.len())
+                    .with_context(|| format!("{}: --range", path.display()))?;
+                (loaded.dataset.slice(r.clone())?, Some((r.start, r.end)))
+            }
+        };
+        Ok(Record {
+            path: path.to_path_buf(),
+            dataset,
+            range,
+        })
+    }
+}
+
+/// Fails early, before any work, when `path` could not be written: its directory is missing.
+pub fn check_output_path(path: &Path) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => return Ok(()),
+    };
+    anyhow::ensure!(
+        dir.is_dir(),
+        "cannot write {}: directory {} does not exist",
+        path.display(),
+        dir.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,107 @@
+//! `gimbal-sysid eval`.
+
+use crate::data_args::DataArgs;
+use crate::train::default_mode;
+use anyhow::Result;
+use clap::Args;
+use serde_json::json;
+use std::path::PathBuf;
+use sysid_core::{Dataset, Metrics, Mode};
+use sysid_io::ModelFile;
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Model file written by `gimbal-sysid train`.
+    #[arg(long, value_name = "FILE")]
+    pub model: PathBuf,
+    #[command(flatten)]
+    pub data: DataArgs,
+    /// one-step (measured past outputs fed in), k-step:K (K-step-ahead prediction) or
+    /// free-run (simulation: only the model's own outputs fed back). Default: free-run for
+    /// narx, one-step otherwise.
+    #[arg(long)]
+    pub mode: Option<String>,
+    /// Initialisation window (samples): its measured outputs set the model's delay states
+    /// and it is not scored. The model's longest lag is always used this way.
+    #[arg(long, default_value_t = 0, value_name = "SAMPLES")]
+    pub init: usize,
+    /// Print the metrics as one JSON object (keys mse, rmse, error_pct, r2, r2_det,
+    /// fit_pct, mode, samples; per output under `outputs` for several outputs).
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: &EvalArgs) -> Result<()> {
+    let file = ModelFile::load(&args.model)?;
+    let model = &file.model;
+    let mode = match &args.mode {
+        Some(m) => m.parse::<Mode>()?,
+        None => default_mode(model.structure().kind()),
+    };
+    for record in args.data.load()? {
+        let ds = &record.dataset;
+        let metrics = model
+            .evaluate(ds, mode, args.init)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", record.path.display()))?;
+        if args.json {
+            println!(
+                "{}",
+                to_json(mode, ds, &metrics, &record.path.display().to_string())
+            );
+        } else {
+            print_metrics(&record.path.display().to_string(), mode, ds, &metrics);
+        }
+    }
+    Ok(())
+}
+
+fn metrics_json(m: &Metrics) -> serde_json::Map<String, serde_json::Value> {
+    let mut o = serde_json::Map::new();
+    for (k, v) in [
+        ("mse", m.mse),
+        ("rmse", m.rmse),
+        ("error_pct", m.error_pct),
+        ("r2", m.r2),
+        ("r2_det", m.r2_det),
+        ("fit_pct", m.fit_pct),
+    ] {
+        o.insert(k.into(), json!(v));
+    }
+    o.insert("samples".into(), json!(m.samples));
+    o
+}
+
+/// One object: the first output's figures at the top level (the whole answer for SISO),
+/// every output's under `outputs`.
+fn to_json(mode: Mode, ds: &Dataset, metrics: &[Metrics], data: &str) -> serde_json::Value {
+    let mut top = metrics_json(&metrics[0]);
+    top.insert("mode".into(), json!(mode.to_string()));
+    top.insert("data".into(), json!(data));
+    let outputs: Vec<_> = ds
+        .outputs()
+        .iter()
+        .zip(metrics)
+        .map(|(ch, m)| {
+            let mut o = metrics_json(m);
+            o.insert("output".into(), json!(ch.name));
+            serde_json::Value::Object(o)
+        })
+        .collect();
+    top.insert("outputs".into(), json!(outputs));
+    serde_json::Value::Object(top)
+}
+
+/// Prints the figures of each output, saying which mode and data they are for.
+pub fn print_metrics(what: &str, mode: Mode, ds: &Dataset, metrics: &[Metrics]) {
+    for (ch, m) in ds.outputs().iter().zip(metrics) {
+        let (unit, unit2) = match ch.unit.as_str() {
+            "" => (String::new(), String::new()),
+            u => (format!(" {u}"), format!(" ({u})^2")),
+        };
+        println!(
+            "{mode} on {what}, output {} ({} scored samples): MSE {:.6e}{unit2}  RMSE {:.6e}{unit}  \
+             error {:.4}%  R2 (thesis, squared correlation) {:.6}  R2 (1-SSE/SST) {:.6}  fit {:.3}%",
+            ch.name, m.samples, m.mse, m.rmse, m.error_pct, m.r2, m.r2_det, m.fit_pct
+        );
+    }
+}

@@ -1,0 +1,241 @@
+//! `gimbal-sysid train`.
+
+use crate::data_args::{check_output_path, DataArgs, Record};
+use crate::eval::print_metrics;
+use crate::progress::TrainBar;
+use anyhow::{Context, Result};
+use clap::Args;
+use std::path::PathBuf;
+use sysid_core::structure::parse_lags;
+use sysid_core::train::{
+    self, Algorithm, GdmSettings, LmSettings, RpropSettings, StopRules, TrainSettings,
+};
+use sysid_core::{Activation, Mode, StructureKind};
+use sysid_io::{sha256_file, DataRef, ModelFile, Training};
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    pub data: DataArgs,
+    /// Model structure: ff (static), ftdnn (tapped delays on the input), narx (parallel: own
+    /// outputs fed back when run), narx-sp (series-parallel: measured outputs fed in).
+    /// All are trained series-parallel (one-step) here.
+    #[arg(long, default_value = "narx-sp")]
+    pub structure: String,
+    /// Hidden layer sizes (neurons), comma-separated for several layers, e.g. 5 or 10,5.
+    #[arg(long, default_value = "2", value_name = "N[,N...]")]
+    pub hidden: String,
+    /// Input delays: a count d (lags 0..=d, MATLAB's 0:d) or a list such as 0,2,4 or 1:3.
+    /// Default: 0 for ff, 2 otherwise.
+    #[arg(long, value_name = "D|LIST")]
+    pub input_delays: Option<String>,
+    /// Output delays: a count d (lags 1..=d) or a list. Default: 2 for narx and narx-sp,
+    /// none for ff and ftdnn.
+    #[arg(long, value_name = "D|LIST")]
+    pub output_delays: Option<String>,
+    /// Activation per layer (hidden layers, then output): linear, logsig or tanh.
+    /// Default: tanh for hidden layers, linear output.
+    #[arg(long, value_delimiter = ',', value_name = "ACT[,ACT...]")]
+    pub activations: Vec<String>,
+    /// Training algorithm: lm (Levenberg-Marquardt, MATLAB trainlm), gdm (batch gradient
+    /// descent with momentum, traingdm), gdm-seq (the same, updated after every sample,
+    /// learngdm) or rprop (resilient backpropagation, trainrp).
+    #[arg(long, default_value = "lm")]
+    pub algorithm: String,
+    /// Maximum number of epochs.
+    #[arg(long, default_value_t = 200)]
+    pub epochs: usize,
+    /// Time limit per trial (s); none by default (the thesis used 300).
+    #[arg(long, value_name = "SECONDS")]
+    pub time_limit: Option<f64>,
+    /// Stop once the training MSE (on targets scaled to [-1, 1]) is at or below this.
+    #[arg(long, default_value_t = 0.0)]
+    pub goal: f64,
+    /// Stop once the gradient norm 2|J^T e| (scaled units) falls below this.
+    #[arg(long, default_value_t = 1e-7)]
+    pub min_grad: f64,
+    /// LM: initial mu.
+    #[arg(long, default_value_t = 1e-3)]
+    pub mu: f64,
+    /// LM: factor on mu after an accepted step.
+    #[arg(long, default_value_t = 0.1)]
+    pub mu_dec: f64,
+    /// LM: factor on mu after a rejected step.
+    #[arg(long, default_value_t = 10.0)]
+    pub mu_inc: f64,
+    /// LM: stop once mu exceeds this.
+    #[arg(long, default_value_t = 1e10)]
+    pub mu_max: f64,
+    /// gdm/gdm-seq: learning rate.
+    #[arg(long, default_value_t = 0.01)]
+    pub lr: f64,
+    /// gdm/gdm-seq: momentum constant in [0, 1).
+    #[arg(long, default_value_t = 0.9)]
+    pub momentum: f64,
+    /// Independent trials from fresh Nguyen-Widrow initial weights; all are reported, the
+    /// one with the lowest training MSE is kept.
+    #[arg(long, default_value_t = 1)]
+    pub trials: usize,
+    /// Seed of the initial weights; trial i uses seed + i.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Where to write the model file (JSON).
+    #[arg(short, long, value_name = "FILE")]
+    pub output: PathBuf,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl TrainArgs {
+    fn settings(&self) -> Result<TrainSettings> {
+        let structure: StructureKind = self.structure.parse()?;
+        let input_lags = match (&self.input_delays, structure) {
+            (Some(t), _) => parse_lags(t, "input-delays", false)?,
+            (None, StructureKind::Ff) => vec![0],
+            (None, _) => vec![0, 1, 2],
+        };
+        let output_lags = match (&self.output_delays, structure.has_output_feedback()) {
+            (Some(t), _) => parse_lags(t, "output-delays", true)?,
+            (None, true) => vec![1, 2],
+            (None, false) => Vec::new(),
+        };
+        let hidden = self
+            .hidden
+            .split(',')
+            .map(|h| {
+                h.trim()
+                    .parse::<usize>()
+                    .with_context(|| format!("--hidden: `{h}` is not a whole number of neurons"))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let activations = self
+            .activations
+            .iter()
+            .map(|a| a.parse::<Activation>())
+            .collect::<Result<Vec<_>, _>>()?;
+        let algorithm = match self.algorithm.as_str() {
+            "lm" | "trainlm" => Algorithm::Lm(LmSettings {
+                mu: self.mu,
+                mu_dec: self.mu_dec,
+                mu_inc: self.mu_inc,
+                mu_max: self.mu_max,
+            }),
+            "gdm" | "gdm-seq" | "traingdm" => Algorithm::Gdm(GdmSettings {
+                lr: self.lr,
+                momentum: self.momentum,
+                sequential: self.algorithm == "gdm-seq",
+            }),
+            "rprop" | "trainrp" => Algorithm::Rprop(RpropSettings::default()),
+            other => anyhow::bail!(
+                "invalid setting `algorithm`: unknown `{other}`; choose lm, gdm, gdm-seq or rprop"
+            ),
+        };
+        Ok(TrainSettings {
+            structure,
+            input_lags,
+            output_lags,
+            hidden,
+            activations,
+            algorithm,
+            stop: StopRules {
+                epochs: self.epochs,
+                time_limit_s: self.time_limit,
+                goal: self.goal,
+                min_grad: self.min_grad,
+            },
+            trials: self.trials,
+            seed: self.seed,
+        })
+    }
+}
+
+pub fn run(args: &TrainArgs) -> Result<()> {
+    check_output_path(&args.output)?;
+    let settings = args.settings()?;
+    let records = args.data.load()?;
+    let first = &records[0].dataset;
+    let checked = settings.check(first.n_inputs(), first.n_outputs())?;
+    let datasets: Vec<_> = records.iter().map(|r| &r.dataset).collect();
+    let mut bar = TrainBar::new(args.quiet);
+    let outcome = train::train(&checked, &datasets, &mut |p| bar.observe(p));
+    bar.finish();
+    let outcome = outcome?;
+    let s = checked.structure();
+    println!(
+        "{} {}, input lags {:?}, output lags {:?}, {} parameters; {} on {} record(s), {} samples",
+        s.kind(),
+        checked
+            .topology()
+            .sizes()
+            .iter()
+            .map(|n| n.to_string())
+            .collect::<Vec<_>>()
+            .join("-"),
+        s.input_lags(),
+        s.output_lags(),
+        checked.topology().n_params(),
+        args.algorithm,
+        records.len(),
+        datasets.iter().map(|d| d.len()).sum::<usize>()
+    );
+    println!(
+        "trial  seed  epochs  stop                       training MSE (scaled, one-step)  time (s)"
+    );
+    for (i, t) in outcome.trials.iter().enumerate() {
+        println!(
+            "{:>5} {:>5} {:>7}  {:<26} {:>31.6e} {:>9.3}{}",
+            i + 1,
+            t.seed,
+            t.record.last().map_or(0, |r| r.epoch),
+            t.stop.describe(),
+            t.mse,
+            t.wall_time_s,
+            if i == outcome.best { "  <- kept" } else { "" }
+        );
+    }
+    let mode = default_mode(s.kind());
+    for r in &records {
+        let m = outcome.model.evaluate(&r.dataset, mode, 0);
+        match m {
+            Ok(m) => print_metrics(
+                &format!("training data {}", r.path.display()),
+                mode,
+                &r.dataset,
+                &m,
+            ),
+            Err(e) => println!("{mode} on training data {}: {e}", r.path.display()),
+        }
+    }
+    let data = records.iter().map(data_ref).collect::<Result<Vec<_>>>()?;
+    let file = ModelFile::new(
+        outcome.model,
+        Some(Training {
+            settings,
+            data,
+            trials: outcome.trials,
+            best: outcome.best,
+        }),
+    );
+    file.save(&args.output)?;
+    println!("model written to {}", args.output.display());
+    Ok(())
+}
+
+/// The mode a structure is meant to run in: narx simulates, the others predict.
+pub fn default_mode(kind: StructureKind) -> Mode {
+    match kind {
+        StructureKind::Narx => Mode::FreeRun,
+        _ => Mode::OneStep,
+    }
+}
+
+fn data_ref(r: &Record) -> Result<DataRef> {
+    Ok(DataRef {
+        file: r.path.display().to_string(),
+        sha256: sha256_file(&r.path)?,
+        range: r.range,
+        samples: r.dataset.len(),
+        fs: r.dataset.fs(),
+    })
+}

@@ -1,0 +1,105 @@
+//! Model files: versioned JSON holding a model, how it was trained and on what.
+//!
+//! Floats are written with serde_json's `float_roundtrip`, so a loaded model has the very
+//! weights that were saved and predicts bit for bit the same.
+
+use crate::{atomic_write, IoError};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use sysid_core::train::{TrainSettings, TrialReport};
+use sysid_core::NeuralModel;
+
+/// The value of the `format` key, which tells a model file from any other JSON.
+pub const FORMAT: &str = "gimbal-sysid-model";
+/// Current layout version; readers accept this and older ones.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// A training record's provenance: which file, which part, which content.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DataRef {
+    pub file: String,
+    pub sha256: String,
+    /// The half-open sample range used, if not the whole file.
+    pub range: Option<(usize, usize)>,
+    pub samples: usize,
+    pub fs: f64,
+}
+
+/// How the model was trained.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Training {
+    pub settings: TrainSettings,
+    pub data: Vec<DataRef>,
+    pub trials: Vec<TrialReport>,
+    /// Index of the trial whose weights the model holds.
+    pub best: usize,
+}
+
+/// Everything a model file holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelFile {
+    pub format: String,
+    pub format_version: u32,
+    /// Version of gimbal-sysid that wrote the file.
+    pub program_version: String,
+    pub model: NeuralModel,
+    pub training: Option<Training>,
+}
+
+impl ModelFile {
+    /// A file for `model` stamped with this program's version.
+    pub fn new(model: NeuralModel, training: Option<Training>) -> Self {
+        ModelFile {
+            format: FORMAT.into(),
+            format_version: FORMAT_VERSION,
+            program_version: env!("CARGO_PKG_VERSION").into(),
+            model,
+            training,
+        }
+    }
+
+    /// Writes the file atomically (a failed save leaves any earlier file intact).
+    pub fn save(&self, path: &Path) -> Result<(), IoError> {
+        let json = serde_json::to_vec_pretty(self).map_err(|e| IoError::NotAModel {
+            file: path.to_path_buf(),
+            reason: format!("cannot encode: {e}"),
+        })?;
+        atomic_write(path, |w| w.write_all(&json))
+    }
+
+    /// Reads and checks a model file: its format tag, its version, then every size in it.
+    pub fn load(path: &Path) -> Result<Self, IoError> {
+        let text = std::fs::read_to_string(path).map_err(|source| IoError::Open {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        let bad = |reason: String| IoError::NotAModel {
+            file: PathBuf::from(path),
+            reason,
+        };
+        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+            bad(format!(
+                "invalid JSON at line {}, column {}: {e}",
+                e.line(),
+                e.column()
+            ))
+        })?;
+        if value.get("format").and_then(|f| f.as_str()) != Some(FORMAT) {
+            return Err(bad(format!("the `format` key is not \"{FORMAT}\"")));
+        }
+        let version = value
+            .get("format_version")
+            .and_then(|v| v.as_u64())
+            .ok_or_else(|| bad("no `format_version` number".into()))?;
+        if version > u64::from(FORMAT_VERSION) {
+            return Err(IoError::FutureModel {
+                file: path.to_path_buf(),
+                found: version,
+                supported: FORMAT_VERSION,
+            });
+        }
+        // Parsed from the text, not the `Value`, to keep float_roundtrip's exact digits.
+        serde_json::from_str(&text)
+            .map_err(|e| bad(format!("line {}, column {}: {e}", e.line(), e.column())))
+    }
+}
