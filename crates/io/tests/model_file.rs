@@ -1,0 +1,87 @@
+//! Model files: exact round trips and refusal of corrupt or future files.
+
+use sysid_core::train::{self, Control, TrainSettings};
+use sysid_core::{testsystem, Dataset, Mode, StructureKind};
+use sysid_io::{IoError, ModelFile, Training};
+
+fn trained() -> (ModelFile, Dataset) {
+    let mut rng = sysid_core::rng::seeded(3);
+    let u: Vec<f64> = (0..600).map(|_| rand::RngExt::random_range(&mut rng, -1.0..1.0)).collect();
+    let y = testsystem::add_noise(&testsystem::simulate(&u), 1e-3, 4);
+    let ds = Dataset::siso("rt", 100.0, u, y).unwrap();
+    let mut settings = TrainSettings::thesis(StructureKind::Narx, 3, vec![0, 1, 2], vec![1, 2]);
+    settings.stop.epochs = 15;
+    settings.trials = 2;
+    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue).unwrap();
+    let file = ModelFile::new(
+        out.model,
+        Some(Training {
+            settings,
+            data: vec![],
+            trials: out.trials,
+            best: out.best,
+        }),
+    );
+    (file, ds)
+}
+
+#[test]
+fn save_then_load_is_bit_exact_and_predicts_identically() {
+    let (file, ds) = trained();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.json");
+    file.save(&path).unwrap();
+    let loaded = ModelFile::load(&path).unwrap();
+    assert_eq!(loaded, file);
+    for (a, b) in loaded.model.params().iter().zip(file.model.params()) {
+        assert_eq!(a.to_bits(), b.to_bits());
+    }
+    for mode in [Mode::OneStep, Mode::KStep(4), Mode::FreeRun] {
+        let p = file.model.predict(&ds, mode, 0).unwrap();
+        let q = loaded.model.predict(&ds, mode, 0).unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&p.outputs[0]), bits(&q.outputs[0]));
+    }
+}
+
+/// Saves a valid file, applies `edit` to its JSON text and loads the result.
+fn load_edited(edit: impl Fn(String) -> String) -> IoError {
+    let (file, _) = trained();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.json");
+    file.save(&path).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, edit(text)).unwrap();
+    ModelFile::load(&path).unwrap_err()
+}
+
+#[test]
+fn corrupt_and_future_files_are_refused_with_clear_messages() {
+    let future = load_edited(|t| t.replacen("\"format_version\": 1", "\"format_version\": 99", 1));
+    assert!(matches!(future, IoError::FutureModel { found: 99, .. }), "{future}");
+    assert!(future.to_string().contains("upgrade"));
+
+    let wrong = load_edited(|t| t.replacen("gimbal-sysid-model", "something-else", 1));
+    assert!(wrong.to_string().contains("not a gimbal-sysid model file"), "{wrong}");
+
+    let truncated = load_edited(|t| t[..t.len() / 2].to_string());
+    let msg = truncated.to_string();
+    assert!(msg.contains("m.json") && msg.contains("line"), "{msg}");
+
+    // One weight too few: the sizes no longer agree.
+    let short = load_edited(|t| {
+        let at = t.find("\"params\": [").unwrap() + "\"params\": [".len();
+        let end = at + t[at..].find(',').unwrap() + 1;
+        format!("{}{}", &t[..at], &t[end..])
+    });
+    assert!(short.to_string().contains("parameters for a network that has"), "{short}");
+
+    let no_version = load_edited(|t| t.replacen("\"format_version\"", "\"version\"", 1));
+    assert!(no_version.to_string().contains("format_version"), "{no_version}");
+}
+
+#[test]
+fn missing_model_file_names_the_file() {
+    let e = ModelFile::load(std::path::Path::new("/nonexistent/model.json")).unwrap_err();
+    assert!(e.to_string().contains("/nonexistent/model.json"));
+}
