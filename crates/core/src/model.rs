@@ -248,10 +248,16 @@ impl NeuralModel {
             Mode::KStep(k) => self.run(&u, &y, first, k)?,
             Mode::FreeRun => self.run(&u, &y, first, usize::MAX)?,
         };
+        // Samples before `first` are the measured values themselves, not a scaling round trip.
         let outputs = scaled
             .into_iter()
             .zip(&self.output_scaling)
-            .map(|(ch, s)| ch.into_iter().map(|v| s.invert(v)).collect())
+            .zip(ds.outputs())
+            .map(|((ch, s), meas)| {
+                let mut out = meas.data[..first].to_vec();
+                out.extend(ch[first..].iter().map(|&v| s.invert(v)));
+                out
+            })
             .collect();
         Ok(Prediction { outputs, first })
     }

@@ -6,13 +6,18 @@ use sysid_io::{IoError, ModelFile, Training};
 
 fn trained() -> (ModelFile, Dataset) {
     let mut rng = sysid_core::rng::seeded(3);
-    let u: Vec<f64> = (0..600).map(|_| rand::RngExt::random_range(&mut rng, -1.0..1.0)).collect();
+    let u: Vec<f64> = (0..600)
+        .map(|_| rand::RngExt::random_range(&mut rng, -1.0..1.0))
+        .collect();
     let y = testsystem::add_noise(&testsystem::simulate(&u), 1e-3, 4);
     let ds = Dataset::siso("rt", 100.0, u, y).unwrap();
     let mut settings = TrainSettings::thesis(StructureKind::Narx, 3, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 15;
     settings.trials = 2;
-    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue).unwrap();
+    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
     let file = ModelFile::new(
         out.model,
         Some(Training {
@@ -58,11 +63,17 @@ fn load_edited(edit: impl Fn(String) -> String) -> IoError {
 #[test]
 fn corrupt_and_future_files_are_refused_with_clear_messages() {
     let future = load_edited(|t| t.replacen("\"format_version\": 1", "\"format_version\": 99", 1));
-    assert!(matches!(future, IoError::FutureModel { found: 99, .. }), "{future}");
+    assert!(
+        matches!(future, IoError::FutureModel { found: 99, .. }),
+        "{future}"
+    );
     assert!(future.to_string().contains("upgrade"));
 
     let wrong = load_edited(|t| t.replacen("gimbal-sysid-model", "something-else", 1));
-    assert!(wrong.to_string().contains("not a gimbal-sysid model file"), "{wrong}");
+    assert!(
+        wrong.to_string().contains("not a gimbal-sysid model file"),
+        "{wrong}"
+    );
 
     let truncated = load_edited(|t| t[..t.len() / 2].to_string());
     let msg = truncated.to_string();
@@ -74,10 +85,18 @@ fn corrupt_and_future_files_are_refused_with_clear_messages() {
         let end = at + t[at..].find(',').unwrap() + 1;
         format!("{}{}", &t[..at], &t[end..])
     });
-    assert!(short.to_string().contains("parameters for a network that has"), "{short}");
+    assert!(
+        short
+            .to_string()
+            .contains("parameters for a network that has"),
+        "{short}"
+    );
 
     let no_version = load_edited(|t| t.replacen("\"format_version\"", "\"version\"", 1));
-    assert!(no_version.to_string().contains("format_version"), "{no_version}");
+    assert!(
+        no_version.to_string().contains("format_version"),
+        "{no_version}"
+    );
 }
 
 #[test]
