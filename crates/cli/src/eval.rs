@@ -1,12 +1,12 @@
 //! `gimbal-sysid eval`.
 
-use crate::data_args::DataArgs;
+use crate::data_args::{check_output_path, DataArgs};
 use crate::train::default_mode;
 use anyhow::Result;
 use clap::Args;
 use serde_json::json;
 use std::path::PathBuf;
-use sysid_core::{Dataset, Metrics, Mode};
+use sysid_core::{Dataset, Metrics, Mode, Prediction};
 use sysid_io::ModelFile;
 
 #[derive(Args, Debug)]
@@ -25,6 +25,11 @@ pub struct EvalArgs {
     /// and it is not scored. The model's longest lag is always used this way.
     #[arg(long, default_value_t = 0, value_name = "SAMPLES")]
     pub init: usize,
+    /// Also write the predictions (CSV or .xlsx): t, the inputs, the measured outputs and the
+    /// model's outputs as NAME_hat (the initial samples hold the measured values). One
+    /// --data file only.
+    #[arg(long, value_name = "FILE")]
+    pub predictions: Option<PathBuf>,
     /// Print the metrics as one JSON object (keys mse, rmse, error_pct, r2, r2_det,
     /// fit_pct, mode, samples; per output under `outputs` for several outputs).
     #[arg(long)]
@@ -38,11 +43,22 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         Some(m) => m.parse::<Mode>()?,
         None => default_mode(model.structure().kind()),
     };
+    if let Some(path) = &args.predictions {
+        anyhow::ensure!(
+            args.data.data.len() == 1,
+            "--predictions takes a single --data file"
+        );
+        check_output_path(path)?;
+    }
     for record in args.data.load()? {
         let ds = &record.dataset;
-        let metrics = model
-            .evaluate(ds, mode, args.init)
+        let pred = model
+            .predict(ds, mode, args.init)
             .map_err(|e| anyhow::anyhow!("{}: {e}", record.path.display()))?;
+        let metrics = pred.metrics(ds);
+        if let Some(path) = &args.predictions {
+            write_predictions(path, ds, &pred)?;
+        }
         if args.json {
             println!(
                 "{}",
@@ -52,6 +68,29 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             print_metrics(&record.path.display().to_string(), mode, ds, &metrics);
         }
     }
+    Ok(())
+}
+
+fn write_predictions(path: &std::path::Path, ds: &Dataset, pred: &Prediction) -> Result<()> {
+    let t: Vec<f64> = (0..ds.len()).map(|n| n as f64 / ds.fs()).collect();
+    let hats: Vec<String> = ds
+        .outputs()
+        .iter()
+        .map(|c| format!("{}_hat", c.name))
+        .collect();
+    let mut cols: Vec<(&str, &[f64])> = vec![("t", &t)];
+    cols.extend(
+        ds.inputs()
+            .iter()
+            .chain(ds.outputs())
+            .map(|c| (c.name.as_str(), &c.data[..])),
+    );
+    cols.extend(
+        hats.iter()
+            .zip(&pred.outputs)
+            .map(|(h, o)| (h.as_str(), &o[..])),
+    );
+    sysid_io::write_table(path, &cols)?;
     Ok(())
 }
 

@@ -116,6 +116,18 @@ pub struct Prediction {
     pub first: usize,
 }
 
+impl Prediction {
+    /// Metrics per output channel against the record `ds` it was made on, over the scored
+    /// samples.
+    pub fn metrics(&self, ds: &Dataset) -> Vec<Metrics> {
+        ds.outputs()
+            .iter()
+            .zip(&self.outputs)
+            .map(|(meas, out)| Metrics::compute(&meas.data[self.first..], &out[self.first..]))
+            .collect()
+    }
+}
+
 impl NeuralModel {
     pub fn new(
         structure: Structure,
@@ -331,13 +343,7 @@ impl NeuralModel {
 
     /// Metrics per output channel over the scored samples (from `max(init, max_lag)`).
     pub fn evaluate(&self, ds: &Dataset, mode: Mode, init: usize) -> Result<Vec<Metrics>> {
-        let pred = self.predict(ds, mode, init)?;
-        Ok(ds
-            .outputs()
-            .iter()
-            .zip(&pred.outputs)
-            .map(|(meas, out)| Metrics::compute(&meas.data[pred.first..], &out[pred.first..]))
-            .collect())
+        Ok(self.predict(ds, mode, init)?.metrics(ds))
     }
 }
 

@@ -353,3 +353,47 @@ pub fn output_gradient(
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::seeded;
+
+    #[test]
+    fn nguyen_widrow_sets_row_lengths_and_spreads_biases() {
+        let (n_in, h) = (5, 4);
+        let topo = Topology::new(n_in, &[h], 1, &[Activation::Tanh, Activation::Linear]).unwrap();
+        let params = topo.init_params(&mut seeded(3));
+        // tanh's active input region [-2, 2] doubles the textbook 0.7 H^(1/N).
+        let beta = 0.7 * (h as f64).powf(1.0 / n_in as f64) * 2.0;
+        let (w, rest) = params.split_at(n_in * h);
+        for row in w.chunks(n_in) {
+            let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+            assert!((norm - beta).abs() < 1e-12);
+        }
+        let biases = &rest[..h];
+        for (j, b) in biases.iter().enumerate() {
+            let spread = -1.0 + 2.0 * j as f64 / (h - 1) as f64;
+            assert!((b.abs() - beta * spread.abs()).abs() < 1e-12);
+        }
+        // The output layer stays uniform in [-1, 1].
+        assert!(rest[h..].iter().all(|v| v.abs() <= 1.0));
+        assert_eq!(params, topo.init_params(&mut seeded(3)));
+        assert_ne!(params, topo.init_params(&mut seeded(4)));
+    }
+
+    #[test]
+    fn topology_refuses_absurd_shapes() {
+        let t = |hidden: &[usize], acts: &[Activation]| {
+            Topology::new(3, hidden, 1, acts).unwrap_err().to_string()
+        };
+        assert!(t(&[0], &[Activation::Tanh, Activation::Linear]).contains("0 neurons"));
+        assert!(t(&[2], &[Activation::Tanh]).contains("activations"));
+        assert!(t(&[20_000], &[Activation::Tanh, Activation::Linear]).contains("limit"));
+        assert!("relu"
+            .parse::<Activation>()
+            .unwrap_err()
+            .to_string()
+            .contains("activation"));
+    }
+}
