@@ -158,8 +158,8 @@ impl SignalArgs {
 /// Sets one parameter, mapping the generic flags onto the kind's own names: --amplitude to
 /// the level limits of the random kinds and prbs, --duration to the sines' piece length.
 fn apply(fields: &mut Map<String, Value>, kind: &str, name: &str, v: Value) -> Result<()> {
-    let has = |f: &Map<String, Value>, k: &str| f.contains_key(k) || optional_field(kind, k);
-    if has(fields, name) {
+    let optional = optional_fields(kind);
+    if fields.contains_key(name) || optional.contains(&name) {
         fields.insert(name.into(), v);
         return Ok(());
     }
@@ -183,17 +183,20 @@ fn apply(fields: &mut Map<String, Value>, kind: &str, name: &str, v: Value) -> R
             fields.insert("low".into(), json!(-a));
             fields.insert("high".into(), json!(a));
         }
-        "duration" if optional_field(kind, "seconds_per_sine") => {
+        "duration" if optional.contains(&"seconds_per_sine") => {
             fields.remove("samples_per_sine");
             fields.insert("seconds_per_sine".into(), v);
         }
         _ => {
             let mut names: Vec<String> = fields
                 .keys()
+                .map(String::as_str)
+                .chain(optional.iter().copied())
                 .filter(|k| *k != "kind")
                 .map(|k| format!("--{}", k.replace('_', "-")))
                 .collect();
             names.sort();
+            names.dedup();
             bail!(
                 "--{} does not apply to the {kind} signal; its parameters are {}",
                 name.replace('_', "-"),
@@ -205,16 +208,14 @@ fn apply(fields: &mut Map<String, Value>, kind: &str, name: &str, v: Value) -> R
 }
 
 /// Optional parameters that a default spec leaves out of its JSON.
-fn optional_field(kind: &str, name: &str) -> bool {
-    matches!(
-        (kind, name),
-        (
-            "sines" | "sines-multi",
-            "samples_per_sine" | "seconds_per_sine"
-        ) | ("multisine", "peak")
-            | ("chirp", "f1" | "t1")
-            | ("prbs", "periods" | "duration")
-    )
+fn optional_fields(kind: &str) -> &'static [&'static str] {
+    match kind {
+        "sines" | "sines-multi" => &["samples_per_sine", "seconds_per_sine"],
+        "multisine" => &["peak"],
+        "chirp" => &["f1", "t1"],
+        "prbs" => &["periods", "duration"],
+        _ => &[],
+    }
 }
 
 fn parse_segments(text: &str) -> Result<Value> {
