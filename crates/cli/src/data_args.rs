@@ -28,11 +28,11 @@ pub struct DataArgs {
     pub time: Option<String>,
     /// Sample rate (Hz) when the file has no time column (default 2500 Hz, the thesis's rate,
     /// with a note); checked against the time column when both exist.
-    #[arg(long, value_name = "HZ")]
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     pub fs: Option<f64>,
     /// Samples to use, 0-based half-open START:END (either side may be empty), e.g.
     /// 40650:105712.
-    #[arg(long, value_name = "START:END")]
+    #[arg(long, value_name = "START:END", allow_hyphen_values = true)]
     pub range: Option<String>,
     /// Excel sheet name (default: the first sheet).
     #[arg(long, value_name = "NAME")]

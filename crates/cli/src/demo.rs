@@ -14,13 +14,13 @@ use sysid_io::{write_dataset, ModelFile};
 #[derive(Args, Debug)]
 pub struct DemoArgs {
     /// Seed of the training excitation and noise; the test record uses seed + 1000.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
     pub seed: u64,
     /// Standard deviation of the measurement noise added to the output.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
     pub noise: f64,
     /// Samples in each of the training and test records.
-    #[arg(long, default_value_t = 5000)]
+    #[arg(long, default_value_t = 5000, allow_negative_numbers = true)]
     pub samples: usize,
     /// Folder (created if missing) to write the two records (train.csv, test.csv) and the model (model.json) to,
     /// for further use with `train` and `eval`.

@@ -23,7 +23,12 @@ pub struct EvalArgs {
     pub mode: Option<String>,
     /// Initialisation window (samples): its measured outputs set the model's delay states
     /// and it is not scored. The model's longest lag is always used this way.
-    #[arg(long, default_value_t = 0, value_name = "SAMPLES")]
+    #[arg(
+        long,
+        default_value_t = 0,
+        value_name = "SAMPLES",
+        allow_negative_numbers = true
+    )]
     pub init: usize,
     /// Print the metrics as one JSON object (keys mse, rmse, error_pct, r2, r2_det,
     /// fit_pct, mode, samples; per output under `outputs` for several outputs).

@@ -14,47 +14,47 @@ pub struct SignalArgs {
     /// step or prbs.
     pub kind: String,
     /// Sample rate (Hz).
-    #[arg(long, default_value_t = 2500.0)]
+    #[arg(long, default_value_t = 2500.0, allow_negative_numbers = true)]
     pub fs: f64,
     /// Seed of the random kinds (and random multisine phases).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
     pub seed: u64,
     /// Amplitude (V). For the random kinds and prbs: levels in [-A, A].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub amplitude: Option<f64>,
     /// Length (s); for sines and sines-multi, the length of each single sine.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Frequencies (Hz), comma-separated: the sines, or the multisine components.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     pub freqs: Option<Vec<f64>>,
     /// sines, sines-multi: samples per single sine (instead of --duration).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub samples_per_sine: Option<usize>,
     /// sines-multi: frequencies (Hz) of the multi-frequency tail.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     pub tail_freqs: Option<Vec<f64>>,
     /// sines-multi: amplitude (V) of each tail component.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub tail_amplitude: Option<f64>,
     /// sines-multi: tail length (s).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub tail_duration: Option<f64>,
     /// multisine: phases zero (as the thesis), random (from the seed) or schroeder (low crest
     /// factor).
     #[arg(long)]
     pub phase: Option<String>,
     /// multisine: rescale so the peak is this (V).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub peak: Option<f64>,
     /// chirp: start frequency (Hz).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub f0: Option<f64>,
     /// chirp: frequency (Hz) reached at --t1 (default fs/2).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub f1: Option<f64>,
     /// chirp: time (s) at which --f1 is reached (default half the duration).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub t1: Option<f64>,
     /// random kinds: lowest level (V).
     #[arg(long, allow_hyphen_values = true)]
@@ -63,32 +63,32 @@ pub struct SignalArgs {
     #[arg(long, allow_hyphen_values = true)]
     pub max: Option<f64>,
     /// random-hold: hold time of each level (s).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub hold: Option<f64>,
     /// random-steps, random-segments: shortest hold (s).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub min_hold: Option<f64>,
     /// random-steps, random-segments: longest hold (s).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub max_hold: Option<f64>,
     /// random-segments: up to 4 segments DURATION:MIN:MAX (s, V, V), comma-separated, e.g.
     /// 2:-0.5:0.5,2:-0.33:0.33.
     #[arg(long, allow_hyphen_values = true)]
     pub segments: Option<String>,
     /// step: time before the step (s).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub step_time: Option<f64>,
     /// step: level before the step (V).
     #[arg(long, allow_hyphen_values = true)]
     pub initial: Option<f64>,
     /// prbs: shift-register order n (period 2^n - 1 bits).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub order: Option<u32>,
     /// prbs: samples each bit is held.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub clock_samples: Option<usize>,
     /// prbs: number of periods (instead of --duration).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub periods: Option<usize>,
     /// prbs: low level (V).
     #[arg(long, allow_hyphen_values = true)]

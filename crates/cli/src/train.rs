@@ -23,15 +23,20 @@ pub struct TrainArgs {
     #[arg(long, default_value = "narx-sp")]
     pub structure: String,
     /// Hidden layer sizes (neurons), comma-separated for several layers, e.g. 5 or 10,5.
-    #[arg(long, default_value = "2", value_name = "N[,N...]")]
+    #[arg(
+        long,
+        default_value = "2",
+        value_name = "N[,N...]",
+        allow_hyphen_values = true
+    )]
     pub hidden: String,
     /// Input delays: a count d (lags 0..=d, MATLAB's 0:d) or a list such as 0,2,4 or 1:3.
     /// Default: 0 for ff, 2 otherwise.
-    #[arg(long, value_name = "D|LIST")]
+    #[arg(long, value_name = "D|LIST", allow_hyphen_values = true)]
     pub input_delays: Option<String>,
     /// Output delays: a count d (lags 1..=d) or a list. Default: 2 for narx and narx-sp,
     /// none for ff and ftdnn.
-    #[arg(long, value_name = "D|LIST")]
+    #[arg(long, value_name = "D|LIST", allow_hyphen_values = true)]
     pub output_delays: Option<String>,
     /// Activation per layer (hidden layers, then output): linear, logsig or tanh.
     /// Default: tanh for hidden layers, linear output.
@@ -43,41 +48,41 @@ pub struct TrainArgs {
     #[arg(long, default_value = "lm")]
     pub algorithm: String,
     /// Maximum number of epochs.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, allow_negative_numbers = true)]
     pub epochs: usize,
     /// Time limit per trial (s); none by default (the thesis used 300).
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
     pub time_limit: Option<f64>,
     /// Stop once the training MSE (on targets scaled to [-1, 1]) is at or below this.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub goal: f64,
     /// Stop once the gradient norm 2|J^T e| (scaled units) falls below this.
-    #[arg(long, default_value_t = 1e-7)]
+    #[arg(long, default_value_t = 1e-7, allow_negative_numbers = true)]
     pub min_grad: f64,
     /// LM: initial mu.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
     pub mu: f64,
     /// LM: factor on mu after an accepted step.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     pub mu_dec: f64,
     /// LM: factor on mu after a rejected step.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub mu_inc: f64,
     /// LM: stop once mu exceeds this.
-    #[arg(long, default_value_t = 1e10)]
+    #[arg(long, default_value_t = 1e10, allow_negative_numbers = true)]
     pub mu_max: f64,
     /// gdm/gdm-seq: learning rate.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     pub lr: f64,
     /// gdm/gdm-seq: momentum constant in [0, 1).
-    #[arg(long, default_value_t = 0.9)]
+    #[arg(long, default_value_t = 0.9, allow_negative_numbers = true)]
     pub momentum: f64,
     /// Independent trials from fresh Nguyen-Widrow initial weights; all are reported, the
     /// one with the lowest training MSE is kept.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
     pub trials: usize,
     /// Seed of the initial weights; trial i uses seed + i.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
     pub seed: u64,
     /// Where to write the model file (JSON).
     #[arg(short, long, value_name = "FILE")]
