@@ -44,7 +44,20 @@ fn record(name: &str, args: &DemoArgs, seed: u64) -> Result<Dataset> {
     Ok(Dataset::siso(name, FS, u, y)?)
 }
 
+/// Fewest samples per record the demo accepts: a handful beyond the model's delays.
+const MIN_SAMPLES: usize = 10;
+
 pub fn run(args: &DemoArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.noise.is_finite() && args.noise >= 0.0,
+        "--noise: the noise standard deviation must be a non-negative number, got {}",
+        args.noise
+    );
+    anyhow::ensure!(
+        args.samples >= MIN_SAMPLES,
+        "--samples: each record needs at least {MIN_SAMPLES} samples, got {}",
+        args.samples
+    );
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create folder {}", dir.display()))?;
