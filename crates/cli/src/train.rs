@@ -161,6 +161,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let records = args.data.load()?;
     let first = &records[0].dataset;
     let checked = settings.check(first.n_inputs(), first.n_outputs())?;
+    check_records(&records, checked.structure().max_lag())?;
     let datasets: Vec<_> = records.iter().map(|r| &r.dataset).collect();
     let mut bar = TrainBar::new(args.quiet);
     let outcome = train::train(&checked, &datasets, &mut |p| bar.observe(p));
@@ -224,6 +225,34 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     );
     file.save(&args.output)?;
     println!("model written to {}", args.output.display());
+    Ok(())
+}
+
+/// Checks each record against the first and the delays, naming its file (the trainer's
+/// own checks know records only by name).
+fn check_records(records: &[Record], max_lag: usize) -> Result<()> {
+    let first = &records[0];
+    for r in records {
+        let (ds, f) = (&r.dataset, &first.dataset);
+        anyhow::ensure!(
+            ds.n_inputs() == f.n_inputs() && ds.n_outputs() == f.n_outputs(),
+            "{}: {} input(s) and {} output(s), but {} has {} and {}",
+            r.path.display(),
+            ds.n_inputs(),
+            ds.n_outputs(),
+            first.path.display(),
+            f.n_inputs(),
+            f.n_outputs()
+        );
+        anyhow::ensure!(
+            ds.len() > max_lag,
+            "{}: {} samples, but delays up to {max_lag} (--input-delays, --output-delays) \
+             need at least {}",
+            r.path.display(),
+            ds.len(),
+            max_lag + 1
+        );
+    }
     Ok(())
 }
 
