@@ -188,9 +188,19 @@ fn apply(fields: &mut Map<String, Value>, kind: &str, name: &str, v: Value) -> R
             fields.insert("seconds_per_sine".into(), v);
         }
         _ => {
-            let mut names: Vec<String> = fields
-                .keys()
-                .filter(|k| *k != "kind")
+            // The flags this kind takes, optional ones (absent from the default) included.
+            let mut names: Vec<String> = FLAGS
+                .iter()
+                .filter(|k| {
+                    has(fields, k)
+                        || match **k {
+                            "amplitude" => ["min", "segments", "low"]
+                                .iter()
+                                .any(|f| fields.contains_key(*f)),
+                            "duration" => optional_field(kind, "seconds_per_sine"),
+                            _ => false,
+                        }
+                })
                 .map(|k| format!("--{}", k.replace('_', "-")))
                 .collect();
             names.sort();
@@ -203,6 +213,35 @@ fn apply(fields: &mut Map<String, Value>, kind: &str, name: &str, v: Value) -> R
     }
     Ok(())
 }
+
+/// The parameters that have a flag, as [`SignalArgs::overrides`] names them.
+const FLAGS: [&str; 25] = [
+    "amplitude",
+    "duration",
+    "freqs",
+    "samples_per_sine",
+    "tail_freqs",
+    "tail_amplitude",
+    "tail_duration",
+    "phase",
+    "peak",
+    "f0",
+    "f1",
+    "t1",
+    "min",
+    "max",
+    "hold",
+    "min_hold",
+    "max_hold",
+    "segments",
+    "step_time",
+    "initial",
+    "order",
+    "clock_samples",
+    "periods",
+    "low",
+    "high",
+];
 
 /// Optional parameters that a default spec leaves out of its JSON.
 fn optional_field(kind: &str, name: &str) -> bool {
