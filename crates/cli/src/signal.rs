@@ -42,7 +42,7 @@ pub struct SignalArgs {
     pub tail_duration: Option<f64>,
     /// multisine: phases zero (as the thesis), random (from the seed) or schroeder (low crest
     /// factor).
-    #[arg(long)]
+    #[arg(long, value_parser = ["zero", "random", "schroeder"])]
     pub phase: Option<String>,
     /// multisine: rescale so the peak is this (V).
     #[arg(long, allow_negative_numbers = true)]
