@@ -30,12 +30,12 @@ pub struct TrainArgs {
         allow_hyphen_values = true
     )]
     pub hidden: String,
-    /// Input delays: a count d (lags 0..=d, MATLAB's 0:d) or a list such as 0,2,4 or 1:3.
-    /// Default: 0 for ff, 2 otherwise.
+    /// Input delays (samples): a count d (lags 0..=d, MATLAB's 0:d) or a list such as 0,2,4
+    /// or 1:3. Default: 0 for ff, 2 otherwise.
     #[arg(long, value_name = "D|LIST", allow_hyphen_values = true)]
     pub input_delays: Option<String>,
-    /// Output delays: a count d (lags 1..=d) or a list. Default: 2 for narx and narx-sp,
-    /// none for ff and ftdnn.
+    /// Output delays (samples): a count d (lags 1..=d) or a list. Default: 2 for narx and
+    /// narx-sp, none for ff and ftdnn.
     #[arg(long, value_name = "D|LIST", allow_hyphen_values = true)]
     pub output_delays: Option<String>,
     /// Activation per layer (hidden layers, then output): linear, logsig or tanh.
