@@ -629,8 +629,7 @@ fn model_json(d: &Path) -> serde_json::Value {
 fn eval_fails(d: &Path, model: &str, extra: &[&str], needles: &[&str]) -> String {
     let mut args = vec!["eval", "--model", model, "--data", "good.csv"];
     args.extend_from_slice(extra);
-    let err = fails(d, &args, needles);
-    err
+    fails(d, &args, needles)
 }
 
 #[test]
