@@ -14,13 +14,13 @@ use sysid_io::{write_dataset, ModelFile};
 #[derive(Args, Debug)]
 pub struct DemoArgs {
     /// Seed of the training excitation and noise; the test record uses seed + 1000.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
     pub seed: u64,
     /// Standard deviation of the measurement noise added to the output.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
     pub noise: f64,
     /// Samples in each of the training and test records.
-    #[arg(long, default_value_t = 5000)]
+    #[arg(long, default_value_t = 5000, allow_negative_numbers = true)]
     pub samples: usize,
     /// Folder (created if missing) to write the two records (train.csv, test.csv) and the model (model.json) to,
     /// for further use with `train` and `eval`.
@@ -44,7 +44,20 @@ fn record(name: &str, args: &DemoArgs, seed: u64) -> Result<Dataset> {
     Ok(Dataset::siso(name, FS, u, y)?)
 }
 
+/// Fewest samples per record the demo accepts: a handful beyond the model's delays.
+const MIN_SAMPLES: usize = 10;
+
 pub fn run(args: &DemoArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.noise.is_finite() && args.noise >= 0.0,
+        "--noise: the noise standard deviation must be a non-negative number, got {}",
+        args.noise
+    );
+    anyhow::ensure!(
+        args.samples >= MIN_SAMPLES,
+        "--samples: each record needs at least {MIN_SAMPLES} samples, got {}",
+        args.samples
+    );
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create folder {}", dir.display()))?;

@@ -23,7 +23,12 @@ pub struct EvalArgs {
     pub mode: Option<String>,
     /// Initialisation window (samples): its measured outputs set the model's delay states
     /// and it is not scored. The model's longest lag is always used this way.
-    #[arg(long, default_value_t = 0, value_name = "SAMPLES")]
+    #[arg(
+        long,
+        default_value_t = 0,
+        value_name = "SAMPLES",
+        allow_negative_numbers = true
+    )]
     pub init: usize,
     /// Also write the predictions (CSV or .xlsx): t, the inputs, the measured outputs and the
     /// model's outputs as NAME_hat (the initial samples hold the measured values). One
