@@ -99,7 +99,6 @@ impl ModelFile {
             });
         }
         // Parsed from the text, not the `Value`, to keep float_roundtrip's exact digits.
-        serde_json::from_str(&text)
-            .map_err(|e| bad(format!("line {}, column {}: {e}", e.line(), e.column())))
+        serde_json::from_str(&text).map_err(|e| bad(e.to_string()))
     }
 }
