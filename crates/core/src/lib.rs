@@ -16,6 +16,7 @@ pub mod error;
 pub mod metrics;
 pub mod model;
 pub mod net;
+pub mod plant;
 pub mod rng;
 pub mod scaling;
 pub mod signal;
