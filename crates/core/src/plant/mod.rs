@@ -1,6 +1,8 @@
 //! The gimbal plant: physical parameters, the nonlinear digital twin and the thesis's
 //! traditional linear model.
 
+pub mod linear;
 pub mod params;
 
+pub use linear::PhysicsModel;
 pub use params::{GimbalParams, IN_LB};

@@ -109,3 +109,32 @@ impl Default for GimbalParams {
         GimbalParams::thesis_computed()
     }
 }
+
+impl GimbalParams {
+    /// Refuses unphysical values, naming the field: all must be finite and positive except
+    /// the bias torque, which may have either sign.
+    pub fn validate(&self) -> crate::Result<()> {
+        let fields = [
+            ("amp_gain", self.amp_gain),
+            ("current_scale", self.current_scale),
+            ("inductance", self.inductance),
+            ("resistance", self.resistance),
+            ("back_emf", self.back_emf),
+            ("torque_constant", self.torque_constant),
+            ("inertia", self.inertia),
+            ("spring", self.spring),
+            ("damping", self.damping),
+            ("gyro_wn", self.gyro_wn),
+            ("gyro_q", self.gyro_q),
+        ];
+        for (name, v) in fields {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(crate::CoreError::setting(name, format!("must be finite and positive, got {v}")));
+            }
+        }
+        if !self.bias_torque.is_finite() {
+            return Err(crate::CoreError::setting("bias_torque", "must be finite"));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,175 @@
+//! The thesis's traditional model (Fig. 5.3/5.10): the linear block diagram as a
+//! continuous state-space system, discretised exactly (zero-order hold) at the sample rate.
+//!
+//! States `x = [I, theta, omega, g, g']`: coil current (A), angle (rad), rate (rad/s), gyro
+//! output (rad/s) and its derivative. Inputs `[VIN (V), 1]`: the constant second input
+//! carries the bias torque. Output: the gyro rate `g`.
+
+use super::GimbalParams;
+use crate::dataset::Dataset;
+use crate::error::{CoreError, Result};
+use crate::model::Prediction;
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+
+pub const N_STATES: usize = 5;
+
+/// Continuous-time `(A, B)`, row-major `5 x 5` and `5 x 2`.
+pub fn continuous(p: &GimbalParams) -> ([f64; 25], [f64; 10]) {
+    let (l, j) = (p.inductance, p.inertia);
+    let wn2 = p.gyro_wn * p.gyro_wn;
+    #[rustfmt::skip]
+    let a = [
+        -(p.resistance + p.amp_gain * p.current_scale) / l, 0.0, -p.back_emf / l, 0.0, 0.0,
+        0.0, 0.0, 1.0, 0.0, 0.0,
+        p.torque_constant / j, -p.spring / j, -p.damping / j, 0.0, 0.0,
+        0.0, 0.0, 0.0, 0.0, 1.0,
+        0.0, 0.0, wn2, -wn2, -p.gyro_wn / p.gyro_q,
+    ];
+    #[rustfmt::skip]
+    let b = [
+        p.amp_gain / l, 0.0,
+        0.0, 0.0,
+        0.0, p.bias_torque / j,
+        0.0, 0.0,
+        0.0, 0.0,
+    ];
+    (a, b)
+}
+
+/// The exact zero-order-hold discretisation at `fs`: `x(n+1) = Phi x(n) + Gamma [u(n), 1]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Discrete {
+    pub phi: [f64; 25],
+    pub gamma: [f64; 10],
+}
+
+impl Discrete {
+    /// `exp([[A, B], [0, 0]] Ts)` holds `Phi` and `Gamma` in its top rows.
+    pub fn new(p: &GimbalParams, fs: f64) -> Self {
+        let (a, b) = continuous(p);
+        let ts = 1.0 / fs;
+        let n = N_STATES + 2;
+        let m = Mat::<f64>::from_fn(n, n, |i, k| match (i < N_STATES, k < N_STATES) {
+            (true, true) => a[i * N_STATES + k] * ts,
+            (true, false) => b[i * 2 + (k - N_STATES)] * ts,
+            _ => 0.0,
+        });
+        let e = expm(&m);
+        let mut phi = [0.0; 25];
+        let mut gamma = [0.0; 10];
+        for i in 0..N_STATES {
+            for k in 0..N_STATES {
+                phi[i * N_STATES + k] = e[(i, k)];
+            }
+            gamma[i * 2] = e[(i, N_STATES)];
+            gamma[i * 2 + 1] = e[(i, N_STATES + 1)];
+        }
+        Discrete { phi, gamma }
+    }
+
+    /// Simulates from `x0`, returning every state after each sample's update is applied to
+    /// the sample before it: `states[n]` is the state at sample `n`.
+    pub fn simulate(&self, x0: [f64; N_STATES], u: &[f64]) -> Vec<[f64; N_STATES]> {
+        let mut x = x0;
+        let mut out = Vec::with_capacity(u.len());
+        for &un in u {
+            out.push(x);
+            let mut next = [0.0; N_STATES];
+            for (i, nx) in next.iter_mut().enumerate() {
+                let row = &self.phi[i * N_STATES..(i + 1) * N_STATES];
+                *nx = row.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>()
+                    + self.gamma[i * 2] * un
+                    + self.gamma[i * 2 + 1];
+            }
+            x = next;
+        }
+        out
+    }
+}
+
+/// Rest with zero input: the bias torque holds the angle at `bias / Ks`, all else zero.
+pub fn rest_state(p: &GimbalParams) -> [f64; N_STATES] {
+    [0.0, p.bias_torque / p.spring, 0.0, 0.0, 0.0]
+}
+
+/// Matrix exponential by scaling and squaring with a Taylor series: the argument is scaled
+/// below norm 1/2, where 20 terms are exact to rounding, then squared back. Written here
+/// because faer has no matrix exponential; the matrices are 7 x 7.
+fn expm(m: &Mat<f64>) -> Mat<f64> {
+    let n = m.nrows();
+    let norm = (0..n)
+        .map(|k| (0..n).map(|i| m[(i, k)].abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let squarings = if norm > 0.5 { (norm / 0.5).log2().ceil() as i32 } else { 0 };
+    let scaled = m * faer::Scale(0.5f64.powi(squarings));
+    let mut term = Mat::<f64>::identity(n, n);
+    let mut sum = Mat::<f64>::identity(n, n);
+    for k in 1..=20 {
+        term = &term * &scaled * faer::Scale(1.0 / k as f64);
+        sum += &term;
+    }
+    for _ in 0..squarings {
+        sum = &sum * &sum;
+    }
+    sum
+}
+
+/// The traditional model as a model like any other: an output-error model, so its
+/// prediction at every horizon is its simulation from rest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "GimbalParams", into = "GimbalParams")]
+pub struct PhysicsModel {
+    params: GimbalParams,
+}
+
+impl TryFrom<GimbalParams> for PhysicsModel {
+    type Error = CoreError;
+    fn try_from(params: GimbalParams) -> Result<Self> {
+        PhysicsModel::new(params)
+    }
+}
+
+impl From<PhysicsModel> for GimbalParams {
+    fn from(m: PhysicsModel) -> Self {
+        m.params
+    }
+}
+
+impl PhysicsModel {
+    /// Checks that every parameter is physical: positive, except the bias torque (any sign).
+    pub fn new(params: GimbalParams) -> Result<Self> {
+        params.validate()?;
+        Ok(PhysicsModel { params })
+    }
+
+    pub fn params(&self) -> &GimbalParams {
+        &self.params
+    }
+
+    /// Simulates the gyro output from rest; the first `init` samples are not scored.
+    pub fn predict(&self, ds: &Dataset, init: usize) -> Result<Prediction> {
+        if ds.n_inputs() != 1 || ds.n_outputs() != 1 {
+            return Err(CoreError::InvalidData(format!(
+                "`{}` has {} input(s) and {} output(s); the gimbal model has one of each",
+                ds.name(),
+                ds.n_inputs(),
+                ds.n_outputs()
+            )));
+        }
+        if init >= ds.len() {
+            return Err(CoreError::InvalidData(format!(
+                "`{}` has {} samples; the initialisation window of {init} leaves none to score",
+                ds.name(),
+                ds.len()
+            )));
+        }
+        let states = Discrete::new(&self.params, ds.fs()).simulate(rest_state(&self.params), &ds.inputs()[0].data);
+        let mut y: Vec<f64> = states.iter().map(|x| x[3]).collect();
+        y[..init].copy_from_slice(&ds.outputs()[0].data[..init]);
+        Ok(Prediction {
+            outputs: vec![y],
+            first: init,
+        })
+    }
+}
