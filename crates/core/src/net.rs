@@ -11,6 +11,8 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 use std::str::FromStr;
 
+mod fastmath;
+
 /// Transfer function of a layer (MATLAB names: `purelin`, `logsig`, `tansig`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -25,8 +27,8 @@ impl Activation {
     pub fn apply(self, x: f64) -> f64 {
         match self {
             Activation::Linear => x,
-            Activation::Logsig => 1.0 / (1.0 + (-x).exp()),
-            Activation::Tanh => x.tanh(),
+            Activation::Logsig => fastmath::logistic(x),
+            Activation::Tanh => fastmath::tanh(x),
         }
     }
 
