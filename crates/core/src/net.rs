@@ -43,6 +43,17 @@ impl Activation {
         }
     }
 
+    /// Applies the activation to every value; the match is outside the loop so that it
+    /// vectorises.
+    #[inline(always)]
+    pub(crate) fn apply_all(self, v: &mut [f64]) {
+        match self {
+            Activation::Linear => {}
+            Activation::Logsig => v.iter_mut().for_each(|v| *v = fastmath::logistic(*v)),
+            Activation::Tanh => v.iter_mut().for_each(|v| *v = fastmath::tanh(*v)),
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Activation::Linear => "linear",
