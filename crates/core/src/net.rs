@@ -11,6 +11,8 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 use std::str::FromStr;
 
+mod fastmath;
+
 /// Transfer function of a layer (MATLAB names: `purelin`, `logsig`, `tansig`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -25,8 +27,8 @@ impl Activation {
     pub fn apply(self, x: f64) -> f64 {
         match self {
             Activation::Linear => x,
-            Activation::Logsig => 1.0 / (1.0 + (-x).exp()),
-            Activation::Tanh => x.tanh(),
+            Activation::Logsig => fastmath::logistic(x),
+            Activation::Tanh => fastmath::tanh(x),
         }
     }
 
@@ -38,6 +40,17 @@ impl Activation {
             Activation::Linear => 1.0,
             Activation::Logsig => a * (1.0 - a),
             Activation::Tanh => 1.0 - a * a,
+        }
+    }
+
+    /// Applies the activation to every value; the match is outside the loop so that it
+    /// vectorises.
+    #[inline(always)]
+    pub(crate) fn apply_all(self, v: &mut [f64]) {
+        match self {
+            Activation::Linear => {}
+            Activation::Logsig => v.iter_mut().for_each(|v| *v = fastmath::logistic(*v)),
+            Activation::Tanh => v.iter_mut().for_each(|v| *v = fastmath::tanh(*v)),
         }
     }
 
