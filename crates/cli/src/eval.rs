@@ -1,7 +1,6 @@
 //! `gimbal-sysid eval`.
 
 use crate::data_args::{check_output_path, DataArgs};
-use crate::train::default_mode;
 use anyhow::Result;
 use clap::Args;
 use serde_json::json;
@@ -46,7 +45,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     let model = &file.model;
     let mode = match &args.mode {
         Some(m) => m.parse::<Mode>()?,
-        None => default_mode(model.structure().kind()),
+        None => model.default_mode(),
     };
     if let Some(path) = &args.predictions {
         anyhow::ensure!(

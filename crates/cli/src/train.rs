@@ -10,7 +10,7 @@ use sysid_core::structure::parse_lags;
 use sysid_core::train::{
     self, Algorithm, GdmSettings, LmSettings, RpropSettings, StopRules, TrainSettings,
 };
-use sysid_core::{Activation, Mode, StructureKind};
+use sysid_core::{Activation, StructureKind};
 use sysid_io::{sha256_file, DataRef, ModelFile, Training};
 
 #[derive(Args, Debug)]
@@ -200,7 +200,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             if i == outcome.best { "  <- kept" } else { "" }
         );
     }
-    let mode = default_mode(s.kind());
+    let mode = outcome.model.default_mode();
     for r in &records {
         let m = outcome.model.evaluate(&r.dataset, mode, 0);
         match m {
@@ -254,14 +254,6 @@ fn check_records(records: &[Record], max_lag: usize) -> Result<()> {
         );
     }
     Ok(())
-}
-
-/// The mode a structure is meant to run in: narx simulates, the others predict.
-pub fn default_mode(kind: StructureKind) -> Mode {
-    match kind {
-        StructureKind::Narx => Mode::FreeRun,
-        _ => Mode::OneStep,
-    }
 }
 
 fn data_ref(r: &Record) -> Result<DataRef> {

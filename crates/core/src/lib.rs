@@ -27,6 +27,6 @@ pub mod train;
 pub use dataset::{Channel, Dataset};
 pub use error::{CoreError, Result};
 pub use metrics::Metrics;
-pub use model::{Mode, NeuralModel, Prediction};
+pub use model::{Mode, Model, NeuralModel, Prediction};
 pub use net::{Activation, Topology};
 pub use structure::{Structure, StructureKind};

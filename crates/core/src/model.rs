@@ -1,11 +1,13 @@
-//! A trained neural model: structure, scaling and network, and how it predicts.
+//! Trained models and how they predict: every model family answers the same questions
+//! ([`Model::predict`], [`Model::evaluate`]), so the CLI and studies treat them alike.
 
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
 use crate::metrics::Metrics;
 use crate::net::{self, Topology};
+use crate::plant::PhysicsModel;
 use crate::scaling::MinMax;
-use crate::structure::Structure;
+use crate::structure::{Structure, StructureKind};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -54,6 +56,46 @@ impl FromStr for Mode {
                 )),
             },
         }
+    }
+}
+
+/// Any model the program can train, store and evaluate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "family", rename_all = "kebab-case")]
+pub enum Model {
+    Neural(NeuralModel),
+    /// The gimbal's traditional (physics) model.
+    Physics(PhysicsModel),
+}
+
+impl Model {
+    /// Runs the model over `ds`; see [`NeuralModel::predict`]. A physics model is an
+    /// output-error model: its prediction at every horizon is its simulation from rest.
+    pub fn predict(&self, ds: &Dataset, mode: Mode, init: usize) -> Result<Prediction> {
+        match self {
+            Model::Neural(m) => m.predict(ds, mode, init),
+            Model::Physics(m) => m.predict(ds, init),
+        }
+    }
+
+    /// Metrics per output channel over the scored samples.
+    pub fn evaluate(&self, ds: &Dataset, mode: Mode, init: usize) -> Result<Vec<Metrics>> {
+        Ok(self.predict(ds, mode, init)?.metrics(ds))
+    }
+
+    /// The mode the model is meant to run in: narx and physics models simulate, the other
+    /// networks predict one step ahead.
+    pub fn default_mode(&self) -> Mode {
+        match self {
+            Model::Neural(m) => m.default_mode(),
+            Model::Physics(_) => Mode::FreeRun,
+        }
+    }
+}
+
+impl From<NeuralModel> for Model {
+    fn from(m: NeuralModel) -> Self {
+        Model::Neural(m)
     }
 }
 
@@ -218,6 +260,14 @@ impl NeuralModel {
             self.input_scaling.clone(),
             self.output_scaling.clone(),
         )
+    }
+
+    /// Free run for narx (a simulator), one-step prediction for the other structures.
+    pub fn default_mode(&self) -> Mode {
+        match self.structure.kind() {
+            StructureKind::Narx => Mode::FreeRun,
+            _ => Mode::OneStep,
+        }
     }
 
     /// Checks that `ds` fits this model: channel counts and enough samples for the lags.

@@ -7,7 +7,7 @@ use crate::{atomic_write, IoError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use sysid_core::train::{TrainSettings, TrialReport};
-use sysid_core::NeuralModel;
+use sysid_core::Model;
 
 /// The value of the `format` key, which tells a model file from any other JSON.
 pub const FORMAT: &str = "gimbal-sysid-model";
@@ -42,18 +42,18 @@ pub struct ModelFile {
     pub format_version: u32,
     /// Version of gimbal-sysid that wrote the file.
     pub program_version: String,
-    pub model: NeuralModel,
+    pub model: Model,
     pub training: Option<Training>,
 }
 
 impl ModelFile {
     /// A file for `model` stamped with this program's version.
-    pub fn new(model: NeuralModel, training: Option<Training>) -> Self {
+    pub fn new(model: impl Into<Model>, training: Option<Training>) -> Self {
         ModelFile {
             format: FORMAT.into(),
             format_version: FORMAT_VERSION,
             program_version: env!("CARGO_PKG_VERSION").into(),
-            model,
+            model: model.into(),
             training,
         }
     }

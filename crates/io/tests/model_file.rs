@@ -1,7 +1,8 @@
 //! Model files: exact round trips and refusal of corrupt or future files.
 
+use sysid_core::plant::{GimbalParams, PhysicsModel};
 use sysid_core::train::{self, Control, TrainSettings};
-use sysid_core::{testsystem, Dataset, Mode, StructureKind};
+use sysid_core::{testsystem, Dataset, Mode, Model, StructureKind};
 use sysid_io::{IoError, ModelFile, Training};
 
 fn trained() -> (ModelFile, Dataset) {
@@ -38,9 +39,11 @@ fn save_then_load_is_bit_exact_and_predicts_identically() {
     file.save(&path).unwrap();
     let loaded = ModelFile::load(&path).unwrap();
     assert_eq!(loaded, file);
-    for (a, b) in loaded.model.params().iter().zip(file.model.params()) {
-        assert_eq!(a.to_bits(), b.to_bits());
-    }
+    let weights = |f: &ModelFile| match &f.model {
+        Model::Neural(m) => m.params().iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        Model::Physics(_) => unreachable!("a network was saved"),
+    };
+    assert_eq!(weights(&loaded), weights(&file));
     for mode in [Mode::OneStep, Mode::KStep(4), Mode::FreeRun] {
         let p = file.model.predict(&ds, mode, 0).unwrap();
         let q = loaded.model.predict(&ds, mode, 0).unwrap();
@@ -103,4 +106,21 @@ fn corrupt_and_future_files_are_refused_with_clear_messages() {
 fn missing_model_file_names_the_file() {
     let e = ModelFile::load(std::path::Path::new("/nonexistent/model.json")).unwrap_err();
     assert!(e.to_string().contains("/nonexistent/model.json"));
+}
+
+#[test]
+fn physics_models_round_trip_too() {
+    let model = Model::Physics(PhysicsModel::new(GimbalParams::thesis_hand_tuned()).unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("p.json");
+    ModelFile::new(model.clone(), None).save(&path).unwrap();
+    assert_eq!(ModelFile::load(&path).unwrap().model, model);
+    // A negative inertia in the file is refused, naming the field.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let inertia = GimbalParams::thesis_hand_tuned().inertia;
+    let bad = text.replacen(&format!("\"inertia\": {inertia}"), "\"inertia\": -1.0", 1);
+    assert_ne!(bad, text);
+    std::fs::write(&path, bad).unwrap();
+    let e = ModelFile::load(&path).unwrap_err().to_string();
+    assert!(e.contains("inertia"), "{e}");
 }

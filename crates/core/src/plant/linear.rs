@@ -101,7 +101,11 @@ fn expm(m: &Mat<f64>) -> Mat<f64> {
     let norm = (0..n)
         .map(|k| (0..n).map(|i| m[(i, k)].abs()).sum::<f64>())
         .fold(0.0, f64::max);
-    let squarings = if norm > 0.5 { (norm / 0.5).log2().ceil() as i32 } else { 0 };
+    let squarings = if norm > 0.5 {
+        (norm / 0.5).log2().ceil() as i32
+    } else {
+        0
+    };
     let scaled = m * faer::Scale(0.5f64.powi(squarings));
     let mut term = Mat::<f64>::identity(n, n);
     let mut sum = Mat::<f64>::identity(n, n);
@@ -164,7 +168,8 @@ impl PhysicsModel {
                 ds.len()
             )));
         }
-        let states = Discrete::new(&self.params, ds.fs()).simulate(rest_state(&self.params), &ds.inputs()[0].data);
+        let states = Discrete::new(&self.params, ds.fs())
+            .simulate(rest_state(&self.params), &ds.inputs()[0].data);
         let mut y: Vec<f64> = states.iter().map(|x| x[3]).collect();
         y[..init].copy_from_slice(&ds.outputs()[0].data[..init]);
         Ok(Prediction {

@@ -80,7 +80,8 @@ impl GimbalParams {
     /// Damping the current loop adds through the back-EMF, `K Ke / (R + G Kc)` (N m s/rad):
     /// a finite-gain amplifier lets the back-EMF lower the current in proportion to the rate.
     pub fn back_emf_damping(&self) -> f64 {
-        self.torque_constant * self.back_emf / (self.resistance + self.amp_gain * self.current_scale)
+        self.torque_constant * self.back_emf
+            / (self.resistance + self.amp_gain * self.current_scale)
     }
 
     /// Static current per input volt, `G / (R + G Kc)` (A/V).
@@ -129,7 +130,10 @@ impl GimbalParams {
         ];
         for (name, v) in fields {
             if !(v.is_finite() && v > 0.0) {
-                return Err(crate::CoreError::setting(name, format!("must be finite and positive, got {v}")));
+                return Err(crate::CoreError::setting(
+                    name,
+                    format!("must be finite and positive, got {v}"),
+                ));
             }
         }
         if !self.bias_torque.is_finite() {
