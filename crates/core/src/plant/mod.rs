@@ -1,6 +1,7 @@
 //! The gimbal plant: physical parameters, the nonlinear digital twin and the thesis's
 //! traditional linear model.
 
+pub mod fit;
 pub mod linear;
 pub mod params;
 
