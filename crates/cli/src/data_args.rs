@@ -5,7 +5,7 @@ use clap::Args;
 use std::path::{Path, PathBuf};
 use sysid_core::dataset::parse_range;
 use sysid_core::Dataset;
-use sysid_io::{read_dataset, ColumnSel, ReadOptions};
+use sysid_io::{read_dataset, sha256_file, ColumnSel, DataRef, ReadOptions};
 
 #[derive(Args, Debug, Clone)]
 pub struct DataArgs {
@@ -44,6 +44,19 @@ pub struct Record {
     pub path: PathBuf,
     pub dataset: Dataset,
     pub range: Option<(usize, usize)>,
+}
+
+impl Record {
+    /// Provenance for a model file: path, content hash, range, length and rate.
+    pub fn data_ref(&self) -> Result<DataRef> {
+        Ok(DataRef {
+            file: self.path.display().to_string(),
+            sha256: sha256_file(&self.path)?,
+            range: self.range,
+            samples: self.dataset.len(),
+            fs: self.dataset.fs(),
+        })
+    }
 }
 
 impl DataArgs {

@@ -5,6 +5,7 @@
 mod data_args;
 mod demo;
 mod eval;
+mod physics_fit;
 mod progress;
 mod signal;
 mod train;
@@ -29,6 +30,16 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate a saved model on data: one-step, k-step or free-run metrics.
     Eval(eval::EvalArgs),
+    /// The traditional physics model: grey-box fit of its parameters.
+    #[command(subcommand)]
+    Physics(Physics),
+}
+
+#[derive(Subcommand)]
+enum Physics {
+    /// Fit physical parameters (J, c, K, ...) by Levenberg-Marquardt on the simulation error
+    /// and write a physics model file.
+    Fit(physics_fit::FitArgs),
 }
 
 fn main() -> ExitCode {
@@ -38,6 +49,7 @@ fn main() -> ExitCode {
         Command::Signal(a) => signal::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Eval(a) => eval::run(&a),
+        Command::Physics(Physics::Fit(a)) => physics_fit::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

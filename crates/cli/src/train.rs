@@ -11,7 +11,7 @@ use sysid_core::train::{
     self, Algorithm, GdmSettings, LmSettings, RpropSettings, StopRules, TrainSettings,
 };
 use sysid_core::{Activation, StructureKind};
-use sysid_io::{sha256_file, DataRef, ModelFile, Training};
+use sysid_io::{ModelFile, Training};
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
@@ -213,7 +213,10 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             Err(e) => println!("{mode} on training data {}: {e}", r.path.display()),
         }
     }
-    let data = records.iter().map(data_ref).collect::<Result<Vec<_>>>()?;
+    let data = records
+        .iter()
+        .map(Record::data_ref)
+        .collect::<Result<Vec<_>>>()?;
     let file = ModelFile::new(
         outcome.model,
         Some(Training {
@@ -254,14 +257,4 @@ fn check_records(records: &[Record], max_lag: usize) -> Result<()> {
         );
     }
     Ok(())
-}
-
-fn data_ref(r: &Record) -> Result<DataRef> {
-    Ok(DataRef {
-        file: r.path.display().to_string(),
-        sha256: sha256_file(&r.path)?,
-        range: r.range,
-        samples: r.dataset.len(),
-        fs: r.dataset.fs(),
-    })
 }

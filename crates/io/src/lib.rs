@@ -15,7 +15,7 @@ mod table;
 
 pub use atomic::{atomic_write, sha256_file};
 pub use error::{IoError, Place, RowKind};
-pub use model_file::{DataRef, ModelFile, Training, FORMAT, FORMAT_VERSION};
+pub use model_file::{DataRef, ModelFile, PhysicsFit, Training, FORMAT, FORMAT_VERSION};
 pub use select::{ColumnSel, FsSource, Loaded, ReadOptions, ASSUMED_FS};
 
 use std::path::Path;

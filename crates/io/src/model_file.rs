@@ -6,7 +6,9 @@
 use crate::{atomic_write, IoError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use sysid_core::train::{TrainSettings, TrialReport};
+use sysid_core::plant::fit::FitSettings;
+use sysid_core::plant::GimbalParams;
+use sysid_core::train::{EpochRecord, StopReason, TrainSettings, TrialReport};
 use sysid_core::Model;
 
 /// The value of the `format` key, which tells a model file from any other JSON.
@@ -35,6 +37,16 @@ pub struct Training {
     pub best: usize,
 }
 
+/// How a physics model was fitted (`gimbal-sysid physics fit`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PhysicsFit {
+    pub start: GimbalParams,
+    pub settings: FitSettings,
+    pub data: Vec<DataRef>,
+    pub stop: StopReason,
+    pub record: Vec<EpochRecord>,
+}
+
 /// Everything a model file holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelFile {
@@ -44,6 +56,8 @@ pub struct ModelFile {
     pub program_version: String,
     pub model: Model,
     pub training: Option<Training>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics_fit: Option<PhysicsFit>,
 }
 
 impl ModelFile {
@@ -55,6 +69,7 @@ impl ModelFile {
             program_version: env!("CARGO_PKG_VERSION").into(),
             model: model.into(),
             training,
+            physics_fit: None,
         }
     }
 

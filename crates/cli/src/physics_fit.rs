@@ -1,0 +1,183 @@
+//! `gimbal-sysid physics fit`: the grey-box fit of the traditional model.
+
+use crate::data_args::{check_output_path, DataArgs, Record};
+use crate::eval::print_metrics;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use std::path::PathBuf;
+use sysid_core::plant::fit::{fit, FitParam, FitSettings};
+use sysid_core::plant::{GimbalParams, PhysicsModel, IN_LB};
+use sysid_core::{Mode, Model};
+use sysid_io::{ModelFile, PhysicsFit};
+
+#[derive(Args, Debug)]
+pub struct FitArgs {
+    #[command(flatten)]
+    pub data: DataArgs,
+    /// Starting parameters: `thesis` (computed values), `hand-tuned` (the thesis's tuning)
+    /// or a physics model file.
+    #[arg(long, default_value = "thesis", value_name = "SET|FILE")]
+    pub start: String,
+    /// Parameters to fit, comma-separated: inertia (j), spring (ks), damping (c),
+    /// torque-constant (k), bias, gyro-wn (wn), gyro-q (q). From rate data only K/J, Ks/J and
+    /// c/J are identifiable, so fit at most three of j, ks, c, k.
+    #[arg(long, value_delimiter = ',', default_value = "j,c,k")]
+    pub free: Vec<String>,
+    /// Spring constant Ks (N m/rad) to hold, e.g. from `physics identify`; default: the
+    /// starting set's.
+    #[arg(long, value_name = "N*m/rad", allow_hyphen_values = true)]
+    pub spring: Option<f64>,
+    /// Maximum Levenberg-Marquardt epochs.
+    #[arg(long, default_value_t = 100)]
+    pub epochs: usize,
+    /// Samples at the start of each record simulated but not scored.
+    #[arg(long, default_value_t = 0, value_name = "SAMPLES")]
+    pub init: usize,
+    /// Where to write the physics model file (JSON), which `eval` accepts like a network's.
+    #[arg(short, long, value_name = "FILE")]
+    pub output: PathBuf,
+}
+
+fn start_params(text: &str) -> Result<GimbalParams> {
+    Ok(match text {
+        "thesis" | "computed" => GimbalParams::thesis_computed(),
+        "hand-tuned" | "tuned" => GimbalParams::thesis_hand_tuned(),
+        path => match ModelFile::load(path.as_ref())?.model {
+            Model::Physics(m) => *m.params(),
+            Model::Neural(_) => {
+                bail!("--start {path}: a neural model file has no physical parameters")
+            }
+        },
+    })
+}
+
+pub fn run(args: &FitArgs) -> Result<()> {
+    check_output_path(&args.output)?;
+    let mut start = start_params(&args.start)?;
+    if let Some(ks) = args.spring {
+        start.spring = ks;
+    }
+    let free = args
+        .free
+        .iter()
+        .map(|s| s.parse::<FitParam>())
+        .collect::<Result<Vec<_>, _>>()?;
+    let settings = FitSettings {
+        free,
+        init: args.init,
+        stop: sysid_core::train::StopRules {
+            epochs: args.epochs,
+            ..FitSettings::default().stop
+        },
+        ..FitSettings::default()
+    };
+    let records = args.data.load()?;
+    let data: Vec<_> = records.iter().map(|r| &r.dataset).collect();
+    let outcome = fit(&start, &data, &settings).context("grey-box fit")?;
+    let last = outcome.record.last().map_or(0, |r| r.epoch);
+    println!(
+        "grey-box fit of {} on {} record(s): {} epochs, {}",
+        settings
+            .free
+            .iter()
+            .map(|f| f.name())
+            .collect::<Vec<_>>()
+            .join(", "),
+        records.len(),
+        last,
+        outcome.stop.describe()
+    );
+    print_params(&start, &outcome.params);
+    let fitted = Model::Physics(PhysicsModel::new(outcome.params)?);
+    let before = Model::Physics(PhysicsModel::new(start)?);
+    for r in &records {
+        for (model, what) in [(&before, "start"), (&fitted, "fitted")] {
+            let m = model.evaluate(&r.dataset, Mode::FreeRun, args.init)?;
+            print_metrics(
+                &format!("{} ({what} parameters)", r.path.display()),
+                Mode::FreeRun,
+                &r.dataset,
+                &m,
+            );
+        }
+    }
+    let mut file = ModelFile::new(fitted, None);
+    file.physics_fit = Some(PhysicsFit {
+        start,
+        settings,
+        data: records
+            .iter()
+            .map(Record::data_ref)
+            .collect::<Result<Vec<_>>>()?,
+        stop: outcome.stop,
+        record: outcome.record,
+    });
+    file.save(&args.output)?;
+    println!("physics model written to {}", args.output.display());
+    Ok(())
+}
+
+/// Start and fitted values in SI and in the thesis's inch-pound units.
+fn print_params(start: &GimbalParams, fitted: &GimbalParams) {
+    let rows = [
+        (
+            "J",
+            start.inertia,
+            fitted.inertia,
+            "kg m^2",
+            "in-lb s^2",
+            IN_LB,
+        ),
+        (
+            "Ks",
+            start.spring,
+            fitted.spring,
+            "N m/rad",
+            "in-lb/rad",
+            IN_LB,
+        ),
+        (
+            "c",
+            start.damping,
+            fitted.damping,
+            "N m s/rad",
+            "in-lb s/rad",
+            IN_LB,
+        ),
+        (
+            "K",
+            start.torque_constant,
+            fitted.torque_constant,
+            "N m/A",
+            "in-lb/A",
+            IN_LB,
+        ),
+        (
+            "bias",
+            start.bias_torque,
+            fitted.bias_torque,
+            "N m",
+            "in-lb",
+            IN_LB,
+        ),
+        (
+            "gyro wn",
+            start.gyro_wn,
+            fitted.gyro_wn,
+            "rad/s",
+            "rad/s",
+            1.0,
+        ),
+        ("gyro Q", start.gyro_q, fitted.gyro_q, "", "", 1.0),
+    ];
+    println!(
+        "{:<8} {:>14} {:>14} {:<10} {:>12} {:<12}",
+        "param", "start", "fitted", "SI", "fitted", "thesis units"
+    );
+    for (name, s, f, si, thesis, per) in rows {
+        println!(
+            "{name:<8} {s:>14.6e} {f:>14.6e} {si:<10} {:>12.6} {thesis:<12}",
+            f / per
+        );
+    }
+}
