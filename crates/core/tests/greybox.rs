@@ -117,8 +117,10 @@ fn bad_fit_settings_are_refused() {
         .to_string()
         .contains("inertia"));
     assert_eq!("ks".parse::<FitParam>().unwrap(), FitParam::Spring);
-    let mut negative = GimbalParams::default();
-    negative.inertia = -2.0;
+    let negative = GimbalParams {
+        inertia: -2.0,
+        ..GimbalParams::default()
+    };
     assert!(fit(&negative, &[&ds], &FitSettings::default())
         .unwrap_err()
         .to_string()
