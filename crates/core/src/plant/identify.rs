@@ -447,6 +447,12 @@ fn damping(delta: f64, spring: f64, inertia: f64) -> Result<Damping> {
 /// Damping from two successive peak amplitudes one period apart (above the final value, any
 /// unit), with Ks (N m/rad) and J (kg m^2): the thesis's log decrement. Peaks that grow give
 /// a negative coefficient.
+///
+/// The thesis's numbers (peaks 0.06463 and 0.06256, Ks 203, J 1.6125) give 0.187468 in-lb
+/// s/rad with this exact `zeta`, its 0.18747 (the small-damping `zeta = delta / (2 pi)`
+/// gives 0.187471, indistinguishable at its five digits). Its peaks read as positions in Fig.
+/// 5.5, whose final value is about 0.034 rad; above that value the decrement is about twice
+/// as large, which may be why its hand-tuned c grew to 0.85.
 pub fn damping_from_decrement(
     peak1: f64,
     peak2: f64,
