@@ -5,6 +5,7 @@
 mod data_args;
 mod demo;
 mod eval;
+mod physics;
 mod progress;
 mod signal;
 mod train;
@@ -29,6 +30,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate a saved model on data: one-step, k-step or free-run metrics.
     Eval(eval::EvalArgs),
+    /// Physical parameters of the gimbal from classical tests (thesis ch. 5).
+    Physics(physics::PhysicsArgs),
 }
 
 fn main() -> ExitCode {
@@ -38,6 +41,7 @@ fn main() -> ExitCode {
         Command::Signal(a) => signal::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Eval(a) => eval::run(&a),
+        Command::Physics(a) => physics::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
