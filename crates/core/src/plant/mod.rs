@@ -2,6 +2,7 @@
 //! traditional linear model.
 
 pub mod fit;
+pub mod identify;
 pub mod linear;
 pub mod params;
 
