@@ -1,6 +1,11 @@
 //! The gimbal plant: physical parameters, the nonlinear digital twin and the thesis's
-//! traditional linear model.
+//! data sets measured on it.
 
+pub mod datasets;
 pub mod params;
+pub mod sim;
+pub mod twin;
 
 pub use params::{GimbalParams, IN_LB};
+pub use sim::{simulate, State, Twin, TwinRun};
+pub use twin::{Adc, Cable, Dahl, Sensor, Stops, StructuralMode, Supply, TwinParams};

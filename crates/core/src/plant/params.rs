@@ -3,6 +3,7 @@
 //! Defaults are the thesis's computed values (THESIS.md section 1) converted to SI; where the
 //! thesis gives no number the choice is documented at the field.
 
+use crate::error::{CoreError, Result};
 use serde::{Deserialize, Serialize};
 
 /// One inch-pound in newton-metres.
@@ -77,10 +78,70 @@ impl GimbalParams {
         }
     }
 
+    /// The thesis's computed values as the digital twin uses them: the measured total damping
+    /// (log decrement of the real step response) already contains the back-EMF damping of the
+    /// finite-gain current loop, so the viscous part is the measured 0.18747 in-lb s/rad
+    /// (0.02118 N m s/rad) minus [`Self::back_emf_damping`] (0.00839 N m s/rad at G = 300),
+    /// 0.01279 N m s/rad. The total, and so the ring-down, stays the thesis's.
+    pub fn thesis_twin() -> Self {
+        let p = GimbalParams::thesis_computed();
+        GimbalParams {
+            damping: p.damping - p.back_emf_damping(),
+            ..p
+        }
+    }
+
+    /// Checks every field is finite and in its physical domain; the error names the field.
+    /// Inertia, inductance, spring and gyro wn, Q must be positive (a zero spring has no rest
+    /// angle under the bias torque); gains, resistance and damping non-negative.
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("inertia", self.inertia),
+            ("inductance", self.inductance),
+            ("spring", self.spring),
+            ("gyro_wn", self.gyro_wn),
+            ("gyro_q", self.gyro_q),
+        ];
+        let non_negative = [
+            ("amp_gain", self.amp_gain),
+            ("current_scale", self.current_scale),
+            ("resistance", self.resistance),
+            ("back_emf", self.back_emf),
+            ("torque_constant", self.torque_constant),
+            ("damping", self.damping),
+        ];
+        for (field, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(CoreError::setting(
+                    field,
+                    format!("must be positive, got {v}"),
+                ));
+            }
+        }
+        for (field, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(CoreError::setting(
+                    field,
+                    format!("must be non-negative, got {v}"),
+                ));
+            }
+        }
+        if !self.bias_torque.is_finite() {
+            return Err(CoreError::setting("bias_torque", "must be finite"));
+        }
+        Ok(())
+    }
+
+    /// Rest angle under the bias torque, `bias / Ks` (rad): where the spring balances it.
+    pub fn rest_angle(&self) -> f64 {
+        self.bias_torque / self.spring
+    }
+
     /// Damping the current loop adds through the back-EMF, `K Ke / (R + G Kc)` (N m s/rad):
     /// a finite-gain amplifier lets the back-EMF lower the current in proportion to the rate.
     pub fn back_emf_damping(&self) -> f64 {
-        self.torque_constant * self.back_emf / (self.resistance + self.amp_gain * self.current_scale)
+        self.torque_constant * self.back_emf
+            / (self.resistance + self.amp_gain * self.current_scale)
     }
 
     /// Static current per input volt, `G / (R + G Kc)` (A/V).
