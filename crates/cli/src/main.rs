@@ -3,8 +3,10 @@
 //! A thin layer: parse the command line, call the libraries, print.
 
 mod data_args;
+mod datasets;
 mod demo;
 mod eval;
+mod plant;
 mod progress;
 mod signal;
 mod train;
@@ -29,6 +31,10 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate a saved model on data: one-step, k-step or free-run metrics.
     Eval(eval::EvalArgs),
+    /// The gimbal's digital twin: simulate it on an input file, or show its parameters.
+    Plant(plant::PlantArgs),
+    /// Write the thesis's seven data sets, measured on the twin, as CSV (t,u,y,y_true,angle).
+    Datasets(datasets::DatasetsArgs),
 }
 
 fn main() -> ExitCode {
@@ -38,6 +44,8 @@ fn main() -> ExitCode {
         Command::Signal(a) => signal::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Eval(a) => eval::run(&a),
+        Command::Plant(a) => plant::run(&a),
+        Command::Datasets(a) => datasets::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -144,6 +144,12 @@ pub enum IoError {
     },
     #[error("{}: {source}", file.display())]
     Data { file: PathBuf, source: CoreError },
+    #[error("{}: plant file: {}{reason}", file.display(), key.as_ref().map_or(String::new(), |k| format!("`{k}`: ")))]
+    PlantFile {
+        file: PathBuf,
+        key: Option<String>,
+        reason: String,
+    },
     #[error("{}: not a gimbal-sysid model file: {reason}", file.display())]
     NotAModel { file: PathBuf, reason: String },
     #[error(

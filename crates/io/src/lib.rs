@@ -10,12 +10,15 @@ mod error;
 mod excel;
 mod mat;
 mod model_file;
+mod plant_file;
 mod select;
 mod table;
+mod units;
 
 pub use atomic::{atomic_write, sha256_file};
 pub use error::{IoError, Place, RowKind};
 pub use model_file::{DataRef, ModelFile, Training, FORMAT, FORMAT_VERSION};
+pub use plant_file::{parse_plant, plant_toml, read_plant_file, shown, Key, Kind, Shown, KEYS};
 pub use select::{ColumnSel, FsSource, Loaded, ReadOptions, ASSUMED_FS};
 
 use std::path::Path;

@@ -1,0 +1,39 @@
+//! `gimbal-sysid datasets`: the thesis's seven data sets measured on the twin.
+
+use crate::plant::{write_run, PlantSel};
+use anyhow::{ensure, Result};
+use clap::Args;
+use std::path::PathBuf;
+use sysid_core::plant::datasets::{thesis_sets, FS};
+
+#[derive(Args, Debug)]
+pub struct DatasetsArgs {
+    /// Directory to write sine5.csv ... step.csv into (must exist).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Base seed: set k draws its signal from seed*1000 + 10k and its noise from that + 1.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub plant: PlantSel,
+}
+
+pub fn run(args: &DatasetsArgs) -> Result<()> {
+    ensure!(
+        args.out.is_dir(),
+        "--out {}: no such directory",
+        args.out.display()
+    );
+    let params = args.plant.params()?;
+    for set in thesis_sets(&params, args.seed)? {
+        let path = args.out.join(format!("{}.csv", set.name));
+        write_run(&path, &set.u, &set.run, FS)?;
+        println!(
+            "{:<12} {:>6} samples  {}",
+            set.name,
+            set.u.len(),
+            path.display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,183 @@
+//! `gimbal-sysid plant simulate | show`: run the digital twin on an input file, or print
+//! its parameters.
+
+use crate::data_args::check_output_path;
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use std::path::{Path, PathBuf};
+use sysid_core::plant::{simulate, TwinParams, TwinRun};
+use sysid_io::{read_dataset, read_plant_file, ColumnSel, ReadOptions};
+
+#[derive(Args, Debug)]
+pub struct PlantArgs {
+    #[command(subcommand)]
+    pub command: PlantCommand,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum PlantCommand {
+    /// Simulate the plant on an input voltage file; writes t, u, y (measured rate, rad/s),
+    /// y_true (noise-free gyro output, rad/s) and angle (rad).
+    Simulate(SimulateArgs),
+    /// Print the plant's parameters in SI and thesis units with its natural frequency,
+    /// damping ratio and static gain.
+    Show(ShowArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// Input file (CSV, .xlsx or .mat) with the voltage (V); its time column gives the rate.
+    #[arg(long, value_name = "FILE")]
+    pub input: PathBuf,
+    /// The input column, by header name or number counted from 1.
+    #[arg(long, default_value = "u", value_name = "COL")]
+    pub column: String,
+    #[command(flatten)]
+    pub plant: PlantSel,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Sample rate (Hz) the input must have; default: the plant file's sample_rate.
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub fs: Option<f64>,
+    /// Output file: .csv or .xlsx.
+    #[arg(short, long, value_name = "FILE")]
+    pub output: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct ShowArgs {
+    #[command(flatten)]
+    pub plant: PlantSel,
+    /// Print the parameters as a commented plant file instead (a start for your own).
+    #[arg(long)]
+    pub toml: bool,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct PlantSel {
+    /// twin (the defaults), linear (the twin with every nonlinearity and the noise off) or
+    /// a plant file (TOML).
+    #[arg(long, default_value = "twin", value_name = "twin|linear|FILE")]
+    pub plant: String,
+}
+
+impl PlantSel {
+    pub fn params(&self) -> Result<TwinParams> {
+        Ok(match self.plant.as_str() {
+            "twin" => TwinParams::default(),
+            "linear" => TwinParams::linear(),
+            path => read_plant_file(Path::new(path))?,
+        })
+    }
+}
+
+pub fn run(args: &PlantArgs) -> Result<()> {
+    match &args.command {
+        PlantCommand::Simulate(a) => run_simulate(a),
+        PlantCommand::Show(a) => run_show(a),
+    }
+}
+
+fn run_simulate(a: &SimulateArgs) -> Result<()> {
+    check_output_path(&a.output)?;
+    let params = a.plant.params()?;
+    let fs = a.fs.unwrap_or(params.sample_rate);
+    let col = ColumnSel::parse(&a.column);
+    let opts = ReadOptions {
+        inputs: vec![col.clone()],
+        outputs: vec![col],
+        fs: Some(fs),
+        ..ReadOptions::default()
+    };
+    let loaded = read_dataset(&a.input, &opts).with_context(|| {
+        format!(
+            "the plant expects input sampled at {fs} Hz ({}); give --fs to change it",
+            if a.fs.is_some() {
+                "--fs"
+            } else {
+                "its sample_rate"
+            }
+        )
+    })?;
+    for note in &loaded.notes {
+        eprintln!("note: {}: {note}", a.input.display());
+    }
+    let u = &loaded.dataset.inputs()[0].data;
+    let run = simulate(&params, u, fs, a.seed)?;
+    write_run(&a.output, u, &run, fs)?;
+    println!(
+        "{} samples at {fs} Hz ({} RK4 sub-steps each), seed {}, written to {}",
+        u.len(),
+        run.substeps,
+        a.seed,
+        a.output.display()
+    );
+    Ok(())
+}
+
+/// Writes t, u, y, y_true, angle: plain names, so the data readers pick u and y by default.
+pub fn write_run(path: &Path, u: &[f64], run: &TwinRun, fs: f64) -> Result<()> {
+    let t: Vec<f64> = (0..u.len()).map(|n| n as f64 / fs).collect();
+    sysid_io::write_table(
+        path,
+        &[
+            ("t", &t),
+            ("u", u),
+            ("y", &run.y),
+            ("y_true", &run.y_true),
+            ("angle", &run.angle),
+        ],
+    )?;
+    Ok(())
+}
+
+fn run_show(a: &ShowArgs) -> Result<()> {
+    let p = a.plant.params()?;
+    if a.toml {
+        print!("{}", sysid_io::plant_toml(&p));
+        return Ok(());
+    }
+    println!("plant: {}", a.plant.plant);
+    for s in sysid_io::shown(&p) {
+        let unit = match s.key.kind {
+            sysid_io::Kind::Num(u, _) => u,
+            _ => "",
+        };
+        let other = s
+            .other
+            .map_or(String::new(), |(v, u)| format!("  = {v:.6} {u}"));
+        let line = format!("  {:<26} {} {unit}{other}", s.key.path, s.si);
+        println!("{}", line.trim_end());
+    }
+    let g = &p.gimbal;
+    let wn = g.natural_frequency();
+    println!("derived (linear core):");
+    println!(
+        "  natural frequency        {wn:.4} rad/s = {:.4} Hz (period {:.4} s)",
+        wn / std::f64::consts::TAU,
+        std::f64::consts::TAU / wn
+    );
+    println!(
+        "  damping ratio            {:.5} (viscous {:.5} + back-EMF {:.5} N m s/rad)",
+        g.damping_ratio(),
+        g.damping,
+        g.back_emf_damping()
+    );
+    println!(
+        "  static gain              {:.5} rad/V ({:.5} A/V current gain); 0.5 V step: {:.5} rad",
+        g.static_angle_gain(),
+        g.current_gain(),
+        0.5 * g.static_angle_gain()
+    );
+    println!(
+        "  rest angle               {:.6} rad (bias/Ks)",
+        g.rest_angle()
+    );
+    println!(
+        "  RK4 sub-steps            {} per sample at {} Hz",
+        p.substeps_for(p.sample_rate),
+        p.sample_rate
+    );
+    Ok(())
+}
