@@ -1,0 +1,153 @@
+//! `gimbal-sysid plant simulate | show` and `datasets`.
+
+mod common;
+
+use common::*;
+use sysid_io::{read_dataset, ReadOptions};
+use tempfile::TempDir;
+
+/// Writes `t,u` at `fs` Hz: a 0.5 V step after 10 samples.
+fn input(dir: &std::path::Path, name: &str, n: usize, fs: f64) -> String {
+    let mut text = String::from("t,u\n");
+    for i in 0..n {
+        let u = if i >= 10 { 0.5 } else { 0.0 };
+        text.push_str(&format!("{},{u}\n", i as f64 / fs));
+    }
+    write(dir, name, &text);
+    name.to_string()
+}
+
+#[test]
+fn simulate_writes_the_five_columns_and_reads_back_as_u_and_y() {
+    let d = TempDir::new().unwrap();
+    let u = input(d.path(), "u.csv", 500, 2500.0);
+    let out = ok(
+        d.path(),
+        &["plant", "simulate", "--input", &u, "-o", "y.csv"],
+    );
+    assert!(out.contains("500 samples at 2500 Hz"), "{out}");
+    let text = std::fs::read_to_string(d.path().join("y.csv")).unwrap();
+    assert_eq!(text.lines().next(), Some("t,u,y,y_true,angle"));
+    assert_eq!(text.lines().count(), 501);
+    let ds = read_dataset(&d.path().join("y.csv"), &ReadOptions::default())
+        .unwrap()
+        .dataset;
+    assert_eq!(ds.fs(), 2500.0);
+    assert_eq!(ds.inputs()[0].name, "u");
+    assert_eq!(ds.outputs().len(), 1);
+    assert_eq!(ds.outputs()[0].name, "y");
+    // The linear plant is noise-free: y equals y_true.
+    ok(
+        d.path(),
+        &[
+            "plant", "simulate", "--input", &u, "--plant", "linear", "-o", "l.csv",
+        ],
+    );
+    let text = std::fs::read_to_string(d.path().join("l.csv")).unwrap();
+    for line in text.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f[2], f[3], "{line}");
+    }
+}
+
+#[test]
+fn the_wrong_sample_rate_is_refused() {
+    let d = TempDir::new().unwrap();
+    let u = input(d.path(), "u.csv", 100, 1000.0);
+    fails(
+        d.path(),
+        &["plant", "simulate", "--input", &u, "-o", "y.csv"],
+        &["1000 Hz", "2500 Hz", "the plant expects"],
+    );
+    assert!(!d.path().join("y.csv").exists());
+    // Saying the rate on purpose runs it.
+    ok(
+        d.path(),
+        &[
+            "plant", "simulate", "--input", &u, "--fs", "1000", "-o", "y.csv",
+        ],
+    );
+}
+
+#[test]
+fn bad_plant_files_are_refused_naming_the_key() {
+    let d = TempDir::new().unwrap();
+    let u = input(d.path(), "u.csv", 100, 2500.0);
+    write(
+        d.path(),
+        "neg.toml",
+        "[gimbal]\ninertia = \"-2 in*lb*s^2\"\n",
+    );
+    write(d.path(), "key.toml", "[gimbal]\nspring_rate = 1.0\n");
+    write(d.path(), "unit.toml", "[gimbal]\ninductance = \"4 mHz\"\n");
+    for (file, needle) in [
+        ("neg.toml", "gimbal.inertia"),
+        ("key.toml", "gimbal.spring_rate"),
+        ("unit.toml", "gimbal.inductance"),
+    ] {
+        fails(
+            d.path(),
+            &[
+                "plant", "simulate", "--input", &u, "--plant", file, "-o", "y.csv",
+            ],
+            &[file, needle],
+        );
+        fails(d.path(), &["plant", "show", "--plant", file], &[needle]);
+    }
+    fails(
+        d.path(),
+        &["plant", "show", "--plant", "missing.toml"],
+        &["missing.toml"],
+    );
+}
+
+#[test]
+fn show_prints_si_thesis_units_and_the_derived_figures() {
+    let d = TempDir::new().unwrap();
+    let out = ok(d.path(), &["plant", "show"]);
+    for needle in [
+        "gimbal.inertia",
+        "1.612500 in*lb*s^2",
+        "203.000000 in*lb/rad",
+        "period 0.5600 s",
+        "damping ratio",
+        "static gain",
+        "30 per sample",
+    ] {
+        assert!(out.contains(needle), "no `{needle}` in\n{out}");
+    }
+    // The printed plant file reads back as the same plant.
+    let toml = ok(d.path(), &["plant", "show", "--plant", "linear", "--toml"]);
+    write(d.path(), "lin.toml", &toml);
+    let a = ok(d.path(), &["plant", "show", "--plant", "lin.toml"]);
+    let b = ok(d.path(), &["plant", "show", "--plant", "linear"]);
+    assert_eq!(
+        a.lines().skip(1).collect::<Vec<_>>(),
+        b.lines().skip(1).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn datasets_writes_the_seven_thesis_sets() {
+    let d = TempDir::new().unwrap();
+    std::fs::create_dir(d.path().join("data")).unwrap();
+    ok(d.path(), &["datasets", "--out", "data", "--seed", "5"]);
+    let expected = [
+        ("sine5", 3500),
+        ("sine35", 30000),
+        ("multifreq", 2500),
+        ("sines_multi", 30000),
+        ("chirp", 2500),
+        ("random", 20000),
+        ("step", 30000),
+    ];
+    for (name, n) in expected {
+        let path = d.path().join("data").join(format!("{name}.csv"));
+        let ds = read_dataset(&path, &ReadOptions::default())
+            .unwrap()
+            .dataset;
+        assert_eq!(ds.len(), n, "{name}");
+        assert_eq!(ds.fs(), 2500.0, "{name}");
+    }
+    fails(d.path(), &["datasets", "--out", "nowhere"], &["nowhere"]);
+}
