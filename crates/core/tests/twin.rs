@@ -239,3 +239,21 @@ fn default_substeps_resolve_the_electrical_pole() {
     let s = p.substeps_for(FS);
     assert!(lambda / (FS * s as f64) <= 1.0 && s == 30, "{s}");
 }
+
+#[test]
+fn thesis_sets_have_the_thesis_lengths_and_repeat_from_the_seed() {
+    use sysid_core::plant::datasets::{thesis_sets, NAMES};
+    let p = TwinParams::default();
+    let a = thesis_sets(&p, 9).unwrap();
+    let lens: Vec<usize> = a.iter().map(|s| s.u.len()).collect();
+    assert_eq!(lens, [3500, 30000, 2500, 30000, 2500, 20000, 30000]);
+    assert_eq!(a.iter().map(|s| s.name).collect::<Vec<_>>(), NAMES);
+    let b = thesis_sets(&p, 9).unwrap();
+    assert!(a.iter().zip(&b).all(|(x, y)| x.u == y.u && x.run == y.run));
+    // No deterministic set reaches the stops. The random set can: its 10-100 ms holds pump
+    // the lightly damped (zeta 0.005) resonance to 0.06-0.19 rad peaks over 30 seeds.
+    for s in a.iter().filter(|s| s.name != "random") {
+        let peak = s.run.angle.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(peak < p.stops.angle, "{}: {peak}", s.name);
+    }
+}

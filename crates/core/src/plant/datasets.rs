@@ -6,11 +6,16 @@
 //! defaults of [`Multisine`] and [`RandomSegments`]. Seeds: set `k` (0-based, in the order of
 //! [`NAMES`]) draws its signal from `seed * 1000 + 10 k` and its noise from that plus 1, so
 //! every set is reproducible from `--seed` alone and no two share a stream.
+//!
+//! Note: the random set's holds pump the lightly damped resonance; on the default twin its
+//! peak angle over 30 seeds ranged 0.06-0.19 rad, so for most seeds it touches the 0.1 rad
+//! stops, while the other six stay clear.
 
 use super::sim::{simulate, TwinRun};
 use super::twin::TwinParams;
 use crate::error::Result;
 use crate::signal::{Chirp, Multisine, RandomSegments, SignalSpec, Sines, SinesMulti, Step};
+use rayon::prelude::*;
 
 /// Sample rate of every thesis data set (Hz).
 pub const FS: f64 = 2500.0;
@@ -58,10 +63,11 @@ pub fn set_seed(seed: u64, k: usize) -> u64 {
     seed.wrapping_mul(1000).wrapping_add(10 * k as u64)
 }
 
-/// All seven sets on the twin `params` at [`FS`].
+/// All seven sets on the twin `params` at [`FS`], simulated in parallel (each set has its
+/// own seeds, so the result does not depend on the thread count).
 pub fn thesis_sets(params: &TwinParams, seed: u64) -> Result<Vec<ThesisSet>> {
     NAMES
-        .iter()
+        .par_iter()
         .enumerate()
         .map(|(k, &name)| {
             let s = set_seed(seed, k);

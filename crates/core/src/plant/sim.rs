@@ -69,7 +69,7 @@ impl State {
 /// A validated twin with its state: step it sample by sample, or call [`simulate`].
 #[derive(Debug, Clone)]
 pub struct Twin {
-    p: TwinParams,
+    c: Coef,
     x: X,
     /// Sub-step length (s) and count per sample.
     h: f64,
@@ -93,7 +93,7 @@ impl Twin {
             ..State::default()
         };
         Ok(Twin {
-            p: params.clone(),
+            c: Coef::new(params),
             x: rest.to_array(),
             h: 1.0 / (fs * substeps as f64),
             substeps,
@@ -116,72 +116,139 @@ impl Twin {
 
     /// Advances one sample period with the input `u` (V) held.
     pub fn step(&mut self, u: f64) {
-        let h = self.h;
+        let (c, h) = (&self.c, self.h);
+        let mut x = self.x;
         for _ in 0..self.substeps {
-            let x = self.x;
-            let k1 = self.deriv(&x, u);
-            let k2 = self.deriv(&axpy(&x, 0.5 * h, &k1), u);
-            let k3 = self.deriv(&axpy(&x, 0.5 * h, &k2), u);
-            let k4 = self.deriv(&axpy(&x, h, &k3), u);
-            for i in 0..N {
-                self.x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-            }
+            let k1 = c.deriv(&x, u);
+            let k2 = c.deriv(&axpy(&x, 0.5 * h, &k1), u);
+            let k3 = c.deriv(&axpy(&x, 0.5 * h, &k2), u);
+            let k4 = c.deriv(&axpy(&x, h, &k3), u);
+            x = std::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]));
             // The exact flows never leave these bounds; clamping guards RK4 against a rate
             // far above the one the sub-steps were sized for.
-            if self.p.friction.enabled {
-                let tc = self.p.friction.coulomb_torque;
-                self.x[3] = self.x[3].clamp(-tc, tc);
+            if c.friction {
+                x[3] = x[3].clamp(-c.coulomb, c.coulomb);
             }
-            if self.p.cable.enabled {
-                let hc = self.p.cable.hysteresis_torque;
-                self.x[4] = self.x[4].clamp(-hc, hc);
+            if c.cable {
+                x[4] = x[4].clamp(-c.hysteresis, c.hysteresis);
             }
         }
+        self.x = x;
     }
+}
 
+impl Coef {
     /// The state derivative at input `u` (V).
     fn deriv(&self, x: &X, u: f64) -> X {
-        let p = &self.p;
-        let g = &p.gimbal;
+        let c = self;
         let [i, theta, omega, z, hc, q, qd, gy, gyd] = *x;
-        let mut va = g.amp_gain * (u - g.current_scale * i);
-        if p.supply.enabled {
-            va = va.clamp(-p.supply.voltage, p.supply.voltage);
-        }
-        let di = (va - g.resistance * i - g.back_emf * omega) / g.inductance;
-        let mut torque =
-            g.torque_constant * i - g.spring * theta + g.bias_torque - g.damping * omega;
+        let va = (c.amp_gain * (u - c.current_scale * i)).clamp(-c.supply, c.supply);
+        let di = (va - c.resistance * i - c.back_emf * omega) * c.inv_inductance;
+        let mut torque = c.torque_constant * i - c.spring * theta + c.bias - c.damping * omega;
         let mut dz = 0.0;
-        if p.friction.enabled {
-            dz = dahl_rate(
-                p.friction.stiffness,
-                p.friction.coulomb_torque,
-                p.friction.exponent,
-                z,
-                omega,
-            );
+        if c.friction {
+            dz = dahl(c.dahl_stiffness, c.inv_coulomb, c.dahl_exponent, z, omega);
             torque -= z;
         }
         let mut dh = 0.0;
-        if p.cable.enabled {
-            let (k, hmax) = (p.cable.stiffness, p.cable.hysteresis_torque);
-            dh = k * omega - k / (2.0 * hmax) * (omega.abs() * hc + omega * hc.abs());
+        if c.cable {
+            dh = c.cable_stiffness * omega - c.cable_decay * (omega.abs() * hc + omega * hc.abs());
             torque -= hc;
         }
-        if p.stops.enabled {
-            torque += stop_torque(&p.stops, theta, omega);
+        if c.stops {
+            if theta > c.stop_angle {
+                torque -=
+                    (c.stop_stiffness * (theta - c.stop_angle) + c.stop_damping * omega).max(0.0);
+            } else if theta < -c.stop_angle {
+                torque +=
+                    (c.stop_stiffness * (-c.stop_angle - theta) - c.stop_damping * omega).max(0.0);
+            }
         }
-        let alpha = torque / g.inertia;
+        let alpha = torque * c.inv_inertia;
         let (mut dq, mut dqd, mut sensed) = (0.0, 0.0, omega);
-        if p.mode.enabled {
-            let wm = p.mode.frequency;
+        if c.mode {
             dq = qd;
-            dqd = -alpha - 2.0 * p.mode.damping_ratio * wm * qd - wm * wm * q;
+            dqd = -alpha - c.mode_2zw * qd - c.mode_w2 * q;
             sensed += qd;
         }
-        let wn = g.gyro_wn;
-        let dgyd = wn * wn * (sensed - gy) - wn / g.gyro_q * gyd;
+        let dgyd = c.gyro_w2 * (sensed - gy) - c.gyro_w_q * gyd;
         [di, omega, alpha, dz, dh, dq, dqd, gyd, dgyd]
+    }
+}
+
+/// The parameters as the derivative uses them: reciprocals and products formed once, a
+/// disabled supply as an infinite one.
+#[derive(Debug, Clone)]
+struct Coef {
+    amp_gain: f64,
+    current_scale: f64,
+    supply: f64,
+    resistance: f64,
+    back_emf: f64,
+    inv_inductance: f64,
+    torque_constant: f64,
+    spring: f64,
+    bias: f64,
+    damping: f64,
+    inv_inertia: f64,
+    friction: bool,
+    coulomb: f64,
+    inv_coulomb: f64,
+    dahl_stiffness: f64,
+    dahl_exponent: f64,
+    cable: bool,
+    cable_stiffness: f64,
+    cable_decay: f64,
+    hysteresis: f64,
+    stops: bool,
+    stop_angle: f64,
+    stop_stiffness: f64,
+    stop_damping: f64,
+    mode: bool,
+    mode_2zw: f64,
+    mode_w2: f64,
+    gyro_w2: f64,
+    gyro_w_q: f64,
+}
+
+impl Coef {
+    fn new(p: &TwinParams) -> Coef {
+        let g = &p.gimbal;
+        Coef {
+            amp_gain: g.amp_gain,
+            current_scale: g.current_scale,
+            supply: if p.supply.enabled {
+                p.supply.voltage
+            } else {
+                f64::INFINITY
+            },
+            resistance: g.resistance,
+            back_emf: g.back_emf,
+            inv_inductance: 1.0 / g.inductance,
+            torque_constant: g.torque_constant,
+            spring: g.spring,
+            bias: g.bias_torque,
+            damping: g.damping,
+            inv_inertia: 1.0 / g.inertia,
+            friction: p.friction.enabled,
+            coulomb: p.friction.coulomb_torque,
+            inv_coulomb: 1.0 / p.friction.coulomb_torque,
+            dahl_stiffness: p.friction.stiffness,
+            dahl_exponent: p.friction.exponent,
+            cable: p.cable.enabled,
+            cable_stiffness: p.cable.stiffness,
+            cable_decay: p.cable.stiffness / (2.0 * p.cable.hysteresis_torque),
+            hysteresis: p.cable.hysteresis_torque,
+            stops: p.stops.enabled,
+            stop_angle: p.stops.angle,
+            stop_stiffness: p.stops.stiffness,
+            stop_damping: p.stops.damping,
+            mode: p.mode.enabled,
+            mode_2zw: 2.0 * p.mode.damping_ratio * p.mode.frequency,
+            mode_w2: p.mode.frequency * p.mode.frequency,
+            gyro_w2: g.gyro_wn * g.gyro_wn,
+            gyro_w_q: g.gyro_wn / g.gyro_q,
+        }
     }
 }
 
@@ -193,23 +260,16 @@ fn axpy(x: &X, a: f64, y: &X) -> X {
 /// Dahl: `dT/dt = s omega (1 - T/Tc sgn(omega))^i` (N m/s) at torque `t` (N m) and rate
 /// `omega` (rad/s); the base is kept non-negative, as the exact flow keeps `|T| <= Tc`.
 pub fn dahl_rate(s: f64, tc: f64, exponent: f64, t: f64, omega: f64) -> f64 {
-    let base = (1.0 - t / tc * omega.signum()).max(0.0);
+    dahl(s, 1.0 / tc, exponent, t, omega)
+}
+
+/// [`dahl_rate`] with `1/Tc` precomputed.
+fn dahl(s: f64, inv_tc: f64, exponent: f64, t: f64, omega: f64) -> f64 {
+    let base = (1.0 - t * inv_tc * omega.signum()).max(0.0);
     if exponent == 1.0 {
         s * omega * base
     } else {
         s * omega * base.powf(exponent)
-    }
-}
-
-/// Torque of the travel stops (N m) at angle `theta` (rad) and rate `omega` (rad/s): a
-/// spring-damper that only pushes back inside the stop.
-fn stop_torque(s: &super::twin::Stops, theta: f64, omega: f64) -> f64 {
-    if theta > s.angle {
-        -(s.stiffness * (theta - s.angle) + s.damping * omega).max(0.0)
-    } else if theta < -s.angle {
-        (s.stiffness * (-s.angle - theta) - s.damping * omega).max(0.0)
-    } else {
-        0.0
     }
 }
 
