@@ -3,10 +3,12 @@
 //! A thin layer: parse the command line, call the libraries, print.
 
 mod data_args;
+mod datasets;
 mod demo;
 mod eval;
 mod physics;
 mod physics_fit;
+mod plant;
 mod progress;
 mod signal;
 mod train;
@@ -33,6 +35,10 @@ enum Command {
     Eval(eval::EvalArgs),
     /// The traditional physics model: classical identification (thesis ch. 5) and grey-box fit.
     Physics(physics::PhysicsArgs),
+    /// The gimbal's digital twin: simulate it on an input file, or show its parameters.
+    Plant(plant::PlantArgs),
+    /// Write the thesis's seven data sets, measured on the twin, as CSV (t,u,y,y_true,angle).
+    Datasets(datasets::DatasetsArgs),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +49,8 @@ fn main() -> ExitCode {
         Command::Train(a) => train::run(&a),
         Command::Eval(a) => eval::run(&a),
         Command::Physics(a) => physics::run(&a),
+        Command::Plant(a) => plant::run(&a),
+        Command::Datasets(a) => datasets::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

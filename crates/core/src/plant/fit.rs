@@ -259,6 +259,12 @@ pub fn fit(start: &GimbalParams, data: &[&Dataset], settings: &FitSettings) -> R
     let mut free = settings.free.clone();
     free.sort_by_key(|f| FitParam::ALL.iter().position(|a| a == f));
     free.dedup();
+    if let Some(f) = free.iter().find(|f| f.is_log() && f.get(start) <= 0.0) {
+        return Err(CoreError::setting(
+            f.name(),
+            "a fitted parameter other than the bias must start positive",
+        ));
+    }
     if data.is_empty() {
         return Err(CoreError::InvalidData("no data to fit".into()));
     }
