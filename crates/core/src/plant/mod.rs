@@ -11,5 +11,5 @@ pub mod twin;
 
 pub use linear::PhysicsModel;
 pub use params::{GimbalParams, IN_LB};
-pub use sim::{simulate, State, Twin, TwinRun};
+pub use sim::{simulate, torque_angle_test, State, Twin, TwinRun};
 pub use twin::{Adc, Cable, Dahl, Sensor, Stops, StructuralMode, Supply, TwinParams};

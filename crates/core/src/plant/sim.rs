@@ -114,6 +114,12 @@ impl Twin {
         self.x = s.to_array();
     }
 
+    /// Applies a constant external torque (N m) from now on: the thesis's hanging weights of
+    /// the static torque-angle test.
+    pub fn set_external_torque(&mut self, torque: f64) {
+        self.c.external = torque;
+    }
+
     /// Advances one sample period with the input `u` (V) held.
     pub fn step(&mut self, u: f64) {
         let (c, h) = (&self.c, self.h);
@@ -144,7 +150,8 @@ impl Coef {
         let [i, theta, omega, z, hc, q, qd, gy, gyd] = *x;
         let va = (c.amp_gain * (u - c.current_scale * i)).clamp(-c.supply, c.supply);
         let di = (va - c.resistance * i - c.back_emf * omega) * c.inv_inductance;
-        let mut torque = c.torque_constant * i - c.spring * theta + c.bias - c.damping * omega;
+        let mut torque =
+            c.torque_constant * i - c.spring * theta + c.bias + c.external - c.damping * omega;
         let mut dz = 0.0;
         if c.friction {
             dz = dahl(c.dahl_stiffness, c.inv_coulomb, c.dahl_exponent, z, omega);
@@ -180,6 +187,8 @@ impl Coef {
 /// disabled supply as an infinite one.
 #[derive(Debug, Clone)]
 struct Coef {
+    /// Applied external torque (N m), zero but in a static test.
+    external: f64,
     amp_gain: f64,
     current_scale: f64,
     supply: f64,
@@ -215,6 +224,7 @@ impl Coef {
     fn new(p: &TwinParams) -> Coef {
         let g = &p.gimbal;
         Coef {
+            external: 0.0,
             amp_gain: g.amp_gain,
             current_scale: g.current_scale,
             supply: if p.supply.enabled {
@@ -344,4 +354,45 @@ pub fn simulate(params: &TwinParams, u: &[f64], fs: f64, seed: u64) -> Result<Tw
         ));
     }
     Ok(run)
+}
+
+/// The thesis's static test on the twin: torques (N m) applied one after the other with zero
+/// input voltage, each reached by a raised-cosine ramp of `ramp` s (slow against the 0.56 s
+/// period, so the gimbal hardly rings) and held `hold` s; returns the mean true angle (rad)
+/// over the last quarter of each hold.
+pub fn torque_angle_test(
+    params: &TwinParams,
+    torques: &[f64],
+    fs: f64,
+    ramp: f64,
+    hold: f64,
+) -> Result<Vec<f64>> {
+    let mut twin = Twin::new(params, fs)?;
+    let (n_ramp, n_hold) = ((ramp * fs).round() as usize, (hold * fs).round() as usize);
+    if n_hold < 4 {
+        return Err(CoreError::setting(
+            "hold",
+            "must span at least four samples",
+        ));
+    }
+    let mut level = 0.0;
+    let mut angles = Vec::with_capacity(torques.len());
+    for &target in torques {
+        for n in 0..n_ramp {
+            let s = 0.5 - 0.5 * (std::f64::consts::PI * (n + 1) as f64 / n_ramp as f64).cos();
+            twin.set_external_torque(level + (target - level) * s);
+            twin.step(0.0);
+        }
+        twin.set_external_torque(target);
+        level = target;
+        let mut sum = 0.0;
+        for n in 0..n_hold {
+            twin.step(0.0);
+            if n >= n_hold - n_hold / 4 {
+                sum += twin.state().angle;
+            }
+        }
+        angles.push(sum / (n_hold / 4) as f64);
+    }
+    Ok(angles)
 }
