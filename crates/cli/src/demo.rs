@@ -1,111 +1,165 @@
-//! `gimbal-sysid demo`: the whole workflow on a built-in nonlinear test system, in about a
-//! second. It stands in for the gimbal digital twin until that lands.
+//! `gimbal-sysid demo`: the thesis's comparison on the built-in digital twin, end to end,
+//! in a few seconds: the seven data sets, the traditional model (computed and hand-tuned
+//! parameters), its grey-box fit and a NARX-SP network, each scored on every set.
 
-use crate::eval::print_metrics;
 use crate::progress::TrainBar;
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
-use sysid_core::signal::{RandomSteps, SignalSpec};
+use sysid_core::plant::datasets::{thesis_sets, FS, NAMES};
+use sysid_core::plant::fit::{fit, FitSettings};
+use sysid_core::plant::{GimbalParams, PhysicsModel, TwinParams};
 use sysid_core::train::{self, TrainSettings};
-use sysid_core::{testsystem, Dataset, Mode, StructureKind};
-use sysid_io::{write_dataset, ModelFile};
+use sysid_core::{Dataset, Metrics, Mode, Model, StructureKind};
+use sysid_io::{write_table, ModelFile};
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
-    /// Seed of the training excitation and noise; the test record uses seed + 1000.
-    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
+    /// Seed of the data sets (signals and sensor noise) and of the network's initial weights.
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Standard deviation of the measurement noise added to the output.
-    #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
-    pub noise: f64,
-    /// Samples in each of the training and test records.
-    #[arg(long, default_value_t = 5000, allow_negative_numbers = true)]
-    pub samples: usize,
-    /// Folder (created if missing) to write the two records (train.csv, test.csv) and the model (model.json) to,
-    /// for further use with `train` and `eval`.
+    /// Network trials from fresh initial weights; the best on the training set is kept.
+    #[arg(long, default_value_t = 3)]
+    pub trials: usize,
+    /// Folder (created if missing) for the seven data sets (CSV: t, u, y, y_true, angle) and
+    /// the three fitted models (JSON), for further use with `train` and `eval`.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
 }
 
-/// Sample rate of the demo records (Hz); the test system itself is discrete.
-const FS: f64 = 1000.0;
+/// The thesis's Table 4.5 / 5.1 (trained or tuned on the random set): per set, the network's
+/// one-step MSE and R^2, then the traditional model's.
+const THESIS: [(&str, [f64; 4]); 7] = [
+    ("sine5", [1.7119e-6, 0.99988, 0.001343, 0.92557]),
+    ("sine35", [1.848e-6, 0.99003, 0.00020419, 0.40264]),
+    ("multifreq", [2.2514e-6, 0.99993, 0.0039535, 0.89522]),
+    ("sines_multi", [1.948e-6, 0.99963, 0.0015455, 0.75175]),
+    ("chirp", [1.9082e-6, 0.9921, 6.1893e-5, 0.85409]),
+    ("random", [1.9801e-6, 0.99997, 0.026229, 0.74866]),
+    ("step", [1.8851e-6, 0.99986, 0.0042323, 0.67779]),
+];
 
-fn record(name: &str, args: &DemoArgs, seed: u64) -> Result<Dataset> {
-    let spec = SignalSpec::RandomSteps(RandomSteps {
-        min: -1.5,
-        max: 1.5,
-        min_hold: 1.0 / FS,
-        max_hold: 10.0 / FS,
-        duration: args.samples as f64 / FS,
-    });
-    let u = spec.generate(FS, seed)?;
-    let y = testsystem::add_noise(&testsystem::simulate(&u), args.noise, seed);
-    Ok(Dataset::siso(name, FS, u, y)?)
-}
-
-/// Fewest samples per record the demo accepts: a handful beyond the model's delays.
-const MIN_SAMPLES: usize = 10;
+/// Training set of the fitted models, as in the thesis's generalisation study.
+const TRAIN_SET: &str = "random";
 
 pub fn run(args: &DemoArgs) -> Result<()> {
-    anyhow::ensure!(
-        args.noise.is_finite() && args.noise >= 0.0,
-        "--noise: the noise standard deviation must be a non-negative number, got {}",
-        args.noise
-    );
-    anyhow::ensure!(
-        args.samples >= MIN_SAMPLES,
-        "--samples: each record needs at least {MIN_SAMPLES} samples, got {}",
-        args.samples
-    );
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create folder {}", dir.display()))?;
     }
+    let twin = TwinParams::default();
     println!(
-        "demo: y(n) = 0.5 y(n-1) - 0.2 y(n-2) + tanh(u(n-1)) + 0.1 u(n-2)^2, measured with noise std {}",
-        args.noise
+        "digital twin of the inner azimuth gimbal (defaults: docs/plant.toml), seven thesis data sets at {FS} Hz, seed {}",
+        args.seed
     );
+    let sets = thesis_sets(&twin, args.seed)?;
+    let data: Vec<Dataset> = sets
+        .iter()
+        .map(|s| Dataset::siso(s.name, FS, s.u.clone(), s.run.y.clone()))
+        .collect::<std::result::Result<_, _>>()?;
+    let train_ds = &data[NAMES
+        .iter()
+        .position(|n| *n == TRAIN_SET)
+        .context("the random set exists")?];
+
+    let computed = Model::Physics(PhysicsModel::new(GimbalParams::thesis_computed())?);
+    let tuned = Model::Physics(PhysicsModel::new(GimbalParams::thesis_hand_tuned())?);
+    let fitted = fit(
+        &GimbalParams::thesis_computed(),
+        &[train_ds],
+        &FitSettings::default(),
+    )?;
     println!(
-        "excitation: random steps in [-1.5, 1.5], holds of 1-10 samples, {} samples per record",
-        args.samples
+        "grey-box fit (J, c, K free; Ks and the bias from the thesis) on {TRAIN_SET}: {} epochs, {}",
+        fitted.record.last().map_or(0, |r| r.epoch),
+        fitted.stop.describe()
     );
-    let train_ds = record("train", args, args.seed)?;
-    let test_ds = record("test", args, args.seed + 1000)?;
-    let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 4, vec![0, 1, 2], vec![1, 2]);
-    settings.trials = 3;
+    let greybox = Model::Physics(PhysicsModel::new(fitted.params)?);
+
+    let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 2, vec![0, 1, 2], vec![1, 2]);
+    settings.trials = args.trials;
     settings.seed = args.seed;
     let checked = settings.check(1, 1)?;
-    println!("training narx-sp 5-4-1 (2+2 delays), Levenberg-Marquardt, 200 epochs, 3 trials");
+    println!("training narx-sp 5-2-1 (2+2 delays) on {TRAIN_SET}: Levenberg-Marquardt, 200 epochs, {} trials", args.trials);
     let mut bar = TrainBar::new(false);
-    let outcome = train::train(&checked, &[&train_ds], &mut |p| bar.observe(p));
+    let outcome = train::train(&checked, &[train_ds], &mut |p| bar.observe(p));
     bar.finish();
     let outcome = outcome?;
-    let best = &outcome.trials[outcome.best];
+    let narx = Model::Neural(outcome.model);
+
+    println!("\nTraditional model vs the twin: free-run simulation from rest, against the measured rate y");
+    println!("(MSE in (rad/s)^2, R2 = squared correlation as the thesis; thesis = its Table 5.1 on the real gimbal)");
     println!(
-        "kept trial {} of {}: {} epochs, {} after {:.3} s",
-        outcome.best + 1,
-        outcome.trials.len(),
-        best.record.last().map_or(0, |r| r.epoch),
-        best.stop.describe(),
-        outcome.trials.iter().map(|t| t.wall_time_s).sum::<f64>()
+        "{:<12} {:>22} {:>22} {:>22} {:>22}",
+        "set", "thesis-computed", "hand-tuned", "grey-box fit", "thesis (hand-tuned)"
     );
-    for (ds, what) in [
-        (&train_ds, "training record"),
-        (&test_ds, "held-out test record"),
-    ] {
-        for mode in [Mode::OneStep, Mode::FreeRun] {
-            print_metrics(what, mode, ds, &outcome.model.evaluate(ds, mode, 0)?);
-        }
-    }
-    if let Some(dir) = &args.out {
-        write_dataset(&dir.join("train.csv"), &train_ds)?;
-        write_dataset(&dir.join("test.csv"), &test_ds)?;
-        ModelFile::new(outcome.model, None).save(&dir.join("model.json"))?;
+    for (ds, (_, thesis)) in data.iter().zip(THESIS) {
+        let cells: Vec<String> = [&computed, &tuned, &greybox]
+            .iter()
+            .map(|m| cell(m.evaluate(ds, Mode::FreeRun, 0)))
+            .collect();
         println!(
-            "wrote train.csv, test.csv and model.json to {}",
+            "{:<12} {:>22} {:>22} {:>22} {:>22}",
+            ds.name(),
+            cells[0],
+            cells[1],
+            cells[2],
+            pair(thesis[2], thesis[3])
+        );
+    }
+    println!("\nNARX-SP trained one-step on {TRAIN_SET}: one-step prediction (as the thesis reported) and free-run simulation");
+    println!(
+        "{:<12} {:>22} {:>22} {:>22}",
+        "set", "one-step", "free-run", "thesis (one-step)"
+    );
+    for (ds, (_, thesis)) in data.iter().zip(THESIS) {
+        println!(
+            "{:<12} {:>22} {:>22} {:>22}",
+            ds.name(),
+            cell(narx.evaluate(ds, Mode::OneStep, 0)),
+            cell(narx.evaluate(ds, Mode::FreeRun, 0)),
+            pair(thesis[0], thesis[1])
+        );
+    }
+    println!("\nThe sensor noise alone (std 1e-3 rad/s) sets an MSE floor of 1e-6 against y.");
+    if let Some(dir) = &args.out {
+        for s in &sets {
+            let t: Vec<f64> = (0..s.u.len()).map(|n| n as f64 / FS).collect();
+            let r = &s.run;
+            write_table(
+                &dir.join(format!("{}.csv", s.name)),
+                &[
+                    ("t", &t),
+                    ("u", &s.u),
+                    ("y", &r.y),
+                    ("y_true", &r.y_true),
+                    ("angle", &r.angle),
+                ],
+            )?;
+        }
+        for (model, file) in [
+            (&narx, "narx_sp.json"),
+            (&greybox, "greybox.json"),
+            (&tuned, "hand_tuned.json"),
+        ] {
+            ModelFile::new(model.clone(), None).save(&dir.join(file))?;
+        }
+        println!(
+            "wrote the seven data sets and narx_sp.json, greybox.json, hand_tuned.json to {}",
             dir.display()
         );
     }
     Ok(())
+}
+
+fn pair(mse: f64, r2: f64) -> String {
+    format!("{mse:.3e}  {r2:.5}")
+}
+
+/// MSE and R^2 of a SISO evaluation, or why there are none.
+fn cell(m: sysid_core::Result<Vec<Metrics>>) -> String {
+    match m {
+        Ok(m) => pair(m[0].mse, m[0].r2),
+        Err(_) => "diverged".into(),
+    }
 }
