@@ -1,14 +1,14 @@
 //! `gimbal-sysid datasets`: the thesis's seven data sets measured on the twin.
 
 use crate::plant::{write_run, PlantSel};
-use anyhow::{ensure, Result};
+use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
 use sysid_core::plant::datasets::{thesis_sets, FS};
 
 #[derive(Args, Debug)]
 pub struct DatasetsArgs {
-    /// Directory to write sine5.csv ... step.csv into (must exist).
+    /// Folder (created if missing) to write sine5.csv ... step.csv into.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Base seed: set k draws its signal from seed*1000 + 10k and its noise from that + 1.
@@ -19,11 +19,8 @@ pub struct DatasetsArgs {
 }
 
 pub fn run(args: &DatasetsArgs) -> Result<()> {
-    ensure!(
-        args.out.is_dir(),
-        "--out {}: no such directory",
-        args.out.display()
-    );
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("--out {}: cannot create the folder", args.out.display()))?;
     let params = args.plant.params()?;
     for set in thesis_sets(&params, args.seed)? {
         let path = args.out.join(format!("{}.csv", set.name));

@@ -2,6 +2,7 @@
 //! in a few seconds: the seven data sets, the traditional model (computed and hand-tuned
 //! parameters), its grey-box fit and a NARX-SP network, each scored on every set.
 
+use crate::plant::write_run;
 use crate::progress::TrainBar;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -11,7 +12,7 @@ use sysid_core::plant::fit::{fit, FitSettings};
 use sysid_core::plant::{GimbalParams, PhysicsModel, TwinParams};
 use sysid_core::train::{self, TrainSettings};
 use sysid_core::{Dataset, Metrics, Mode, Model, StructureKind};
-use sysid_io::{write_table, ModelFile};
+use sysid_io::ModelFile;
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
@@ -124,18 +125,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     println!("\nThe sensor noise alone (std 1e-3 rad/s) sets an MSE floor of 1e-6 against y.");
     if let Some(dir) = &args.out {
         for s in &sets {
-            let t: Vec<f64> = (0..s.u.len()).map(|n| n as f64 / FS).collect();
-            let r = &s.run;
-            write_table(
-                &dir.join(format!("{}.csv", s.name)),
-                &[
-                    ("t", &t),
-                    ("u", &s.u),
-                    ("y", &r.y),
-                    ("y_true", &r.y_true),
-                    ("angle", &r.angle),
-                ],
-            )?;
+            write_run(&dir.join(format!("{}.csv", s.name)), &s.u, &s.run, FS)?;
         }
         for (model, file) in [
             (&narx, "narx_sp.json"),

@@ -172,7 +172,7 @@ fn print_params(start: &GimbalParams, fitted: &GimbalParams) {
     ];
     println!(
         "{:<8} {:>14} {:>14} {:<10} {:>12} {:<12}",
-        "param", "start", "fitted", "SI", "fitted", "thesis units"
+        "param", "start (SI)", "fitted (SI)", "SI unit", "fitted", "thesis unit"
     );
     for (name, s, f, si, thesis, per) in rows {
         println!(
