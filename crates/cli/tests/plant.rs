@@ -149,5 +149,9 @@ fn datasets_writes_the_seven_thesis_sets() {
         assert_eq!(ds.len(), n, "{name}");
         assert_eq!(ds.fs(), 2500.0, "{name}");
     }
-    fails(d.path(), &["datasets", "--out", "nowhere"], &["nowhere"]);
+    // A missing folder is created; a file in the folder's place is refused.
+    ok(d.path(), &["datasets", "--out", "new/sets"]);
+    assert!(d.path().join("new/sets/step.csv").is_file());
+    std::fs::write(d.path().join("taken"), "x").unwrap();
+    fails(d.path(), &["datasets", "--out", "taken"], &["taken"]);
 }
