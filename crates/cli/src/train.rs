@@ -8,7 +8,7 @@ use clap::Args;
 use std::path::PathBuf;
 use sysid_core::structure::parse_lags;
 use sysid_core::train::{
-    self, Algorithm, GdmSettings, LmSettings, RpropSettings, StopRules, TrainSettings,
+    self, Algorithm, GdmSettings, LmSettings, RpropSettings, StopRules, TrainMode, TrainSettings,
 };
 use sysid_core::{Activation, StructureKind};
 use sysid_io::{ModelFile, Training};
@@ -47,7 +47,12 @@ pub struct TrainArgs {
     /// learngdm) or rprop (resilient backpropagation, trainrp).
     #[arg(long, default_value = "lm")]
     pub algorithm: String,
-    /// Maximum number of epochs.
+    /// Error to minimise: one-step (series-parallel, measured outputs fed in) or free-run
+    /// (parallel: the simulation error, own outputs fed back, exact recurrent Jacobian;
+    /// narx and narx-sp only; each trial starts from a one-step fit).
+    #[arg(long, default_value = "one-step", value_parser = ["one-step", "free-run"])]
+    pub mode: String,
+    /// Maximum number of epochs (in free-run mode: for each of the two phases).
     #[arg(long, default_value_t = 200, allow_negative_numbers = true)]
     pub epochs: usize,
     /// Time limit per trial (s); none by default (the thesis used 300).
@@ -151,6 +156,11 @@ impl TrainArgs {
             },
             trials: self.trials,
             seed: self.seed,
+            mode: if self.mode == "free-run" {
+                TrainMode::FreeRun
+            } else {
+                TrainMode::OneStep
+            },
         })
     }
 }
@@ -186,7 +196,8 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         datasets.iter().map(|d| d.len()).sum::<usize>()
     );
     println!(
-        "trial  seed  epochs  stop                       training MSE (scaled, one-step)  time (s)"
+        "trial  seed  epochs  stop                       training MSE (scaled, {:<8})  time (s)",
+        args.mode
     );
     for (i, t) in outcome.trials.iter().enumerate() {
         println!(

@@ -1,10 +1,12 @@
 //! Training: settings checked once, a loop that owns stopping, several trials.
 
+mod freerun;
 mod optim;
 mod problem;
 
+pub use freerun::FreeRun;
 pub use optim::{Algorithm, GdmSettings, LmSettings, RpropSettings};
-pub use problem::{LeastSquares, SeriesParallel};
+pub use problem::{LeastSquares, ScaledRecord, SeriesParallel};
 
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
@@ -160,6 +162,18 @@ pub fn run(
     })
 }
 
+/// Which error training minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrainMode {
+    /// Series-parallel: the one-step prediction error, measured outputs fed in.
+    #[default]
+    OneStep,
+    /// Parallel: the free-run simulation error, own outputs fed back (narx, narx-sp), with
+    /// the exact recurrent Jacobian; each trial starts from a one-step fit.
+    FreeRun,
+}
+
 /// Everything needed to train a neural model, as the user gave it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainSettings {
@@ -176,6 +190,8 @@ pub struct TrainSettings {
     pub trials: usize,
     /// Trial `i` draws its initial weights from seed `seed + i`.
     pub seed: u64,
+    #[serde(default)]
+    pub mode: TrainMode,
 }
 
 impl TrainSettings {
@@ -196,6 +212,7 @@ impl TrainSettings {
             stop: StopRules::default(),
             trials: 1,
             seed: 1,
+            mode: TrainMode::OneStep,
         }
     }
 
@@ -282,6 +299,9 @@ pub struct TrialReport {
     pub mse: f64,
     pub wall_time_s: f64,
     pub record: Vec<EpochRecord>,
+    /// In free-run mode, the one-step fit the trial started from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pretrain: Option<Vec<EpochRecord>>,
 }
 
 /// The result of training: the best model and every trial's report.
@@ -358,20 +378,39 @@ pub fn train(
         })
         .collect();
     let problem = SeriesParallel::new(structure, checked.topology.clone(), &records)?;
+    let free_run = match s.mode {
+        TrainMode::OneStep => None,
+        TrainMode::FreeRun => Some(FreeRun::new(structure, checked.topology.clone(), records)?),
+    };
     let mut trials = Vec::with_capacity(s.trials);
     let mut best: Option<(usize, f64, Vec<f64>)> = None;
     for trial in 0..s.trials {
         let seed = s.seed.wrapping_add(trial as u64);
         let init = checked.topology.init_params(&mut seeded(seed));
         let started = Instant::now();
-        let outcome = run(&problem, init, &s.algorithm, &s.stop, &mut |e| {
+        let mut observe = |e: &EpochRecord| {
             observer(&Progress {
                 trial,
                 trials: s.trials,
                 epochs: s.stop.epochs,
                 epoch: e,
             })
-        })?;
+        };
+        let mut outcome = run(&problem, init, &s.algorithm, &s.stop, &mut observe)?;
+        let mut pretrain = None;
+        if let Some(fr) = &free_run {
+            if outcome.stop != StopReason::Cancelled {
+                let fitted = run(
+                    fr,
+                    outcome.params.clone(),
+                    &s.algorithm,
+                    &s.stop,
+                    &mut observe,
+                )?;
+                pretrain = Some(std::mem::replace(&mut outcome, fitted).record);
+            }
+        }
+        let problem: &dyn LeastSquares = free_run.as_ref().map_or(&problem, |f| f);
         let mse = outcome.record.last().map_or(f64::NAN, |r| r.mse);
         let mse = if outcome.stop == StopReason::NonFinite {
             problem.sse(&outcome.params) / problem.n_residuals() as f64
@@ -388,6 +427,7 @@ pub fn train(
             mse,
             wall_time_s: started.elapsed().as_secs_f64(),
             record: outcome.record,
+            pretrain,
         });
         if cancelled {
             break;

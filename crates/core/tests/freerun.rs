@@ -1,0 +1,246 @@
+//! Free-run training: the recurrent Jacobian, and learning a simulator.
+
+use rand::RngExt;
+use sysid_core::net::{forward, Activation, Topology};
+use sysid_core::rng::seeded;
+use sysid_core::structure::{Structure, StructureKind};
+use sysid_core::train::{
+    self, Algorithm, Control, FreeRun, LeastSquares, LmSettings, StopRules, TrainMode,
+    TrainSettings,
+};
+use sysid_core::{Dataset, Mode};
+
+fn structure() -> Structure {
+    Structure::new(StructureKind::Narx, vec![0, 1], vec![1, 2], 1, 1).unwrap()
+}
+
+/// A stable teacher: y(n) = 0.3 tanh-net + 1.2 y(n-1) - 0.5 y(n-2), run from rest.
+fn teacher(u: &[f64]) -> Vec<f64> {
+    let mut y = vec![0.0; u.len()];
+    for n in 2..u.len() {
+        y[n] = 1.2 * y[n - 1] - 0.5 * y[n - 2]
+            + 0.3 * (u[n] + 0.5 * u[n - 1]).tanh()
+            + 0.05 * u[n - 1] * y[n - 1];
+    }
+    y
+}
+
+fn uniform(n: usize, seed: u64) -> Vec<f64> {
+    let mut rng = seeded(seed);
+    (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+}
+
+#[test]
+fn recurrent_jacobian_matches_finite_differences() {
+    let s = structure();
+    for act in [Activation::Tanh, Activation::Logsig] {
+        let topo = Topology::new(s.n_regressors(), &[3], 1, &[act, Activation::Linear]).unwrap();
+        let u = uniform(200, 1);
+        let y = teacher(&u);
+        let params: Vec<f64> = topo
+            .init_params(&mut seeded(2))
+            .iter()
+            .map(|w| 0.3 * w)
+            .collect();
+        let problem =
+            FreeRun::new(&s, topo.clone(), vec![(vec![u.clone()], vec![y.clone()])]).unwrap();
+        let p = topo.n_params();
+        let (mut jtj, mut jte) = (vec![0.0; p * p], vec![0.0; p]);
+        let sse = problem.normal_equations(&params, &mut jtj, &mut jte);
+        assert!(sse.is_finite());
+        assert!((sse - problem.sse(&params)).abs() <= 1e-12 * sse);
+        // The simulated outputs by hand, then their derivatives by central differences.
+        let simulate = |w: &[f64]| -> Vec<f64> {
+            let mut sim = y[..2].to_vec();
+            let mut x = vec![0.0; s.n_regressors()];
+            let mut acts = vec![0.0; topo.n_neurons()];
+            for n in 2..u.len() {
+                s.regressor(&[&u], &[&sim], n, &mut x);
+                forward(&topo, w, &x, &mut acts);
+                sim.push(acts[topo.n_neurons() - 1]);
+            }
+            sim[2..].to_vec()
+        };
+        let base = simulate(&params);
+        let cols: Vec<Vec<f64>> = (0..p)
+            .map(|i| {
+                let h = 1e-6;
+                let mut w = params.clone();
+                w[i] += h;
+                let up = simulate(&w);
+                w[i] -= 2.0 * h;
+                let down = simulate(&w);
+                up.iter()
+                    .zip(&down)
+                    .map(|(a, b)| (a - b) / (2.0 * h))
+                    .collect()
+            })
+            .collect();
+        let e: Vec<f64> = base.iter().zip(&y[2..]).map(|(s, t)| t - s).collect();
+        let jte_fd: Vec<f64> = cols
+            .iter()
+            .map(|c| c.iter().zip(&e).map(|(a, b)| a * b).sum())
+            .collect();
+        let jtj_fd: Vec<f64> = (0..p * p)
+            .map(|ij| {
+                cols[ij / p]
+                    .iter()
+                    .zip(&cols[ij % p])
+                    .map(|(a, b)| a * b)
+                    .sum()
+            })
+            .collect();
+        let rel = |a: &[f64], b: &[f64]| {
+            let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
+            (d / b.iter().map(|x| x * x).sum::<f64>()).sqrt()
+        };
+        assert!(
+            rel(&jte, &jte_fd) < 1e-6,
+            "{act:?} J^T e: {:e}",
+            rel(&jte, &jte_fd)
+        );
+        assert!(
+            rel(&jtj, &jtj_fd) < 1e-6,
+            "{act:?} J^T J: {:e}",
+            rel(&jtj, &jtj_fd)
+        );
+    }
+}
+
+#[test]
+fn teacher_student_in_free_run_mode() {
+    // The teacher of the one-step test (tests/training.rs): a randomly weighted narx net
+    // (2 tanh hidden, 2+2 delays) run from rest, so the student can match it exactly.
+    let s = Structure::new(StructureKind::Narx, vec![0, 1, 2], vec![1, 2], 1, 1).unwrap();
+    let topo = Topology::new(
+        s.n_regressors(),
+        &[2],
+        1,
+        &[Activation::Tanh, Activation::Linear],
+    )
+    .unwrap();
+    let mut rng = seeded(2024);
+    let w: Vec<f64> = (0..topo.n_params())
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let mut urng = seeded(5);
+    let u: Vec<f64> = (0..2000).map(|_| urng.random_range(-1.0..1.0)).collect();
+    let mut y = vec![0.0; u.len()];
+    let mut x = vec![0.0; s.n_regressors()];
+    let mut acts = vec![0.0; topo.n_neurons()];
+    for n in 2..u.len() {
+        s.regressor(&[&u], &[&y], n, &mut x);
+        forward(&topo, &w, &x, &mut acts);
+        y[n] = acts[2];
+    }
+    // Levenberg-Marquardt on the simulation error alone, from Nguyen-Widrow starts: the
+    // recurrent Jacobian has to do all the work (the data are already in [-1.5, 1.5]).
+    let problem = FreeRun::new(&s, topo.clone(), vec![(vec![u.clone()], vec![y.clone()])]).unwrap();
+    let rules = StopRules {
+        epochs: 200,
+        goal: 1e-14,
+        min_grad: 0.0,
+        ..StopRules::default()
+    };
+    let mut reached = 0;
+    for seed in [1, 2, 3] {
+        let init = topo.init_params(&mut seeded(seed));
+        let out = train::run(
+            &problem,
+            init,
+            &Algorithm::Lm(LmSettings::default()),
+            &rules,
+            &mut |_| Control::Continue,
+        )
+        .unwrap();
+        let mse = out.record.last().unwrap().mse;
+        eprintln!(
+            "seed {seed}: {} free-run epochs, {:?}, simulation MSE {mse:e}",
+            out.record.len() - 1,
+            out.stop
+        );
+        if mse < 1e-12 {
+            reached += 1;
+        }
+    }
+    assert!(
+        reached >= 2,
+        "only {reached} of 3 seeds reached free-run MSE 1e-12"
+    );
+    // Through `train` (one-step start, then free run) the simulator is exact too.
+    let ds = Dataset::siso("teacher", 1.0, u, y).unwrap();
+    let mut settings = TrainSettings::thesis(StructureKind::Narx, 2, vec![0, 1, 2], vec![1, 2]);
+    settings.mode = TrainMode::FreeRun;
+    settings.stop = rules;
+    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    assert!(out.trials[0].pretrain.is_some());
+    assert!(out.model.evaluate(&ds, Mode::FreeRun, 0).unwrap()[0].r2 > 0.999999);
+}
+
+#[test]
+fn free_run_training_beats_one_step_training_in_simulation_with_output_noise() {
+    let u = uniform(3000, 9);
+    let clean = teacher(&u);
+    let mut rng = seeded(10);
+    let y: Vec<f64> = clean
+        .iter()
+        .map(|v| v + 0.05 * sysid_core::rng::gaussian(&mut rng))
+        .collect();
+    let ds = Dataset::siso("noisy", 1.0, u.clone(), y).unwrap();
+    let truth = Dataset::siso("clean", 1.0, u, clean).unwrap();
+    let mut settings = TrainSettings::thesis(StructureKind::Narx, 4, vec![0, 1], vec![1, 2]);
+    settings.stop.epochs = 60;
+    let one = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    settings.mode = TrainMode::FreeRun;
+    let free = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    let score = |m: &sysid_core::NeuralModel| {
+        m.evaluate(&truth, Mode::FreeRun, 0)
+            .map(|v| v[0].mse)
+            .unwrap_or(f64::INFINITY)
+    };
+    let (a, b) = (score(&one.model), score(&free.model));
+    eprintln!("simulation MSE against the noise-free truth: one-step trained {a:e}, free-run trained {b:e}");
+    assert!(b < a, "free-run {b:e} vs one-step {a:e}");
+}
+
+#[test]
+fn an_unstable_model_is_reported_as_diverged_never_as_nan() {
+    use sysid_core::scaling::MinMax;
+    use sysid_core::NeuralModel;
+    // y(n) = 2 y(n-1): a pole at 2.
+    let s = Structure::new(StructureKind::Narx, vec![0], vec![1], 1, 1).unwrap();
+    let topo = Topology::new(2, &[1], 1, &[Activation::Linear, Activation::Linear]).unwrap();
+    let unit = MinMax {
+        min: -1.0,
+        max: 1.0,
+    };
+    let model = NeuralModel::new(
+        s.clone(),
+        topo.clone(),
+        vec![0.0, 2.0, 0.0, 1.0, 0.0],
+        vec![unit],
+        vec![unit],
+    )
+    .unwrap();
+    let ds = Dataset::siso("unstable", 1.0, vec![0.0; 100], vec![0.5; 100]).unwrap();
+    let e = model
+        .predict(&ds, Mode::FreeRun, 0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("diverged"), "{e}");
+    assert!(model.predict(&ds, Mode::OneStep, 0).is_ok());
+    // In training, a diverging simulation is an infinite error, which LM rejects.
+    let problem =
+        FreeRun::new(&s, topo, vec![(vec![vec![0.0; 100]], vec![vec![0.5; 100]])]).unwrap();
+    assert_eq!(problem.sse(&[0.0, 2.0, 0.0, 1.0, 0.0]), f64::INFINITY);
+    assert!(problem.sse(&[0.0, 0.5, 0.0, 1.0, 0.0]).is_finite());
+}
