@@ -25,7 +25,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// End-to-end demo on a built-in nonlinear test system: excite, simulate, train, evaluate.
+    /// The thesis's comparison on the built-in digital twin: seven data sets, traditional,
+    /// grey-box and NARX-SP models, one-step and free-run figures.
     Demo(demo::DemoArgs),
     /// Generate an excitation signal and write it as CSV or .xlsx (columns t, u).
     Signal(signal::SignalArgs),

@@ -26,36 +26,51 @@ fn records() -> TempDir {
 }
 
 #[test]
-fn demo_writes_records_and_model_and_prints_metrics() {
+fn demo_runs_the_thesis_comparison_on_the_twin_and_writes_its_files() {
     let d = TempDir::new().unwrap();
-    let out = ok(d.path(), &["demo", "--out", "demo", "--samples", "1500"]);
-    for what in ["training record", "held-out test record"] {
-        for mode in ["one-step", "free-run"] {
-            let line = format!("{mode} on {what}");
-            assert!(out.contains(&line), "no `{line}` in:\n{out}");
-        }
+    let out = ok(d.path(), &["demo", "--out", "demo", "--trials", "1"]);
+    for needle in [
+        "Traditional model vs the twin",
+        "thesis-computed",
+        "hand-tuned",
+        "grey-box fit",
+        "one-step",
+        "free-run",
+    ] {
+        assert!(out.contains(needle), "no `{needle}` in:\n{out}");
     }
-    assert!(out.contains("1500 samples per record"), "{out}");
+    // One row per thesis set in each of the two tables.
     let dir = d.path().join("demo");
-    for f in ["train.csv", "test.csv", "model.json"] {
+    for set in [
+        "sine5",
+        "sine35",
+        "multifreq",
+        "sines_multi",
+        "chirp",
+        "random",
+        "step",
+    ] {
+        assert_eq!(
+            out.lines().filter(|l| l.starts_with(set)).count(),
+            2,
+            "{set}:\n{out}"
+        );
+        assert!(
+            dir.join(format!("{set}.csv")).is_file(),
+            "{set}.csv not written"
+        );
+    }
+    for f in ["narx_sp.json", "greybox.json", "hand_tuned.json"] {
         assert!(dir.join(f).is_file(), "{f} not written");
     }
-    // Its records and model serve train and eval.
-    let m = eval_json(
-        &dir,
-        &[
-            "--model",
-            "model.json",
-            "--data",
-            "test.csv",
-            "--mode",
-            "free-run",
-        ],
-    );
-    assert_eq!(m["samples"], 1498);
-    assert!(m["fit_pct"].as_f64().unwrap() > 90.0, "{m}");
-    quick_model(&dir, "train.csv", "mine.json", &[]);
-    eval_json(&dir, &["--model", "mine.json", "--data", "test.csv"]);
+    // Its data sets and models serve eval and train.
+    let m = eval_json(&dir, &["--model", "greybox.json", "--data", "step.csv"]);
+    assert_eq!(m["mode"], "free-run");
+    assert_eq!(m["samples"], 30000);
+    let m = eval_json(&dir, &["--model", "narx_sp.json", "--data", "chirp.csv"]);
+    assert_eq!(m["mode"], "one-step");
+    quick_model(&dir, "sine5.csv", "mine.json", &[]);
+    eval_json(&dir, &["--model", "mine.json", "--data", "sine5.csv"]);
 }
 
 #[test]
@@ -445,7 +460,7 @@ fn help_gives_units() {
                 ("--output", "t (s) and u (V)"),
             ],
         ),
-        ("demo", &[("--samples", "Samples")]),
+        ("demo", &[("--out", "CSV")]),
     ];
     for (cmd, flags) in cases {
         let help = ok(d.path(), &[cmd, "--help"]);
