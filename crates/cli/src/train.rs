@@ -52,7 +52,11 @@ pub struct TrainArgs {
     /// narx and narx-sp only; each trial starts from a one-step fit).
     #[arg(long, default_value = "one-step", value_parser = ["one-step", "free-run"])]
     pub mode: String,
-    /// Maximum number of epochs (in free-run mode: for each of the two phases).
+    /// Free-run mode: simulation horizons (samples), trained in turn on windows that start
+    /// from measured outputs, before the full records, e.g. 50,200,1000.
+    #[arg(long, value_delimiter = ',', value_name = "N[,N...]")]
+    pub horizons: Vec<usize>,
+    /// Maximum number of epochs (in free-run mode: for each phase).
     #[arg(long, default_value_t = 200, allow_negative_numbers = true)]
     pub epochs: usize,
     /// Time limit per trial (s); none by default (the thesis used 300).
@@ -161,6 +165,7 @@ impl TrainArgs {
             } else {
                 TrainMode::OneStep
             },
+            horizons: self.horizons.clone(),
         })
     }
 }

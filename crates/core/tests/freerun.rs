@@ -176,7 +176,7 @@ fn teacher_student_in_free_run_mode() {
         Control::Continue
     })
     .unwrap();
-    assert!(out.trials[0].pretrain.is_some());
+    assert_eq!(out.trials[0].phases[0].label, "one-step");
     assert!(out.model.evaluate(&ds, Mode::FreeRun, 0).unwrap()[0].r2 > 0.999999);
 }
 
@@ -243,4 +243,35 @@ fn an_unstable_model_is_reported_as_diverged_never_as_nan() {
         FreeRun::new(&s, topo, vec![(vec![vec![0.0; 100]], vec![vec![0.5; 100]])]).unwrap();
     assert_eq!(problem.sse(&[0.0, 2.0, 0.0, 1.0, 0.0]), f64::INFINITY);
     assert!(problem.sse(&[0.0, 0.5, 0.0, 1.0, 0.0]).is_finite());
+}
+
+#[test]
+fn a_horizon_of_one_is_one_step_prediction_and_a_long_one_the_free_run() {
+    let s = structure();
+    let topo = Topology::new(
+        s.n_regressors(),
+        &[3],
+        1,
+        &[Activation::Tanh, Activation::Linear],
+    )
+    .unwrap();
+    let u = uniform(300, 4);
+    let y = teacher(&u);
+    let records = vec![(vec![u.clone()], vec![y.clone()])];
+    let params = topo.init_params(&mut seeded(6));
+    let one_step = sysid_core::train::SeriesParallel::new(&s, topo.clone(), &records).unwrap();
+    let h1 = FreeRun::windows(&s, topo.clone(), &records, 1).unwrap();
+    assert_eq!(h1.n_residuals(), one_step.n_residuals());
+    let (a, b) = (h1.sse(&params), one_step.sse(&params));
+    assert!((a - b).abs() <= 1e-12 * b, "{a} vs {b}");
+    let full = FreeRun::new(&s, topo.clone(), records.clone()).unwrap();
+    let long = FreeRun::windows(&s, topo, &records, 10_000).unwrap();
+    assert_eq!(long.sse(&params), full.sse(&params));
+    assert!(FreeRun::windows(
+        &s,
+        Topology::new(4, &[1], 1, &[Activation::Tanh, Activation::Linear]).unwrap(),
+        &records,
+        0
+    )
+    .is_err());
 }

@@ -50,6 +50,36 @@ impl FreeRun {
         })
     }
 
+    /// The same problem on windows of `horizon` simulated samples: each window starts from
+    /// the measured outputs of the `max_lag` samples before it (truncated simulation), so a
+    /// short horizon is an easy, nearly one-step problem and a long one the full free run.
+    pub fn windows(
+        structure: &Structure,
+        topology: Topology,
+        records: &[ScaledRecord],
+        horizon: usize,
+    ) -> Result<Self> {
+        if horizon == 0 {
+            return Err(CoreError::setting(
+                "horizons",
+                "a horizon must be at least one sample",
+            ));
+        }
+        let lag = structure.max_lag();
+        let mut windows = Vec::new();
+        for (u, y) in records {
+            let len = u[0].len();
+            let mut start = 0;
+            while start + lag < len {
+                let end = (start + lag + horizon).min(len);
+                let cut = |chs: &[Vec<f64>]| chs.iter().map(|c| c[start..end].to_vec()).collect();
+                windows.push((cut(u), cut(y)));
+                start += horizon;
+            }
+        }
+        FreeRun::new(structure, topology, windows)
+    }
+
     /// Simulates one record; with `normal`, also accumulates the normal equations. Returns
     /// `None` when the simulation diverges.
     fn record(&self, params: &[f64], (u, y): &ScaledRecord, normal: bool) -> Option<Normal> {

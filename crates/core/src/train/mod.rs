@@ -192,6 +192,10 @@ pub struct TrainSettings {
     pub seed: u64,
     #[serde(default)]
     pub mode: TrainMode,
+    /// Free-run mode: simulation horizons (samples) trained in turn, each on windows that
+    /// start from measured outputs, before the full records; empty for the full records only.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub horizons: Vec<usize>,
 }
 
 impl TrainSettings {
@@ -213,6 +217,7 @@ impl TrainSettings {
             trials: 1,
             seed: 1,
             mode: TrainMode::OneStep,
+            horizons: Vec::new(),
         }
     }
 
@@ -299,9 +304,18 @@ pub struct TrialReport {
     pub mse: f64,
     pub wall_time_s: f64,
     pub record: Vec<EpochRecord>,
-    /// In free-run mode, the one-step fit the trial started from.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub pretrain: Option<Vec<EpochRecord>>,
+    /// In free-run mode, the phases before the final one: the one-step fit, then one per
+    /// horizon.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub phases: Vec<Phase>,
+}
+
+/// One phase of a staged training run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Phase {
+    /// `one-step` or `horizon N`.
+    pub label: String,
+    pub record: Vec<EpochRecord>,
 }
 
 /// The result of training: the best model and every trial's report.
@@ -380,7 +394,22 @@ pub fn train(
     let problem = SeriesParallel::new(structure, checked.topology.clone(), &records)?;
     let free_run = match s.mode {
         TrainMode::OneStep => None,
-        TrainMode::FreeRun => Some(FreeRun::new(structure, checked.topology.clone(), records)?),
+        TrainMode::FreeRun => {
+            let staged = s
+                .horizons
+                .iter()
+                .map(|&h| {
+                    Ok((
+                        format!("horizon {h}"),
+                        FreeRun::windows(structure, checked.topology.clone(), &records, h)?,
+                    ))
+                })
+                .collect::<Result<Vec<_>>>()?;
+            Some((
+                staged,
+                FreeRun::new(structure, checked.topology.clone(), records)?,
+            ))
+        }
     };
     let mut trials = Vec::with_capacity(s.trials);
     let mut best: Option<(usize, f64, Vec<f64>)> = None;
@@ -397,9 +426,17 @@ pub fn train(
             })
         };
         let mut outcome = run(&problem, init, &s.algorithm, &s.stop, &mut observe)?;
-        let mut pretrain = None;
-        if let Some(fr) = &free_run {
-            if outcome.stop != StopReason::Cancelled {
+        let mut phases = Vec::new();
+        if let Some((staged, full)) = &free_run {
+            let mut label = "one-step".to_string();
+            for (next, fr) in staged
+                .iter()
+                .map(|(l, p)| (l.clone(), p))
+                .chain([("full".to_string(), full)])
+            {
+                if outcome.stop == StopReason::Cancelled {
+                    break;
+                }
                 let fitted = run(
                     fr,
                     outcome.params.clone(),
@@ -407,10 +444,14 @@ pub fn train(
                     &s.stop,
                     &mut observe,
                 )?;
-                pretrain = Some(std::mem::replace(&mut outcome, fitted).record);
+                let done = std::mem::replace(&mut outcome, fitted);
+                phases.push(Phase {
+                    label: std::mem::replace(&mut label, next),
+                    record: done.record,
+                });
             }
         }
-        let problem: &dyn LeastSquares = free_run.as_ref().map_or(&problem, |f| f);
+        let problem: &dyn LeastSquares = free_run.as_ref().map_or(&problem, |(_, f)| f);
         let mse = outcome.record.last().map_or(f64::NAN, |r| r.mse);
         let mse = if outcome.stop == StopReason::NonFinite {
             problem.sse(&outcome.params) / problem.n_residuals() as f64
@@ -427,7 +468,7 @@ pub fn train(
             mse,
             wall_time_s: started.elapsed().as_secs_f64(),
             record: outcome.record,
-            pretrain,
+            phases,
         });
         if cancelled {
             break;
