@@ -16,7 +16,7 @@ use sysid_core::net::{Activation, Topology};
 use sysid_core::rng::seeded;
 use sysid_core::structure::{Structure, StructureKind};
 use sysid_core::train::{
-    self, Algorithm, Control, LeastSquares, LmSettings, SeriesParallel, StopRules,
+    self, Algorithm, Control, FreeRun, LeastSquares, LmSettings, SeriesParallel, StopRules,
 };
 
 const SAMPLES: usize = 30_000;
@@ -138,6 +138,41 @@ fn bench(c: &mut Criterion) {
         b.iter(|| deep.normal_equations(black_box(&params), &mut jtj, &mut jte))
     });
     group.bench_function("sse", |b| b.iter(|| deep.sse(black_box(&params))));
+    group.finish();
+
+    // Free run: the thesis's parallel narx (5 tanh hidden, 5+5 delays) on 3500 samples,
+    // the case MATLAB needed about 21 s per epoch for.
+    let n = 3500;
+    let mut rng = seeded(3);
+    let u: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let mut y = vec![0.0; n];
+    for k in 2..n {
+        y[k] = 0.5 * y[k - 1] - 0.2 * y[k - 2] + (u[k - 1]).tanh() * 0.5;
+    }
+    let s = Structure::new(
+        StructureKind::Narx,
+        (0..=5).collect(),
+        (1..=5).collect(),
+        1,
+        1,
+    )
+    .unwrap();
+    let topo = Topology::new(
+        s.n_regressors(),
+        &[5],
+        1,
+        &[Activation::Tanh, Activation::Linear],
+    )
+    .unwrap();
+    let params: Vec<f64> = topo.init_params(&mut rng).iter().map(|w| 0.3 * w).collect();
+    let free = FreeRun::new(&s, topo, vec![(vec![u], vec![y])]).unwrap();
+    let p = free.n_params();
+    let mut group = c.benchmark_group("narx 5h 5+5d 3500 free-run");
+    group.bench_function("normal_equations", |b| {
+        let (mut jtj, mut jte) = (vec![0.0; p * p], vec![0.0; p]);
+        b.iter(|| free.normal_equations(black_box(&params), &mut jtj, &mut jte))
+    });
+    group.bench_function("sse", |b| b.iter(|| free.sse(black_box(&params))));
     group.finish();
 }
 

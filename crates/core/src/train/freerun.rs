@@ -140,14 +140,20 @@ impl FreeRun {
                         }
                     }
                 }
+                // Upper triangle only; mirrored once per record.
                 for i in 0..p {
                     jte[i] += now[i] * e;
                     let si = now[i];
-                    for (a, b) in jtj[i * p..(i + 1) * p].iter_mut().zip(now.iter()) {
+                    for (a, b) in jtj[i * p + i..(i + 1) * p].iter_mut().zip(&now[i..]) {
                         *a += si * b;
                     }
                 }
                 ring[((n % span) * n_out + k) * p..][..p].copy_from_slice(&now);
+            }
+        }
+        for i in 0..jte.len() {
+            for j in 0..i {
+                jtj[i * p + j] = jtj[j * p + i];
             }
         }
         Some((sse, jtj, jte))
