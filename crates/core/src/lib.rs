@@ -23,6 +23,7 @@ pub mod signal;
 pub mod structure;
 pub mod testsystem;
 pub mod train;
+pub mod validate;
 
 pub use dataset::{Channel, Dataset};
 pub use error::{CoreError, Result};
