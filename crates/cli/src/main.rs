@@ -12,6 +12,7 @@ mod plant;
 mod progress;
 mod signal;
 mod train;
+mod validate;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -39,6 +40,8 @@ enum Command {
     Plant(plant::PlantArgs),
     /// Write the thesis's seven data sets, measured on the twin, as CSV (t,u,y,y_true,angle).
     Datasets(datasets::DatasetsArgs),
+    /// Validate a saved model on data: residual whiteness and independence tests, k-step curve.
+    Validate(validate::ValidateArgs),
 }
 
 fn main() -> ExitCode {
@@ -51,6 +54,7 @@ fn main() -> ExitCode {
         Command::Physics(a) => physics::run(&a),
         Command::Plant(a) => plant::run(&a),
         Command::Datasets(a) => datasets::run(&a),
+        Command::Validate(a) => validate::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
