@@ -175,7 +175,8 @@ pub fn chi_square_99(dof: usize) -> f64 {
 ///
 /// One-step residuals are the prediction errors whose whiteness judges a predictor; free-run
 /// residuals are the simulation errors of an output-error model (a physics model predicts the
-/// same in every mode).
+/// same in every mode). K-step residuals overlap, so even a right model's are correlated up
+/// to lag K - 1 and fail whiteness.
 pub fn residuals(
     model: &Model,
     ds: &Dataset,
