@@ -27,3 +27,27 @@ impl CoreError {
 }
 
 pub type Result<T> = std::result::Result<T, CoreError>;
+
+/// `v` if finite and above zero, else an error naming `field`.
+pub(crate) fn positive(field: &str, v: f64) -> Result<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(CoreError::setting(
+            field,
+            format!("must be finite and positive, got {v}"),
+        ))
+    }
+}
+
+/// `v` if finite and not below zero, else an error naming `field`.
+pub(crate) fn non_negative(field: &str, v: f64) -> Result<f64> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(CoreError::setting(
+            field,
+            format!("must be finite and non-negative, got {v}"),
+        ))
+    }
+}

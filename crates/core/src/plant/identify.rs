@@ -7,7 +7,7 @@
 //! The model behind the formulas is `J theta'' + c theta' + Ks theta = K i`.
 
 use super::GimbalParams;
-use crate::error::{CoreError, Result};
+use crate::error::{positive, CoreError, Result};
 use serde::Serialize;
 use std::f64::consts::TAU;
 
@@ -135,18 +135,6 @@ pub struct StepIdentification {
 
 fn data(msg: impl Into<String>) -> CoreError {
     CoreError::InvalidData(msg.into())
-}
-
-/// A positive finite constant, else an error naming it.
-fn positive(field: &str, v: f64) -> Result<f64> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(CoreError::setting(
-            field,
-            format!("must be positive and finite, got {v}"),
-        ))
-    }
 }
 
 /// Two series of equal length, at least `min` long, all finite.

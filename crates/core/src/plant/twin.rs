@@ -6,7 +6,7 @@
 //! itself (integration, sensor) is in [`super::sim`].
 
 use super::params::{GimbalParams, IN_LB};
-use crate::error::{CoreError, Result};
+use crate::error::{non_negative, positive, CoreError, Result};
 use serde::{Deserialize, Serialize};
 
 /// Most sub-steps per sample accepted: beyond it a typo, not resolution, is the likely cause.
@@ -332,25 +332,3 @@ impl TwinParams {
 
 /// The thesis's measured total damping, 0.18747 in-lb s/rad (N m s/rad).
 pub const MEASURED_DAMPING: f64 = 0.18747 * IN_LB;
-
-fn positive(field: &str, v: f64) -> Result<f64> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(CoreError::setting(
-            field,
-            format!("must be positive, got {v}"),
-        ))
-    }
-}
-
-fn non_negative(field: &str, v: f64) -> Result<f64> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(v)
-    } else {
-        Err(CoreError::setting(
-            field,
-            format!("must be non-negative, got {v}"),
-        ))
-    }
-}

@@ -19,7 +19,7 @@ pub use random::{RandomHold, RandomSegments, RandomSteps, Segment};
 pub use sines::{Multisine, Phase, Sines, SinesMulti};
 pub use step::Step;
 
-use crate::error::{CoreError, Result};
+use crate::error::{positive, CoreError, Result};
 use crate::rng::seeded;
 use serde::{Deserialize, Serialize};
 
@@ -160,18 +160,6 @@ fn finite(field: &str, v: f64) -> Result<f64> {
         Err(CoreError::setting(
             field,
             format!("must be finite, got {v}"),
-        ))
-    }
-}
-
-/// `v` if finite and > 0.
-fn positive(field: &str, v: f64) -> Result<f64> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(CoreError::setting(
-            field,
-            format!("must be finite and positive, got {v}"),
         ))
     }
 }
