@@ -77,16 +77,31 @@ impl DataArgs {
         self.data.iter().map(|p| self.load_one(p)).collect()
     }
 
+    /// A validation record: `START:END` of the first `--data` file, or a file read with the
+    /// same column flags (whole, as `--range` selects the training part).
+    pub fn load_validation(&self, text: &str) -> Result<Record> {
+        let is_range = text.contains(':') && text.chars().all(|c| c.is_ascii_digit() || c == ':');
+        if is_range {
+            self.load_part(&self.data[0], Some(text), "--validation")
+        } else {
+            self.load_part(Path::new(text), None, "--validation")
+        }
+    }
+
     fn load_one(&self, path: &Path) -> Result<Record> {
+        self.load_part(path, self.range.as_deref(), "--range")
+    }
+
+    fn load_part(&self, path: &Path, range: Option<&str>, flag: &str) -> Result<Record> {
         let loaded = read_dataset(path, &self.options())?;
         for note in &loaded.notes {
             eprintln!("note: {}: {note}", path.display());
         }
-        let (dataset, range) = match &self.range {
+        let (dataset, range) = match range {
             None => (loaded.dataset, None),
             Some(text) => {
                 let r = parse_range(text, loaded.dataset.len())
-                    .with_context(|| format!("{}: --range", path.display()))?;
+                    .with_context(|| format!("{}: {flag}", path.display()))?;
                 (loaded.dataset.slice(r.clone())?, Some((r.start, r.end)))
             }
         };

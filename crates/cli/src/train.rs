@@ -68,6 +68,14 @@ pub struct TrainArgs {
     /// Stop once the gradient norm 2|J^T e| (scaled units) falls below this.
     #[arg(long, default_value_t = 1e-7, allow_negative_numbers = true)]
     pub min_grad: f64,
+    /// With --validation: stop after this many epochs without a new best validation error
+    /// and keep the best-validation weights.
+    #[arg(long, default_value_t = 6)]
+    pub max_fail: usize,
+    /// Validation data for early stopping: a file (read with the same column flags) or a
+    /// sample range START:END of the first --data file (give the training part with --range).
+    #[arg(long, value_name = "FILE|START:END", allow_hyphen_values = true)]
+    pub validation: Option<String>,
     /// LM: initial mu.
     #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
     pub mu: f64,
@@ -157,6 +165,7 @@ impl TrainArgs {
                 time_limit_s: self.time_limit,
                 goal: self.goal,
                 min_grad: self.min_grad,
+                max_fail: self.max_fail,
             },
             trials: self.trials,
             seed: self.seed,
@@ -176,10 +185,19 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let records = args.data.load()?;
     let first = &records[0].dataset;
     let checked = settings.check(first.n_inputs(), first.n_outputs())?;
-    check_records(&records, checked.structure().max_lag())?;
+    let validation = args
+        .validation
+        .as_deref()
+        .map(|v| args.data.load_validation(v))
+        .transpose()?;
+    check_records(
+        records.iter().chain(&validation),
+        checked.structure().max_lag(),
+    )?;
     let datasets: Vec<_> = records.iter().map(|r| &r.dataset).collect();
+    let val: Vec<_> = validation.iter().map(|r| &r.dataset).collect();
     let mut bar = TrainBar::new(args.quiet);
-    let outcome = train::train(&checked, &datasets, &mut |p| bar.observe(p));
+    let outcome = train::train_validated(&checked, &datasets, &val, &mut |p| bar.observe(p));
     bar.finish();
     let outcome = outcome?;
     let s = checked.structure();
@@ -213,7 +231,14 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             t.stop.describe(),
             t.mse,
             t.wall_time_s,
-            if i == outcome.best { "  <- kept" } else { "" }
+            match (i == outcome.best, t.val_mse) {
+                (kept, Some(v)) => format!(
+                    "  validation MSE {v:.6e}{}",
+                    if kept { "  <- kept" } else { "" }
+                ),
+                (true, None) => "  <- kept".into(),
+                (false, None) => String::new(),
+            }
         );
     }
     let mode = outcome.model.default_mode();
@@ -249,8 +274,11 @@ pub fn run(args: &TrainArgs) -> Result<()> {
 
 /// Checks each record against the first and the delays, naming its file (the trainer's
 /// own checks know records only by name).
-fn check_records(records: &[Record], max_lag: usize) -> Result<()> {
-    let first = &records[0];
+fn check_records<'a>(records: impl IntoIterator<Item = &'a Record>, max_lag: usize) -> Result<()> {
+    let mut records = records.into_iter().peekable();
+    let Some(&first) = records.peek() else {
+        return Ok(());
+    };
     for r in records {
         let (ds, f) = (&r.dataset, &first.dataset);
         anyhow::ensure!(

@@ -475,3 +475,60 @@ fn help_gives_units() {
         assert!(top.contains(cmd), "{top}");
     }
 }
+
+#[test]
+fn validation_data_from_a_file_or_a_range_is_scored_every_epoch() {
+    let d = TempDir::new().unwrap();
+    write_record(d.path(), "train.csv", 400, 1);
+    write_record(d.path(), "val.csv", 400, 2);
+    let args = [
+        "train",
+        "--data",
+        "train.csv",
+        "--hidden",
+        "10",
+        "--epochs",
+        "300",
+        "--min-grad",
+        "0",
+    ];
+    for extra in [
+        &["--validation", "val.csv"][..],
+        &["--range", "0:300", "--validation", "300:400"][..],
+    ] {
+        let mut a = args.to_vec();
+        a.extend_from_slice(extra);
+        a.extend_from_slice(&["--max-fail", "3", "-o", "m.json"]);
+        let out = ok(d.path(), &a);
+        assert!(out.contains("validation MSE"), "{out}");
+        let file = sysid_io::ModelFile::load(&d.path().join("m.json")).unwrap();
+        let t = &file.training.unwrap().trials[0];
+        assert!(t.val_mse.is_some() && t.record.iter().all(|r| r.val_mse.is_some()));
+    }
+    fails(
+        d.path(),
+        &[
+            "train",
+            "--data",
+            "train.csv",
+            "--validation",
+            "300:900",
+            "-o",
+            "x.json",
+        ],
+        &["--validation"],
+    );
+    fails(
+        d.path(),
+        &[
+            "train",
+            "--data",
+            "train.csv",
+            "--validation",
+            "nope.csv",
+            "-o",
+            "x.json",
+        ],
+        &["nope.csv"],
+    );
+}

@@ -209,3 +209,40 @@ fn results_do_not_depend_on_the_thread_count() {
     };
     assert_eq!(run(1).params(), run(2).params());
 }
+
+#[test]
+fn validation_stops_an_overfitting_run_and_keeps_the_best_validation_weights() {
+    // Few noisy samples and many weights: the training error keeps falling while the
+    // validation error turns up.
+    let u = uniform(150, 1.5, 60);
+    let (_, y) = known_system(&u, 61);
+    let y: Vec<f64> = y
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v + 0.05 * ((i * 7919) % 13) as f64 / 13.0)
+        .collect();
+    let train_ds = Dataset::siso("small", 1.0, u, y).unwrap();
+    let uv = uniform(600, 1.5, 62);
+    let (clean, _) = known_system(&uv, 63);
+    let val_ds = Dataset::siso("val", 1.0, uv, clean).unwrap();
+    let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 12, vec![0, 1, 2], vec![1, 2]);
+    settings.stop.epochs = 300;
+    settings.stop.min_grad = 0.0;
+    let checked = settings.check(1, 1).unwrap();
+    let out = train::train_validated(&checked, &[&train_ds], &[&val_ds], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    let t = &out.trials[0];
+    assert_eq!(t.stop, StopReason::Validation, "{:?}", t.stop);
+    let vals: Vec<f64> = t.record.iter().map(|r| r.val_mse.unwrap()).collect();
+    let best = vals.iter().cloned().fold(f64::INFINITY, f64::min);
+    // The run went max_fail epochs past its best, and the kept weights are the best's.
+    let at = vals.iter().position(|&v| v == best).unwrap();
+    assert_eq!(vals.len() - 1 - at, settings.stop.max_fail);
+    assert!((t.val_mse.unwrap() - best).abs() <= 1e-12 * best);
+    // Without validation the same run goes on to the epoch limit.
+    let plain = train::train(&checked, &[&train_ds], &mut |_| Control::Continue).unwrap();
+    assert_ne!(plain.trials[0].stop, StopReason::Validation);
+    assert!(plain.trials[0].record.iter().all(|r| r.val_mse.is_none()));
+}

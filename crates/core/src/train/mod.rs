@@ -32,6 +32,8 @@ pub enum StopReason {
     MuMax,
     /// The time limit ran out.
     Time,
+    /// The validation error did not improve for `max_fail` epochs.
+    Validation,
     /// The observer asked to stop.
     Cancelled,
     /// The error became NaN or infinite.
@@ -46,6 +48,7 @@ impl StopReason {
             StopReason::MinGrad => "minimum gradient reached",
             StopReason::MuMax => "maximum mu reached",
             StopReason::Time => "maximum time elapsed",
+            StopReason::Validation => "validation stop",
             StopReason::Cancelled => "cancelled",
             StopReason::NonFinite => "error became non-finite",
         }
@@ -62,6 +65,14 @@ pub struct StopRules {
     pub goal: f64,
     /// Stop once the gradient norm `2 |J^T e|` is below this.
     pub min_grad: f64,
+    /// With validation data: stop after this many epochs in a row without a new best
+    /// validation error, and keep the best-validation weights (MATLAB `max_fail`).
+    #[serde(default = "default_max_fail")]
+    pub max_fail: usize,
+}
+
+fn default_max_fail() -> usize {
+    6
 }
 
 impl Default for StopRules {
@@ -71,6 +82,7 @@ impl Default for StopRules {
             time_limit_s: None,
             goal: 0.0,
             min_grad: 1e-7,
+            max_fail: default_max_fail(),
         }
     }
 }
@@ -91,6 +103,9 @@ pub struct EpochRecord {
     /// Levenberg-Marquardt's mu after the epoch; absent for other algorithms.
     pub mu: Option<f64>,
     pub grad_norm: f64,
+    /// Validation MSE on scaled targets, when validation data were given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub val_mse: Option<f64>,
     /// Seconds since the trial started.
     pub time_s: f64,
 }
@@ -107,28 +122,57 @@ pub struct RunOutcome {
 /// every epoch (epoch 0 is the initial point) and may cancel.
 pub fn run(
     problem: &dyn LeastSquares,
+    params: Vec<f64>,
+    algorithm: &Algorithm,
+    rules: &StopRules,
+    observer: &mut dyn FnMut(&EpochRecord) -> Control,
+) -> Result<RunOutcome> {
+    run_validated(problem, None, params, algorithm, rules, observer)
+}
+
+/// [`run`] with early stopping on `validation` (the same kind of problem on other data):
+/// its MSE is recorded every epoch, training stops after `max_fail` epochs without a new
+/// best, and the best-validation weights are returned, whatever stopped the run.
+pub fn run_validated(
+    problem: &dyn LeastSquares,
+    validation: Option<&dyn LeastSquares>,
     mut params: Vec<f64>,
     algorithm: &Algorithm,
     rules: &StopRules,
     observer: &mut dyn FnMut(&EpochRecord) -> Control,
 ) -> Result<RunOutcome> {
     let start = Instant::now();
+    let mut best_val: Option<(f64, Vec<f64>)> = None;
+    let mut fails = 0;
     let n = problem.n_residuals() as f64;
     let time_limit = rules.time_limit_s.map(Duration::from_secs_f64);
     let mut opt = algorithm.start(problem, &params);
     let mut record = Vec::with_capacity(rules.epochs + 1);
     let mut epoch = 0;
     let stop = loop {
+        let val_mse = validation.map(|v| v.sse(&params) / v.n_residuals() as f64);
         let entry = EpochRecord {
             epoch,
             mse: opt.sse() / n,
             mu: opt.mu(),
             grad_norm: opt.grad_norm(),
+            val_mse,
             time_s: start.elapsed().as_secs_f64(),
         };
         record.push(entry);
         if !entry.mse.is_finite() {
             break StopReason::NonFinite;
+        }
+        if let Some(v) = val_mse {
+            if best_val.as_ref().is_none_or(|(b, _)| v < *b) {
+                best_val = Some((v, params.clone()));
+                fails = 0;
+            } else {
+                fails += 1;
+                if fails >= rules.max_fail {
+                    break StopReason::Validation;
+                }
+            }
         }
         if observer(&entry) == Control::Cancel {
             break StopReason::Cancelled;
@@ -155,6 +199,9 @@ pub fn run(
         }
         epoch += 1;
     };
+    if let Some((_, best)) = best_val {
+        params = best;
+    }
     Ok(RunOutcome {
         params,
         record,
@@ -300,8 +347,11 @@ impl CheckedSettings {
 pub struct TrialReport {
     pub seed: u64,
     pub stop: StopReason,
-    /// Final training MSE on scaled targets.
+    /// Training MSE on scaled targets at the kept weights.
     pub mse: f64,
+    /// Validation MSE on scaled targets at the kept weights, when validation data were given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub val_mse: Option<f64>,
     pub wall_time_s: f64,
     pub record: Vec<EpochRecord>,
     /// In free-run mode, the phases before the final one: the one-step fit, then one per
@@ -336,11 +386,23 @@ pub struct Progress<'a> {
     pub epoch: &'a EpochRecord,
 }
 
-/// Trains series-parallel (measured outputs fed in) on one or more records. Min-max
-/// scaling is fitted on all records together; no regressor crosses a record boundary.
+/// Trains on one or more records in the settings' mode. Min-max scaling is fitted on all
+/// records together; no regressor or simulation crosses a record boundary.
 pub fn train(
     checked: &CheckedSettings,
     data: &[&Dataset],
+    observer: &mut dyn FnMut(&Progress) -> Control,
+) -> Result<TrainOutcome> {
+    train_validated(checked, data, &[], observer)
+}
+
+/// [`train`] with early stopping on `validation` records (scaled like the training data):
+/// each phase stops after `max_fail` epochs without a new best validation error and keeps
+/// its best-validation weights, and the trial with the lowest validation error is kept.
+pub fn train_validated(
+    checked: &CheckedSettings,
+    data: &[&Dataset],
+    validation: &[&Dataset],
     observer: &mut dyn FnMut(&Progress) -> Control,
 ) -> Result<TrainOutcome> {
     let s = &checked.settings;
@@ -348,7 +410,7 @@ pub fn train(
     if data.is_empty() {
         return Err(CoreError::InvalidData("no training data given".into()));
     }
-    for ds in data {
+    for ds in data.iter().chain(validation) {
         if ds.n_inputs() != structure.n_inputs() || ds.n_outputs() != structure.n_outputs() {
             return Err(CoreError::InvalidData(format!(
                 "`{}` has {} input(s) and {} output(s); the first record has {} and {}",
@@ -382,16 +444,25 @@ pub fn train(
         &|ds| ds.outputs().iter().map(|c| &c.data[..]).collect(),
         structure.n_outputs(),
     );
-    let records: Vec<_> = data
-        .iter()
-        .map(|ds| {
-            (
-                scale_all(ds.inputs().iter().map(|c| &c.data[..]), &input_scaling),
-                scale_all(ds.outputs().iter().map(|c| &c.data[..]), &output_scaling),
-            )
-        })
-        .collect();
+    let scale = |sets: &[&Dataset]| -> Vec<ScaledRecord> {
+        sets.iter()
+            .map(|ds| {
+                (
+                    scale_all(ds.inputs().iter().map(|c| &c.data[..]), &input_scaling),
+                    scale_all(ds.outputs().iter().map(|c| &c.data[..]), &output_scaling),
+                )
+            })
+            .collect()
+    };
+    let records = scale(data);
     let problem = SeriesParallel::new(structure, checked.topology.clone(), &records)?;
+    let val_records = scale(validation);
+    let val_one_step = (!validation.is_empty())
+        .then(|| SeriesParallel::new(structure, checked.topology.clone(), &val_records))
+        .transpose()?;
+    let val_free_run = (!validation.is_empty() && s.mode == TrainMode::FreeRun)
+        .then(|| FreeRun::new(structure, checked.topology.clone(), val_records.clone()))
+        .transpose()?;
     let free_run = match s.mode {
         TrainMode::OneStep => None,
         TrainMode::FreeRun => {
@@ -425,7 +496,8 @@ pub fn train(
                 epoch: e,
             })
         };
-        let mut outcome = run(&problem, init, &s.algorithm, &s.stop, &mut observe)?;
+        let val = val_one_step.as_ref().map(|v| v as &dyn LeastSquares);
+        let mut outcome = run_validated(&problem, val, init, &s.algorithm, &s.stop, &mut observe)?;
         let mut phases = Vec::new();
         if let Some((staged, full)) = &free_run {
             let mut label = "one-step".to_string();
@@ -437,8 +509,10 @@ pub fn train(
                 if outcome.stop == StopReason::Cancelled {
                     break;
                 }
-                let fitted = run(
+                let val = val_free_run.as_ref().map(|v| v as &dyn LeastSquares);
+                let fitted = run_validated(
                     fr,
+                    val,
                     outcome.params.clone(),
                     &s.algorithm,
                     &s.stop,
@@ -452,20 +526,24 @@ pub fn train(
             }
         }
         let problem: &dyn LeastSquares = free_run.as_ref().map_or(&problem, |(_, f)| f);
-        let mse = outcome.record.last().map_or(f64::NAN, |r| r.mse);
-        let mse = if outcome.stop == StopReason::NonFinite {
-            problem.sse(&outcome.params) / problem.n_residuals() as f64
-        } else {
-            mse
+        // The kept weights may be an earlier epoch's (validation), so score them afresh.
+        let mse = problem.sse(&outcome.params) / problem.n_residuals() as f64;
+        let val: Option<&dyn LeastSquares> = match (&val_free_run, &val_one_step) {
+            (Some(v), _) => Some(v),
+            (None, Some(v)) => Some(v),
+            _ => None,
         };
-        if mse.is_finite() && best.as_ref().is_none_or(|(_, b, _)| mse < *b) {
-            best = Some((trial, mse, outcome.params));
+        let val_mse = val.map(|v| v.sse(&outcome.params) / v.n_residuals() as f64);
+        let rank = val_mse.unwrap_or(mse);
+        if rank.is_finite() && best.as_ref().is_none_or(|(_, b, _)| rank < *b) {
+            best = Some((trial, rank, outcome.params));
         }
         let cancelled = outcome.stop == StopReason::Cancelled;
         trials.push(TrialReport {
             seed,
             stop: outcome.stop,
             mse,
+            val_mse,
             wall_time_s: started.elapsed().as_secs_f64(),
             record: outcome.record,
             phases,
