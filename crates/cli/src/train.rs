@@ -76,6 +76,9 @@ pub struct TrainArgs {
     /// sample range START:END of the first --data file (give the training part with --range).
     #[arg(long, value_name = "FILE|START:END", allow_hyphen_values = true)]
     pub validation: Option<String>,
+    /// Regularisation: `decay:LAMBDA` minimises SSE + LAMBDA |w|^2 (scaled units).
+    #[arg(long, value_name = "decay:LAMBDA")]
+    pub regularization: Option<String>,
     /// LM: initial mu.
     #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
     pub mu: f64,
@@ -175,6 +178,10 @@ impl TrainArgs {
                 TrainMode::OneStep
             },
             horizons: self.horizons.clone(),
+            weight_decay: match self.regularization.as_deref() {
+                None => 0.0,
+                Some(text) => parse_decay(text)?,
+            },
         })
     }
 }
@@ -301,4 +308,17 @@ fn check_records<'a>(records: impl IntoIterator<Item = &'a Record>, max_lag: usi
         );
     }
     Ok(())
+}
+
+/// `decay:LAMBDA`, the one regularisation offered so far.
+fn parse_decay(text: &str) -> Result<f64> {
+    match text.split_once(':') {
+        Some(("decay", v)) => v
+            .trim()
+            .parse::<f64>()
+            .with_context(|| format!("--regularization: `{v}` is not a number")),
+        _ => anyhow::bail!(
+            "--regularization: `{text}` is not decay:LAMBDA (Bayesian regularisation is not available yet)"
+        ),
+    }
 }

@@ -246,3 +246,51 @@ fn validation_stops_an_overfitting_run_and_keeps_the_best_validation_weights() {
     assert_ne!(plain.trials[0].stop, StopReason::Validation);
     assert!(plain.trials[0].record.iter().all(|r| r.val_mse.is_none()));
 }
+
+#[test]
+fn weight_decay_adds_its_prior_to_the_normal_equations_and_shrinks_the_weights() {
+    use sysid_core::train::{LeastSquares, SeriesParallel, WeightDecay};
+    let u = uniform(400, 1.0, 70);
+    let (_, y) = known_system(&u, 71);
+    let s = Structure::new(StructureKind::NarxSp, vec![0, 1, 2], vec![1, 2], 1, 1).unwrap();
+    let topo = Topology::new(5, &[3], 1, &[Activation::Tanh, Activation::Linear]).unwrap();
+    let inner =
+        SeriesParallel::new(&s, topo.clone(), &[(vec![u.clone()], vec![y.clone()])]).unwrap();
+    let decay = WeightDecay {
+        inner: &inner,
+        lambda: 0.3,
+    };
+    let w = topo.init_params(&mut seeded(1));
+    let p = w.len();
+    let (mut a, mut b) = (vec![0.0; p * p], vec![0.0; p]);
+    let (mut c, mut d) = (vec![0.0; p * p], vec![0.0; p]);
+    let s0 = inner.normal_equations(&w, &mut a, &mut b);
+    let s1 = decay.normal_equations(&w, &mut c, &mut d);
+    let norm2: f64 = w.iter().map(|v| v * v).sum();
+    assert!((s1 - s0 - 0.3 * norm2).abs() < 1e-12 * s1);
+    assert!((decay.sse(&w) - s1).abs() < 1e-12 * s1);
+    for i in 0..p {
+        assert!((d[i] - (b[i] - 0.3 * w[i])).abs() < 1e-15);
+        assert!((c[i * p + i] - (a[i * p + i] + 0.3)).abs() < 1e-12);
+    }
+    let ds = Dataset::siso("decay", 1.0, u, y).unwrap();
+    let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 3, vec![0, 1, 2], vec![1, 2]);
+    settings.stop.epochs = 50;
+    let plain = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    settings.weight_decay = 1.0;
+    let shrunk = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    let size = |m: &sysid_core::NeuralModel| m.params().iter().map(|v| v * v).sum::<f64>();
+    assert!(size(&shrunk.model) < size(&plain.model));
+    settings.weight_decay = -1.0;
+    assert!(settings
+        .check(1, 1)
+        .unwrap_err()
+        .to_string()
+        .contains("regularization"));
+}

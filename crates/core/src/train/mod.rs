@@ -6,7 +6,7 @@ mod problem;
 
 pub use freerun::FreeRun;
 pub use optim::{Algorithm, GdmSettings, LmSettings, RpropSettings};
-pub use problem::{LeastSquares, ScaledRecord, SeriesParallel};
+pub use problem::{LeastSquares, ScaledRecord, SeriesParallel, WeightDecay};
 
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
@@ -243,6 +243,9 @@ pub struct TrainSettings {
     /// start from measured outputs, before the full records; empty for the full records only.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub horizons: Vec<usize>,
+    /// Weight decay lambda: training minimises `SSE + lambda |w|^2` (scaled units); 0 for none.
+    #[serde(default)]
+    pub weight_decay: f64,
 }
 
 impl TrainSettings {
@@ -265,6 +268,7 @@ impl TrainSettings {
             seed: 1,
             mode: TrainMode::OneStep,
             horizons: Vec::new(),
+            weight_decay: 0.0,
         }
     }
 
@@ -307,6 +311,12 @@ impl TrainSettings {
                     "must be a positive number of seconds",
                 ));
             }
+        }
+        if !(self.weight_decay >= 0.0 && self.weight_decay.is_finite()) {
+            return Err(CoreError::setting(
+                "regularization",
+                "weight decay must be a non-negative number",
+            ));
         }
         if !(self.stop.goal >= 0.0 && self.stop.goal.is_finite()) {
             return Err(CoreError::setting("goal", "must be a non-negative MSE"));
@@ -497,7 +507,11 @@ pub fn train_validated(
             })
         };
         let val = val_one_step.as_ref().map(|v| v as &dyn LeastSquares);
-        let mut outcome = run_validated(&problem, val, init, &s.algorithm, &s.stop, &mut observe)?;
+        let sp = WeightDecay {
+            inner: &problem,
+            lambda: s.weight_decay,
+        };
+        let mut outcome = run_validated(&sp, val, init, &s.algorithm, &s.stop, &mut observe)?;
         let mut phases = Vec::new();
         if let Some((staged, full)) = &free_run {
             let mut label = "one-step".to_string();
@@ -511,7 +525,10 @@ pub fn train_validated(
                 }
                 let val = val_free_run.as_ref().map(|v| v as &dyn LeastSquares);
                 let fitted = run_validated(
-                    fr,
+                    &WeightDecay {
+                        inner: fr,
+                        lambda: s.weight_decay,
+                    },
                     val,
                     outcome.params.clone(),
                     &s.algorithm,

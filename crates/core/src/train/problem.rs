@@ -693,6 +693,42 @@ impl LeastSquares for SeriesParallel {
     }
 }
 
+/// Weight decay: `SSE + lambda |w|^2` on any problem (a Gaussian prior on the weights), so
+/// Levenberg-Marquardt sees `J^T J + lambda I` and `J^T e - lambda w`.
+pub struct WeightDecay<'a> {
+    pub inner: &'a dyn LeastSquares,
+    pub lambda: f64,
+}
+
+impl LeastSquares for WeightDecay<'_> {
+    fn n_params(&self) -> usize {
+        self.inner.n_params()
+    }
+
+    fn n_residuals(&self) -> usize {
+        self.inner.n_residuals()
+    }
+
+    fn sse(&self, params: &[f64]) -> f64 {
+        self.inner.sse(params) + self.lambda * params.iter().map(|w| w * w).sum::<f64>()
+    }
+
+    fn normal_equations(&self, params: &[f64], jtj: &mut [f64], jte: &mut [f64]) -> f64 {
+        let p = params.len();
+        let sse = self.inner.normal_equations(params, jtj, jte);
+        for (i, w) in params.iter().enumerate() {
+            jtj[i * p + i] += self.lambda;
+            jte[i] -= self.lambda * w;
+        }
+        sse + self.lambda * params.iter().map(|w| w * w).sum::<f64>()
+    }
+
+    /// Sequential training sees the data term only; settings refuse decay with it.
+    fn for_each_sample(&self, params: &mut [f64], visit: &mut SampleVisitor) -> Result<()> {
+        self.inner.for_each_sample(params, visit)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
