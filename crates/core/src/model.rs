@@ -336,16 +336,14 @@ impl NeuralModel {
         let s = &self.structure;
         let len = u[0].len();
         let n_out = s.n_outputs();
-        let u_refs: Vec<&[f64]> = u.iter().map(|c| &c[..]).collect();
         let mut out: Vec<Vec<f64>> = y.to_vec();
         let mut reg = vec![0.0; s.n_regressors()];
         let mut acts = vec![0.0; self.topology.n_neurons()];
         let out_at = self.topology.n_neurons() - n_out;
         let has_feedback = s.kind().has_output_feedback() && !s.output_lags().is_empty();
         if horizon == 1 || !has_feedback {
-            let y_refs: Vec<&[f64]> = y.iter().map(|c| &c[..]).collect();
             for n in first..len {
-                s.regressor(&u_refs, &y_refs, n, &mut reg);
+                s.regressor(u, y, n, &mut reg);
                 net::forward(&self.topology, &self.params, &reg, &mut acts);
                 for (k, ch) in out.iter_mut().enumerate() {
                     ch[n] = acts[out_at + k];
@@ -356,8 +354,7 @@ impl NeuralModel {
         if horizon >= len {
             // Free run: the record itself is the delay line.
             for n in first..len {
-                let y_refs: Vec<&[f64]> = out.iter().map(|c| &c[..]).collect();
-                s.regressor(&u_refs, &y_refs, n, &mut reg);
+                s.regressor(u, &out, n, &mut reg);
                 net::forward(&self.topology, &self.params, &reg, &mut acts);
                 for (k, ch) in out.iter_mut().enumerate() {
                     ch[n] = check_finite(acts[out_at + k], n)?;
@@ -374,11 +371,10 @@ impl NeuralModel {
             for (loc, meas) in local.iter_mut().zip(y) {
                 loc[..lag].copy_from_slice(&meas[base..origin]);
             }
+            let u_shift: Vec<&[f64]> = u.iter().map(|c| &c[base..]).collect();
             for m in origin..=n {
                 let i = m - base;
-                let refs: Vec<&[f64]> = local.iter().map(|c| &c[..]).collect();
-                let u_shift: Vec<&[f64]> = u_refs.iter().map(|c| &c[base..]).collect();
-                s.regressor(&u_shift, &refs, i, &mut reg);
+                s.regressor(&u_shift, &local, i, &mut reg);
                 net::forward(&self.topology, &self.params, &reg, &mut acts);
                 for (k, loc) in local.iter_mut().enumerate() {
                     loc[i] = check_finite(acts[out_at + k], m)?;

@@ -258,16 +258,25 @@ impl Structure {
     /// Fills the regressor for sample `n` (`n >= max_lag`): inputs first (channel by channel,
     /// lags ascending), then outputs. `u[c]` and `y[c]` are whole channels; `y` is read only
     /// at `n - lag` with `lag >= 1`, so it may be a partly simulated record.
+    /// Channels may be slices or vectors, so a record being simulated is read in place.
     #[inline]
-    pub fn regressor(&self, u: &[&[f64]], y: &[&[f64]], n: usize, out: &mut [f64]) {
+    pub fn regressor<U: AsRef<[f64]>, Y: AsRef<[f64]>>(
+        &self,
+        u: &[U],
+        y: &[Y],
+        n: usize,
+        out: &mut [f64],
+    ) {
         let mut k = 0;
         for ch in u {
+            let ch = ch.as_ref();
             for &lag in &self.input_lags {
                 out[k] = ch[n - lag];
                 k += 1;
             }
         }
         for ch in y {
+            let ch = ch.as_ref();
             for &lag in &self.output_lags {
                 out[k] = ch[n - lag];
                 k += 1;

@@ -1,5 +1,8 @@
 //! Free-run training: the recurrent Jacobian, and learning a simulator.
 
+mod common;
+
+use common::{normal_from_columns, rel_err};
 use rand::RngExt;
 use sysid_core::net::{forward, Activation, Topology};
 use sysid_core::rng::seeded;
@@ -77,23 +80,8 @@ fn recurrent_jacobian_matches_finite_differences() {
             })
             .collect();
         let e: Vec<f64> = base.iter().zip(&y[2..]).map(|(s, t)| t - s).collect();
-        let jte_fd: Vec<f64> = cols
-            .iter()
-            .map(|c| c.iter().zip(&e).map(|(a, b)| a * b).sum())
-            .collect();
-        let jtj_fd: Vec<f64> = (0..p * p)
-            .map(|ij| {
-                cols[ij / p]
-                    .iter()
-                    .zip(&cols[ij % p])
-                    .map(|(a, b)| a * b)
-                    .sum()
-            })
-            .collect();
-        let rel = |a: &[f64], b: &[f64]| {
-            let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
-            (d / b.iter().map(|x| x * x).sum::<f64>()).sqrt()
-        };
+        let (jtj_fd, jte_fd) = normal_from_columns(&cols, &e);
+        let rel = rel_err;
         assert!(
             rel(&jte, &jte_fd) < 1e-6,
             "{act:?} J^T e: {:e}",

@@ -1,5 +1,8 @@
 //! Analytic Jacobians against central finite differences.
 
+mod common;
+
+use common::{normal_from_columns, rel_err};
 use rand::RngExt;
 use sysid_core::net::{forward, output_gradient, Activation, Topology};
 use sysid_core::rng::seeded;
@@ -120,24 +123,8 @@ fn normal_equations_match_finite_differences_for_every_structure() {
                 );
             }
             let e: Vec<f64> = (0..rows).map(|r| y[lag + r] - base[r]).collect();
-            let rel = |a: &[f64], b: &[f64]| {
-                let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
-                let nb: f64 = b.iter().map(|x| x * x).sum();
-                (d / nb).sqrt()
-            };
-            let jte_fd: Vec<f64> = cols
-                .iter()
-                .map(|c| c.iter().zip(&e).map(|(a, b)| a * b).sum())
-                .collect();
-            let jtj_fd: Vec<f64> = (0..p * p)
-                .map(|ij| {
-                    cols[ij / p]
-                        .iter()
-                        .zip(&cols[ij % p])
-                        .map(|(a, b)| a * b)
-                        .sum()
-                })
-                .collect();
+            let (jtj_fd, jte_fd) = normal_from_columns(&cols, &e);
+            let rel = rel_err;
             assert!(
                 rel(&jte, &jte_fd) < 1e-6,
                 "{kind} {act:?}: J^T e rel err {:e}",

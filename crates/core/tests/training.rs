@@ -63,10 +63,7 @@ fn teacher_student_narx_sp_reaches_scaled_mse_below_1e_12() {
 
 /// y(n) = 0.5 y(n-1) - 0.2 y(n-2) + tanh(u(n-1)) + 0.1 u(n-2)^2, measured with noise.
 fn known_system(u: &[f64], noise_seed: u64) -> (Vec<f64>, Vec<f64>) {
-    let mut y = vec![0.0; u.len()];
-    for n in 2..u.len() {
-        y[n] = 0.5 * y[n - 1] - 0.2 * y[n - 2] + u[n - 1].tanh() + 0.1 * u[n - 2] * u[n - 2];
-    }
+    let y = sysid_core::testsystem::simulate(u);
     let mut rng = seeded(noise_seed);
     let measured = y
         .iter()

@@ -96,13 +96,9 @@ pub fn excitation(n: usize, seed: u64) -> Vec<f64> {
     u
 }
 
-/// The response of a small nonlinear system to `u`.
+/// The response of the built-in small nonlinear test system to `u`.
 pub fn respond(u: &[f64]) -> Vec<f64> {
-    let mut y = vec![0.0; u.len()];
-    for n in 2..u.len() {
-        y[n] = 0.5 * y[n - 1] - 0.2 * y[n - 2] + u[n - 1].tanh() + 0.1 * u[n - 2] * u[n - 2];
-    }
-    y
+    sysid_core::testsystem::simulate(u)
 }
 
 /// Writes `t,u,y` (header, 1 kHz) with `n` samples to `dir/name`; returns the path.

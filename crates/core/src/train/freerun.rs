@@ -90,7 +90,6 @@ impl FreeRun {
         let first_y = s.input_lags().len() * s.n_inputs();
         let lag = s.max_lag();
         let len = u[0].len();
-        let u_refs: Vec<&[f64]> = u.iter().map(|c| &c[..]).collect();
         let mut sim: Vec<Vec<f64>> = y.iter().map(|c| c[..lag.min(len)].to_vec()).collect();
         let mut reg = vec![0.0; s.n_regressors()];
         let mut acts = vec![0.0; topo.n_neurons()];
@@ -114,8 +113,7 @@ impl FreeRun {
         let out_at = topo.n_neurons() - n_out;
         let mut sse = 0.0;
         for n in lag..len {
-            let y_refs: Vec<&[f64]> = sim.iter().map(|c| &c[..]).collect();
-            s.regressor(&u_refs, &y_refs, n, &mut reg);
+            s.regressor(u, &sim, n, &mut reg);
             net::forward(topo, params, &reg, &mut acts);
             for k in 0..n_out {
                 let out = acts[out_at + k];
