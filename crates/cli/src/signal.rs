@@ -71,6 +71,10 @@ pub struct SignalArgs {
     /// random-steps, random-segments: longest hold (s).
     #[arg(long, allow_negative_numbers = true)]
     pub max_hold: Option<f64>,
+    /// random-steps: hold times uniform (as the MATLAB tool) or log-uniform (even energy per
+    /// decade between 1/max-hold and 1/min-hold: a broadband signal).
+    #[arg(long, value_parser = ["uniform", "log"])]
+    pub hold_spacing: Option<String>,
     /// random-segments: up to 4 segments DURATION:MIN:MAX (s, V, V), comma-separated, e.g.
     /// 2:-0.5:0.5,2:-0.33:0.33.
     #[arg(long, allow_hyphen_values = true)]
@@ -127,6 +131,7 @@ impl SignalArgs {
         put("hold", self.hold.map(|v| json!(v)));
         put("min_hold", self.min_hold.map(|v| json!(v)));
         put("max_hold", self.max_hold.map(|v| json!(v)));
+        put("hold_spacing", self.hold_spacing.as_ref().map(|v| json!(v)));
         put("step_time", self.step_time.map(|v| json!(v)));
         put("initial", self.initial.map(|v| json!(v)));
         put("order", self.order.map(|v| json!(v)));
@@ -215,7 +220,7 @@ fn apply(fields: &mut Map<String, Value>, kind: &str, name: &str, v: Value) -> R
 }
 
 /// The parameters that have a flag, as [`SignalArgs::overrides`] names them.
-const FLAGS: [&str; 25] = [
+const FLAGS: [&str; 26] = [
     "amplitude",
     "duration",
     "freqs",
@@ -233,6 +238,7 @@ const FLAGS: [&str; 25] = [
     "hold",
     "min_hold",
     "max_hold",
+    "hold_spacing",
     "segments",
     "step_time",
     "initial",

@@ -8,7 +8,8 @@ use clap::Args;
 use std::path::PathBuf;
 use sysid_core::structure::parse_lags;
 use sysid_core::train::{
-    self, Algorithm, GdmSettings, LmSettings, RpropSettings, StopRules, TrainMode, TrainSettings,
+    self, Algorithm, Damping, FreeRunStart, GdmSettings, LmSettings, RpropSettings, StopRules,
+    TrainMode, TrainSettings,
 };
 use sysid_core::{Activation, StructureKind};
 use sysid_io::{ModelFile, Training};
@@ -22,7 +23,9 @@ pub struct TrainArgs {
     /// All are trained series-parallel (one-step) here.
     #[arg(long, default_value = "narx-sp")]
     pub structure: String,
-    /// Hidden layer sizes (neurons), comma-separated for several layers, e.g. 5 or 10,5.
+    /// Hidden layer sizes (neurons), comma-separated for several layers, e.g. 5 or 10,5;
+    /// `none` for no hidden layer (with the default linear output: a linear ARX model, or an
+    /// output-error model in free-run mode).
     #[arg(
         long,
         default_value = "2",
@@ -56,6 +59,12 @@ pub struct TrainArgs {
     /// from measured outputs, before the full records, e.g. 50,200,1000.
     #[arg(long, value_delimiter = ',', value_name = "N[,N...]")]
     pub horizons: Vec<usize>,
+    /// Free-run mode: start from each trial's one-step fit (one-step), or from a linear
+    /// output-error model with the same delays, fitted once and embedded in the network's
+    /// near-linear region (linear; one tanh or logsig hidden layer). Default: linear where
+    /// the network allows it, else one-step.
+    #[arg(long, value_parser = ["one-step", "linear"])]
+    pub start: Option<String>,
     /// Maximum number of epochs (in free-run mode: for each phase).
     #[arg(long, default_value_t = 200, allow_negative_numbers = true)]
     pub epochs: usize,
@@ -91,6 +100,11 @@ pub struct TrainArgs {
     /// LM: stop once mu exceeds this.
     #[arg(long, default_value_t = 1e10, allow_negative_numbers = true)]
     pub mu_max: f64,
+    /// LM: what mu multiplies: identity (MATLAB trainlm) or diagonal (diag(J^T J), Marquardt
+    /// and MINPACK: scale-invariant). Default: identity in one-step mode, diagonal in
+    /// free-run mode, whose sensitivities near the unit circle dwarf any mu I.
+    #[arg(long, value_parser = ["identity", "diagonal"])]
+    pub lm_damping: Option<String>,
     /// gdm/gdm-seq: learning rate.
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     pub lr: f64,
@@ -125,15 +139,20 @@ impl TrainArgs {
             (None, true) => vec![1, 2],
             (None, false) => Vec::new(),
         };
-        let hidden = self
-            .hidden
-            .split(',')
-            .map(|h| {
-                h.trim()
-                    .parse::<usize>()
-                    .with_context(|| format!("--hidden: `{h}` is not a whole number of neurons"))
-            })
-            .collect::<Result<Vec<_>>>()?;
+        // `none`: no hidden layer, so a linear output gives a linear ARX (one-step) or
+        // OE (free-run) model.
+        let hidden = if self.hidden.trim() == "none" {
+            Vec::new()
+        } else {
+            self.hidden
+                .split(',')
+                .map(|h| {
+                    h.trim().parse::<usize>().with_context(|| {
+                        format!("--hidden: `{h}` is not a whole number of neurons")
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?
+        };
         let activations = self
             .activations
             .iter()
@@ -145,6 +164,10 @@ impl TrainArgs {
                 mu_dec: self.mu_dec,
                 mu_inc: self.mu_inc,
                 mu_max: self.mu_max,
+                damping: match (self.lm_damping.as_deref(), self.mode.as_str()) {
+                    (Some("identity"), _) | (None, "one-step") => Damping::Identity,
+                    _ => Damping::Diagonal,
+                },
             }),
             "gdm" | "gdm-seq" | "traingdm" => Algorithm::Gdm(GdmSettings {
                 lr: self.lr,
@@ -156,7 +179,18 @@ impl TrainArgs {
                 "invalid setting `algorithm`: unknown `{other}`; choose lm, gdm, gdm-seq or rprop"
             ),
         };
+        let embeddable = hidden.len() == 1
+            && matches!(
+                activations[..],
+                [] | [Activation::Tanh | Activation::Logsig, Activation::Linear]
+            );
+        let start = match (self.start.as_deref(), self.mode.as_str()) {
+            (Some("linear"), _) => FreeRunStart::Linear,
+            (None, "free-run") if embeddable => FreeRunStart::Linear,
+            _ => FreeRunStart::OneStep,
+        };
         Ok(TrainSettings {
+            start,
             structure,
             input_lags,
             output_lags,

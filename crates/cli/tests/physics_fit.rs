@@ -24,6 +24,7 @@ fn fit_writes_a_physics_model_that_eval_accepts() {
         max: 0.4,
         min_hold: 0.05,
         max_hold: 0.6,
+        hold_spacing: Default::default(),
         duration: 6.0,
     })
     .generate(fs, 3)

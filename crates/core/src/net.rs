@@ -242,6 +242,53 @@ impl Topology {
     }
 }
 
+/// Gain of the hidden units that carry an embedded linear model: small enough that they
+/// work in their linear region (the cubic term of tanh is 3e-11 relative at |z| = 1, which
+/// matters: near the unit circle a 3e-7 error doubled a simulation error), large
+/// enough to keep the output weights (1/EMBED_GAIN) well scaled.
+const EMBED_GAIN: f64 = 1e-5;
+
+impl Topology {
+    /// Writes a linear model `y_k = W_k x + b_k` (the parameters of a topology with no hidden
+    /// layer and a linear output, `linear`) into `params` of this network, which must have
+    /// one tanh or logsig hidden layer with at least one unit per output and a linear
+    /// output: hidden unit `k` carries output `k` in its near-linear region, and every other
+    /// hidden unit keeps its weights into the layer but gets output weight 0. The network then
+    /// starts within about 1e-10 of the linear model and training can add the nonlinearity.
+    /// Returns false, leaving `params` alone, when the topology does not allow it.
+    pub fn embed_linear(&self, linear: &[f64], params: &mut [f64]) -> bool {
+        let (n_in, n_out) = (self.sizes[0], *self.sizes.last().unwrap_or(&0));
+        let (slope, offset) = match self.activations[..] {
+            [Activation::Tanh, Activation::Linear] => (1.0, 0.0),
+            [Activation::Logsig, Activation::Linear] => (0.25, 0.5),
+            _ => return false,
+        };
+        let hidden = self.sizes[1];
+        if hidden < n_out || linear.len() != (n_in + 1) * n_out || params.len() != self.n_params() {
+            return false;
+        }
+        let (w1, rest) = params.split_at_mut(n_in * hidden);
+        let (b1, layer2) = rest.split_at_mut(hidden);
+        let (w2, b2) = layer2.split_at_mut(hidden * n_out);
+        let (lin_w, lin_b) = linear.split_at(n_in * n_out);
+        for k in 0..n_out {
+            for (w, c) in w1[k * n_in..(k + 1) * n_in]
+                .iter_mut()
+                .zip(&lin_w[k * n_in..(k + 1) * n_in])
+            {
+                *w = EMBED_GAIN * c;
+            }
+            b1[k] = EMBED_GAIN * lin_b[k];
+            let row = &mut w2[k * hidden..(k + 1) * hidden];
+            row.fill(0.0);
+            // f(g z) ~ offset + slope g z, so y = (f(g z) - offset) / (slope g).
+            row[k] = 1.0 / (slope * EMBED_GAIN);
+            b2[k] = -offset / (slope * EMBED_GAIN);
+        }
+        true
+    }
+}
+
 /// Rescales uniformly drawn layer-1 parameters as `initnw` does: weight rows of length
 /// `beta = 0.7 H^(1/N)` with random directions, biases spread evenly over [-beta, beta], both
 /// stretched to the activation's active input region.
@@ -387,6 +434,28 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 mod tests {
     use super::*;
     use crate::rng::seeded;
+
+    #[test]
+    fn embedded_linear_model_is_reproduced_to_1e_9() {
+        for act in [Activation::Tanh, Activation::Logsig] {
+            let net = Topology::new(3, &[4], 2, &[act, Activation::Linear]).unwrap();
+            let lin = Topology::new(3, &[], 2, &[Activation::Linear]).unwrap();
+            let lin_params = [0.9, -0.4, 0.2, 0.1, 0.3, -0.7, 0.05, -0.02];
+            let mut params = net.init_params(&mut seeded(3));
+            assert!(net.embed_linear(&lin_params, &mut params));
+            let (mut a, mut b) = (vec![0.0; net.n_neurons()], vec![0.0; lin.n_neurons()]);
+            for x in [[1.0, -1.0, 0.5], [-0.3, 0.8, -0.9], [0.0, 0.0, 0.0]] {
+                forward(&net, &params, &x, &mut a);
+                forward(&lin, &lin_params, &x, &mut b);
+                for (y, z) in a[4..].iter().zip(&b) {
+                    assert!((y - z).abs() < 1e-9, "{act:?}: {y} vs {z}");
+                }
+            }
+        }
+        let deep = Topology::new(3, &[4, 4], 1, &[Activation::Tanh; 3]).unwrap();
+        let mut p = deep.init_params(&mut seeded(1));
+        assert!(!deep.embed_linear(&[0.0; 4], &mut p));
+    }
 
     #[test]
     fn nguyen_widrow_sets_row_lengths_and_spreads_biases() {

@@ -8,8 +8,8 @@ use sysid_core::net::{forward, Activation, Topology};
 use sysid_core::rng::seeded;
 use sysid_core::structure::{Structure, StructureKind};
 use sysid_core::train::{
-    self, Algorithm, Control, FreeRun, LeastSquares, LmSettings, StopRules, TrainMode,
-    TrainSettings,
+    self, Algorithm, Control, Damping, FreeRun, FreeRunStart, LeastSquares, LmSettings, StopRules,
+    TrainMode, TrainSettings,
 };
 use sysid_core::{Dataset, Mode};
 
@@ -180,7 +180,7 @@ fn free_run_training_beats_one_step_training_in_simulation_with_output_noise() {
     let ds = Dataset::siso("noisy", 1.0, u.clone(), y).unwrap();
     let truth = Dataset::siso("clean", 1.0, u, clean).unwrap();
     let mut settings = TrainSettings::thesis(StructureKind::Narx, 4, vec![0, 1], vec![1, 2]);
-    settings.stop.epochs = 60;
+    settings.stop.epochs = 100;
     let one = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Continue
     })
@@ -262,4 +262,73 @@ fn a_horizon_of_one_is_one_step_prediction_and_a_long_one_the_free_run() {
         0
     )
     .is_err());
+}
+
+/// The twin's linear core (1.8 Hz, damping ratio 0.005, at 2500 Hz: poles within 3e-5 of the
+/// unit circle) on broadband random steps, noise-free (with noise, the ARX start that the
+/// OE fit begins from is too biased at this sampling rate), with the ADC's quantisation.
+fn resonance(seconds: f64, seed: u64) -> Dataset {
+    use sysid_core::plant::{simulate, TwinParams};
+    use sysid_core::signal::{HoldSpacing, RandomSteps, SignalSpec};
+    let fs = 2500.0;
+    let u = SignalSpec::RandomSteps(RandomSteps {
+        min: -0.1,
+        max: 0.1,
+        min_hold: 0.005,
+        max_hold: 1.0,
+        hold_spacing: HoldSpacing::Log,
+        duration: seconds,
+    })
+    .generate(fs, seed)
+    .unwrap();
+    let y = simulate(&TwinParams::linear(), &u, fs, 0).unwrap().y;
+    Dataset::siso("resonance", fs, u, y).unwrap()
+}
+
+#[test]
+fn near_the_unit_circle_oe_needs_diagonal_damping_and_the_linear_start_only_improves_on_it() {
+    let ds = resonance(8.0, 21);
+    let oe = |damping| {
+        let mut s = TrainSettings::thesis(StructureKind::Narx, 1, vec![0, 1, 2, 3], vec![1, 2, 3]);
+        s.hidden.clear();
+        s.mode = TrainMode::FreeRun;
+        s.stop.epochs = 100;
+        s.algorithm = Algorithm::Lm(LmSettings {
+            damping,
+            ..LmSettings::default()
+        });
+        let out =
+            train::train(&s.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue).unwrap();
+        out.model.evaluate(&ds, Mode::FreeRun, 0).unwrap()[0].r2
+    };
+    let (identity, diagonal) = (oe(Damping::Identity), oe(Damping::Diagonal));
+    eprintln!("OE free-run R2: mu I {identity:.6}, mu diag(J^T J) {diagonal:.6}");
+    assert!(diagonal > 0.999, "{diagonal}");
+    // With mu I, the sensitivities dwarf mu up to mu_max and LM cannot move.
+    assert!(identity < 0.9, "{identity}");
+
+    let mut s = TrainSettings::thesis(StructureKind::Narx, 3, vec![0, 1, 2, 3], vec![1, 2, 3]);
+    s.mode = TrainMode::FreeRun;
+    s.start = FreeRunStart::Linear;
+    s.stop.epochs = 100;
+    s.algorithm = Algorithm::Lm(LmSettings {
+        damping: Damping::Diagonal,
+        ..LmSettings::default()
+    });
+    let out = train::train(&s.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue).unwrap();
+    let trial = &out.trials[0];
+    let labels: Vec<&str> = trial.phases.iter().map(|p| p.label.as_str()).collect();
+    assert_eq!(labels, ["linear one-step", "linear free-run"]);
+    let linear_mse = trial.phases[1].record.last().unwrap().mse;
+    let start_mse = trial.record[0].mse;
+    // The embedded network starts at the OE fit, and LM accepts only descents.
+    assert!(
+        (start_mse - linear_mse).abs() < 1e-3 * linear_mse,
+        "{start_mse:e} vs {linear_mse:e}"
+    );
+    assert!(trial.mse <= start_mse, "{} vs {start_mse:e}", trial.mse);
+    eprintln!(
+        "network from the linear start: {start_mse:e} -> {:e}",
+        trial.mse
+    );
 }

@@ -17,6 +17,7 @@ fn record(truth: &GimbalParams, seed: u64, min_hold: f64, max_hold: f64) -> Data
         min_hold,
         max_hold,
         duration: 8.0,
+        ..RandomSteps::default()
     })
     .generate(fs, seed)
     .unwrap();

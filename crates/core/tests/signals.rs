@@ -2,8 +2,8 @@
 
 use std::f64::consts::PI;
 use sysid_core::signal::{
-    Chirp, Multisine, Phase, Prbs, RandomHold, RandomSegments, RandomSteps, Segment, SignalSpec,
-    Sines, SinesMulti, Step, KINDS,
+    Chirp, HoldSpacing, Multisine, Phase, Prbs, RandomHold, RandomSegments, RandomSteps, Segment,
+    SignalSpec, Sines, SinesMulti, Step, KINDS,
 };
 use sysid_core::CoreError;
 
@@ -673,5 +673,29 @@ fn edge_cases_do_not_panic() {
     // Extreme seeds are ordinary seeds.
     for seed in [0, u64::MAX] {
         assert_eq!(spec_gen(&Prbs::default(), seed).len(), 5115);
+    }
+}
+
+#[test]
+fn log_spaced_holds_spread_evenly_over_the_decades() {
+    let spec = RandomSteps {
+        min_hold: 0.001,
+        max_hold: 1.0,
+        hold_spacing: HoldSpacing::Log,
+        duration: 2000.0,
+        ..RandomSteps::default()
+    };
+    let x = SignalSpec::RandomSteps(spec).generate(FS, 5).unwrap();
+    // Drop the last (cut) hold; every other lies within the limits.
+    let holds: Vec<f64> = runs(&x)[..runs(&x).len() - 1]
+        .iter()
+        .map(|r| r.1 as f64 / FS)
+        .collect();
+    assert!(holds.iter().all(|&h| (0.0008..=1.0002).contains(&h)));
+    // Log-uniform over three decades: about a third of the holds in each.
+    for (lo, hi) in [(0.001, 0.01), (0.01, 0.1), (0.1, 1.0)] {
+        let share =
+            holds.iter().filter(|&&h| h >= lo && h < hi).count() as f64 / holds.len() as f64;
+        assert!((share - 1.0 / 3.0).abs() < 0.05, "{lo}-{hi}: {share}");
     }
 }

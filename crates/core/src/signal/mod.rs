@@ -15,7 +15,7 @@ mod step;
 
 pub use chirp::Chirp;
 pub use prbs::Prbs;
-pub use random::{RandomHold, RandomSegments, RandomSteps, Segment};
+pub use random::{HoldSpacing, RandomHold, RandomSegments, RandomSteps, Segment};
 pub use sines::{Multisine, Phase, Sines, SinesMulti};
 pub use step::Step;
 

@@ -67,11 +67,12 @@ impl RandomHold {
     }
 }
 
-/// Random levels uniform in `[min, max]`, each held a random time uniform in
-/// `[min_hold, max_hold]` seconds (the MATLAB tool's "RSLC"); the last hold is cut at
-/// `duration`.
+/// Random levels uniform in `[min, max]`, each held a random time in `[min_hold, max_hold]`
+/// seconds (the MATLAB tool's "RSLC"); the last hold is cut at `duration`. Hold times are
+/// uniform (as the MATLAB tool) or log-uniform, which spreads the energy evenly over the
+/// decades between `1/max_hold` and `1/min_hold` (a broadband identification signal).
 ///
-/// Defaults: +-0.5 V, holds 0.01-0.1 s (the thesis's ARARI holds), 2 s.
+/// Defaults: +-0.5 V, uniform holds 0.01-0.1 s (the thesis's ARARI holds), 2 s.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RandomSteps {
@@ -83,8 +84,21 @@ pub struct RandomSteps {
     pub min_hold: f64,
     /// Longest hold (s), at least `min_hold`.
     pub max_hold: f64,
+    /// How hold times are drawn between `min_hold` and `max_hold`.
+    pub hold_spacing: HoldSpacing,
     /// Total length (s), positive.
     pub duration: f64,
+}
+
+/// Distribution of random hold times.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HoldSpacing {
+    /// Uniform in `[min_hold, max_hold]`, as the MATLAB tool.
+    #[default]
+    Uniform,
+    /// Log-uniform: `min_hold (max_hold / min_hold)^u`.
+    Log,
 }
 
 impl Default for RandomSteps {
@@ -94,6 +108,7 @@ impl Default for RandomSteps {
             max: 0.5,
             min_hold: 0.01,
             max_hold: 0.1,
+            hold_spacing: HoldSpacing::Uniform,
             duration: 2.0,
         }
     }
@@ -114,7 +129,8 @@ impl RandomSteps {
         let n = self.plan(fs)?;
         let mut x = Vec::with_capacity(n);
         let holds = (self.min_hold, self.max_hold);
-        random_steps(&mut x, n, (self.min, self.max), holds, fs, rng);
+        let levels = (self.min, self.max);
+        random_steps(&mut x, n, levels, holds, self.hold_spacing, fs, rng);
         Ok(x)
     }
 }
@@ -199,7 +215,15 @@ impl RandomSegments {
         let mut x = Vec::with_capacity(lens.iter().sum());
         let holds = (self.min_hold, self.max_hold);
         for (s, &len) in self.segments.iter().zip(&lens) {
-            random_steps(&mut x, len, (s.min, s.max), holds, fs, rng);
+            random_steps(
+                &mut x,
+                len,
+                (s.min, s.max),
+                holds,
+                HoldSpacing::Uniform,
+                fs,
+                rng,
+            );
         }
         Ok(x)
     }
@@ -224,13 +248,18 @@ fn random_steps(
     len: usize,
     levels: (f64, f64),
     holds: (f64, f64),
+    spacing: HoldSpacing,
     fs: f64,
     rng: &mut Rng,
 ) {
     let end = x.len() + len;
     while x.len() < end {
+        let seconds = match spacing {
+            HoldSpacing::Uniform => draw(rng, holds.0, holds.1),
+            HoldSpacing::Log => holds.0 * (holds.1 / holds.0).powf(rng.random::<f64>()),
+        };
         // At least one sample, so the loop ends even if rounding went below `min_hold`.
-        let hold = ((draw(rng, holds.0, holds.1) * fs).round() as usize).max(1);
+        let hold = ((seconds * fs).round() as usize).max(1);
         let level = draw(rng, levels.0, levels.1);
         x.extend(std::iter::repeat_n(level, hold.min(end - x.len())));
     }

@@ -5,7 +5,7 @@ mod optim;
 mod problem;
 
 pub use freerun::FreeRun;
-pub use optim::{Algorithm, GdmSettings, LmSettings, RpropSettings};
+pub use optim::{Algorithm, Damping, GdmSettings, LmSettings, RpropSettings};
 pub use problem::{LeastSquares, ScaledRecord, SeriesParallel, WeightDecay};
 
 use crate::dataset::Dataset;
@@ -246,6 +246,24 @@ pub struct TrainSettings {
     /// Weight decay lambda: training minimises `SSE + lambda |w|^2` (scaled units); 0 for none.
     #[serde(default)]
     pub weight_decay: f64,
+    /// Free-run mode: where each trial's simulation-error training starts.
+    #[serde(default)]
+    pub start: FreeRunStart,
+}
+
+/// Starting point of free-run training.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FreeRunStart {
+    /// The trial's one-step (series-parallel) fit.
+    #[default]
+    OneStep,
+    /// A linear output-error model with the same lags (fitted once: ARX, then OE), embedded
+    /// in the network's near-linear region with the other units' output weights at zero. A
+    /// one-step fit of a lightly damped plant sampled fast is often a poor simulator; the OE
+    /// model is the best linear simulator, and training then only adds the nonlinearity.
+    /// Needs one tanh or logsig hidden layer, at least one unit per output, linear output.
+    Linear,
 }
 
 impl TrainSettings {
@@ -269,6 +287,7 @@ impl TrainSettings {
             mode: TrainMode::OneStep,
             horizons: Vec::new(),
             weight_decay: 0.0,
+            start: FreeRunStart::OneStep,
         }
     }
 
@@ -323,6 +342,23 @@ impl TrainSettings {
         }
         if !(self.stop.min_grad >= 0.0 && self.stop.min_grad.is_finite()) {
             return Err(CoreError::setting("min-grad", "must be non-negative"));
+        }
+        if self.mode == TrainMode::FreeRun && self.start == FreeRunStart::Linear {
+            let linear = Topology::new(
+                structure.n_regressors(),
+                &[],
+                n_outputs,
+                &[Activation::Linear],
+            )?;
+            if !topology.embed_linear(
+                &vec![0.0; linear.n_params()],
+                &mut vec![0.0; topology.n_params()],
+            ) {
+                return Err(CoreError::setting(
+                    "start",
+                    "a linear start needs one tanh or logsig hidden layer with at least one unit per output and a linear output layer",
+                ));
+            }
         }
         Ok(CheckedSettings {
             settings: self.clone(),
@@ -488,15 +524,26 @@ pub fn train_validated(
                 .collect::<Result<Vec<_>>>()?;
             Some((
                 staged,
-                FreeRun::new(structure, checked.topology.clone(), records)?,
+                FreeRun::new(structure, checked.topology.clone(), records.clone())?,
             ))
         }
+    };
+    let linear_start = match (&free_run, s.start) {
+        (Some(_), FreeRunStart::Linear) => Some(fit_linear_oe(structure, &records, s, &mut |e| {
+            observer(&Progress {
+                trial: 0,
+                trials: s.trials,
+                epochs: s.stop.epochs,
+                epoch: e,
+            })
+        })?),
+        _ => None,
     };
     let mut trials = Vec::with_capacity(s.trials);
     let mut best: Option<(usize, f64, Vec<f64>)> = None;
     for trial in 0..s.trials {
         let seed = s.seed.wrapping_add(trial as u64);
-        let init = checked.topology.init_params(&mut seeded(seed));
+        let mut init = checked.topology.init_params(&mut seeded(seed));
         let started = Instant::now();
         let mut observe = |e: &EpochRecord| {
             observer(&Progress {
@@ -511,10 +558,23 @@ pub fn train_validated(
             inner: &problem,
             lambda: s.weight_decay,
         };
-        let mut outcome = run_validated(&sp, val, init, &s.algorithm, &s.stop, &mut observe)?;
-        let mut phases = Vec::new();
+        let (mut outcome, mut phases, mut label) = match &linear_start {
+            Some((linear, linear_phases)) => {
+                checked.topology.embed_linear(linear, &mut init);
+                let outcome = RunOutcome {
+                    params: init,
+                    record: Vec::new(),
+                    stop: StopReason::Epochs,
+                };
+                (outcome, linear_phases.clone(), None)
+            }
+            None => (
+                run_validated(&sp, val, init, &s.algorithm, &s.stop, &mut observe)?,
+                Vec::new(),
+                Some("one-step".to_string()),
+            ),
+        };
         if let Some((staged, full)) = &free_run {
-            let mut label = "one-step".to_string();
             for (next, fr) in staged
                 .iter()
                 .map(|(l, p)| (l.clone(), p))
@@ -536,10 +596,12 @@ pub fn train_validated(
                     &mut observe,
                 )?;
                 let done = std::mem::replace(&mut outcome, fitted);
-                phases.push(Phase {
-                    label: std::mem::replace(&mut label, next),
-                    record: done.record,
-                });
+                if let Some(label) = label.replace(next) {
+                    phases.push(Phase {
+                        label,
+                        record: done.record,
+                    });
+                }
             }
         }
         let problem: &dyn LeastSquares = free_run.as_ref().map_or(&problem, |(_, f)| f);
@@ -583,4 +645,37 @@ pub fn train_validated(
         trials,
         best,
     })
+}
+
+/// The linear output-error model behind [`FreeRunStart::Linear`]: an ARX fit (one-step),
+/// then LM on its simulation error, both on the scaled records. Returns its parameters and
+/// the two phases' records.
+fn fit_linear_oe(
+    structure: &Structure,
+    records: &[ScaledRecord],
+    s: &TrainSettings,
+    observe: &mut dyn FnMut(&EpochRecord) -> Control,
+) -> Result<(Vec<f64>, Vec<Phase>)> {
+    let linear = Topology::new(
+        structure.n_regressors(),
+        &[],
+        structure.n_outputs(),
+        &[Activation::Linear],
+    )?;
+    let arx = SeriesParallel::new(structure, linear.clone(), records)?;
+    let oe = FreeRun::new(structure, linear.clone(), records.to_vec())?;
+    let start = vec![0.0; linear.n_params()];
+    let one_step = run(&arx, start, &s.algorithm, &s.stop, observe)?;
+    let free = run(&oe, one_step.params, &s.algorithm, &s.stop, observe)?;
+    let phases = vec![
+        Phase {
+            label: "linear one-step".into(),
+            record: one_step.record,
+        },
+        Phase {
+            label: "linear free-run".into(),
+            record: free.record,
+        },
+    ];
+    Ok((free.params, phases))
 }

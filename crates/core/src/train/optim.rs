@@ -14,6 +14,22 @@ pub struct LmSettings {
     pub mu_dec: f64,
     pub mu_inc: f64,
     pub mu_max: f64,
+    #[serde(default)]
+    pub damping: Damping,
+}
+
+/// The matrix that mu multiplies in `(J^T J + mu D) dx = J^T e`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Damping {
+    /// `D = I`, as MATLAB `trainlm`.
+    #[default]
+    Identity,
+    /// `D = diag(J^T J)`, as Marquardt and MINPACK: invariant to the scale of each
+    /// parameter. Simulation-error problems need it: near the unit circle, sensitivities
+    /// grow so large that `mu I` stays negligible up to any sensible `mu_max`, and no step
+    /// ever shrinks enough to be accepted.
+    Diagonal,
 }
 
 impl Default for LmSettings {
@@ -23,6 +39,7 @@ impl Default for LmSettings {
             mu_dec: 0.1,
             mu_inc: 10.0,
             mu_max: 1e10,
+            damping: Damping::Identity,
         }
     }
 }
@@ -222,9 +239,9 @@ impl Optimizer {
         Ok((!self.sse.is_finite()).then_some(StopReason::NonFinite))
     }
 
-    /// MATLAB `trainlm`: try `(J^T J + mu I) dx = J^T e`; accept the first step that lowers
-    /// the error and divide mu by 10, else multiply mu by 10 and retry, up to `mu_max`. A
-    /// failed Cholesky counts as a rejected step.
+    /// MATLAB `trainlm`: try `(J^T J + mu D) dx = J^T e` (`D` per [`Damping`]); accept the
+    /// first step that lowers the error and divide mu by 10, else multiply mu by 10 and
+    /// retry, up to `mu_max`. A failed Cholesky counts as a rejected step.
     fn lm_step(
         &mut self,
         s: LmSettings,
@@ -233,9 +250,16 @@ impl Optimizer {
     ) -> Option<StopReason> {
         let p = params.len();
         let mut trial = vec![0.0; p];
+        let damping: Vec<f64> = match s.damping {
+            Damping::Identity => vec![1.0; p],
+            // A parameter the data do not touch still gets a positive weight.
+            Damping::Diagonal => (0..p)
+                .map(|i| self.jtj[i * p + i].max(f64::MIN_POSITIVE))
+                .collect(),
+        };
         loop {
             let a = Mat::<f64>::from_fn(p, p, |i, j| {
-                self.jtj[i * p + j] + if i == j { self.mu } else { 0.0 }
+                self.jtj[i * p + j] + if i == j { self.mu * damping[i] } else { 0.0 }
             });
             if let Ok(llt) = a.llt(Side::Lower) {
                 let mut dx = Mat::<f64>::from_fn(p, 1, |i, _| self.jte[i]);
