@@ -85,8 +85,10 @@ pub struct TrainArgs {
     /// sample range START:END of the first --data file (give the training part with --range).
     #[arg(long, value_name = "FILE|START:END", allow_hyphen_values = true)]
     pub validation: Option<String>,
-    /// Regularisation: `decay:LAMBDA` minimises SSE + LAMBDA |w|^2 (scaled units).
-    #[arg(long, value_name = "decay:LAMBDA")]
+    /// Regularisation: `decay:LAMBDA` minimises SSE + LAMBDA |w|^2 (scaled units); `bayes`
+    /// re-estimates LAMBDA every epoch from the evidence (Bayesian regularisation, MATLAB
+    /// trainbr) and reports the effective number of parameters.
+    #[arg(long, value_name = "decay:LAMBDA|bayes")]
     pub regularization: Option<String>,
     /// LM: initial mu.
     #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
@@ -213,9 +215,10 @@ impl TrainArgs {
             },
             horizons: self.horizons.clone(),
             weight_decay: match self.regularization.as_deref() {
-                None => 0.0,
+                None | Some("bayes") => 0.0,
                 Some(text) => parse_decay(text)?,
             },
+            bayesian: self.regularization.as_deref() == Some("bayes"),
         })
     }
 }
@@ -272,14 +275,17 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             t.stop.describe(),
             t.mse,
             t.wall_time_s,
-            match (i == outcome.best, t.val_mse) {
-                (kept, Some(v)) => format!(
-                    "  validation MSE {v:.6e}{}",
-                    if kept { "  <- kept" } else { "" }
-                ),
-                (true, None) => "  <- kept".into(),
-                (false, None) => String::new(),
-            }
+            [
+                t.val_mse.map(|v| format!("  validation MSE {v:.6e}")),
+                t.effective_params.map(|g| format!(
+                    "  effective parameters {g:.1} of {}",
+                    checked.topology().n_params()
+                )),
+                (i == outcome.best).then(|| "  <- kept".to_string()),
+            ]
+            .into_iter()
+            .flatten()
+            .collect::<String>()
         );
     }
     let mode = outcome.model.default_mode();
@@ -344,15 +350,13 @@ fn check_records<'a>(records: impl IntoIterator<Item = &'a Record>, max_lag: usi
     Ok(())
 }
 
-/// `decay:LAMBDA`, the one regularisation offered so far.
+/// The LAMBDA of `decay:LAMBDA`.
 fn parse_decay(text: &str) -> Result<f64> {
     match text.split_once(':') {
         Some(("decay", v)) => v
             .trim()
             .parse::<f64>()
             .with_context(|| format!("--regularization: `{v}` is not a number")),
-        _ => anyhow::bail!(
-            "--regularization: `{text}` is not decay:LAMBDA (Bayesian regularisation is not available yet)"
-        ),
+        _ => anyhow::bail!("--regularization: `{text}` is neither decay:LAMBDA nor bayes"),
     }
 }

@@ -1,5 +1,6 @@
 //! Training against problems with known answers.
 
+use faer::linalg::solvers::Solve;
 use rand::RngExt;
 use sysid_core::net::{forward, Activation, Topology};
 use sysid_core::rng::seeded;
@@ -253,10 +254,7 @@ fn weight_decay_adds_its_prior_to_the_normal_equations_and_shrinks_the_weights()
     let topo = Topology::new(5, &[3], 1, &[Activation::Tanh, Activation::Linear]).unwrap();
     let inner =
         SeriesParallel::new(&s, topo.clone(), &[(vec![u.clone()], vec![y.clone()])]).unwrap();
-    let decay = WeightDecay {
-        inner: &inner,
-        lambda: 0.3,
-    };
+    let decay = WeightDecay::fixed(&inner, 0.3);
     let w = topo.init_params(&mut seeded(1));
     let p = w.len();
     let (mut a, mut b) = (vec![0.0; p * p], vec![0.0; p]);
@@ -290,4 +288,64 @@ fn weight_decay_adds_its_prior_to_the_normal_equations_and_shrinks_the_weights()
         .unwrap_err()
         .to_string()
         .contains("regularization"));
+}
+
+#[test]
+fn bayesian_regularisation_follows_the_evidence_formulas_and_counts_effective_parameters() {
+    use sysid_core::train::{LeastSquares, SeriesParallel, WeightDecay};
+    let u = uniform(300, 1.0, 80);
+    let (_, y) = known_system(&u, 81);
+    let s = Structure::new(StructureKind::NarxSp, vec![0, 1, 2], vec![1, 2], 1, 1).unwrap();
+    let topo = Topology::new(5, &[8], 1, &[Activation::Tanh, Activation::Linear]).unwrap();
+    let inner =
+        SeriesParallel::new(&s, topo.clone(), &[(vec![u.clone()], vec![y.clone()])]).unwrap();
+    let w = topo.init_params(&mut seeded(2));
+    let (p, n) = (w.len(), inner.n_residuals() as f64);
+    let (mut a, mut b) = (vec![0.0; p * p], vec![0.0; p]);
+    let sse = inner.normal_equations(&w, &mut a, &mut b);
+    let norm2: f64 = w.iter().map(|v| v * v).sum();
+    let bayes = WeightDecay::bayesian(&inner);
+    let (mut c, mut d) = (vec![0.0; p * p], vec![0.0; p]);
+    // First estimate: gamma = p, as trainbr starts.
+    bayes.normal_equations(&w, &mut c, &mut d);
+    let lambda1 = p as f64 * sse / ((n - p as f64) * norm2);
+    assert!((bayes.lambda() - lambda1).abs() < 1e-12 * lambda1);
+    assert_eq!(bayes.effective_params(), Some(p as f64));
+    // Second: gamma = p - lambda tr((J^T J + lambda I)^-1), by an independent inverse.
+    bayes.normal_equations(&w, &mut c, &mut d);
+    let m = faer::Mat::<f64>::from_fn(p, p, |i, j| {
+        a[i * p + j] + if i == j { lambda1 } else { 0.0 }
+    });
+    let inv = m.partial_piv_lu().solve(faer::Mat::<f64>::identity(p, p));
+    let gamma = p as f64 - lambda1 * (0..p).map(|i| inv[(i, i)]).sum::<f64>();
+    let got = bayes.effective_params().unwrap();
+    assert!((got - gamma).abs() < 1e-8 * gamma, "{got} vs {gamma}");
+    let lambda2 = gamma * sse / ((n - gamma) * norm2);
+    assert!((bayes.lambda() - lambda2).abs() < 1e-8 * lambda2);
+
+    // Trained: fewer effective parameters than weights, and smaller weights than plain LM.
+    let ds = Dataset::siso("bayes", 1.0, u, y).unwrap();
+    let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 8, vec![0, 1, 2], vec![1, 2]);
+    settings.stop.epochs = 60;
+    let plain = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    settings.bayesian = true;
+    let br = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    let g = br.trials[0].effective_params.unwrap();
+    eprintln!("effective parameters {g:.2} of {p}");
+    assert!(g > 1.0 && g < p as f64 - 1.0, "{g}");
+    let size = |m: &sysid_core::NeuralModel| m.params().iter().map(|v| v * v).sum::<f64>();
+    assert!(size(&br.model) < size(&plain.model));
+    assert!(plain.trials[0].effective_params.is_none());
+    settings.weight_decay = 0.1;
+    assert!(settings
+        .check(1, 1)
+        .unwrap_err()
+        .to_string()
+        .contains("either"));
 }

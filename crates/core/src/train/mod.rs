@@ -246,6 +246,10 @@ pub struct TrainSettings {
     /// Weight decay lambda: training minimises `SSE + lambda |w|^2` (scaled units); 0 for none.
     #[serde(default)]
     pub weight_decay: f64,
+    /// Bayesian regularisation (MATLAB `trainbr`): the decay re-estimated every epoch from
+    /// the evidence; the effective number of parameters is reported. Excludes `weight_decay`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub bayesian: bool,
     /// Free-run mode: where each trial's simulation-error training starts.
     #[serde(default)]
     pub start: FreeRunStart,
@@ -287,6 +291,7 @@ impl TrainSettings {
             mode: TrainMode::OneStep,
             horizons: Vec::new(),
             weight_decay: 0.0,
+            bayesian: false,
             start: FreeRunStart::OneStep,
         }
     }
@@ -335,6 +340,19 @@ impl TrainSettings {
             return Err(CoreError::setting(
                 "regularization",
                 "weight decay must be a non-negative number",
+            ));
+        }
+        if self.bayesian && self.weight_decay > 0.0 {
+            return Err(CoreError::setting(
+                "regularization",
+                "choose either a fixed weight decay or Bayesian regularisation",
+            ));
+        }
+        let regularised = self.bayesian || self.weight_decay > 0.0;
+        if regularised && matches!(self.algorithm, Algorithm::Gdm(g) if g.sequential) {
+            return Err(CoreError::setting(
+                "regularization",
+                "sequential gradient descent (gdm-seq) sees one sample at a time and cannot weigh a prior; use lm, gdm or rprop",
             ));
         }
         if !(self.stop.goal >= 0.0 && self.stop.goal.is_finite()) {
@@ -399,6 +417,9 @@ pub struct TrialReport {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub val_mse: Option<f64>,
     pub wall_time_s: f64,
+    /// Bayesian regularisation: the effective number of parameters at the end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub effective_params: Option<f64>,
     pub record: Vec<EpochRecord>,
     /// In free-run mode, the phases before the final one: the one-step fit, then one per
     /// horizon.
@@ -554,10 +575,14 @@ pub fn train_validated(
             })
         };
         let val = val_one_step.as_ref().map(|v| v as &dyn LeastSquares);
-        let sp = WeightDecay {
-            inner: &problem,
-            lambda: s.weight_decay,
+        let regularised = |inner| {
+            if s.bayesian {
+                WeightDecay::bayesian(inner)
+            } else {
+                WeightDecay::fixed(inner, s.weight_decay)
+            }
         };
+        let sp = regularised(&problem);
         let (mut outcome, mut phases, mut label) = match &linear_start {
             Some((linear, linear_phases)) => {
                 checked.topology.embed_linear(linear, &mut init);
@@ -574,6 +599,7 @@ pub fn train_validated(
                 Some("one-step".to_string()),
             ),
         };
+        let mut effective_params = sp.effective_params();
         if let Some((staged, full)) = &free_run {
             for (next, fr) in staged
                 .iter()
@@ -584,17 +610,16 @@ pub fn train_validated(
                     break;
                 }
                 let val = val_free_run.as_ref().map(|v| v as &dyn LeastSquares);
+                let phase_problem = regularised(fr);
                 let fitted = run_validated(
-                    &WeightDecay {
-                        inner: fr,
-                        lambda: s.weight_decay,
-                    },
+                    &phase_problem,
                     val,
                     outcome.params.clone(),
                     &s.algorithm,
                     &s.stop,
                     &mut observe,
                 )?;
+                effective_params = phase_problem.effective_params();
                 let done = std::mem::replace(&mut outcome, fitted);
                 if let Some(label) = label.replace(next) {
                     phases.push(Phase {
@@ -624,6 +649,7 @@ pub fn train_validated(
             mse,
             val_mse,
             wall_time_s: started.elapsed().as_secs_f64(),
+            effective_params,
             record: outcome.record,
             phases,
         });

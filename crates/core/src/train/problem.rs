@@ -695,9 +695,69 @@ impl LeastSquares for SeriesParallel {
 
 /// Weight decay: `SSE + lambda |w|^2` on any problem (a Gaussian prior on the weights), so
 /// Levenberg-Marquardt sees `J^T J + lambda I` and `J^T e - lambda w`.
+///
+/// With a fixed lambda this is plain decay. Bayesian regularisation (MacKay 1992, as
+/// Foresee and Hagan 1997 and MATLAB `trainbr`) re-estimates `lambda = alpha / beta` every
+/// time LM evaluates the normal equations at an accepted point: the effective number of
+/// parameters is `gamma = p - lambda tr((J^T J + lambda I)^-1)` (at the previous lambda),
+/// then `beta = (N - gamma) / (2 SSE)`, `alpha = gamma / (2 |w|^2)`. As `trainbr`, it
+/// starts from `gamma = p`.
 pub struct WeightDecay<'a> {
-    pub inner: &'a dyn LeastSquares,
-    pub lambda: f64,
+    inner: &'a dyn LeastSquares,
+    state: Mutex<Prior>,
+}
+
+struct Prior {
+    lambda: f64,
+    bayesian: bool,
+    /// Effective number of parameters of the last estimate (Bayesian only).
+    gamma: Option<f64>,
+}
+
+impl<'a> WeightDecay<'a> {
+    /// Fixed decay `lambda` (0: the inner problem unchanged).
+    pub fn fixed(inner: &'a dyn LeastSquares, lambda: f64) -> Self {
+        Self::with(inner, lambda, false)
+    }
+
+    /// Bayesian regularisation: lambda from the evidence, re-estimated at every epoch.
+    pub fn bayesian(inner: &'a dyn LeastSquares) -> Self {
+        Self::with(inner, 0.0, true)
+    }
+
+    fn with(inner: &'a dyn LeastSquares, lambda: f64, bayesian: bool) -> Self {
+        WeightDecay {
+            inner,
+            state: Mutex::new(Prior {
+                lambda,
+                bayesian,
+                gamma: None,
+            }),
+        }
+    }
+
+    fn prior(&self) -> std::sync::MutexGuard<'_, Prior> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    pub fn lambda(&self) -> f64 {
+        self.prior().lambda
+    }
+
+    /// Bayesian regularisation's effective number of parameters, once estimated.
+    pub fn effective_params(&self) -> Option<f64> {
+        self.prior().gamma
+    }
+}
+
+/// `tr(A^-1)` of a symmetric positive definite `A` (row-major), or None if it is not.
+fn trace_of_inverse(a: &[f64], p: usize) -> Option<f64> {
+    use faer::linalg::solvers::Solve;
+    let llt = faer::Mat::<f64>::from_fn(p, p, |i, j| a[i * p + j])
+        .llt(faer::Side::Lower)
+        .ok()?;
+    let inv = llt.solve(faer::Mat::<f64>::identity(p, p));
+    Some((0..p).map(|i| inv[(i, i)]).sum())
 }
 
 impl LeastSquares for WeightDecay<'_> {
@@ -710,17 +770,38 @@ impl LeastSquares for WeightDecay<'_> {
     }
 
     fn sse(&self, params: &[f64]) -> f64 {
-        self.inner.sse(params) + self.lambda * params.iter().map(|w| w * w).sum::<f64>()
+        self.inner.sse(params) + self.lambda() * params.iter().map(|w| w * w).sum::<f64>()
     }
 
     fn normal_equations(&self, params: &[f64], jtj: &mut [f64], jte: &mut [f64]) -> f64 {
         let p = params.len();
         let sse = self.inner.normal_equations(params, jtj, jte);
-        for (i, w) in params.iter().enumerate() {
-            jtj[i * p + i] += self.lambda;
-            jte[i] -= self.lambda * w;
+        let norm2: f64 = params.iter().map(|w| w * w).sum();
+        let mut prior = self.prior();
+        if prior.bayesian && sse.is_finite() {
+            let n = self.inner.n_residuals() as f64;
+            let gamma = match prior.gamma {
+                None => Some(p as f64),
+                Some(_) => {
+                    let mut a = jtj.to_vec();
+                    (0..p).for_each(|i| a[i * p + i] += prior.lambda);
+                    trace_of_inverse(&a, p).map(|t| p as f64 - prior.lambda * t)
+                }
+            };
+            // gamma in [0, min(p, N - 1)], so that both alpha and beta stay finite.
+            if let Some(g) = gamma.map(|g| g.clamp(0.0, (p as f64).min(n - 1.0))) {
+                if sse > 0.0 && norm2 > 0.0 {
+                    prior.lambda = g * sse / ((n - g) * norm2);
+                }
+                prior.gamma = Some(g);
+            }
         }
-        sse + self.lambda * params.iter().map(|w| w * w).sum::<f64>()
+        let lambda = prior.lambda;
+        for (i, w) in params.iter().enumerate() {
+            jtj[i * p + i] += lambda;
+            jte[i] -= lambda * w;
+        }
+        sse + lambda * norm2
     }
 
     /// Sequential training sees the data term only; settings refuse decay with it.
