@@ -29,6 +29,11 @@ pub struct EvalArgs {
         allow_negative_numbers = true
     )]
     pub init: usize,
+    /// The record starts at rest (as the twin's data sets): the model's initial state is the
+    /// mean of the measured outputs over the initialisation window (at least the longest
+    /// lag), not each noisy sample, which a lightly damped model would ring with.
+    #[arg(long)]
+    pub rest_start: bool,
     /// Also write the predictions (CSV or .xlsx): t, the inputs, the measured outputs and the
     /// model's outputs as NAME_hat (the initial samples hold the measured values). One
     /// --data file only.
@@ -56,8 +61,11 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     }
     for record in args.data.load()? {
         let ds = &record.dataset;
+        let start = args
+            .rest_start
+            .then(|| ds.rest_start(model.state_samples(args.init)));
         let pred = model
-            .predict(ds, mode, args.init)
+            .predict(start.as_ref().unwrap_or(ds), mode, args.init)
             .map_err(|e| anyhow::anyhow!("{}: {e}", record.path.display()))?;
         let metrics = pred.metrics(ds);
         if let Some(path) = &args.predictions {

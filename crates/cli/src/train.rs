@@ -65,6 +65,11 @@ pub struct TrainArgs {
     /// the network allows it, else one-step.
     #[arg(long, value_parser = ["one-step", "linear"])]
     pub start: Option<String>,
+    /// Free-run mode: the records start at rest (as the twin's data sets), so each full
+    /// simulation starts from the mean of its first max-lag outputs rather than from each
+    /// noisy sample, which a lightly damped model would ring with. Use the same flag in eval.
+    #[arg(long)]
+    pub rest_start: bool,
     /// Maximum number of epochs (in free-run mode: for each phase).
     #[arg(long, default_value_t = 200, allow_negative_numbers = true)]
     pub epochs: usize,
@@ -193,6 +198,7 @@ impl TrainArgs {
         };
         Ok(TrainSettings {
             start,
+            rest_start: self.rest_start,
             structure,
             input_lags,
             output_lags,

@@ -532,3 +532,41 @@ fn validation_data_from_a_file_or_a_range_is_scored_every_epoch() {
         &["nope.csv"],
     );
 }
+
+#[test]
+fn output_error_model_trains_free_run_from_rest_and_evaluates_from_rest() {
+    let d = records();
+    let out = ok(
+        d.path(),
+        &[
+            "train",
+            "--data",
+            "train.csv",
+            "--structure",
+            "narx",
+            "--hidden",
+            "none",
+            "--mode",
+            "free-run",
+            "--rest-start",
+            "--epochs",
+            "5",
+            "-o",
+            "oe.json",
+            "--quiet",
+        ],
+    );
+    assert!(
+        out.contains("narx 5-1"),
+        "a linear model has no hidden layer: {out}"
+    );
+    let file = ModelFile::load(&d.path().join("oe.json")).unwrap();
+    let settings = &file.training.as_ref().unwrap().settings;
+    assert!(settings.rest_start && settings.hidden.is_empty());
+    let m = eval_json(
+        d.path(),
+        &["--model", "oe.json", "--data", "test.csv", "--rest-start"],
+    );
+    assert_eq!(m["mode"], "free-run");
+    assert!(m["rmse"].as_f64().unwrap().is_finite(), "{m}");
+}

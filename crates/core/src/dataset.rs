@@ -149,6 +149,22 @@ impl Dataset {
             cut(&self.outputs),
         )
     }
+
+    /// The same data with the first `n` samples of every output replaced by their mean: the
+    /// initial state of a record that starts at rest. A free run seeded from noisy measured
+    /// samples starts with a spurious velocity (at 2500 Hz, 1e-3 of noise between two
+    /// samples is 2.5 units/s of slope) that a lightly damped model rings with for seconds.
+    pub fn rest_start(&self, n: usize) -> Dataset {
+        let mut out = self.clone();
+        let n = n.min(self.len());
+        for c in &mut out.outputs {
+            if n > 0 {
+                let mean = c.data[..n].iter().sum::<f64>() / n as f64;
+                c.data[..n].fill(mean);
+            }
+        }
+        out
+    }
 }
 
 /// Parses a half-open index range `START:END` (either side may be empty: `:END`, `START:`).
@@ -174,4 +190,25 @@ pub fn parse_range(text: &str, len: usize) -> Result<Range<usize>> {
         return Err(bad(&format!("END is past the {len} samples of the data")));
     }
     Ok(start..end)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rest_start_replaces_only_the_first_outputs_by_their_mean() {
+        let ds = Dataset::siso(
+            "r",
+            1.0,
+            vec![1.0, 2.0, 3.0, 4.0],
+            vec![0.5, -1.5, 0.25, 0.75],
+        )
+        .unwrap();
+        let rest = ds.rest_start(2);
+        assert_eq!(rest.outputs()[0].data, [-0.5, -0.5, 0.25, 0.75]);
+        assert_eq!(rest.inputs(), ds.inputs());
+        assert_eq!(ds.rest_start(0), ds);
+        assert_eq!(ds.rest_start(99).outputs()[0].data, [0.0; 4]);
+    }
 }

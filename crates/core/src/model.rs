@@ -83,6 +83,15 @@ impl Model {
         Ok(self.predict(ds, mode, init)?.metrics(ds))
     }
 
+    /// Samples at the start of a record that set the model's state and are not predicted:
+    /// `max(init, longest lag)` for a network, `init` for a physics model.
+    pub fn state_samples(&self, init: usize) -> usize {
+        match self {
+            Model::Neural(m) => init.max(m.structure().max_lag()),
+            Model::Physics(_) => init,
+        }
+    }
+
     /// The mode the model is meant to run in: narx and physics models simulate, the other
     /// networks predict one step ahead.
     pub fn default_mode(&self) -> Mode {

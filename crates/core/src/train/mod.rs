@@ -253,6 +253,11 @@ pub struct TrainSettings {
     /// Free-run mode: where each trial's simulation-error training starts.
     #[serde(default)]
     pub start: FreeRunStart,
+    /// Free-run mode: the records start at rest, so each full-record simulation starts from
+    /// the mean of its first `max_lag` outputs ([`Dataset::rest_start`]), not from each
+    /// noisy sample.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub rest_start: bool,
 }
 
 /// Starting point of free-run training.
@@ -293,6 +298,7 @@ impl TrainSettings {
             weight_decay: 0.0,
             bayesian: false,
             start: FreeRunStart::OneStep,
+            rest_start: false,
         }
     }
 
@@ -524,11 +530,23 @@ pub fn train_validated(
     let records = scale(data);
     let problem = SeriesParallel::new(structure, checked.topology.clone(), &records)?;
     let val_records = scale(validation);
+    // The full-record simulations, from rest if asked.
+    let simulated = |sets: &[&Dataset]| -> Vec<ScaledRecord> {
+        if s.rest_start {
+            let rested: Vec<Dataset> = sets
+                .iter()
+                .map(|d| d.rest_start(structure.max_lag()))
+                .collect();
+            scale(&rested.iter().collect::<Vec<_>>())
+        } else {
+            scale(sets)
+        }
+    };
     let val_one_step = (!validation.is_empty())
         .then(|| SeriesParallel::new(structure, checked.topology.clone(), &val_records))
         .transpose()?;
     let val_free_run = (!validation.is_empty() && s.mode == TrainMode::FreeRun)
-        .then(|| FreeRun::new(structure, checked.topology.clone(), val_records.clone()))
+        .then(|| FreeRun::new(structure, checked.topology.clone(), simulated(validation)))
         .transpose()?;
     let free_run = match s.mode {
         TrainMode::OneStep => None,
@@ -545,19 +563,25 @@ pub fn train_validated(
                 .collect::<Result<Vec<_>>>()?;
             Some((
                 staged,
-                FreeRun::new(structure, checked.topology.clone(), records.clone())?,
+                FreeRun::new(structure, checked.topology.clone(), simulated(data))?,
             ))
         }
     };
     let linear_start = match (&free_run, s.start) {
-        (Some(_), FreeRunStart::Linear) => Some(fit_linear_oe(structure, &records, s, &mut |e| {
-            observer(&Progress {
-                trial: 0,
-                trials: s.trials,
-                epochs: s.stop.epochs,
-                epoch: e,
-            })
-        })?),
+        (Some(_), FreeRunStart::Linear) => Some(fit_linear_oe(
+            structure,
+            &records,
+            simulated(data),
+            s,
+            &mut |e| {
+                observer(&Progress {
+                    trial: 0,
+                    trials: s.trials,
+                    epochs: s.stop.epochs,
+                    epoch: e,
+                })
+            },
+        )?),
         _ => None,
     };
     let mut trials = Vec::with_capacity(s.trials);
@@ -673,12 +697,14 @@ pub fn train_validated(
     })
 }
 
-/// The linear output-error model behind [`FreeRunStart::Linear`]: an ARX fit (one-step),
-/// then LM on its simulation error, both on the scaled records. Returns its parameters and
+/// The linear output-error model behind [`FreeRunStart::Linear`]: an ARX fit (one-step) on
+/// `records`, then LM on its simulation error over `simulated` (the same records, from rest
+/// if asked). Returns its parameters and
 /// the two phases' records.
 fn fit_linear_oe(
     structure: &Structure,
     records: &[ScaledRecord],
+    simulated: Vec<ScaledRecord>,
     s: &TrainSettings,
     observe: &mut dyn FnMut(&EpochRecord) -> Control,
 ) -> Result<(Vec<f64>, Vec<Phase>)> {
@@ -689,7 +715,7 @@ fn fit_linear_oe(
         &[Activation::Linear],
     )?;
     let arx = SeriesParallel::new(structure, linear.clone(), records)?;
-    let oe = FreeRun::new(structure, linear.clone(), records.to_vec())?;
+    let oe = FreeRun::new(structure, linear.clone(), simulated)?;
     let start = vec![0.0; linear.n_params()];
     let one_step = run(&arx, start, &s.algorithm, &s.stop, observe)?;
     let free = run(&oe, one_step.params, &s.algorithm, &s.stop, observe)?;
