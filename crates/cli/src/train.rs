@@ -20,7 +20,7 @@ pub struct TrainArgs {
     pub data: DataArgs,
     /// Model structure: ff (static), ftdnn (tapped delays on the input), narx (parallel: own
     /// outputs fed back when run), narx-sp (series-parallel: measured outputs fed in).
-    /// All are trained series-parallel (one-step) here.
+    /// See --mode for which error they are trained on.
     #[arg(long, default_value = "narx-sp")]
     pub structure: String,
     /// Hidden layer sizes (neurons), comma-separated for several layers, e.g. 5 or 10,5;
@@ -52,7 +52,7 @@ pub struct TrainArgs {
     pub algorithm: String,
     /// Error to minimise: one-step (series-parallel, measured outputs fed in) or free-run
     /// (parallel: the simulation error, own outputs fed back, exact recurrent Jacobian;
-    /// narx and narx-sp only; each trial starts from a one-step fit).
+    /// narx and narx-sp only; see --start for where each trial starts).
     #[arg(long, default_value = "one-step", value_parser = ["one-step", "free-run"])]
     pub mode: String,
     /// Free-run mode: simulation horizons (samples), trained in turn on windows that start

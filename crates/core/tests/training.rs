@@ -349,3 +349,20 @@ fn bayesian_regularisation_follows_the_evidence_formulas_and_counts_effective_pa
         .to_string()
         .contains("either"));
 }
+
+#[test]
+fn a_diverged_trial_survives_a_json_round_trip() {
+    let record = train::EpochRecord {
+        epoch: 3,
+        mse: f64::INFINITY,
+        mu: Some(1e-3),
+        grad_norm: f64::NAN,
+        val_mse: None,
+        time_s: 0.5,
+    };
+    let text = serde_json::to_string(&record).unwrap();
+    let back: train::EpochRecord = serde_json::from_str(&text).unwrap();
+    assert_eq!(back.mse, f64::INFINITY);
+    assert_eq!(back.grad_norm, f64::INFINITY);
+    assert_eq!(back.epoch, 3);
+}

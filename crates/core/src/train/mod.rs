@@ -99,15 +99,23 @@ pub enum Control {
 pub struct EpochRecord {
     pub epoch: usize,
     /// Training MSE on scaled targets.
+    #[serde(deserialize_with = "null_as_infinity")]
     pub mse: f64,
     /// Levenberg-Marquardt's mu after the epoch; absent for other algorithms.
     pub mu: Option<f64>,
+    #[serde(deserialize_with = "null_as_infinity")]
     pub grad_norm: f64,
     /// Validation MSE on scaled targets, when validation data were given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub val_mse: Option<f64>,
     /// Seconds since the trial started.
     pub time_s: f64,
+}
+
+/// JSON has no infinity: serde_json writes a non-finite error (a diverged trial) as null,
+/// which reads back as infinity.
+fn null_as_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
 }
 
 /// The loop's result for one set of initial weights.
@@ -418,6 +426,7 @@ pub struct TrialReport {
     pub seed: u64,
     pub stop: StopReason,
     /// Training MSE on scaled targets at the kept weights.
+    #[serde(deserialize_with = "null_as_infinity")]
     pub mse: f64,
     /// Validation MSE on scaled targets at the kept weights, when validation data were given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
