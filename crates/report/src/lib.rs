@@ -1,0 +1,55 @@
+//! Plots of gimbal-sysid as PNG or SVG files.
+//!
+//! Plain data in, one file out. The file extension picks the format (`.png` or `.svg`); the
+//! plot is drawn to a temporary file beside its destination and renamed into place, so a reader
+//! never sees half a plot. Text uses a bundled DejaVu Sans through ab_glyph, so no system font
+//! or fontconfig is needed.
+//!
+//! Axis ranges ignore non-finite values (and non-positive ones on log axes), which draw as gaps.
+
+mod axis;
+mod bode;
+mod correlation;
+mod lines;
+mod render;
+mod spectrum;
+
+use std::path::PathBuf;
+
+pub use bode::bode;
+pub use correlation::correlation;
+pub use lines::{spectrum, time_series, training_curves, xy};
+pub use spectrum::amplitude_spectrum;
+
+/// One named line: `y[i]` drawn at `x[i]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    pub label: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+}
+
+/// One frequency response for [`bode`]: three equally long columns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodeSeries {
+    pub label: String,
+    pub freq_hz: Vec<f64>,
+    pub magnitude_db: Vec<f64>,
+    pub phase_deg: Vec<f64>,
+}
+
+/// Why a plot was not written; every variant names the file it was meant for.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("{}: unsupported plot format, expected a file name ending in .png or .svg", path.display())]
+    Format { path: PathBuf },
+    #[error("{}: {reason}", path.display())]
+    Data { path: PathBuf, reason: String },
+    #[error("{}: drawing failed: {reason}", path.display())]
+    Draw { path: PathBuf, reason: String },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}

@@ -1,0 +1,246 @@
+//! Line plots: time series (with an optional zoom panel), x-y curves, training curves, spectra.
+
+use std::borrow::Cow;
+use std::path::Path;
+
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::axis::Axis;
+use crate::render::{self, DrawResult, LineOpts, Plot};
+use crate::{amplitude_spectrum, PlotError, Series};
+
+/// Lines vs time. With `zoom = Some((t0, t1))` a second panel underneath shows only that
+/// window (shaded in the upper panel), scaled to the data inside it.
+pub fn time_series(
+    path: impl AsRef<Path>,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    zoom: Option<(f64, f64)>,
+) -> Result<(), PlotError> {
+    let plot = Lines::new(title, x_label, y_label, series.into(), false, 0.0).and_then(|p| {
+        let Some((a, b)) = zoom else { return Ok(p) };
+        if !(a.is_finite() && b.is_finite() && a < b) {
+            return Err(format!(
+                "zoom window ({a}, {b}) is not an increasing finite range"
+            ));
+        }
+        let inside = series
+            .iter()
+            .flat_map(|s| s.x.iter().zip(&s.y))
+            .filter(|&(&x, _)| (a..=b).contains(&x))
+            .map(|(_, &y)| y);
+        let ya = Axis::fit(inside, false, 0.05)
+            .ok_or_else(|| format!("zoom window ({a}, {b}) holds no finite points"))?;
+        let xa = Axis {
+            lo: a,
+            hi: b,
+            log: false,
+        };
+        Ok(Lines {
+            zoom: Some((xa, ya)),
+            ..p
+        })
+    });
+    render::save(path.as_ref(), plot)
+}
+
+/// `y` against `x` for each series, e.g. target vs input, as thin lines.
+pub fn xy(
+    path: impl AsRef<Path>,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+) -> Result<(), PlotError> {
+    let plot = Lines::new(title, x_label, y_label, series.into(), false, 0.05)
+        .map(|p| Lines { stroke: 1, ..p });
+    render::save(path.as_ref(), plot)
+}
+
+/// Training error vs epoch on a logarithmic y axis; `y_label` names the error and its unit.
+pub fn training_curves(
+    path: impl AsRef<Path>,
+    title: &str,
+    y_label: &str,
+    series: &[Series],
+) -> Result<(), PlotError> {
+    let plot = Lines::new(title, "epoch", y_label, series.into(), false, 0.0).and_then(|p| {
+        let (xa, ya) = render::fit_axes(&p.series, false, true, 0.0)?;
+        Ok(Lines { xa, ya, ..p })
+    });
+    render::save(path.as_ref(), plot)
+}
+
+/// Single-sided amplitude spectra ([`amplitude_spectrum`]) of signals sampled at `fs` Hz, on
+/// log-log axes (the DC bin is left out). `y_label` names the amplitude and its unit.
+pub fn spectrum(
+    path: impl AsRef<Path>,
+    title: &str,
+    y_label: &str,
+    fs: f64,
+    signals: &[(&str, &[f64])],
+) -> Result<(), PlotError> {
+    let series = || -> Result<Vec<Series>, String> {
+        if !(fs.is_finite() && fs > 0.0) {
+            return Err(format!("sampling frequency {fs} Hz is not positive"));
+        }
+        signals
+            .iter()
+            .map(|&(label, signal)| {
+                if signal.iter().any(|v| !v.is_finite()) {
+                    return Err(format!("signal '{label}' has non-finite samples"));
+                }
+                let (x, y) = amplitude_spectrum(signal, fs);
+                Ok(Series {
+                    label: label.into(),
+                    x,
+                    y,
+                })
+            })
+            .collect()
+    };
+    let plot = series().and_then(|s| {
+        let p = Lines::new(title, "frequency [Hz]", y_label, s.into(), true, 0.0)?;
+        let (xa, ya) = render::fit_axes(&p.series, true, true, 0.0)?;
+        Ok(Lines { xa, ya, ..p })
+    });
+    render::save(path.as_ref(), plot)
+}
+
+/// A one- or two-panel figure of lines.
+struct Lines<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    y_label: &'a str,
+    series: Cow<'a, [Series]>,
+    xa: Axis,
+    ya: Axis,
+    stroke: u32,
+    /// The zoom panel's axes.
+    zoom: Option<(Axis, Axis)>,
+}
+
+impl<'a> Lines<'a> {
+    fn new(
+        title: &'a str,
+        x_label: &'a str,
+        y_label: &'a str,
+        series: Cow<'a, [Series]>,
+        x_log: bool,
+        x_pad: f64,
+    ) -> Result<Self, String> {
+        render::check_series(&series)?;
+        let (xa, ya) = render::fit_axes(&series, x_log, false, x_pad)?;
+        Ok(Lines {
+            title,
+            x_label,
+            y_label,
+            series,
+            xa,
+            ya,
+            stroke: 2,
+            zoom: None,
+        })
+    }
+
+    fn panel<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        caption: Option<&str>,
+        (xa, ya): (Axis, Axis),
+        shade: Option<(f64, f64)>,
+        window: Option<(f64, f64)>,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let panel = LinePanel {
+            caption,
+            labels: (self.x_label, self.y_label),
+            series: &self.series,
+            axes: (xa, ya),
+            opts: LineOpts {
+                stroke: self.stroke,
+                window,
+                legend: self.series.len() > 1,
+            },
+            shade,
+        };
+        match (xa.log, ya.log) {
+            (false, false) => panel.draw(area, xa.lo..xa.hi, ya.lo..ya.hi),
+            (false, true) => panel.draw(area, xa.lo..xa.hi, (ya.lo..ya.hi).log_scale()),
+            (true, false) => panel.draw(area, (xa.lo..xa.hi).log_scale(), ya.lo..ya.hi),
+            (true, true) => {
+                panel.draw(area, (xa.lo..xa.hi).log_scale(), (ya.lo..ya.hi).log_scale())
+            }
+        }
+    }
+}
+
+impl Plot for Lines<'_> {
+    fn size(&self) -> (u32, u32) {
+        match self.zoom {
+            Some(_) => render::SIZE_TWO_PANELS,
+            None => render::SIZE,
+        }
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let area = render::titled(root, self.title)?;
+        let full = (self.xa, self.ya);
+        let Some((zx, zy)) = self.zoom else {
+            return self.panel(&area, None, full, None, None);
+        };
+        let (top, bottom) = area.split_vertically(area.dim_in_pixel().1 / 2);
+        self.panel(&top, None, full, Some((zx.lo, zx.hi)), None)?;
+        let caption = format!("zoom: {} to {}", render::tick(&zx.lo), render::tick(&zx.hi));
+        self.panel(
+            &bottom,
+            Some(&caption),
+            (zx, zy),
+            None,
+            Some((zx.lo, zx.hi)),
+        )
+    }
+}
+
+/// One panel of lines, whatever its axis kinds.
+pub(crate) struct LinePanel<'s> {
+    pub caption: Option<&'s str>,
+    pub labels: (&'s str, &'s str),
+    pub series: &'s [Series],
+    pub axes: (Axis, Axis),
+    pub opts: LineOpts,
+    /// An x window to shade, marking what a zoom panel shows.
+    pub shade: Option<(f64, f64)>,
+}
+
+impl LinePanel<'_> {
+    pub fn draw<DB, XS, YS>(&self, area: &DrawingArea<DB, Shift>, xs: XS, ys: YS) -> DrawResult
+    where
+        DB: DrawingBackend,
+        DB::ErrorType: 'static,
+        XS: AsRangedCoord<Value = f64>,
+        YS: AsRangedCoord<Value = f64>,
+        XS::CoordDescType: ValueFormatter<f64>,
+        YS::CoordDescType: ValueFormatter<f64>,
+    {
+        let mut chart = render::panel(area, self.caption).build_cartesian_2d(xs, ys)?;
+        render::mesh(&mut chart, self.labels.0, self.labels.1)?;
+        if let Some((a, b)) = self.shade {
+            let ya = self.axes.1;
+            chart.draw_series([Rectangle::new(
+                [(a, ya.lo), (b, ya.hi)],
+                BLACK.mix(0.08).filled(),
+            )])?;
+        }
+        render::draw_lines(&mut chart, self.series, self.axes, self.opts)
+    }
+}

@@ -1,0 +1,330 @@
+//! What every plot shares: the bundled font, the output format, the atomic write, styles.
+
+use std::error::Error;
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::coord::ranged1d::ValueFormatter;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::axis::{self, Axis};
+use crate::{PlotError, Series};
+
+/// Errors from drawing; both backends' errors fit, so one plot body serves PNG and SVG.
+pub(crate) type DrawResult = Result<(), Box<dyn Error + Send + Sync>>;
+
+/// Single-panel figures; two-panel ones are taller so each panel keeps its height.
+pub(crate) const SIZE: (u32, u32) = (1000, 600);
+pub(crate) const SIZE_TWO_PANELS: (u32, u32) = (1000, 900);
+
+pub(crate) const FONT: &str = "sans-serif";
+const FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// Distinguishable line colours (Tableau 10), cycled.
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+pub(crate) fn colour(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
+/// A figure ready to draw on any plotters backend.
+pub(crate) trait Plot {
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static;
+}
+
+enum Format {
+    Png,
+    Svg,
+}
+
+/// Checks the format, then draws `plot` (or reports why its data cannot be drawn) to a
+/// temporary file in the destination's folder and renames it over `path`.
+pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), PlotError> {
+    let format = match path.extension().and_then(|e| e.to_str()) {
+        Some(e) if e.eq_ignore_ascii_case("png") => Format::Png,
+        Some(e) if e.eq_ignore_ascii_case("svg") => Format::Svg,
+        _ => return Err(PlotError::Format { path: path.into() }),
+    };
+    let plot = plot.map_err(|reason| PlotError::Data {
+        path: path.into(),
+        reason,
+    })?;
+    let draw_err = |e: Box<dyn Error + Send + Sync>| PlotError::Draw {
+        path: path.into(),
+        reason: e.to_string(),
+    };
+    register_font().map_err(draw_err)?;
+    let io_err = |source| PlotError::Io {
+        path: path.into(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    // The bitmap backend picks its encoder from the name, so the temporary keeps the extension.
+    let suffix = match format {
+        Format::Png => ".png",
+        Format::Svg => ".svg",
+    };
+    let tmp = tempfile::Builder::new()
+        .prefix(".plot-")
+        .suffix(suffix)
+        .tempfile_in(dir)
+        .map_err(io_err)?;
+    let size = plot.size();
+    match format {
+        Format::Png => draw_on(BitMapBackend::new(tmp.path(), size), &plot),
+        Format::Svg => draw_on(SVGBackend::new(tmp.path(), size), &plot),
+    }
+    .map_err(draw_err)?;
+    // Temporary files are private (0600); a plot should be as readable as any other output.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o644))
+            .map_err(io_err)?;
+    }
+    tmp.persist(path).map_err(|e| io_err(e.error))?;
+    Ok(())
+}
+
+fn draw_on<DB: DrawingBackend>(backend: DB, plot: &impl Plot) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    let root = backend.into_drawing_area();
+    root.fill(&WHITE)?;
+    plot.draw(&root)?;
+    root.present()?;
+    Ok(())
+}
+
+/// Registers the bundled font once per process as plotters' "sans-serif", which is also the
+/// family plotters' defaults ask for.
+fn register_font() -> DrawResult {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err("the bundled font could not be loaded".into())
+    }
+}
+
+/// The area below a figure title.
+pub(crate) fn titled<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    title: &str,
+) -> Result<DrawingArea<DB, Shift>, Box<dyn Error + Send + Sync>>
+where
+    DB::ErrorType: 'static,
+{
+    Ok(root.titled(title, (FONT, 26))?)
+}
+
+/// A chart builder with the margins every panel uses; `caption` names a panel of a figure.
+pub(crate) fn panel<'a, 'b, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: Option<&str>,
+) -> ChartBuilder<'a, 'b, DB> {
+    let mut b = ChartBuilder::on(area);
+    b.margin(14).x_label_area_size(55).y_label_area_size(85);
+    if let Some(c) = caption {
+        b.caption(c, (FONT, 18));
+    }
+    b
+}
+
+/// Grid, ticks and axis descriptions.
+pub(crate) fn mesh<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    x_label: &str,
+    y_label: &str,
+) -> DrawResult
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .axis_desc_style((FONT, 18))
+        .label_style((FONT, 15))
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .light_line_style(BLACK.mix(0.04))
+        .bold_line_style(BLACK.mix(0.12))
+        .draw()?;
+    Ok(())
+}
+
+/// Tick labels: plain decimals in a middle range, otherwise scientific (plotters' own
+/// formatter would print 1e-6 as "0.0" on a log axis).
+pub(crate) fn tick(v: &f64) -> String {
+    let v = *v;
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if (1e-3..1e5).contains(&a) {
+        trim_zeros(&format!("{v:.6}")).into()
+    } else {
+        let s = format!("{v:.3e}");
+        match s.split_once('e') {
+            Some((m, e)) => format!("{}e{e}", trim_zeros(m)),
+            None => s,
+        }
+    }
+}
+
+fn trim_zeros(s: &str) -> &str {
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.')
+    } else {
+        s
+    }
+}
+
+/// How [`draw_lines`] draws: line width, the x window lines are cut to, and whether to add a
+/// legend.
+#[derive(Clone, Copy)]
+pub(crate) struct LineOpts {
+    pub stroke: u32,
+    pub window: Option<(f64, f64)>,
+    pub legend: bool,
+}
+
+/// Draws each series as lines (gaps where points are not drawable) and, if asked, a legend in
+/// the emptiest corner.
+pub(crate) fn draw_lines<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    series: &[Series],
+    (xa, ya): (Axis, Axis),
+    opts: LineOpts,
+) -> DrawResult
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let LineOpts {
+        stroke,
+        window,
+        legend,
+    } = opts;
+    for (i, s) in series.iter().enumerate() {
+        let style = colour(i).stroke_width(stroke);
+        let mut runs = axis::runs(&s.x, &s.y, xa, ya, window).into_iter();
+        // The first (possibly empty) run carries the legend entry.
+        let anno = chart.draw_series(LineSeries::new(runs.next().unwrap_or_default(), style))?;
+        if legend {
+            anno.label(s.label.as_str())
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], style));
+        }
+        for run in runs {
+            chart.draw_series(LineSeries::new(run, style))?;
+        }
+    }
+    if legend {
+        let inside = |x: f64| window.is_none_or(|(a, b)| (a..=b).contains(&x));
+        let points = series
+            .iter()
+            .flat_map(|s| s.x.iter().copied().zip(s.y.iter().copied()))
+            .filter(|&(x, _)| inside(x));
+        legend_box(chart, axis::legend_corner(points, xa, ya, series.len()))?;
+    }
+    Ok(())
+}
+
+/// The legend, framed and mostly opaque so lines under it do not garble the labels.
+pub(crate) fn legend_box<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    position: plotters::chart::SeriesLabelPosition,
+) -> DrawResult
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    chart
+        .configure_series_labels()
+        .position(position)
+        .margin(12)
+        .label_font((FONT, 16))
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK.mix(0.5))
+        .draw()?;
+    Ok(())
+}
+
+/// Checks the series a line plot gets: at least one, each with as many `x` as `y` and at
+/// least one point.
+pub(crate) fn check_series(series: &[Series]) -> Result<(), String> {
+    if series.is_empty() {
+        return Err("no series to plot".into());
+    }
+    for s in series {
+        if s.x.len() != s.y.len() {
+            return Err(format!(
+                "series '{}' has {} x values but {} y values",
+                s.label,
+                s.x.len(),
+                s.y.len()
+            ));
+        }
+        if s.x.is_empty() {
+            return Err(format!("series '{}' is empty", s.label));
+        }
+    }
+    Ok(())
+}
+
+/// Fits both axes to all series; an error when nothing at all is drawable.
+pub(crate) fn fit_axes(
+    series: &[Series],
+    x_log: bool,
+    y_log: bool,
+    x_pad: f64,
+) -> Result<(Axis, Axis), String> {
+    let drawable = |s: &Series| {
+        s.x.iter()
+            .zip(&s.y)
+            .filter(|&(&x, &y)| Axis::drawable(x_log, x) && Axis::drawable(y_log, y))
+            .map(|(&x, &y)| (x, y))
+            .collect::<Vec<_>>()
+    };
+    let points: Vec<(f64, f64)> = series.iter().flat_map(drawable).collect();
+    let xa = Axis::fit(points.iter().map(|p| p.0), x_log, x_pad);
+    let ya = Axis::fit(points.iter().map(|p| p.1), y_log, 0.05);
+    match (xa, ya) {
+        (Some(xa), Some(ya)) => Ok((xa, ya)),
+        _ => Err(format!(
+            "no drawable points (all are non-finite{})",
+            if x_log || y_log {
+                " or not positive on a log axis"
+            } else {
+                ""
+            }
+        )),
+    }
+}

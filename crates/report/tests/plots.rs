@@ -1,0 +1,271 @@
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+
+use sysid_report::{
+    amplitude_spectrum, bode, correlation, spectrum, time_series, training_curves, xy, BodeSeries,
+    PlotError, Series,
+};
+
+fn series(label: &str, n: usize, f: impl Fn(f64) -> f64) -> Series {
+    let x: Vec<f64> = (0..n).map(|i| i as f64 * 0.01).collect();
+    let y = x.iter().map(|&t| f(t)).collect();
+    Series {
+        label: label.into(),
+        x,
+        y,
+    }
+}
+
+fn two_series() -> Vec<Series> {
+    vec![
+        series("measured", 500, |t| (2.0 * PI * t).sin()),
+        series("model", 500, |t| 0.9 * (2.0 * PI * t).sin()),
+    ]
+}
+
+/// Width and height from the PNG signature and IHDR chunk.
+fn png_size(path: &Path) -> (u32, u32) {
+    let b = std::fs::read(path).unwrap();
+    assert_eq!(
+        &b[..8],
+        b"\x89PNG\r\n\x1a\n",
+        "{} is not a PNG",
+        path.display()
+    );
+    assert_eq!(&b[12..16], b"IHDR");
+    let be = |i: usize| u32::from_be_bytes(b[i..i + 4].try_into().unwrap());
+    (be(16), be(20))
+}
+
+/// Draws `plot` as PNG and SVG in a fresh folder; checks the PNG size, that the SVG holds
+/// every `text`, and that no temporary file is left behind.
+fn check_both(size: (u32, u32), texts: &[&str], plot: impl Fn(&Path) -> Result<(), PlotError>) {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("plot.png");
+    let svg = dir.path().join("plot.svg");
+    plot(&png).unwrap();
+    plot(&svg).unwrap();
+    assert_eq!(png_size(&png), size);
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg"), "not an SVG");
+    for t in texts {
+        assert!(text.contains(t), "SVG lacks {t:?}");
+    }
+    assert_eq!(files_in(dir.path()), vec![png, svg]);
+}
+
+fn files_in(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn time_series_with_and_without_zoom() {
+    let s = two_series();
+    let texts = [
+        "Step response",
+        "time [s]",
+        "angle [rad]",
+        "measured",
+        "model",
+    ];
+    check_both((1000, 600), &texts, |p| {
+        time_series(p, "Step response", "time [s]", "angle [rad]", &s, None)
+    });
+    check_both((1000, 900), &[texts.as_slice(), &["zoom"]].concat(), |p| {
+        time_series(
+            p,
+            "Step response",
+            "time [s]",
+            "angle [rad]",
+            &s,
+            Some((1.0, 1.5)),
+        )
+    });
+}
+
+#[test]
+fn xy_plot() {
+    let s = vec![series("hysteresis", 300, |t| t * t)];
+    check_both((1000, 600), &["Target vs input", "input [V]"], |p| {
+        xy(p, "Target vs input", "input [V]", "target [rad]", &s)
+    });
+}
+
+#[test]
+fn training_curves_on_a_log_axis() {
+    let curve = |label: &str, scale: f64| Series {
+        label: label.into(),
+        x: (1..=100).map(f64::from).collect(),
+        y: (1..=100).map(|e| scale / f64::from(e).powi(2)).collect(),
+    };
+    let s = vec![curve("training", 1.0), curve("validation", 2.0)];
+    check_both(
+        (1000, 600),
+        &["Training", "MSE [rad²]", "training", "validation"],
+        |p| training_curves(p, "Training", "MSE [rad²]", &s),
+    );
+}
+
+#[test]
+fn spectrum_plot() {
+    let fs = 100.0;
+    let u: Vec<f64> = (0..1024)
+        .map(|i| (2.0 * PI * 5.0 * i as f64 / fs).sin())
+        .collect();
+    let y: Vec<f64> = u.iter().map(|v| 0.5 * v).collect();
+    check_both(
+        (1000, 600),
+        &["Spectra", "frequency [Hz]", "input", "output"],
+        |p| {
+            spectrum(
+                p,
+                "Spectra",
+                "amplitude [V]",
+                fs,
+                &[("input", &u), ("output", &y)],
+            )
+        },
+    );
+}
+
+#[test]
+fn bode_plot() {
+    let freq: Vec<f64> = (0..200)
+        .map(|i| 10f64.powf(-1.0 + 3.0 * i as f64 / 199.0))
+        .collect();
+    let response = |label: &str, pole: f64| BodeSeries {
+        label: label.into(),
+        magnitude_db: freq
+            .iter()
+            .map(|f| -10.0 * (1.0 + (f / pole).powi(2)).log10())
+            .collect(),
+        phase_deg: freq
+            .iter()
+            .map(|f| -(f / pole).atan().to_degrees())
+            .collect(),
+        freq_hz: freq.clone(),
+    };
+    let r = vec![response("identified", 10.0), response("physical", 12.0)];
+    check_both(
+        (1000, 900),
+        &[
+            "Bode",
+            "magnitude [dB]",
+            "phase [deg]",
+            "identified",
+            "physical",
+        ],
+        |p| bode(p, "Bode", &r),
+    );
+}
+
+#[test]
+fn correlation_plot() {
+    let lags: Vec<i64> = (-20..=20).collect();
+    let values: Vec<f64> = lags
+        .iter()
+        .map(|&l| if l == 0 { 1.0 } else { 0.05 / l as f64 })
+        .collect();
+    check_both(
+        (1000, 600),
+        &[
+            "Residual autocorrelation",
+            "lag [samples]",
+            "confidence band",
+        ],
+        |p| correlation(p, "Residual autocorrelation", &lags, &values, 0.1),
+    );
+}
+
+#[test]
+fn sine_spectrum_peaks_at_its_frequency_with_its_amplitude() {
+    let (fs, f0, a, n) = (200.0, 12.5, 1.7, 1600);
+    let signal: Vec<f64> = (0..n)
+        .map(|i| 0.3 + a * (2.0 * PI * f0 * i as f64 / fs).sin())
+        .collect();
+    let (freqs, amps) = amplitude_spectrum(&signal, fs);
+    assert_eq!(freqs.len(), n / 2 + 1);
+    let peak = (1..amps.len())
+        .max_by(|&i, &j| amps[i].total_cmp(&amps[j]))
+        .unwrap();
+    assert!(
+        (freqs[peak] - f0).abs() < 1e-9,
+        "peak at {} Hz",
+        freqs[peak]
+    );
+    assert!((amps[peak] - a).abs() < 1e-9, "amplitude {}", amps[peak]);
+    assert!((amps[0] - 0.3).abs() < 1e-9, "DC {}", amps[0]);
+    assert_eq!(amplitude_spectrum(&[], fs), (vec![], vec![]));
+}
+
+#[test]
+fn constant_and_gappy_series_still_plot() {
+    let mut gappy = series("gappy", 100, |t| t);
+    gappy.y[10] = f64::NAN;
+    gappy.y[20] = f64::INFINITY;
+    let constant = series("constant", 100, |_| 2.0);
+    check_both((1000, 600), &["gaps"], |p| {
+        time_series(
+            p,
+            "gaps",
+            "t [s]",
+            "y [-]",
+            &[gappy.clone(), constant.clone()],
+            None,
+        )
+    });
+}
+
+#[test]
+fn bad_input_is_an_error_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = two_series();
+    let pdf = dir.path().join("plot.pdf");
+    let e = time_series(&pdf, "t", "x", "y", &s, None).unwrap_err();
+    assert!(matches!(e, PlotError::Format { .. }), "{e}");
+    assert!(e.to_string().contains("plot.pdf"), "{e}");
+    let no_ext = dir.path().join("plot");
+    assert!(matches!(
+        xy(&no_ext, "t", "x", "y", &s),
+        Err(PlotError::Format { .. })
+    ));
+
+    let png = dir.path().join("plot.png");
+    let data_err = |r: Result<(), PlotError>| match r {
+        Err(e @ PlotError::Data { .. }) => assert!(e.to_string().contains("plot.png"), "{e}"),
+        other => panic!("expected a data error, got {other:?}"),
+    };
+    data_err(time_series(&png, "t", "x", "y", &[], None));
+    let empty = Series {
+        label: "empty".into(),
+        x: vec![],
+        y: vec![],
+    };
+    data_err(xy(&png, "t", "x", "y", &[empty]));
+    let ragged = Series {
+        label: "ragged".into(),
+        x: vec![1.0, 2.0],
+        y: vec![1.0],
+    };
+    data_err(xy(&png, "t", "x", "y", &[ragged]));
+    let nan = series("nan", 10, |_| f64::NAN);
+    data_err(time_series(&png, "t", "x", "y", &[nan], None));
+    data_err(time_series(&png, "t", "x", "y", &s, Some((100.0, 200.0))));
+    data_err(time_series(&png, "t", "x", "y", &s, Some((2.0, 1.0))));
+    let zeros = series("zero", 10, |_| 0.0);
+    data_err(training_curves(&png, "t", "MSE", &[zeros]));
+    data_err(spectrum(&png, "t", "A", 0.0, &[("u", &[1.0, 2.0])]));
+    data_err(spectrum(&png, "t", "A", 10.0, &[("u", &[1.0, f64::NAN])]));
+    data_err(spectrum(&png, "t", "A", 10.0, &[]));
+    data_err(bode(&png, "t", &[]));
+    data_err(correlation(&png, "t", &[0, 1], &[1.0], 0.1));
+    data_err(correlation(&png, "t", &[], &[], 0.1));
+    data_err(correlation(&png, "t", &[0], &[1.0], f64::NAN));
+    // Nothing was written, not even a temporary.
+    assert!(files_in(dir.path()).is_empty());
+}
