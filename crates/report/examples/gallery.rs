@@ -61,12 +61,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             &series,
             Some((1.0, 2.5)),
         )?;
+        // A sine sweep of the input against a lagging response draws loops.
+        let sweep: Vec<f64> = t
+            .iter()
+            .map(|&t| (2.0 * PI * (0.2 + 0.1 * t) * t).sin())
+            .collect();
+        let lagged: Vec<f64> = (0..sweep.len())
+            .map(|i| 0.8 * sweep[i.saturating_sub(40)] + 0.05 * (i as f64 * 0.37).sin())
+            .collect();
+        let static_gain: Vec<f64> = sweep.iter().map(|v| 0.8 * v).collect();
         xy(
             file("xy"),
             "Pitch angle vs motor input",
             "input [V]",
             "angle [rad]",
-            &[line("measured", &u, &y), line("model", &u, &model)],
+            &[
+                line("measured", &sweep, &lagged),
+                line("static gain", &sweep, &static_gain),
+            ],
         )?;
         spectrum(
             file("spectrum"),

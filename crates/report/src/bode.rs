@@ -7,7 +7,7 @@ use plotters::prelude::*;
 
 use crate::axis::Axis;
 use crate::lines::LinePanel;
-use crate::render::{self, DrawResult, LineOpts, Plot};
+use crate::render::{self, DrawResult, Plot};
 use crate::{BodeSeries, PlotError, Series};
 
 /// A Bode diagram: magnitude in dB above, phase in degrees below, frequency in Hz on a log axis.
@@ -93,20 +93,18 @@ impl Plot for Bode<'_> {
             (&bottom, "phase [deg]", &self.phase, self.phase_axes, false),
         ];
         for (area, y_label, series, (xa, ya), legend) in panels {
-            let panel = LinePanel {
+            LinePanel {
                 caption: None,
                 labels: ("frequency [Hz]", y_label),
                 series,
                 axes: (xa, ya),
-                opts: LineOpts {
-                    stroke: 2,
-                    window: None,
-                    // The magnitude panel's legend names the lines of both.
-                    legend: legend && series.len() > 1,
-                },
+                stroke: 2,
+                window: None,
+                // The magnitude panel's legend names the lines of both.
+                legend: legend && series.len() > 1,
                 shade: None,
-            };
-            panel.draw(area, (xa.lo..xa.hi).log_scale(), ya.lo..ya.hi)?;
+            }
+            .draw(area)?;
         }
         Ok(())
     }

@@ -77,7 +77,14 @@ impl Plot for Correlation<'_> {
         DB::ErrorType: 'static,
     {
         let area = render::titled(root, self.title)?;
+        let band_label = format!("±{} confidence band", significant(self.band, 3));
+        let labels = ["correlation", band_label.as_str()];
+        let size = render::legend_size(&area, &labels, render::plot_size(&area, false));
+        let b = self.band;
         let (xa, ya) = (self.xa, self.ya);
+        let mut points = self.stems.clone();
+        points.extend([(xa.lo, b), (xa.hi, b), (xa.lo, -b), (xa.hi, -b)]);
+        let (position, ya) = axis::legend_place(points, xa, ya, size);
         let mut chart =
             render::panel(&area, None).build_cartesian_2d(xa.lo..xa.hi, ya.lo..ya.hi)?;
         render::mesh(&mut chart, "lag [samples]", "correlation")?;
@@ -100,17 +107,19 @@ impl Plot for Correlation<'_> {
             let line = [(xa.lo, sign * self.band), (xa.hi, sign * self.band)];
             let anno = chart.draw_series(DashedLineSeries::new(line, 8, 6, limit))?;
             if i == 0 {
-                anno.label(format!("±{} confidence band", render::tick(&self.band)))
+                anno.label(band_label.as_str())
                     .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], limit));
             }
         }
-        let mut points = self.stems.clone();
-        points.extend([
-            (xa.lo, self.band),
-            (xa.hi, self.band),
-            (xa.lo, -self.band),
-            (xa.hi, -self.band),
-        ]);
-        render::legend_box(&mut chart, axis::legend_corner(points, xa, ya, 2))
+        render::legend_box(&mut chart, position)
     }
+}
+
+/// `v` rounded to `digits` significant digits, for a legend.
+fn significant(v: f64, digits: i32) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let decimals = (digits - 1 - v.abs().log10().floor() as i32).max(0) as usize;
+    format!("{v:.decimals$}")
 }

@@ -8,6 +8,7 @@
 //! Axis ranges ignore non-finite values (and non-positive ones on log axes), which draw as gaps.
 
 mod axis;
+mod bitmap;
 mod bode;
 mod correlation;
 mod lines;

@@ -7,7 +7,7 @@ use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::axis::Axis;
+use crate::axis::{self, Axis};
 use crate::render::{self, DrawResult, LineOpts, Plot};
 use crate::{amplitude_spectrum, PlotError, Series};
 
@@ -77,6 +77,7 @@ pub fn training_curves(
 
 /// Single-sided amplitude spectra ([`amplitude_spectrum`]) of signals sampled at `fs` Hz, on
 /// log-log axes (the DC bin is left out). `y_label` names the amplitude and its unit.
+/// Amplitudes more than 12 decades below the highest are drawn at that floor.
 pub fn spectrum(
     path: impl AsRef<Path>,
     title: &str,
@@ -103,13 +104,23 @@ pub fn spectrum(
             })
             .collect()
     };
-    let plot = series().and_then(|s| {
+    let plot = series().and_then(|mut s| {
+        // An exactly periodic (simulated) signal has bins of rounding noise near 1e-17 that
+        // would take over a log axis; draw anything that far below the peak at the floor.
+        let peak = s.iter().flat_map(|s| &s.y).fold(0.0_f64, |m, &a| m.max(a));
+        let floor = peak * SPECTRUM_RANGE;
+        for a in s.iter_mut().flat_map(|s| &mut s.y) {
+            *a = a.max(floor);
+        }
         let p = Lines::new(title, "frequency [Hz]", y_label, s.into(), true, 0.0)?;
         let (xa, ya) = render::fit_axes(&p.series, true, true, 0.0)?;
         Ok(Lines { xa, ya, ..p })
     });
     render::save(path.as_ref(), plot)
 }
+
+/// The shown range of a spectrum, as the ratio of its floor to its peak.
+const SPECTRUM_RANGE: f64 = 1e-12;
 
 /// A one- or two-panel figure of lines.
 struct Lines<'a> {
@@ -151,33 +162,24 @@ impl<'a> Lines<'a> {
         &self,
         area: &DrawingArea<DB, Shift>,
         caption: Option<&str>,
-        (xa, ya): (Axis, Axis),
+        axes: (Axis, Axis),
         shade: Option<(f64, f64)>,
         window: Option<(f64, f64)>,
     ) -> DrawResult
     where
         DB::ErrorType: 'static,
     {
-        let panel = LinePanel {
+        LinePanel {
             caption,
             labels: (self.x_label, self.y_label),
             series: &self.series,
-            axes: (xa, ya),
-            opts: LineOpts {
-                stroke: self.stroke,
-                window,
-                legend: self.series.len() > 1,
-            },
+            axes,
+            stroke: self.stroke,
+            window,
+            legend: self.series.len() > 1,
             shade,
-        };
-        match (xa.log, ya.log) {
-            (false, false) => panel.draw(area, xa.lo..xa.hi, ya.lo..ya.hi),
-            (false, true) => panel.draw(area, xa.lo..xa.hi, (ya.lo..ya.hi).log_scale()),
-            (true, false) => panel.draw(area, (xa.lo..xa.hi).log_scale(), ya.lo..ya.hi),
-            (true, true) => {
-                panel.draw(area, (xa.lo..xa.hi).log_scale(), (ya.lo..ya.hi).log_scale())
-            }
         }
+        .draw(area)
     }
 }
 
@@ -200,7 +202,7 @@ impl Plot for Lines<'_> {
         };
         let (top, bottom) = area.split_vertically(area.dim_in_pixel().1 / 2);
         self.panel(&top, None, full, Some((zx.lo, zx.hi)), None)?;
-        let caption = format!("zoom: {} to {}", render::tick(&zx.lo), render::tick(&zx.hi));
+        let caption = format!("zoom: {} to {}", render::tick(zx.lo), render::tick(zx.hi));
         self.panel(
             &bottom,
             Some(&caption),
@@ -217,13 +219,55 @@ pub(crate) struct LinePanel<'s> {
     pub labels: (&'s str, &'s str),
     pub series: &'s [Series],
     pub axes: (Axis, Axis),
-    pub opts: LineOpts,
+    pub stroke: u32,
+    /// The x window lines are cut to (a zoom panel's).
+    pub window: Option<(f64, f64)>,
+    pub legend: bool,
     /// An x window to shade, marking what a zoom panel shows.
     pub shade: Option<(f64, f64)>,
 }
 
 impl LinePanel<'_> {
-    pub fn draw<DB, XS, YS>(&self, area: &DrawingArea<DB, Shift>, xs: XS, ys: YS) -> DrawResult
+    pub fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let (xa, ya) = self.axes;
+        let legend = self.legend.then(|| {
+            let labels: Vec<&str> = self.series.iter().map(|s| s.label.as_str()).collect();
+            let plot = render::plot_size(area, self.caption.is_some());
+            let size = render::legend_size(area, &labels, plot);
+            let inside = |x: f64| self.window.is_none_or(|(a, b)| (a..=b).contains(&x));
+            let points = self
+                .series
+                .iter()
+                .flat_map(|s| s.x.iter().copied().zip(s.y.iter().copied()))
+                .filter(|&(x, _)| inside(x));
+            axis::legend_place(points, xa, ya, size)
+        });
+        let ya = legend.as_ref().map_or(ya, |l| l.1);
+        let opts = LineOpts {
+            stroke: self.stroke,
+            window: self.window,
+            legend: legend.map(|l| l.0),
+        };
+        let (x, y) = (xa.lo..xa.hi, ya.lo..ya.hi);
+        match (xa.log, ya.log) {
+            (false, false) => self.draw_on(area, x, y, ya, opts),
+            (false, true) => self.draw_on(area, x, y.log_scale(), ya, opts),
+            (true, false) => self.draw_on(area, x.log_scale(), y, ya, opts),
+            (true, true) => self.draw_on(area, x.log_scale(), y.log_scale(), ya, opts),
+        }
+    }
+
+    fn draw_on<DB, XS, YS>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        xs: XS,
+        ys: YS,
+        ya: Axis,
+        opts: LineOpts,
+    ) -> DrawResult
     where
         DB: DrawingBackend,
         DB::ErrorType: 'static,
@@ -235,12 +279,11 @@ impl LinePanel<'_> {
         let mut chart = render::panel(area, self.caption).build_cartesian_2d(xs, ys)?;
         render::mesh(&mut chart, self.labels.0, self.labels.1)?;
         if let Some((a, b)) = self.shade {
-            let ya = self.axes.1;
             chart.draw_series([Rectangle::new(
                 [(a, ya.lo), (b, ya.hi)],
                 BLACK.mix(0.08).filled(),
             )])?;
         }
-        render::draw_lines(&mut chart, self.series, self.axes, self.opts)
+        render::draw_lines(&mut chart, self.series, (self.axes.0, ya), opts)
     }
 }

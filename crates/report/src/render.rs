@@ -4,11 +4,13 @@ use std::error::Error;
 use std::path::Path;
 use std::sync::OnceLock;
 
+use plotters::chart::SeriesLabelPosition;
 use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::axis::{self, Axis};
+use crate::bitmap::SegmentedLines;
 use crate::{PlotError, Series};
 
 /// Errors from drawing; both backends' errors fit, so one plot body serves PNG and SVG.
@@ -87,7 +89,7 @@ pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), 
         .map_err(io_err)?;
     let size = plot.size();
     match format {
-        Format::Png => draw_on(BitMapBackend::new(tmp.path(), size), &plot),
+        Format::Png => draw_on(SegmentedLines(BitMapBackend::new(tmp.path(), size)), &plot),
         Format::Svg => draw_on(SVGBackend::new(tmp.path(), size), &plot),
     }
     .map_err(draw_err)?;
@@ -135,7 +137,49 @@ pub(crate) fn titled<'a, DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    Ok(root.titled(title, (FONT, 26))?)
+    // ab_glyph places glyphs from the top of the area: a margin keeps the title off the edge.
+    Ok(root.margin(10, 0, 0, 0).titled(title, (FONT, 26))?)
+}
+
+const MARGIN: u32 = 14;
+const MARGIN_RIGHT: u32 = 30;
+const X_LABEL_AREA: u32 = 55;
+const Y_LABEL_AREA: u32 = 85;
+const CAPTION_SIZE: u32 = 18;
+const LEGEND_FONT: u32 = 16;
+
+/// The pixel size of the plotting area that [`panel`] leaves inside `area`.
+pub(crate) fn plot_size<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    caption: bool,
+) -> (f64, f64) {
+    let (w, h) = area.dim_in_pixel();
+    let caption = if caption { CAPTION_SIZE * 2 } else { 0 };
+    let w = w.saturating_sub(Y_LABEL_AREA + MARGIN + MARGIN_RIGHT);
+    let h = h.saturating_sub(X_LABEL_AREA + 2 * MARGIN + caption);
+    (f64::from(w.max(1)), f64::from(h.max(1)))
+}
+
+/// The legend box for `labels` as a fraction of a plotting area of `plot` pixels.
+pub(crate) fn legend_size<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    labels: &[&str],
+    plot: (f64, f64),
+) -> (f64, f64)
+where
+    DB::ErrorType: 'static,
+{
+    let style = TextStyle::from((FONT, LEGEND_FONT));
+    let text = labels
+        .iter()
+        .filter_map(|l| area.estimate_text_size(l, &style).ok())
+        .map(|(w, _)| w)
+        .max()
+        .unwrap_or(0);
+    // Marker, padding and the distance from the frame, as configured in `legend_box`.
+    let w = f64::from(text) + 30.0 + 2.0 * 12.0 + 10.0;
+    let h = labels.len() as f64 * 20.0 + 2.0 * 12.0 + 10.0;
+    ((w / plot.0).min(1.0), (h / plot.1).min(1.0))
 }
 
 /// A chart builder with the margins every panel uses; `caption` names a panel of a figure.
@@ -144,9 +188,13 @@ pub(crate) fn panel<'a, 'b, DB: DrawingBackend>(
     caption: Option<&str>,
 ) -> ChartBuilder<'a, 'b, DB> {
     let mut b = ChartBuilder::on(area);
-    b.margin(14).x_label_area_size(55).y_label_area_size(85);
+    // The wider right margin leaves room for half of the last x tick label.
+    b.margin(MARGIN)
+        .margin_right(MARGIN_RIGHT)
+        .x_label_area_size(X_LABEL_AREA)
+        .y_label_area_size(Y_LABEL_AREA);
     if let Some(c) = caption {
-        b.caption(c, (FONT, 18));
+        b.caption(c, (FONT, CAPTION_SIZE));
     }
     b
 }
@@ -163,24 +211,36 @@ where
     X: Ranged<ValueType = f64> + ValueFormatter<f64>,
     Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
+    let (x, y) = (chart.x_range(), chart.y_range());
+    let x_tick = |v: &f64| tick(snap_zero(*v, x.start, x.end));
+    let y_tick = |v: &f64| tick(snap_zero(*v, y.start, y.end));
     chart
         .configure_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
         .axis_desc_style((FONT, 18))
         .label_style((FONT, 15))
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
+        .x_label_formatter(&x_tick)
+        .y_label_formatter(&y_tick)
         .light_line_style(BLACK.mix(0.04))
         .bold_line_style(BLACK.mix(0.12))
         .draw()?;
     Ok(())
 }
 
+/// Zero for a tick that is zero but for rounding (plotters steps ticks by adding, so a tick
+/// at 0 can come out as -2.2e-16). Only a range that spans zero has such a tick.
+fn snap_zero(v: f64, lo: f64, hi: f64) -> f64 {
+    if lo <= 0.0 && hi >= 0.0 && v.abs() < (hi - lo) * 1e-9 {
+        0.0
+    } else {
+        v
+    }
+}
+
 /// Tick labels: plain decimals in a middle range, otherwise scientific (plotters' own
 /// formatter would print 1e-6 as "0.0" on a log axis).
-pub(crate) fn tick(v: &f64) -> String {
-    let v = *v;
+pub(crate) fn tick(v: f64) -> String {
     let a = v.abs();
     if a == 0.0 {
         "0".into()
@@ -203,17 +263,16 @@ fn trim_zeros(s: &str) -> &str {
     }
 }
 
-/// How [`draw_lines`] draws: line width, the x window lines are cut to, and whether to add a
-/// legend.
-#[derive(Clone, Copy)]
+/// How [`draw_lines`] draws: line width, the x window lines are cut to, and where a legend
+/// goes, if any.
+#[derive(Clone)]
 pub(crate) struct LineOpts {
     pub stroke: u32,
     pub window: Option<(f64, f64)>,
-    pub legend: bool,
+    pub legend: Option<SeriesLabelPosition>,
 }
 
-/// Draws each series as lines (gaps where points are not drawable) and, if asked, a legend in
-/// the emptiest corner.
+/// Draws each series as lines (gaps where points are not drawable) and the legend, if asked.
 pub(crate) fn draw_lines<'a, DB, X, Y>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
     series: &[Series],
@@ -226,17 +285,16 @@ where
     X: Ranged<ValueType = f64>,
     Y: Ranged<ValueType = f64>,
 {
-    let LineOpts {
-        stroke,
-        window,
-        legend,
-    } = opts;
     for (i, s) in series.iter().enumerate() {
-        let style = colour(i).stroke_width(stroke);
-        let mut runs = axis::runs(&s.x, &s.y, xa, ya, window).into_iter();
+        let style = colour(i).stroke_width(opts.stroke);
+        let mut runs = axis::runs(&s.x, &s.y, xa, ya, opts.window)
+            .into_iter()
+            .map(|run| one_per_pixel(chart, run))
+            .collect::<Vec<_>>()
+            .into_iter();
         // The first (possibly empty) run carries the legend entry.
         let anno = chart.draw_series(LineSeries::new(runs.next().unwrap_or_default(), style))?;
-        if legend {
+        if opts.legend.is_some() {
             anno.label(s.label.as_str())
                 .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], style));
         }
@@ -244,21 +302,36 @@ where
             chart.draw_series(LineSeries::new(run, style))?;
         }
     }
-    if legend {
-        let inside = |x: f64| window.is_none_or(|(a, b)| (a..=b).contains(&x));
-        let points = series
-            .iter()
-            .flat_map(|s| s.x.iter().copied().zip(s.y.iter().copied()))
-            .filter(|&(x, _)| inside(x));
-        legend_box(chart, axis::legend_corner(points, xa, ya, series.len()))?;
+    if let Some(position) = opts.legend {
+        legend_box(chart, position)?;
     }
     Ok(())
+}
+
+/// Drops points that land on the pixel of the point before: the bitmap backend's wide lines
+/// turn a zero-length segment into a spike across the figure, and dense data loses nothing.
+fn one_per_pixel<DB, X, Y>(
+    chart: &ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    run: Vec<(f64, f64)>,
+) -> Vec<(f64, f64)>
+where
+    DB: DrawingBackend,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let mut last = None;
+    run.into_iter()
+        .filter(|p| {
+            let px = Some(chart.backend_coord(p));
+            std::mem::replace(&mut last, px) != px
+        })
+        .collect()
 }
 
 /// The legend, framed and mostly opaque so lines under it do not garble the labels.
 pub(crate) fn legend_box<'a, DB, X, Y>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
-    position: plotters::chart::SeriesLabelPosition,
+    position: SeriesLabelPosition,
 ) -> DrawResult
 where
     DB: DrawingBackend + 'a,
@@ -270,7 +343,7 @@ where
         .configure_series_labels()
         .position(position)
         .margin(12)
-        .label_font((FONT, 16))
+        .label_font((FONT, LEGEND_FONT))
         .background_style(WHITE.mix(0.9))
         .border_style(BLACK.mix(0.5))
         .draw()?;
