@@ -1,20 +1,46 @@
-//! A bitmap backend that draws wide lines one segment at a time.
+//! A bitmap backend with line drawing that survives dense data.
 //!
 //! plotters' bitmap backend turns a wide polyline into one polygon whose inner corners are
 //! not capped, so a sharp zig-zag (a dense spectrum, a noisy measurement) throws spikes across
-//! the whole figure. A polygon per segment has no corners to go wrong.
+//! the whole figure, and its anti-aliased 1 px lines leave out pixels of short segments, so
+//! dense thin lines come out dashed. Here a polyline is drawn a segment at a time, and a
+//! segment as parallel 1 px lines drawn pixel by pixel.
 
 use plotters::prelude::{BitMapBackend, DrawingBackend};
 use plotters_backend::{
     BackendColor, BackendCoord, BackendStyle, BackendTextStyle, DrawingErrorKind,
 };
 
-pub(crate) struct SegmentedLines<'a>(pub BitMapBackend<'a>);
+pub(crate) struct RobustLines<'a>(pub BitMapBackend<'a>);
 
 type Result<T = ()> =
     std::result::Result<T, DrawingErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>>;
 
-impl DrawingBackend for SegmentedLines<'_> {
+impl RobustLines<'_> {
+    /// Every pixel of the segment, no anti-aliasing.
+    fn bresenham(&mut self, from: BackendCoord, to: BackendCoord, color: BackendColor) -> Result {
+        let (dx, dy) = ((to.0 - from.0).abs(), -(to.1 - from.1).abs());
+        let (sx, sy) = ((to.0 - from.0).signum(), (to.1 - from.1).signum());
+        let (mut x, mut y, mut err) = (from.0, from.1, dx + dy);
+        loop {
+            self.0.draw_pixel((x, y), color)?;
+            if (x, y) == to {
+                return Ok(());
+            }
+            let e2 = 2 * err;
+            if e2 >= dy {
+                err += dy;
+                x += sx;
+            }
+            if e2 <= dx {
+                err += dx;
+                y += sy;
+            }
+        }
+    }
+}
+
+impl DrawingBackend for RobustLines<'_> {
     type ErrorType = <BitMapBackend<'static> as DrawingBackend>::ErrorType;
 
     fn get_size(&self) -> (u32, u32) {
@@ -39,7 +65,22 @@ impl DrawingBackend for SegmentedLines<'_> {
         to: BackendCoord,
         style: &S,
     ) -> Result {
-        self.0.draw_line(from, to, style)
+        let width = style.stroke_width() as i32;
+        if style.color().alpha == 0.0 {
+            return Ok(());
+        }
+        // `width` parallel 1 px lines, side by side across the segment's main direction.
+        let steep = (to.1 - from.1).abs() > (to.0 - from.0).abs();
+        for k in 0..width {
+            let o = k - width / 2;
+            let (a, b) = if steep {
+                ((from.0 + o, from.1), (to.0 + o, to.1))
+            } else {
+                ((from.0, from.1 + o), (to.0, to.1 + o))
+            };
+            self.bresenham(a, b, style.color())?;
+        }
+        Ok(())
     }
 
     fn draw_rect<S: BackendStyle>(
@@ -57,13 +98,10 @@ impl DrawingBackend for SegmentedLines<'_> {
         path: I,
         style: &S,
     ) -> Result {
-        if style.stroke_width() <= 1 {
-            return self.0.draw_path(path, style);
-        }
         let mut prev = None;
         for p in path {
             if let Some(q) = prev.replace(p) {
-                self.0.draw_line(q, p, style)?;
+                self.draw_line(q, p, style)?;
             }
         }
         Ok(())

@@ -176,7 +176,8 @@ impl<'a> Lines<'a> {
             axes,
             stroke: self.stroke,
             window,
-            legend: self.series.len() > 1,
+            // A zoom panel's lines are named by the legend above it.
+            legend: self.series.len() > 1 && window.is_none(),
             shade,
         }
         .draw(area)

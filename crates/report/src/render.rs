@@ -10,7 +10,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::axis::{self, Axis};
-use crate::bitmap::SegmentedLines;
+use crate::bitmap::RobustLines;
 use crate::{PlotError, Series};
 
 /// Errors from drawing; both backends' errors fit, so one plot body serves PNG and SVG.
@@ -89,7 +89,7 @@ pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), 
         .map_err(io_err)?;
     let size = plot.size();
     match format {
-        Format::Png => draw_on(SegmentedLines(BitMapBackend::new(tmp.path(), size)), &plot),
+        Format::Png => draw_on(RobustLines(BitMapBackend::new(tmp.path(), size)), &plot),
         Format::Svg => draw_on(SVGBackend::new(tmp.path(), size), &plot),
     }
     .map_err(draw_err)?;
@@ -130,8 +130,8 @@ fn register_font() -> DrawResult {
 }
 
 /// The area below a figure title.
-pub(crate) fn titled<'a, DB: DrawingBackend>(
-    root: &'a DrawingArea<DB, Shift>,
+pub(crate) fn titled<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
     title: &str,
 ) -> Result<DrawingArea<DB, Shift>, Box<dyn Error + Send + Sync>>
 where
