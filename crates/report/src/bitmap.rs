@@ -146,3 +146,51 @@ impl DrawingBackend for RobustLines<'_> {
         self.0.blit_bitmap(pos, (w, h), src)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use plotters::style::{Color, BLACK};
+
+    const W: usize = 1000;
+    const H: usize = 600;
+
+    /// Draws `path` on a white canvas and returns which pixels are not white, by row.
+    fn drawn(path: &[BackendCoord], width: u32) -> Vec<Vec<bool>> {
+        let mut buf = vec![255u8; W * H * 3];
+        {
+            let mut b = RobustLines(BitMapBackend::with_buffer(&mut buf, (W as u32, H as u32)));
+            b.draw_path(path.iter().copied(), &Color::stroke_width(&BLACK, width))
+                .unwrap();
+            b.present().unwrap();
+        }
+        buf.chunks(W * 3)
+            .map(|row| row.chunks(3).map(|p| p != [255, 255, 255]).collect())
+            .collect()
+    }
+
+    #[test]
+    fn a_sharp_turn_stays_where_it_is_drawn() {
+        // From a dense spectrum: plotters' own polygon reaches 11 px below the lowest point.
+        let px = drawn(&[(713, 509), (713, 131), (714, 509)], 2);
+        for (y, row) in px.iter().enumerate() {
+            for (x, &set) in row.iter().enumerate() {
+                if set {
+                    assert!(
+                        (130..=510).contains(&y) && (712..=715).contains(&x),
+                        "pixel at ({x}, {y})"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn thin_and_wide_segments_have_every_pixel() {
+        let px = drawn(&[(10, 10), (12, 10), (40, 25)], 1);
+        assert!((10..=12).all(|x| px[10][x]));
+        assert!((12..=40).all(|x| px[10..=25].iter().any(|row| row[x])));
+        let px = drawn(&[(50, 10), (50, 90)], 2);
+        assert!((10..=90).all(|y| px[y][49] && px[y][50] && !px[y][48] && !px[y][51]));
+    }
+}

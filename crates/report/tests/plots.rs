@@ -268,4 +268,9 @@ fn bad_input_is_an_error_naming_the_file() {
     data_err(correlation(&png, "t", &[0], &[1.0], f64::NAN));
     // Nothing was written, not even a temporary.
     assert!(files_in(dir.path()).is_empty());
+
+    let missing = dir.path().join("no such folder").join("plot.svg");
+    let e = xy(&missing, "t", "x", "y", &s).unwrap_err();
+    assert!(matches!(e, PlotError::Io { .. }), "{e}");
+    assert!(e.to_string().contains("no such folder"), "{e}");
 }
