@@ -2,9 +2,10 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use sysid_core::dataset::parse_range;
-use sysid_core::Dataset;
+use sysid_core::{Dataset, Model};
 use sysid_io::{read_dataset, sha256_file, ColumnSel, DataRef, ReadOptions};
 
 #[derive(Args, Debug, Clone)]
@@ -126,4 +127,34 @@ pub fn check_output_path(path: &Path) -> Result<()> {
         dir.display()
     );
     Ok(())
+}
+
+/// How a saved model starts on a record, for `eval` and `validate`.
+#[derive(Args, Debug, Clone)]
+pub struct StartArgs {
+    /// Initialisation window (samples): its measured outputs set the model's delay states
+    /// and it is neither tested nor scored. The model's longest lag is always used this way.
+    #[arg(
+        long,
+        default_value_t = 0,
+        value_name = "SAMPLES",
+        allow_negative_numbers = true
+    )]
+    pub init: usize,
+    /// The record starts at rest (as the twin's data sets): the model's initial state is the
+    /// mean of the measured outputs over the initialisation window (at least the longest
+    /// lag), not each noisy sample, which a lightly damped model would ring with.
+    #[arg(long)]
+    pub rest_start: bool,
+}
+
+impl StartArgs {
+    /// `ds` as `model` should start on it: with its state samples at rest if asked.
+    pub fn prepare<'a>(&self, model: &Model, ds: &'a Dataset) -> Cow<'a, Dataset> {
+        if self.rest_start {
+            Cow::Owned(ds.rest_start(model.state_samples(self.init)))
+        } else {
+            Cow::Borrowed(ds)
+        }
+    }
 }

@@ -1,6 +1,6 @@
 //! `gimbal-sysid eval`.
 
-use crate::data_args::{check_output_path, DataArgs};
+use crate::data_args::{check_output_path, DataArgs, StartArgs};
 use anyhow::Result;
 use clap::Args;
 use serde_json::json;
@@ -20,20 +20,8 @@ pub struct EvalArgs {
     /// narx, one-step otherwise.
     #[arg(long)]
     pub mode: Option<String>,
-    /// Initialisation window (samples): its measured outputs set the model's delay states
-    /// and it is not scored. The model's longest lag is always used this way.
-    #[arg(
-        long,
-        default_value_t = 0,
-        value_name = "SAMPLES",
-        allow_negative_numbers = true
-    )]
-    pub init: usize,
-    /// The record starts at rest (as the twin's data sets): the model's initial state is the
-    /// mean of the measured outputs over the initialisation window (at least the longest
-    /// lag), not each noisy sample, which a lightly damped model would ring with.
-    #[arg(long)]
-    pub rest_start: bool,
+    #[command(flatten)]
+    pub start: StartArgs,
     /// Also write the predictions (CSV or .xlsx): t, the inputs, the measured outputs and the
     /// model's outputs as NAME_hat (the initial samples hold the measured values). One
     /// --data file only.
@@ -61,11 +49,8 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     }
     for record in args.data.load()? {
         let ds = &record.dataset;
-        let start = args
-            .rest_start
-            .then(|| ds.rest_start(model.state_samples(args.init)));
         let pred = model
-            .predict(start.as_ref().unwrap_or(ds), mode, args.init)
+            .predict(&args.start.prepare(model, ds), mode, args.start.init)
             .map_err(|e| anyhow::anyhow!("{}: {e}", record.path.display()))?;
         let metrics = pred.metrics(ds);
         if let Some(path) = &args.predictions {

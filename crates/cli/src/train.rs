@@ -186,14 +186,9 @@ impl TrainArgs {
                 "invalid setting `algorithm`: unknown `{other}`; choose lm, gdm, gdm-seq or rprop"
             ),
         };
-        let embeddable = hidden.len() == 1
-            && matches!(
-                activations[..],
-                [] | [Activation::Tanh | Activation::Logsig, Activation::Linear]
-            );
         let start = match (self.start.as_deref(), self.mode.as_str()) {
             (Some("linear"), _) => FreeRunStart::Linear,
-            (None, "free-run") if embeddable => FreeRunStart::Linear,
+            (None, "free-run") => FreeRunStart::Auto,
             _ => FreeRunStart::OneStep,
         };
         Ok(TrainSettings {
@@ -314,7 +309,8 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let file = ModelFile::new(
         outcome.model,
         Some(Training {
-            settings,
+            // As checked: the start resolved to the one used.
+            settings: checked.settings().clone(),
             data,
             trials: outcome.trials,
             best: outcome.best,

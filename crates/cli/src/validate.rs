@@ -1,6 +1,6 @@
 //! `gimbal-sysid validate`: residual tests and k-step-ahead prediction curves.
 
-use crate::data_args::DataArgs;
+use crate::data_args::{DataArgs, StartArgs};
 use anyhow::{anyhow, Result};
 use clap::Args;
 use serde_json::{json, Value};
@@ -39,15 +39,8 @@ pub struct ValidateArgs {
         value_name = "K,..."
     )]
     pub horizons: Vec<usize>,
-    /// Initialisation window (samples): its measured outputs set the model's delay states
-    /// and it is neither tested nor scored.
-    #[arg(
-        long,
-        default_value_t = 0,
-        value_name = "SAMPLES",
-        allow_negative_numbers = true
-    )]
-    pub init: usize,
+    #[command(flatten)]
+    pub start: StartArgs,
     /// Print one JSON object per data file (keys data, mode, whiteness_pass,
     /// independence_pass, residual_tests, kstep).
     #[arg(long)]
@@ -72,7 +65,9 @@ pub fn run(args: &ValidateArgs) -> Result<()> {
         let ds = &record.dataset;
         let what = record.path.display().to_string();
         let at = |e: CoreError| anyhow!("{what}: {e}");
-        let (first, residuals) = validate::residuals(model, ds, mode, args.init).map_err(at)?;
+        let started = args.start.prepare(model, ds);
+        let (first, residuals) =
+            validate::residuals(model, &started, mode, args.start.init).map_err(at)?;
         let mut tests = Vec::new();
         for (output, e) in ds.outputs().iter().zip(&residuals) {
             for input in ds.inputs() {
@@ -84,7 +79,8 @@ pub fn run(args: &ValidateArgs) -> Result<()> {
                 });
             }
         }
-        let curve = validate::kstep_curve(model, ds, &args.horizons, args.init).map_err(at)?;
+        let curve =
+            validate::kstep_curve(model, &started, &args.horizons, args.start.init).map_err(at)?;
         if args.json {
             println!("{}", to_json(&what, mode, ds, &tests, &curve));
         } else {

@@ -150,3 +150,20 @@ fn bad_flags_are_refused_clearly() {
         &["missing.json"],
     );
 }
+
+#[test]
+fn a_rest_start_changes_only_the_initial_state() {
+    let d = setup();
+    let args = [
+        "--model", "m.json", "--data", "test.csv", "--mode", "free-run",
+    ];
+    let measured = validate_json(d.path(), &args);
+    let rest = validate_json(d.path(), &[&args[..], &["--rest-start"]].concat());
+    // The same samples are tested either way; only the simulation's start differs.
+    assert_eq!(
+        measured["residual_tests"][0]["samples"],
+        rest["residual_tests"][0]["samples"]
+    );
+    assert!(rest["residual_tests"][0]["samples"].as_u64().unwrap() > 0);
+    assert_eq!(rest["mode"], "free-run");
+}

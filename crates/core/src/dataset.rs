@@ -157,8 +157,8 @@ impl Dataset {
     pub fn rest_start(&self, n: usize) -> Dataset {
         let mut out = self.clone();
         let n = n.min(self.len());
-        for c in &mut out.outputs {
-            if n > 0 {
+        if n > 0 {
+            for c in &mut out.outputs {
                 let mean = c.data[..n].iter().sum::<f64>() / n as f64;
                 c.data[..n].fill(mean);
             }

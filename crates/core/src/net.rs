@@ -249,22 +249,44 @@ impl Topology {
 const EMBED_GAIN: f64 = 1e-5;
 
 impl Topology {
-    /// Writes a linear model `y_k = W_k x + b_k` (the parameters of a topology with no hidden
-    /// layer and a linear output, `linear`) into `params` of this network, which must have
-    /// one tanh or logsig hidden layer with at least one unit per output and a linear
-    /// output: hidden unit `k` carries output `k` in its near-linear region, and every other
-    /// hidden unit keeps its weights into the layer but gets output weight 0. The network then
-    /// starts within about 1e-10 of the linear model and training can add the nonlinearity.
-    /// Returns false, leaving `params` alone, when the topology does not allow it.
-    pub fn embed_linear(&self, linear: &[f64], params: &mut [f64]) -> bool {
-        let (n_in, n_out) = (self.sizes[0], *self.sizes.last().unwrap_or(&0));
-        let (slope, offset) = match self.activations[..] {
+    /// The linear model with this network's inputs and outputs: no hidden layer, linear
+    /// output.
+    pub fn linear_counterpart(&self) -> Topology {
+        let (n_in, n_out) = (self.sizes[0], self.n_outputs());
+        Topology::new(n_in, &[], n_out, &[Activation::Linear])
+            .expect("sizes of a valid topology make a valid linear one")
+    }
+
+    /// `(slope, offset)` of the hidden activation at 0 when this network can carry its
+    /// [`Self::linear_counterpart`]: one tanh or logsig hidden layer with at least one unit
+    /// per output, and a linear output.
+    fn linear_carrier(&self) -> Option<(f64, f64)> {
+        let carrier = match self.activations[..] {
             [Activation::Tanh, Activation::Linear] => (1.0, 0.0),
             [Activation::Logsig, Activation::Linear] => (0.25, 0.5),
-            _ => return false,
+            _ => return None,
+        };
+        (self.sizes[1] >= self.n_outputs()).then_some(carrier)
+    }
+
+    /// Whether [`Self::embed_linear`] applies to this network.
+    pub fn can_embed_linear(&self) -> bool {
+        self.linear_carrier().is_some()
+    }
+
+    /// Writes a linear model `y_k = W_k x + b_k` (parameters of [`Self::linear_counterpart`])
+    /// into `params` of this network: hidden unit `k` carries output `k` in its near-linear
+    /// region, and every other hidden unit keeps its weights into the layer but gets output
+    /// weight 0. The network then starts within about 1e-10 of the linear model and training
+    /// can add the nonlinearity. Returns false, leaving `params` alone, when the network
+    /// cannot carry it ([`Self::can_embed_linear`]) or the lengths do not fit.
+    pub fn embed_linear(&self, linear: &[f64], params: &mut [f64]) -> bool {
+        let (n_in, n_out) = (self.sizes[0], self.n_outputs());
+        let Some((slope, offset)) = self.linear_carrier() else {
+            return false;
         };
         let hidden = self.sizes[1];
-        if hidden < n_out || linear.len() != (n_in + 1) * n_out || params.len() != self.n_params() {
+        if linear.len() != (n_in + 1) * n_out || params.len() != self.n_params() {
             return false;
         }
         let (w1, rest) = params.split_at_mut(n_in * hidden);

@@ -281,6 +281,9 @@ pub enum FreeRunStart {
     /// model is the best linear simulator, and training then only adds the nonlinearity.
     /// Needs one tanh or logsig hidden layer, at least one unit per output, linear output.
     Linear,
+    /// `Linear` where the network can carry a linear model, else `OneStep`; checking the
+    /// settings resolves it.
+    Auto,
 }
 
 impl TrainSettings {
@@ -375,25 +378,20 @@ impl TrainSettings {
         if !(self.stop.min_grad >= 0.0 && self.stop.min_grad.is_finite()) {
             return Err(CoreError::setting("min-grad", "must be non-negative"));
         }
-        if self.mode == TrainMode::FreeRun && self.start == FreeRunStart::Linear {
-            let linear = Topology::new(
-                structure.n_regressors(),
-                &[],
-                n_outputs,
-                &[Activation::Linear],
-            )?;
-            if !topology.embed_linear(
-                &vec![0.0; linear.n_params()],
-                &mut vec![0.0; topology.n_params()],
-            ) {
+        let mut settings = self.clone();
+        settings.start = match self.start {
+            FreeRunStart::Linear if !topology.can_embed_linear() => {
                 return Err(CoreError::setting(
                     "start",
                     "a linear start needs one tanh or logsig hidden layer with at least one unit per output and a linear output layer",
                 ));
             }
-        }
+            FreeRunStart::Auto if topology.can_embed_linear() => FreeRunStart::Linear,
+            FreeRunStart::Auto => FreeRunStart::OneStep,
+            start => start,
+        };
         Ok(CheckedSettings {
-            settings: self.clone(),
+            settings,
             structure,
             topology,
         })
@@ -540,7 +538,7 @@ pub fn train_validated(
     let problem = SeriesParallel::new(structure, checked.topology.clone(), &records)?;
     let val_records = scale(validation);
     // The full-record simulations, from rest if asked.
-    let simulated = |sets: &[&Dataset]| -> Vec<ScaledRecord> {
+    let simulate_from = |sets: &[&Dataset]| -> Vec<ScaledRecord> {
         if s.rest_start {
             let rested: Vec<Dataset> = sets
                 .iter()
@@ -555,11 +553,18 @@ pub fn train_validated(
         .then(|| SeriesParallel::new(structure, checked.topology.clone(), &val_records))
         .transpose()?;
     let val_free_run = (!validation.is_empty() && s.mode == TrainMode::FreeRun)
-        .then(|| FreeRun::new(structure, checked.topology.clone(), simulated(validation)))
+        .then(|| {
+            FreeRun::new(
+                structure,
+                checked.topology.clone(),
+                simulate_from(validation),
+            )
+        })
         .transpose()?;
-    let free_run = match s.mode {
-        TrainMode::OneStep => None,
-        TrainMode::FreeRun => {
+    let simulated = (s.mode == TrainMode::FreeRun).then(|| simulate_from(data));
+    let free_run = match &simulated {
+        None => None,
+        Some(simulated) => {
             let staged = s
                 .horizons
                 .iter()
@@ -572,15 +577,16 @@ pub fn train_validated(
                 .collect::<Result<Vec<_>>>()?;
             Some((
                 staged,
-                FreeRun::new(structure, checked.topology.clone(), simulated(data))?,
+                FreeRun::new(structure, checked.topology.clone(), simulated.clone())?,
             ))
         }
     };
-    let linear_start = match (&free_run, s.start) {
-        (Some(_), FreeRunStart::Linear) => Some(fit_linear_oe(
+    let linear_start = match (simulated, s.start) {
+        (Some(simulated), FreeRunStart::Linear) => Some(fit_linear_oe(
             structure,
+            &checked.topology,
             &records,
-            simulated(data),
+            simulated,
             s,
             &mut |e| {
                 observer(&Progress {
@@ -592,6 +598,13 @@ pub fn train_validated(
             },
         )?),
         _ => None,
+    };
+    let regularised = |inner| {
+        if s.bayesian {
+            WeightDecay::bayesian(inner)
+        } else {
+            WeightDecay::fixed(inner, s.weight_decay)
+        }
     };
     let mut trials = Vec::with_capacity(s.trials);
     let mut best: Option<(usize, f64, Vec<f64>)> = None;
@@ -608,13 +621,6 @@ pub fn train_validated(
             })
         };
         let val = val_one_step.as_ref().map(|v| v as &dyn LeastSquares);
-        let regularised = |inner| {
-            if s.bayesian {
-                WeightDecay::bayesian(inner)
-            } else {
-                WeightDecay::fixed(inner, s.weight_decay)
-            }
-        };
         let sp = regularised(&problem);
         let (mut outcome, mut phases, mut label) = match &linear_start {
             Some((linear, linear_phases)) => {
@@ -708,21 +714,16 @@ pub fn train_validated(
 
 /// The linear output-error model behind [`FreeRunStart::Linear`]: an ARX fit (one-step) on
 /// `records`, then LM on its simulation error over `simulated` (the same records, from rest
-/// if asked). Returns its parameters and
-/// the two phases' records.
+/// if asked). Returns its parameters and the two phases' records.
 fn fit_linear_oe(
     structure: &Structure,
+    network: &Topology,
     records: &[ScaledRecord],
     simulated: Vec<ScaledRecord>,
     s: &TrainSettings,
     observe: &mut dyn FnMut(&EpochRecord) -> Control,
 ) -> Result<(Vec<f64>, Vec<Phase>)> {
-    let linear = Topology::new(
-        structure.n_regressors(),
-        &[],
-        structure.n_outputs(),
-        &[Activation::Linear],
-    )?;
+    let linear = network.linear_counterpart();
     let arx = SeriesParallel::new(structure, linear.clone(), records)?;
     let oe = FreeRun::new(structure, linear.clone(), simulated)?;
     let start = vec![0.0; linear.n_params()];
