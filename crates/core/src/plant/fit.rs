@@ -10,7 +10,7 @@
 //! from a static test (the thesis's torque-angle fit gives Ks), and leave the bias to the
 //! torque-angle fit. [`FitSettings::default`] does that.
 
-use super::linear::{rest_state, Discrete};
+use super::linear::{rest_state, Discrete, N_STATES};
 use super::GimbalParams;
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
@@ -83,6 +83,41 @@ impl FitParam {
     /// The bias may have either sign and is fitted as is (N m); the rest as logarithms.
     fn is_log(self) -> bool {
         self != FitParam::Bias
+    }
+
+    /// `d(A, B)/d(param)` of [`super::linear::continuous`] and `d(rest state)/d(param)`,
+    /// by hand from the matrices' entries (checked against differences in the tests).
+    fn derivative(self, p: &GimbalParams) -> (([f64; 25], [f64; 10]), [f64; N_STATES]) {
+        let (mut da, mut db, mut dx0) = ([0.0; 25], [0.0; 10], [0.0; N_STATES]);
+        let j = p.inertia;
+        let wn = p.gyro_wn;
+        // Row 2 of A is (K, -Ks, -c) / J; B[2][1] = bias / J; the rest angle is bias / Ks.
+        match self {
+            FitParam::Inertia => {
+                da[10] = -p.torque_constant / (j * j);
+                da[11] = p.spring / (j * j);
+                da[12] = p.damping / (j * j);
+                db[5] = -p.bias_torque / (j * j);
+            }
+            FitParam::Spring => {
+                da[11] = -1.0 / j;
+                dx0[1] = -p.bias_torque / (p.spring * p.spring);
+            }
+            FitParam::Damping => da[12] = -1.0 / j,
+            FitParam::TorqueConstant => da[10] = 1.0 / j,
+            FitParam::Bias => {
+                db[5] = 1.0 / j;
+                dx0[1] = 1.0 / p.spring;
+            }
+            // Row 4 of A is (0, 0, wn^2, -wn^2, -wn / q).
+            FitParam::GyroWn => {
+                da[22] = 2.0 * wn;
+                da[23] = -2.0 * wn;
+                da[24] = -1.0 / p.gyro_q;
+            }
+            FitParam::GyroQ => da[24] = wn / (p.gyro_q * p.gyro_q),
+        }
+        ((da, db), dx0)
     }
 }
 
@@ -204,45 +239,64 @@ impl LeastSquares for GreyBox<'_> {
             .map_or(f64::INFINITY, |e| e.iter().map(|v| v * v).sum())
     }
 
-    /// Jacobian by central differences of the exact discrete simulation: a handful of
-    /// parameters costs `2 P + 1` simulations, far below a training epoch of a network.
+    /// The exact Jacobian by forward sensitivities through the discrete simulation:
+    /// `s(n+1) = Phi s(n) + dPhi x(n) + dGamma [u(n), 1]`, with `dPhi` and `dGamma` exact
+    /// (Van Loan) and `s(0)` the rest state's derivative; chained through the logarithms.
     fn normal_equations(&self, theta: &[f64], jtj: &mut [f64], jte: &mut [f64]) -> f64 {
-        let p = theta.len();
-        let Some(e) = self.residuals(theta) else {
+        let np = theta.len();
+        let p = self.params(theta);
+        if p.validate().is_err() {
             return f64::INFINITY;
-        };
-        let mut cols = Vec::with_capacity(p);
-        let mut t = theta.to_vec();
-        for i in 0..p {
-            let h = 1e-6
-                * if self.free[i].is_log() {
-                    1.0
-                } else {
-                    theta[i].abs().max(1e-3)
-                };
-            t[i] = theta[i] + h;
-            let up = self.residuals(&t);
-            t[i] = theta[i] - h;
-            let down = self.residuals(&t);
-            t[i] = theta[i];
-            // d(output)/d(theta) = -d(residual)/d(theta).
-            let col: Vec<f64> = match (up, down) {
-                (Some(u), Some(d)) => u
-                    .iter()
-                    .zip(&d)
-                    .map(|(a, b)| -(a - b) / (2.0 * h))
-                    .collect(),
-                _ => vec![0.0; e.len()],
-            };
-            cols.push(col);
         }
-        for i in 0..p {
-            jte[i] = cols[i].iter().zip(&e).map(|(a, b)| a * b).sum();
-            for j in 0..p {
-                jtj[i * p + j] = cols[i].iter().zip(&cols[j]).map(|(a, b)| a * b).sum();
+        let derivs: Vec<_> = self.free.iter().map(|f| f.derivative(&p)).collect();
+        // d(param)/d(theta): the parameter itself for a logarithm.
+        let chain: Vec<f64> = self
+            .free
+            .iter()
+            .map(|&f| if f.is_log() { f.get(&p) } else { 1.0 })
+            .collect();
+        let d_ab: Vec<_> = derivs.iter().map(|(d, _)| *d).collect();
+        jtj.fill(0.0);
+        jte.fill(0.0);
+        let mut sse = 0.0;
+        let mut row = vec![0.0; np];
+        for ds in &self.records {
+            let (model, d_model) = Discrete::with_derivatives(&p, ds.fs(), &d_ab);
+            let mut x = rest_state(&p);
+            let mut sens: Vec<[f64; N_STATES]> = derivs.iter().map(|(_, dx0)| *dx0).collect();
+            let (u, meas) = (&ds.inputs()[0].data, &ds.outputs()[0].data);
+            for n in 0..u.len() {
+                if n >= self.init {
+                    let e = meas[n] - x[3];
+                    for (r, (s, c)) in row.iter_mut().zip(sens.iter().zip(&chain)) {
+                        *r = s[3] * c;
+                    }
+                    sse += e * e;
+                    for i in 0..np {
+                        jte[i] += row[i] * e;
+                        for k in 0..=i {
+                            jtj[i * np + k] += row[i] * row[k];
+                        }
+                    }
+                }
+                for (s, d) in sens.iter_mut().zip(&d_model) {
+                    let from_state = model.step(s, 0.0, 0.0);
+                    let from_params = d.step(&x, u[n], 1.0);
+                    *s = std::array::from_fn(|i| from_state[i] + from_params[i]);
+                }
+                x = model.step(&x, u[n], 1.0);
             }
         }
-        e.iter().map(|v| v * v).sum()
+        for i in 0..np {
+            for k in 0..i {
+                jtj[k * np + i] = jtj[i * np + k];
+            }
+        }
+        if sse.is_finite() {
+            sse
+        } else {
+            f64::INFINITY
+        }
     }
 }
 
@@ -313,4 +367,136 @@ pub fn fit(start: &GimbalParams, data: &[&Dataset], settings: &FitSettings) -> R
         record: outcome.record,
         stop: outcome.stop,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::signal::{RandomSteps, SignalSpec};
+
+    #[test]
+    fn sensitivities_match_central_differences_for_every_parameter() {
+        let fs = 2500.0;
+        let u = SignalSpec::RandomSteps(RandomSteps {
+            min: -0.4,
+            max: 0.4,
+            min_hold: 0.02,
+            max_hold: 0.3,
+            duration: 1.5,
+            ..RandomSteps::default()
+        })
+        .generate(fs, 7)
+        .unwrap();
+        let truth = GimbalParams::thesis_computed();
+        let y: Vec<f64> = Discrete::new(&truth, fs)
+            .simulate(rest_state(&truth), &u)
+            .iter()
+            .map(|x| x[3] + 0.01)
+            .collect();
+        let ds = Dataset::siso("sens", fs, u, y).unwrap();
+        let base = GimbalParams {
+            inertia: truth.inertia * 1.1,
+            damping: truth.damping * 0.8,
+            bias_torque: truth.bias_torque + 0.01,
+            ..truth
+        };
+        // The rate does not depend on the bias (it moves the angle only): its column is
+        // zero to rounding, where differences are all noise, so it is checked apart below.
+        let free: Vec<FitParam> = FitParam::ALL
+            .into_iter()
+            .filter(|&f| f != FitParam::Bias)
+            .collect();
+        let problem = GreyBox {
+            base,
+            free: &free,
+            records: vec![&ds],
+            init: 10,
+        };
+        let theta: Vec<f64> = free
+            .iter()
+            .map(|f| {
+                if f.is_log() {
+                    f.get(&base).ln()
+                } else {
+                    f.get(&base)
+                }
+            })
+            .collect();
+        let np = theta.len();
+        let (mut jtj, mut jte) = (vec![0.0; np * np], vec![0.0; np]);
+        let sse = problem.normal_equations(&theta, &mut jtj, &mut jte);
+        assert!((sse - problem.sse(&theta)).abs() <= 1e-12 * sse);
+        // Output derivatives (output = m - e) by central differences with one Richardson
+        // step: the simulation rounds too much for small steps and curves too much for
+        // large ones, so plain differences cannot reach 1e-6 here.
+        let e = problem.residuals(&theta).unwrap();
+        let central = |i: usize, h: f64| -> Vec<f64> {
+            let mut t = theta.clone();
+            t[i] += h;
+            let up = problem.residuals(&t).unwrap();
+            t[i] -= 2.0 * h;
+            let down = problem.residuals(&t).unwrap();
+            up.iter()
+                .zip(&down)
+                .map(|(a, b)| -(a - b) / (2.0 * h))
+                .collect()
+        };
+        let cols: Vec<Vec<f64>> = (0..np)
+            .map(|i| {
+                // Every parameter here is a logarithm: a step of 0.1 %.
+                let h = 1e-3;
+                let (coarse, fine) = (central(i, h), central(i, h / 2.0));
+                fine.iter()
+                    .zip(&coarse)
+                    .map(|(f, c)| (4.0 * f - c) / 3.0)
+                    .collect()
+            })
+            .collect();
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let rel = |a: f64, b: f64, scale: f64| (a - b).abs() / scale;
+        let jte_scale = jte.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for i in 0..np {
+            let fd = dot(&cols[i], &e);
+            assert!(
+                rel(jte[i], fd, jte_scale) < 1e-6,
+                "J^T e [{i}]: {} vs {fd}",
+                jte[i]
+            );
+            for k in 0..np {
+                let fd = dot(&cols[i], &cols[k]);
+                let scale = (jtj[i * np + i] * jtj[k * np + k]).sqrt();
+                assert!(
+                    rel(jtj[i * np + k], fd, scale) < 1e-6,
+                    "J^T J [{i},{k}]: {} vs {fd}",
+                    jtj[i * np + k]
+                );
+            }
+        }
+        let all = GreyBox {
+            free: &FitParam::ALL,
+            ..problem
+        };
+        let theta: Vec<f64> = FitParam::ALL
+            .iter()
+            .map(|f| {
+                if f.is_log() {
+                    f.get(&base).ln()
+                } else {
+                    f.get(&base)
+                }
+            })
+            .collect();
+        let np = theta.len();
+        let (mut jtj, mut jte) = (vec![0.0; np * np], vec![0.0; np]);
+        all.normal_equations(&theta, &mut jtj, &mut jte);
+        let bias = FitParam::ALL
+            .iter()
+            .position(|&f| f == FitParam::Bias)
+            .unwrap();
+        assert!(
+            jtj[bias * np + bias] < 1e-15 * jtj[0],
+            "{}",
+            jtj[bias * np + bias]
+        );
+    }
 }

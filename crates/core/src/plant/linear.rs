@@ -44,28 +44,74 @@ pub struct Discrete {
     pub gamma: [f64; 10],
 }
 
+/// `[[A, B], [0, 0]] Ts`, the matrix whose exponential holds `Phi` and `Gamma`.
+fn augmented((a, b): &([f64; 25], [f64; 10]), ts: f64) -> Mat<f64> {
+    let n = N_STATES + 2;
+    Mat::<f64>::from_fn(n, n, |i, k| match (i < N_STATES, k < N_STATES) {
+        (true, true) => a[i * N_STATES + k] * ts,
+        (true, false) => b[i * 2 + (k - N_STATES)] * ts,
+        _ => 0.0,
+    })
+}
+
 impl Discrete {
     /// `exp([[A, B], [0, 0]] Ts)` holds `Phi` and `Gamma` in its top rows.
     pub fn new(p: &GimbalParams, fs: f64) -> Self {
-        let (a, b) = continuous(p);
+        Self::from_exp(&expm(&augmented(&continuous(p), 1.0 / fs)), 0, 0)
+    }
+
+    /// The discretisation and its exact derivatives along the directions `d_ab` (each a
+    /// derivative of `(A, B)`), by Van Loan's block exponential: the top-right block of
+    /// `exp([[M, dM], [0, M]])` is the derivative of `exp(M)` along `dM`.
+    pub fn with_derivatives(
+        p: &GimbalParams,
+        fs: f64,
+        d_ab: &[([f64; 25], [f64; 10])],
+    ) -> (Self, Vec<Self>) {
         let ts = 1.0 / fs;
-        let n = N_STATES + 2;
-        let m = Mat::<f64>::from_fn(n, n, |i, k| match (i < N_STATES, k < N_STATES) {
-            (true, true) => a[i * N_STATES + k] * ts,
-            (true, false) => b[i * 2 + (k - N_STATES)] * ts,
-            _ => 0.0,
-        });
-        let e = expm(&m);
+        let m = augmented(&continuous(p), ts);
+        let n = m.nrows();
+        let derivatives = d_ab
+            .iter()
+            .map(|d| {
+                let dm = augmented(d, ts);
+                let block = Mat::<f64>::from_fn(2 * n, 2 * n, |i, k| match (i < n, k < n) {
+                    (true, true) => m[(i, k)],
+                    (true, false) => dm[(i, k - n)],
+                    (false, false) => m[(i - n, k - n)],
+                    (false, true) => 0.0,
+                });
+                Self::from_exp(&expm(&block), 0, n)
+            })
+            .collect();
+        (Self::new(p, fs), derivatives)
+    }
+
+    /// `Phi` and `Gamma` from the block of `e` whose top-left corner is `(row, col)`.
+    fn from_exp(e: &Mat<f64>, row: usize, col: usize) -> Self {
         let mut phi = [0.0; 25];
         let mut gamma = [0.0; 10];
         for i in 0..N_STATES {
             for k in 0..N_STATES {
-                phi[i * N_STATES + k] = e[(i, k)];
+                phi[i * N_STATES + k] = e[(row + i, col + k)];
             }
-            gamma[i * 2] = e[(i, N_STATES)];
-            gamma[i * 2 + 1] = e[(i, N_STATES + 1)];
+            gamma[i * 2] = e[(row + i, col + N_STATES)];
+            gamma[i * 2 + 1] = e[(row + i, col + N_STATES + 1)];
         }
         Discrete { phi, gamma }
+    }
+
+    /// `Phi x + Gamma [u, c]`. The model's constant input `c` is 1 (it carries the bias
+    /// torque); `u = c = 0` gives `Phi x` alone.
+    pub fn step(&self, x: &[f64; N_STATES], u: f64, c: f64) -> [f64; N_STATES] {
+        let mut next = [0.0; N_STATES];
+        for (i, nx) in next.iter_mut().enumerate() {
+            let row = &self.phi[i * N_STATES..(i + 1) * N_STATES];
+            *nx = row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
+                + self.gamma[i * 2] * u
+                + self.gamma[i * 2 + 1] * c;
+        }
+        next
     }
 
     /// Simulates from `x0`, returning every state after each sample's update is applied to
@@ -75,14 +121,7 @@ impl Discrete {
         let mut out = Vec::with_capacity(u.len());
         for &un in u {
             out.push(x);
-            let mut next = [0.0; N_STATES];
-            for (i, nx) in next.iter_mut().enumerate() {
-                let row = &self.phi[i * N_STATES..(i + 1) * N_STATES];
-                *nx = row.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>()
-                    + self.gamma[i * 2] * un
-                    + self.gamma[i * 2 + 1];
-            }
-            x = next;
+            x = self.step(&x, un, 1.0);
         }
         out
     }
