@@ -11,6 +11,7 @@ mod physics_fit;
 mod plant;
 mod progress;
 mod signal;
+mod study;
 mod train;
 mod validate;
 
@@ -29,6 +30,9 @@ enum Command {
     /// The thesis's comparison on the built-in digital twin: seven data sets, traditional,
     /// grey-box and NARX-SP models, one-step and free-run figures.
     Demo(demo::DemoArgs),
+    /// The thesis's four studies (structures, per-data-set, generalisation, traditional vs
+    /// neural) with one-step and free-run figures, plots and a report (Markdown, HTML, JSON).
+    Study(study::StudyArgs),
     /// Generate an excitation signal and write it as CSV or .xlsx (columns t, u).
     Signal(signal::SignalArgs),
     /// Train a neural model on measured data and save it as a model file (JSON).
@@ -49,6 +53,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(a) => demo::run(&a),
+        Command::Study(a) => study::run(&a),
         Command::Signal(a) => signal::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Eval(a) => eval::run(&a),

@@ -11,6 +11,7 @@ mod axis;
 mod bitmap;
 mod bode;
 mod correlation;
+mod document;
 mod lines;
 mod render;
 mod spectrum;
@@ -19,6 +20,7 @@ use std::path::PathBuf;
 
 pub use bode::bode;
 pub use correlation::correlation;
+pub use document::{Block, Document, Figure, Table};
 pub use lines::{spectrum, time_series, training_curves, xy};
 pub use spectrum::amplitude_spectrum;
 

@@ -1,0 +1,225 @@
+//! The study's report: results.json (every number), report.md and a self-contained
+//! report.html (the same document), the kept models, and a summary on stdout.
+
+use super::stages::{generalisation_specs, Results, GENERALISATION_SET, STRUCTURE_SET};
+use super::tables::{StudyTable, Value};
+use super::{set_index, Lab};
+use anyhow::Result;
+use serde_json::json;
+use std::path::Path;
+use std::time::Instant;
+use sysid_io::{atomic_write, ModelFile};
+use sysid_report::Document;
+
+/// results.json's format name and version.
+pub const FORMAT: &str = "gimbal-sysid-study";
+pub const FORMAT_VERSION: u32 = 1;
+
+pub fn write(out: &Path, lab: &Lab, results: &Results, started: Instant) -> Result<()> {
+    let figures_started = Instant::now();
+    let mut doc = Document::new("gimbal-sysid study: the thesis's studies, re-run");
+    introduction(&mut doc, lab);
+    for table in &results.tables {
+        section(&mut doc, table);
+    }
+    reading(&mut doc, results);
+    let models = save_models(out, lab, results)?;
+    let figures_s = figures_started.elapsed().as_secs_f64();
+    let wall = started.elapsed().as_secs_f64();
+    doc.heading(2, "Files and time");
+    doc.list([
+        format!(
+            "Wall time of the whole study: {wall:.1} s on {} thread(s) (figures and report: {figures_s:.1} s).",
+            lab.config.threads
+        ),
+        "`results.json` holds every number of the tables above, the settings and every training's record; `models/` the kept models, for `gimbal-sysid eval` and `validate`.".to_string(),
+        format!("Models: {}.", models.join(", ")),
+    ]);
+    let trainings: Vec<_> = lab
+        .trained
+        .iter()
+        .map(|(key, t)| {
+            json!({
+                "spec": key.spec,
+                "set": lab.sets[key.set].name(),
+                "trial": key.trial,
+                "seed": t.report.seed,
+                "stop": t.report.stop,
+                "mse_scaled": t.report.mse,
+                "epochs": t.report.record.last().map_or(0, |r| r.epoch),
+                "wall_time_s": t.report.wall_time_s,
+            })
+        })
+        .collect();
+    let results_json = json!({
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "program_version": env!("CARGO_PKG_VERSION"),
+        "config": lab.config,
+        "wall_time_s": wall,
+        "tables": results.tables,
+        "greybox_fit": results.physics.fit,
+        "physics": results.physics.models.iter().map(|(label, m)| json!({"label": label, "model": m})).collect::<Vec<_>>(),
+        "trainings": trainings,
+    });
+    let text = serde_json::to_string_pretty(&results_json)?;
+    atomic_write(&out.join("results.json"), |w| w.write_all(text.as_bytes()))?;
+    let md = doc.to_markdown();
+    atomic_write(&out.join("report.md"), |w| w.write_all(md.as_bytes()))?;
+    let html = doc.to_html(out)?;
+    atomic_write(&out.join("report.html"), |w| w.write_all(html.as_bytes()))?;
+    for table in &results.tables {
+        println!("\n{}\n", table.title);
+        print!("{}", table.formatted(first_column(table)).to_markdown());
+    }
+    println!(
+        "\nstudy done in {wall:.1} s: {}, {}, {}",
+        out.join("report.md").display(),
+        out.join("report.html").display(),
+        out.join("results.json").display()
+    );
+    Ok(())
+}
+
+fn first_column(t: &StudyTable) -> &'static str {
+    if t.id == "structure" {
+        "network"
+    } else {
+        "set"
+    }
+}
+
+fn introduction(doc: &mut Document, lab: &Lab) {
+    let c = lab.config;
+    doc.paragraph(format!(
+        "Data: {}. {} trial(s) per network, {} epochs per training (Levenberg-Marquardt with the \
+         thesis's trainlm settings: mu 0.001, x0.1 / x10, mu_max 1e10), seed {}{}.",
+        c.data,
+        c.trials,
+        c.epochs,
+        c.seed,
+        if c.quick {
+            "; a --quick study, whose figures are not the real ones"
+        } else {
+            ""
+        }
+    ));
+    doc.heading(2, "One-step and free-run figures");
+    doc.paragraph(
+        "The thesis reports **one-step** figures: at every sample the network gets the measured \
+         past outputs and predicts the next one. At 2500 Hz the output barely changes from one \
+         sample to the next, so a one-step prediction is close to the measured output for almost \
+         any model, and its MSE sits near the sensor noise floor (1e-6 (rad/s)^2 on the twin). \
+         A model for controller design must **simulate**: given only the input, its own past \
+         outputs fed back. Every table therefore has **free-run** columns beside the one-step \
+         ones, and rows marked (FR) for networks trained on the free-run error (issue 4). \
+         R2 is the thesis's definition, the squared correlation of target and output, which \
+         ignores gain and offset errors: read it with the MSE.",
+    );
+    if c.rest_start {
+        doc.paragraph(
+            "The records start at rest, so every free run starts from the mean of the first \
+             measured samples, not from each noisy sample (`--rest-start`).",
+        );
+    }
+    doc.paragraph(
+        "The twin's damping is the thesis's stated c = 0.18747 in-lb s/rad (damping ratio about \
+         0.005). A corrected reading of the thesis's step data gives about 0.40; run the study \
+         with `--plant FILE` (a plant file from `gimbal-sysid plant show --toml` with \
+         `gimbal.damping` changed) to see that plant.",
+    );
+}
+
+fn section(doc: &mut Document, table: &StudyTable) {
+    doc.heading(2, &table.title);
+    doc.paragraph(format!(
+        "{} Stage wall time: {:.1} s.",
+        table.note, table.wall_time_s
+    ));
+    doc.table(table.formatted(first_column(table)));
+}
+
+/// A short reading of the results, computed from the tables.
+fn reading(doc: &mut Document, results: &Results) {
+    let table = |id: &str| results.tables.iter().find(|t| t.id == id);
+    let column = |t: &StudyTable, label: &str| t.columns.iter().position(|c| c.label == label);
+    let count_at_least = |t: &StudyTable, label: &str, limit: f64| {
+        column(t, label).map(|i| {
+            t.rows
+                .iter()
+                .filter(|r| matches!(r.values[i], Value::Number(v) if v >= limit))
+                .count()
+        })
+    };
+    let mut items = Vec::new();
+    if let Some(g) = table("generalisation") {
+        for spec in generalisation_specs() {
+            let one = count_at_least(g, &format!("{} one-step R2", spec.label), 0.99);
+            let free = count_at_least(g, &format!("{} free-run R2", spec.label), 0.99);
+            if let (Some(one), Some(free)) = (one, free) {
+                items.push(format!(
+                    "{} trained on {GENERALISATION_SET}: R2 >= 0.99 on {one} of 7 sets one step ahead, on {free} of 7 in free run.",
+                    spec.label
+                ));
+            }
+        }
+    }
+    if let Some(s) = table("structure") {
+        if let (Some(os), Some(fr)) = (column(s, "one-step R2"), column(s, "free-run R2")) {
+            let best = |i: usize| {
+                s.rows
+                    .iter()
+                    .filter_map(|r| match r.values[i] {
+                        Value::Number(v) => Some((v, r.label.as_str())),
+                        Value::Text(_) => None,
+                    })
+                    .max_by(|a, b| a.0.total_cmp(&b.0))
+            };
+            if let (Some(a), Some(b)) = (best(os), best(fr)) {
+                items.push(format!(
+                    "On {STRUCTURE_SET}, the best one-step R2 is {} ({:.5}); the best free-run R2 is {} ({:.5}).",
+                    a.1, a.0, b.1, b.0
+                ));
+            }
+        }
+    }
+    if let Some(t) = table("traditional") {
+        if let (Some(h), Some(g)) = (
+            column(t, "hand-tuned free-run MSE"),
+            column(t, "grey-box free-run MSE"),
+        ) {
+            let wins = t
+                .rows
+                .iter()
+                .filter(|r| match (r.values[g], r.values[h]) {
+                    (Value::Number(g), Value::Number(h)) => g < h,
+                    _ => false,
+                })
+                .count();
+            items.push(format!(
+                "The grey-box physics model, fitted on {GENERALISATION_SET}, has a lower free-run MSE than the hand-tuned one on {wins} of 7 sets."
+            ));
+        }
+    }
+    doc.heading(2, "Reading");
+    doc.list(items);
+}
+
+/// Saves the kept networks of the generalisation study and the physics models; returns
+/// their file names.
+fn save_models(out: &Path, lab: &Lab, results: &Results) -> Result<Vec<String>> {
+    let train_set = set_index(GENERALISATION_SET);
+    let mut names = Vec::new();
+    for spec in generalisation_specs() {
+        let name = format!("{}_{GENERALISATION_SET}.json", spec.id);
+        ModelFile::new(lab.kept(spec, train_set).model.clone(), None)
+            .save(&out.join("models").join(&name))?;
+        names.push(format!("models/{name}"));
+    }
+    for (label, model) in &results.physics.models {
+        let name = format!("{label}.json");
+        ModelFile::new(model.clone(), None).save(&out.join("models").join(&name))?;
+        names.push(format!("models/{name}"));
+    }
+    Ok(names)
+}

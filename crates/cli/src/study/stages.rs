@@ -1,0 +1,386 @@
+//! The four studies, each a stage that trains what it needs (reusing what an earlier stage
+//! trained) and fills its tables.
+
+use super::plan::{Spec, NARX_BEST_FREE_RUN, NARX_FINAL_FREE_RUN, NARX_SP_FINAL, STRUCTURES};
+use super::tables::{mse_r2, trial_means, Kind, StudyTable, Value};
+use super::{set_index, Lab};
+use anyhow::Result;
+use std::time::Instant;
+use sysid_core::plant::datasets::NAMES;
+use sysid_core::plant::fit::{fit, FitSettings};
+use sysid_core::plant::{GimbalParams, PhysicsModel};
+use sysid_core::{Mode, Model};
+
+/// Training set of the structure comparison (thesis section 4.2).
+pub const STRUCTURE_SET: &str = "sine5";
+/// Training set of the generalisation and traditional-vs-neural studies.
+pub const GENERALISATION_SET: &str = "random";
+
+/// The tables, and the physics models the report plots.
+pub struct Results {
+    pub tables: Vec<StudyTable>,
+    pub physics: Physics,
+}
+
+/// The traditional models of Table 5.1.
+pub struct Physics {
+    /// Thesis-computed, hand-tuned and grey-box, with their labels.
+    pub models: Vec<(&'static str, Model)>,
+    /// Epochs and stop reason of the grey-box fit.
+    pub fit: String,
+}
+
+pub fn run_all(lab: &mut Lab) -> Result<Results> {
+    let mut tables = Vec::new();
+    tables.extend(structure(lab)?);
+    tables.push(per_set(lab)?);
+    tables.push(generalisation(lab)?);
+    let (table, physics) = traditional(lab)?;
+    tables.push(table);
+    Ok(Results { tables, physics })
+}
+
+/// One-step and free-run scores of every trial of `spec` trained on `set`, scored on `on`.
+fn trial_scores(
+    lab: &Lab,
+    spec: &Spec,
+    set: usize,
+    on: usize,
+    mode: Mode,
+) -> Result<Vec<Option<sysid_core::Metrics>>> {
+    lab.trials(spec, set)
+        .iter()
+        .map(|t| lab.score(&t.model, on, mode))
+        .collect()
+}
+
+/// Mean one-step MSE and R^2, mean free-run MSE and R^2 and the diverged count over the
+/// trials of `spec` trained and scored on `set`.
+fn trial_columns(lab: &Lab, spec: &Spec, set: usize) -> Result<Vec<Value>> {
+    let (os_mse, os_r2, _) = trial_means(&trial_scores(lab, spec, set, set, Mode::OneStep)?);
+    let (fr_mse, fr_r2, diverged) = trial_means(&trial_scores(lab, spec, set, set, Mode::FreeRun)?);
+    Ok(vec![
+        os_mse,
+        os_r2,
+        fr_mse,
+        fr_r2,
+        Value::Number(diverged as f64),
+    ])
+}
+
+/// The columns [`trial_columns`] fills, named after `who` (none for a table of one model).
+fn add_trial_columns(t: &mut StudyTable, who: Option<&str>) {
+    for (what, kind) in [
+        ("one-step MSE", Kind::Mse),
+        ("one-step R2", Kind::R2),
+        ("free-run MSE", Kind::Mse),
+        ("free-run R2", Kind::R2),
+        ("free-run diverged", Kind::Count),
+    ] {
+        t.column(
+            who.map_or(what.to_string(), |w| format!("{w} {what}")),
+            kind,
+        );
+    }
+}
+
+fn mean_train_seconds(lab: &Lab, spec: &Spec, set: usize) -> f64 {
+    let trials = lab.trials(spec, set);
+    trials.iter().map(|t| t.report.wall_time_s).sum::<f64>() / trials.len().max(1) as f64
+}
+
+/// Tables 4.1-4.3: every structure trained on the 5 Hz set, then each kept model run on
+/// every set.
+fn structure(lab: &mut Lab) -> Result<[StudyTable; 2]> {
+    let started = Instant::now();
+    let set = set_index(STRUCTURE_SET);
+    let jobs: Vec<(&Spec, usize)> = STRUCTURES.iter().map(|s| (s, set)).collect();
+    lab.train(1, "structure comparison", &jobs)?;
+    let trials = lab.config.trials;
+    let mut t = StudyTable::new(
+        "structure",
+        "Structure comparison (thesis Tables 4.1-4.3)",
+        format!(
+            "Trained on {STRUCTURE_SET}, scored on {STRUCTURE_SET}; means over {trials} trial(s). \
+             One-step: measured past outputs fed in (the thesis's figure). Free-run: the model's own \
+             outputs fed back (a simulation); trials that diverged are counted and left out of the \
+             means. (FR) rows are trained on the free-run error. FF and FTDNN have no output \
+             feedback, so their two figures agree."
+        ),
+    );
+    add_trial_columns(&mut t, None);
+    t.column("thesis MSE", Kind::Mse);
+    t.column("thesis R2", Kind::R2);
+    t.column("training s per trial", Kind::Seconds);
+    for spec in &STRUCTURES {
+        let mut values = trial_columns(lab, spec, set)?;
+        let thesis = THESIS_STRUCTURES
+            .iter()
+            .find(|(id, _)| *id == spec.id)
+            .map(|(_, v)| *v);
+        values.push(Value::or_missing(thesis.map(|v| v[0])));
+        values.push(Value::or_missing(thesis.map(|v| v[1])));
+        values.push(Value::Number(mean_train_seconds(lab, spec, set)));
+        t.row(spec.label, values);
+    }
+    let mut sets = StudyTable::new(
+        "structure-sets",
+        "The structures on every set",
+        format!(
+            "Each structure's kept trial (lowest training MSE), trained on {STRUCTURE_SET}, run on \
+             every set: R2 one-step / free-run. A structure that fits one 5 Hz sine one step ahead \
+             says little about the gimbal; its free run on other sets shows what it learned."
+        ),
+    );
+    for spec in &STRUCTURES {
+        sets.column(format!("{} one-step R2", spec.label), Kind::R2);
+        sets.column(format!("{} free-run R2", spec.label), Kind::R2);
+    }
+    for (k, name) in NAMES.iter().enumerate() {
+        let mut values = Vec::new();
+        for spec in &STRUCTURES {
+            let model = &lab.kept(spec, set).model;
+            for mode in [Mode::OneStep, Mode::FreeRun] {
+                values.push(mse_r2(lab.score(model, k, mode)?)[1]);
+            }
+        }
+        sets.row(*name, values);
+    }
+    let wall = started.elapsed().as_secs_f64();
+    t.wall_time_s = wall;
+    sets.wall_time_s = wall;
+    Ok([t, sets])
+}
+
+/// Table 4.4: the final network trained on each set, one-step and free-run trained.
+fn per_set(lab: &mut Lab) -> Result<StudyTable> {
+    let started = Instant::now();
+    let jobs: Vec<(&Spec, usize)> = (0..NAMES.len())
+        .flat_map(|k| [(&NARX_SP_FINAL, k), (&NARX_FINAL_FREE_RUN, k)])
+        .collect();
+    lab.train(2, "per-data-set training", &jobs)?;
+    let mut t = StudyTable::new(
+        "per-set",
+        "Training on each data set (thesis Table 4.4)",
+        format!(
+            "{} (one-step trained, as the thesis) and {} trained on each set and scored on the \
+             same set; means over {} trial(s).",
+            NARX_SP_FINAL.label, NARX_FINAL_FREE_RUN.label, lab.config.trials
+        ),
+    );
+    add_trial_columns(&mut t, Some(NARX_SP_FINAL.label));
+    t.column("thesis MSE", Kind::Mse);
+    t.column("thesis R2", Kind::R2);
+    add_trial_columns(&mut t, Some(NARX_FINAL_FREE_RUN.label));
+    t.column("training s per trial (both)", Kind::Seconds);
+    for (k, name) in NAMES.iter().enumerate() {
+        let mut values = trial_columns(lab, &NARX_SP_FINAL, k)?;
+        let thesis = THESIS_PER_SET[k];
+        values.push(Value::Number(thesis.0));
+        values.push(Value::or_missing(thesis.1));
+        values.extend(trial_columns(lab, &NARX_FINAL_FREE_RUN, k)?);
+        let secs = mean_train_seconds(lab, &NARX_SP_FINAL, k)
+            + mean_train_seconds(lab, &NARX_FINAL_FREE_RUN, k);
+        values.push(Value::Number(secs));
+        t.row(*name, values);
+    }
+    t.wall_time_s = started.elapsed().as_secs_f64();
+    Ok(t)
+}
+
+/// The networks of the generalisation study, with their labels: trained once on the
+/// random set.
+pub fn generalisation_specs() -> [&'static Spec; 3] {
+    [&NARX_SP_FINAL, &NARX_BEST_FREE_RUN, &NARX_FINAL_FREE_RUN]
+}
+
+/// Table 4.5: trained once on the random set, run on every set.
+fn generalisation(lab: &mut Lab) -> Result<StudyTable> {
+    let started = Instant::now();
+    let train_set = set_index(GENERALISATION_SET);
+    let jobs: Vec<(&Spec, usize)> = generalisation_specs()
+        .into_iter()
+        .map(|s| (s, train_set))
+        .collect();
+    lab.train(3, "generalisation", &jobs)?;
+    let mut t = StudyTable::new(
+        "generalisation",
+        "Generalisation: trained on the random set, run on every set (thesis Table 4.5)",
+        format!(
+            "Each network's kept trial (lowest training MSE) of {} trained on {GENERALISATION_SET} \
+             (the row `{GENERALISATION_SET}` is the training set), scored on every set.",
+            lab.config.trials
+        ),
+    );
+    let specs = generalisation_specs();
+    for spec in specs {
+        for (mode, m) in [("one-step", Kind::Mse), ("free-run", Kind::Mse)] {
+            t.column(format!("{} {mode} MSE", spec.label), m);
+            t.column(format!("{} {mode} R2", spec.label), Kind::R2);
+        }
+        if spec.id == NARX_SP_FINAL.id {
+            t.column("thesis NN MSE", Kind::Mse);
+            t.column("thesis NN R2", Kind::R2);
+        }
+    }
+    for (k, name) in NAMES.iter().enumerate() {
+        let mut values = Vec::new();
+        for spec in specs {
+            let model = &lab.kept(spec, train_set).model;
+            for mode in [Mode::OneStep, Mode::FreeRun] {
+                values.extend(mse_r2(lab.score(model, k, mode)?));
+            }
+            if spec.id == NARX_SP_FINAL.id {
+                values.push(Value::Number(THESIS_GENERALISATION[k][0]));
+                values.push(Value::Number(THESIS_GENERALISATION[k][1]));
+            }
+        }
+        t.row(*name, values);
+    }
+    t.wall_time_s = started.elapsed().as_secs_f64();
+    Ok(t)
+}
+
+/// Table 5.1: the physics model (thesis-computed, hand-tuned, grey-box fitted on the random
+/// set) beside the networks trained on the random set.
+fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
+    let started = Instant::now();
+    let train_set = set_index(GENERALISATION_SET);
+    lab.stage(4, "traditional vs neural", 0);
+    lab.bar.set_message("grey-box fit of the physics model");
+    let mut settings = FitSettings::default();
+    if lab.config.quick {
+        settings.stop.epochs = lab.config.epochs;
+    }
+    let fitted = fit(
+        &GimbalParams::thesis_computed(),
+        &[&lab.sets[train_set]],
+        &settings,
+    )?;
+    let greybox_fit = format!(
+        "{} epochs, {}",
+        fitted.record.last().map_or(0, |r| r.epoch),
+        fitted.stop.describe()
+    );
+    let physics = vec![
+        (
+            "thesis-computed",
+            Model::Physics(PhysicsModel::new(GimbalParams::thesis_computed())?),
+        ),
+        (
+            "hand-tuned",
+            Model::Physics(PhysicsModel::new(GimbalParams::thesis_hand_tuned())?),
+        ),
+        (
+            "grey-box",
+            Model::Physics(PhysicsModel::new(fitted.params)?),
+        ),
+    ];
+    let mut t = StudyTable::new(
+        "traditional",
+        "Traditional (physics) model vs neural networks (thesis Table 5.1)",
+        format!(
+            "The physics model is a simulator: its figures are free-run from rest. thesis-computed \
+             and hand-tuned use the thesis's parameters; grey-box is fitted on {GENERALISATION_SET} \
+             (J, c, K free; {greybox_fit}). The networks are the kept trials trained on \
+             {GENERALISATION_SET}. The thesis's traditional figures are its hand-tuned model on the \
+             real gimbal."
+        ),
+    );
+    for (label, _) in &physics {
+        t.column(format!("{label} free-run MSE"), Kind::Mse);
+        t.column(format!("{label} free-run R2"), Kind::R2);
+    }
+    t.column("thesis traditional MSE", Kind::Mse);
+    t.column("thesis traditional R2", Kind::R2);
+    let [sp, best, _] = generalisation_specs();
+    t.column(format!("{} one-step MSE", sp.label), Kind::Mse);
+    t.column(format!("{} one-step R2", sp.label), Kind::R2);
+    t.column(format!("{} free-run MSE", sp.label), Kind::Mse);
+    t.column(format!("{} free-run R2", sp.label), Kind::R2);
+    t.column(format!("{} free-run MSE", best.label), Kind::Mse);
+    t.column(format!("{} free-run R2", best.label), Kind::R2);
+    t.column("thesis NN MSE", Kind::Mse);
+    t.column("thesis NN R2", Kind::R2);
+    for (k, name) in NAMES.iter().enumerate() {
+        let mut values = Vec::new();
+        for (_, model) in &physics {
+            values.extend(mse_r2(lab.score(model, k, Mode::FreeRun)?));
+        }
+        values.push(Value::Number(THESIS_GENERALISATION[k][2]));
+        values.push(Value::Number(THESIS_GENERALISATION[k][3]));
+        let sp_model = &lab.kept(sp, train_set).model;
+        values.extend(mse_r2(lab.score(sp_model, k, Mode::OneStep)?));
+        values.extend(mse_r2(lab.score(sp_model, k, Mode::FreeRun)?));
+        values.extend(mse_r2(lab.score(
+            &lab.kept(best, train_set).model,
+            k,
+            Mode::FreeRun,
+        )?));
+        values.push(Value::Number(THESIS_GENERALISATION[k][0]));
+        values.push(Value::Number(THESIS_GENERALISATION[k][1]));
+        t.row(*name, values);
+    }
+    t.wall_time_s = started.elapsed().as_secs_f64();
+    Ok((
+        t,
+        Physics {
+            models: physics,
+            fit: greybox_fit,
+        },
+    ))
+}
+
+/// Table 4.3's averages (MSE, R^2) by spec id.
+const THESIS_STRUCTURES: [(&str, [f64; 2]); 7] = [
+    ("ff5", [0.014151, 0.0028621]),
+    ("ftdnn5", [0.005924, 0.58258]),
+    ("narx5", [0.0067479, 0.52972]),
+    ("narxsp5", [1.4101e-7, 0.99999]),
+    ("narxsp3", [1.4384e-7, 0.99999]),
+    ("narxsp2_55", [1.4221e-7, 0.99999]),
+    ("narxsp2", [9.0352e-7, 0.99994]),
+];
+
+/// Table 4.4's average MSE per set (in [`NAMES`] order) and the R^2 where the thesis gives
+/// one. The 35 Hz figure is the per-trial 7.9e-7: the text's average says 7.9007e-6, which
+/// its trials contradict.
+const THESIS_PER_SET: [(f64, Option<f64>); 7] = [
+    (9.0352e-7, Some(0.99994)),
+    (7.9e-7, Some(0.9957)),
+    (1.8427e-6, None),
+    (1.4585e-6, None),
+    (1.0184e-6, None),
+    (2.0100e-6, None),
+    (1.1390e-6, None),
+];
+
+/// Tables 4.5 and 5.1 per set (in [`NAMES`] order): the network's one-step MSE and R^2, then
+/// the hand-tuned traditional model's MSE and R^2, all on the real gimbal.
+const THESIS_GENERALISATION: [[f64; 4]; 7] = [
+    [1.7119e-6, 0.99988, 0.001343, 0.92557],
+    [1.848e-6, 0.99003, 0.00020419, 0.40264],
+    [2.2514e-6, 0.99993, 0.0039535, 0.89522],
+    [1.948e-6, 0.99963, 0.0015455, 0.75175],
+    [1.9082e-6, 0.9921, 6.1893e-5, 0.85409],
+    [1.9801e-6, 0.99997, 0.026229, 0.74866],
+    [1.8851e-6, 0.99986, 0.0042323, 0.67779],
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thesis_tables_follow_the_set_order() {
+        assert_eq!(NAMES[0], "sine5");
+        assert_eq!(NAMES[1], "sine35");
+        assert_eq!(NAMES[5], "random");
+        // Table 4.4's 5 Hz entry is Table 4.3's final network.
+        assert_eq!(THESIS_PER_SET[0].0, THESIS_STRUCTURES[6].1[0]);
+        assert!(STRUCTURES
+            .iter()
+            .all(|s| THESIS_STRUCTURES.iter().any(|(id, _)| *id == s.id)
+                || s.mode == sysid_core::train::TrainMode::FreeRun));
+    }
+}

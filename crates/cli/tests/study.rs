@@ -1,0 +1,202 @@
+//! `study --quick` end to end: the report's structure, and every number of the Markdown
+//! report against results.json.
+
+mod common;
+
+use common::*;
+use serde_json::Value;
+use std::path::Path;
+use tempfile::TempDir;
+
+const SETS: [&str; 7] = [
+    "sine5",
+    "sine35",
+    "multifreq",
+    "sines_multi",
+    "chirp",
+    "random",
+    "step",
+];
+
+/// The Markdown tables of `md`, each as rows of trimmed cells (header first, the `---` line
+/// left out).
+fn markdown_tables(md: &str) -> Vec<Vec<Vec<String>>> {
+    let mut tables = Vec::new();
+    let mut current: Vec<Vec<String>> = Vec::new();
+    for line in md.lines().chain([""]) {
+        if let Some(inner) = line.strip_prefix('|').and_then(|l| l.strip_suffix('|')) {
+            let cells: Vec<String> = inner.split('|').map(|c| c.trim().to_string()).collect();
+            if !cells.iter().all(|c| c == "---") {
+                current.push(cells);
+            }
+        } else if !current.is_empty() {
+            tables.push(std::mem::take(&mut current));
+        }
+    }
+    tables
+}
+
+/// Whether the shown `cell` is `value` as a column of `kind` prints it.
+fn shows(cell: &str, value: &Value, kind: &str) -> bool {
+    match value {
+        Value::String(s) => cell == s,
+        Value::Number(n) => {
+            let v = n.as_f64().unwrap();
+            let Ok(shown) = cell.parse::<f64>() else {
+                return false;
+            };
+            let tolerance = match kind {
+                "mse" => 5e-4 * v.abs(),
+                "r2" => 5e-6,
+                "seconds" => 5e-3,
+                "count" => 0.5,
+                other => panic!("unknown column kind {other}"),
+            };
+            (shown - v).abs() <= tolerance * (1.0 + 1e-9)
+        }
+        other => panic!("unexpected JSON cell {other}"),
+    }
+}
+
+fn check_report(dir: &Path) {
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
+    assert_eq!(json["format"], "gimbal-sysid-study");
+    assert_eq!(json["format_version"], 1);
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    let tables = json["tables"].as_array().unwrap();
+    let ids: Vec<&str> = tables.iter().map(|t| t["id"].as_str().unwrap()).collect();
+    assert_eq!(
+        ids,
+        [
+            "structure",
+            "structure-sets",
+            "per-set",
+            "generalisation",
+            "traditional"
+        ]
+    );
+    let shown = markdown_tables(&md);
+    assert_eq!(
+        shown.len(),
+        tables.len(),
+        "one Markdown table per JSON table"
+    );
+    for (table, shown) in tables.iter().zip(&shown) {
+        let id = table["id"].as_str().unwrap();
+        let columns = table["columns"].as_array().unwrap();
+        let rows = table["rows"].as_array().unwrap();
+        let labels: Vec<&str> = rows.iter().map(|r| r["label"].as_str().unwrap()).collect();
+        if id == "structure" {
+            // Table 4.3's seven networks and the free-run-trained final network.
+            assert_eq!(labels.len(), 8, "{labels:?}");
+            assert!(labels.contains(&"NARX-SP 2/2+2"), "{labels:?}");
+        } else {
+            assert_eq!(
+                labels, SETS,
+                "table {id} has a row for each of the seven sets"
+            );
+        }
+        let header = &shown[0];
+        assert_eq!(header.len(), columns.len() + 1, "table {id}: header width");
+        for (h, c) in header[1..].iter().zip(columns) {
+            assert_eq!(h, c["label"].as_str().unwrap(), "table {id}");
+        }
+        let labels_lower = header.iter().map(|h| h.to_lowercase()).collect::<Vec<_>>();
+        assert!(
+            labels_lower.iter().any(|h| h.contains("one-step")) || id == "traditional",
+            "table {id} has one-step columns"
+        );
+        assert!(
+            labels_lower.iter().any(|h| h.contains("free-run")),
+            "table {id} has free-run columns"
+        );
+        assert!(
+            labels_lower.iter().any(|h| h.contains("thesis")) || id == "structure-sets",
+            "table {id} shows the thesis's numbers"
+        );
+        assert!(table["wall_time_s"].as_f64().unwrap() >= 0.0);
+        assert_eq!(shown.len(), rows.len() + 1, "table {id}: row count");
+        for (row, cells) in rows.iter().zip(&shown[1..]) {
+            assert_eq!(cells[0], row["label"].as_str().unwrap());
+            let values = row["values"].as_array().unwrap();
+            assert_eq!(values.len(), columns.len());
+            for ((cell, value), column) in cells[1..].iter().zip(values).zip(columns) {
+                let kind = column["kind"].as_str().unwrap();
+                assert!(
+                    shows(cell, value, kind),
+                    "table {id}, row {}, column {}: the report shows {cell}, results.json has {value}",
+                    cells[0],
+                    column["label"]
+                );
+            }
+        }
+    }
+    // Numbers are real measurements: a one-step NARX-SP fit of the twin is near the noise
+    // floor on its training set even after 10 epochs, far from the FF network.
+    let structure = &tables[0];
+    let one_step_mse = |label: &str| {
+        structure["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["label"] == label)
+            .unwrap()["values"][0]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(one_step_mse("NARX-SP 2/2+2") < 1e-3 * one_step_mse("FF 5"));
+    let html = std::fs::read_to_string(dir.join("report.html")).unwrap();
+    assert!(html.starts_with("<!DOCTYPE html>"));
+    for id in ["structure", "per-set", "generalisation", "traditional"] {
+        let title = tables.iter().find(|t| t["id"] == id).unwrap()["title"]
+            .as_str()
+            .unwrap();
+        assert!(md.contains(&format!("## {title}")), "report.md: {title}");
+    }
+    for model in ["narxsp2_random.json", "grey-box.json", "hand-tuned.json"] {
+        assert!(dir.join("models").join(model).is_file(), "{model}");
+    }
+}
+
+#[test]
+fn quick_study_reports_every_table_with_the_numbers_of_results_json() {
+    let d = TempDir::new().unwrap();
+    let out = ok(d.path(), &["study", "--quick", "--out", "rep", "--quiet"]);
+    assert!(out.contains("study done in"), "{out}");
+    check_report(&d.path().join("rep"));
+}
+
+#[test]
+fn study_on_a_data_folder_reads_the_seven_sets_and_names_what_is_missing() {
+    let d = TempDir::new().unwrap();
+    ok(d.path(), &["datasets", "--out", "sets", "--seed", "3"]);
+    std::fs::rename(d.path().join("sets/chirp.csv"), d.path().join("chirp.csv")).unwrap();
+    fails(
+        d.path(),
+        &[
+            "study", "--quick", "--data", "sets", "--out", "rep", "--quiet",
+        ],
+        &["chirp.csv", "missing"],
+    );
+    std::fs::rename(d.path().join("chirp.csv"), d.path().join("sets/chirp.csv")).unwrap();
+    ok(
+        d.path(),
+        &[
+            "study",
+            "--quick",
+            "--data",
+            "sets",
+            "--rest-start",
+            "--out",
+            "rep",
+            "--quiet",
+        ],
+    );
+    check_report(&d.path().join("rep"));
+    fails(
+        d.path(),
+        &["study", "--quick", "--trials", "0", "--out", "rep2"],
+        &["trials"],
+    );
+}
