@@ -4,7 +4,6 @@
 
 mod data_args;
 mod datasets;
-mod demo;
 mod eval;
 mod physics;
 mod physics_fit;
@@ -27,9 +26,6 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// The thesis's comparison on the built-in digital twin: seven data sets, traditional,
-    /// grey-box and NARX-SP models, one-step and free-run figures.
-    Demo(demo::DemoArgs),
     /// The thesis's four studies (structures, per-data-set, generalisation, traditional vs
     /// neural) with one-step and free-run figures, plots and a report (Markdown, HTML, JSON).
     Study(study::StudyArgs),
@@ -52,7 +48,6 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Demo(a) => demo::run(&a),
         Command::Study(a) => study::run(&a),
         Command::Signal(a) => signal::run(&a),
         Command::Train(a) => train::run(&a),

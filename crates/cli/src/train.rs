@@ -11,7 +11,7 @@ use sysid_core::train::{
     self, Algorithm, Damping, FreeRunStart, GdmSettings, LmSettings, RpropSettings, StopRules,
     TrainMode, TrainSettings,
 };
-use sysid_core::{Activation, StructureKind};
+use sysid_core::{Activation, Mode, StructureKind};
 use sysid_io::{ModelFile, Training};
 
 #[derive(Args, Debug)]
@@ -291,7 +291,13 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     }
     let mode = outcome.model.default_mode();
     for r in &records {
-        let m = outcome.model.evaluate(&r.dataset, mode, 0);
+        // Scored as training simulated it: from rest when asked.
+        let m = if settings.rest_start && mode == Mode::FreeRun {
+            let rested = r.dataset.rest_start(outcome.model.structure().max_lag());
+            outcome.model.evaluate(&rested, mode, 0)
+        } else {
+            outcome.model.evaluate(&r.dataset, mode, 0)
+        };
         match m {
             Ok(m) => print_metrics(
                 &format!("training data {}", r.path.display()),

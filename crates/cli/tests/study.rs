@@ -165,6 +165,27 @@ fn quick_study_reports_every_table_with_the_numbers_of_results_json() {
     let out = ok(d.path(), &["study", "--quick", "--out", "rep", "--quiet"]);
     assert!(out.contains("study done in"), "{out}");
     check_report(&d.path().join("rep"));
+    // The kept models serve eval on the same twin sets (seed 1, the study's default).
+    ok(d.path(), &["datasets", "--out", "sets", "--seed", "1"]);
+    for (model, mode) in [
+        ("grey-box.json", "free-run"),
+        ("narxsp2_random.json", "one-step"),
+    ] {
+        let out = ok(
+            d.path(),
+            &[
+                "eval",
+                "--json",
+                "--model",
+                &format!("rep/models/{model}"),
+                "--data",
+                "sets/step.csv",
+            ],
+        );
+        let m: Value = serde_json::from_str(out.trim()).unwrap();
+        assert_eq!(m["mode"], mode);
+        assert_eq!(m["samples"], if mode == "free-run" { 30000 } else { 29998 });
+    }
 }
 
 #[test]

@@ -1,4 +1,4 @@
-//! The workflow end to end, on small records and few epochs: demo, train, eval, and the
+//! The workflow end to end, on small records and few epochs: train, eval, and the
 //! ways of choosing data, structure, algorithm and mode.
 
 mod common;
@@ -23,54 +23,6 @@ fn records() -> TempDir {
     write_record(d.path(), "train.csv", 400, 1);
     write_record(d.path(), "test.csv", 400, 2);
     d
-}
-
-#[test]
-fn demo_runs_the_thesis_comparison_on_the_twin_and_writes_its_files() {
-    let d = TempDir::new().unwrap();
-    let out = ok(d.path(), &["demo", "--out", "demo", "--trials", "1"]);
-    for needle in [
-        "Traditional model vs the twin",
-        "thesis-computed",
-        "hand-tuned",
-        "grey-box fit",
-        "one-step",
-        "free-run",
-    ] {
-        assert!(out.contains(needle), "no `{needle}` in:\n{out}");
-    }
-    // One row per thesis set in each of the two tables.
-    let dir = d.path().join("demo");
-    for set in [
-        "sine5",
-        "sine35",
-        "multifreq",
-        "sines_multi",
-        "chirp",
-        "random",
-        "step",
-    ] {
-        assert_eq!(
-            out.lines().filter(|l| l.starts_with(set)).count(),
-            2,
-            "{set}:\n{out}"
-        );
-        assert!(
-            dir.join(format!("{set}.csv")).is_file(),
-            "{set}.csv not written"
-        );
-    }
-    for f in ["narx_sp.json", "greybox.json", "hand_tuned.json"] {
-        assert!(dir.join(f).is_file(), "{f} not written");
-    }
-    // Its data sets and models serve eval and train.
-    let m = eval_json(&dir, &["--model", "greybox.json", "--data", "step.csv"]);
-    assert_eq!(m["mode"], "free-run");
-    assert_eq!(m["samples"], 30000);
-    let m = eval_json(&dir, &["--model", "narx_sp.json", "--data", "chirp.csv"]);
-    assert_eq!(m["mode"], "one-step");
-    quick_model(&dir, "sine5.csv", "mine.json", &[]);
-    eval_json(&dir, &["--model", "mine.json", "--data", "sine5.csv"]);
 }
 
 #[test]
@@ -460,7 +412,7 @@ fn help_gives_units() {
                 ("--output", "t (s) and u (V)"),
             ],
         ),
-        ("demo", &[("--out", "CSV")]),
+        ("study", &[("--out", "report.md")]),
     ];
     for (cmd, flags) in cases {
         let help = ok(d.path(), &[cmd, "--help"]);
@@ -471,7 +423,7 @@ fn help_gives_units() {
     }
     // Every subcommand has help, and the top level lists them.
     let top = ok(d.path(), &["--help"]);
-    for cmd in ["demo", "signal", "train", "eval"] {
+    for cmd in ["study", "signal", "train", "eval"] {
         assert!(top.contains(cmd), "{top}");
     }
 }

@@ -202,7 +202,7 @@ impl<'a> Lab<'a> {
         let bar = ProgressBar::with_draw_target(Some(0), target);
         bar.set_style(
             ProgressStyle::with_template(
-                "{prefix} [{bar:25}] {pos}/{len} trainings, {msg} ({elapsed})",
+                "{prefix} [{bar:20}] {pos}/{len} trainings ({elapsed}) {wide_msg}",
             )
             .expect("the template is valid")
             .progress_chars("=> "),

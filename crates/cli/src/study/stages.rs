@@ -31,6 +31,15 @@ pub struct Physics {
 }
 
 pub fn run_all(lab: &mut Lab) -> Result<Results> {
+    let mut planned: Vec<(&str, usize)> = [structure_jobs(), per_set_jobs(), generalisation_jobs()]
+        .concat()
+        .into_iter()
+        .map(|(spec, set)| (spec.id, set))
+        .collect();
+    planned.sort_unstable();
+    planned.dedup();
+    lab.bar
+        .set_length((planned.len() * lab.config.trials) as u64);
     let mut tables = Vec::new();
     tables.extend(structure(lab)?);
     tables.push(per_set(lab)?);
@@ -89,13 +98,32 @@ fn mean_train_seconds(lab: &Lab, spec: &Spec, set: usize) -> f64 {
     trials.iter().map(|t| t.report.wall_time_s).sum::<f64>() / trials.len().max(1) as f64
 }
 
+/// Each stage's networks and training sets.
+fn structure_jobs() -> Vec<(&'static Spec, usize)> {
+    let set = set_index(STRUCTURE_SET);
+    STRUCTURES.iter().map(|s| (s, set)).collect()
+}
+
+fn per_set_jobs() -> Vec<(&'static Spec, usize)> {
+    (0..NAMES.len())
+        .flat_map(|k| [(&NARX_SP_FINAL, k), (&NARX_FINAL_FREE_RUN, k)])
+        .collect()
+}
+
+fn generalisation_jobs() -> Vec<(&'static Spec, usize)> {
+    let set = set_index(GENERALISATION_SET);
+    generalisation_specs()
+        .into_iter()
+        .map(|s| (s, set))
+        .collect()
+}
+
 /// Tables 4.1-4.3: every structure trained on the 5 Hz set, then each kept model run on
 /// every set.
 fn structure(lab: &mut Lab) -> Result<[StudyTable; 2]> {
     let started = Instant::now();
     let set = set_index(STRUCTURE_SET);
-    let jobs: Vec<(&Spec, usize)> = STRUCTURES.iter().map(|s| (s, set)).collect();
-    lab.train(1, "structure comparison", &jobs)?;
+    lab.train(1, "structure comparison", &structure_jobs())?;
     let trials = lab.config.trials;
     let mut t = StudyTable::new(
         "structure",
@@ -155,10 +183,7 @@ fn structure(lab: &mut Lab) -> Result<[StudyTable; 2]> {
 /// Table 4.4: the final network trained on each set, one-step and free-run trained.
 fn per_set(lab: &mut Lab) -> Result<StudyTable> {
     let started = Instant::now();
-    let jobs: Vec<(&Spec, usize)> = (0..NAMES.len())
-        .flat_map(|k| [(&NARX_SP_FINAL, k), (&NARX_FINAL_FREE_RUN, k)])
-        .collect();
-    lab.train(2, "per-data-set training", &jobs)?;
+    lab.train(2, "per-data-set training", &per_set_jobs())?;
     let mut t = StudyTable::new(
         "per-set",
         "Training on each data set (thesis Table 4.4)",
@@ -198,11 +223,7 @@ pub fn generalisation_specs() -> [&'static Spec; 3] {
 fn generalisation(lab: &mut Lab) -> Result<StudyTable> {
     let started = Instant::now();
     let train_set = set_index(GENERALISATION_SET);
-    let jobs: Vec<(&Spec, usize)> = generalisation_specs()
-        .into_iter()
-        .map(|s| (s, train_set))
-        .collect();
-    lab.train(3, "generalisation", &jobs)?;
+    lab.train(3, "generalisation", &generalisation_jobs())?;
     let mut t = StudyTable::new(
         "generalisation",
         "Generalisation: trained on the random set, run on every set (thesis Table 4.5)",
