@@ -1,6 +1,8 @@
 //! `gimbal-sysid eval`.
 
 use crate::data_args::{check_output_path, DataArgs, StartArgs};
+use crate::figures;
+use crate::plot::model_name;
 use anyhow::Result;
 use clap::Args;
 use serde_json::json;
@@ -27,6 +29,10 @@ pub struct EvalArgs {
     /// --data file only.
     #[arg(long, value_name = "FILE")]
     pub predictions: Option<PathBuf>,
+    /// Also write a figure (.png or .svg) of the measured output vs the model's. One --data
+    /// file only.
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
     /// Print the metrics as one JSON object (keys mse, rmse, error_pct, r2, r2_det,
     /// fit_pct, mode, samples; per output under `outputs` for several outputs).
     #[arg(long)]
@@ -40,12 +46,14 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         Some(m) => m.parse::<Mode>()?,
         None => model.default_mode(),
     };
-    if let Some(path) = &args.predictions {
-        anyhow::ensure!(
-            args.data.data.len() == 1,
-            "--predictions takes a single --data file"
-        );
-        check_output_path(path)?;
+    for (flag, path) in [("--predictions", &args.predictions), ("--plot", &args.plot)] {
+        if let Some(path) = path {
+            anyhow::ensure!(
+                args.data.data.len() == 1,
+                "{flag} takes a single --data file"
+            );
+            check_output_path(path)?;
+        }
     }
     for record in args.data.load()? {
         let ds = &record.dataset;
@@ -55,6 +63,16 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         let metrics = pred.metrics(ds);
         if let Some(path) = &args.predictions {
             write_predictions(path, ds, &pred)?;
+        }
+        if let Some(path) = &args.plot {
+            let name = model_name(&args.model);
+            figures::overlay(
+                path,
+                &format!("{}: measured vs {name}", ds.name()),
+                ds,
+                &[(&format!("{name} ({mode})"), &pred)],
+                None,
+            )?;
         }
         if args.json {
             println!(

@@ -6,9 +6,11 @@ mod data_args;
 mod datasets;
 mod demo;
 mod eval;
+mod figures;
 mod physics;
 mod physics_fit;
 mod plant;
+mod plot;
 mod progress;
 mod signal;
 mod train;
@@ -43,6 +45,8 @@ enum Command {
     Datasets(datasets::DatasetsArgs),
     /// Validate a saved model on data: residual whiteness and independence tests, k-step curve.
     Validate(validate::ValidateArgs),
+    /// Draw a figure (PNG or SVG) of data, models on data, or a training run.
+    Plot(plot::PlotArgs),
 }
 
 fn main() -> ExitCode {
@@ -56,6 +60,7 @@ fn main() -> ExitCode {
         Command::Plant(a) => plant::run(&a),
         Command::Datasets(a) => datasets::run(&a),
         Command::Validate(a) => validate::run(&a),
+        Command::Plot(a) => plot::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

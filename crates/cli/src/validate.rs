@@ -93,7 +93,7 @@ pub fn run(args: &ValidateArgs) -> Result<()> {
 
 /// Networks are tested as predictors (one-step residuals); a physics model has no
 /// predictor form, so its simulation residuals are tested.
-fn residual_mode(model: &Model) -> Mode {
+pub(crate) fn residual_mode(model: &Model) -> Mode {
     match model {
         Model::Neural(_) => Mode::OneStep,
         Model::Physics(_) => Mode::FreeRun,

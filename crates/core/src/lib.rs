@@ -13,6 +13,7 @@
 
 pub mod dataset;
 pub mod error;
+pub mod freq;
 pub mod metrics;
 pub mod model;
 pub mod net;
@@ -27,6 +28,7 @@ pub mod validate;
 
 pub use dataset::{Channel, Dataset};
 pub use error::{CoreError, Result};
+pub use freq::{empirical_tf, physics_response, FrequencyResponse};
 pub use metrics::Metrics;
 pub use model::{Mode, Model, NeuralModel, Prediction};
 pub use net::{Activation, Topology};

@@ -177,6 +177,21 @@ impl Prediction {
             .map(|(meas, out)| Metrics::compute(&meas.data[self.first..], &out[self.first..]))
             .collect()
     }
+
+    /// Measured minus predicted, per output channel of `ds`, over the scored samples.
+    pub fn residuals(&self, ds: &Dataset) -> Vec<Vec<f64>> {
+        ds.outputs()
+            .iter()
+            .zip(&self.outputs)
+            .map(|(meas, out)| {
+                meas.data[self.first..]
+                    .iter()
+                    .zip(&out[self.first..])
+                    .map(|(y, yhat)| y - yhat)
+                    .collect()
+            })
+            .collect()
+    }
 }
 
 impl NeuralModel {

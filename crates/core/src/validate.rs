@@ -184,20 +184,7 @@ pub fn residuals(
     init: usize,
 ) -> Result<(usize, Vec<Vec<f64>>)> {
     let pred = model.predict(ds, mode, init)?;
-    let first = pred.first;
-    let res = ds
-        .outputs()
-        .iter()
-        .zip(&pred.outputs)
-        .map(|(meas, out)| {
-            meas.data[first..]
-                .iter()
-                .zip(&out[first..])
-                .map(|(y, yhat)| y - yhat)
-                .collect()
-        })
-        .collect();
-    Ok((first, res))
+    Ok((pred.first, pred.residuals(ds)))
 }
 
 /// Metrics per output for each horizon in `ks`, from one step up to the free-run limit: the

@@ -18,8 +18,8 @@ mod spectrum;
 use std::path::PathBuf;
 
 pub use bode::bode;
-pub use correlation::correlation;
-pub use lines::{spectrum, time_series, training_curves, xy};
+pub use correlation::{correlation, correlations};
+pub use lines::{spectrum, time_panels, time_series, training_curves, xy};
 pub use spectrum::amplitude_spectrum;
 
 /// One named line: `y[i]` drawn at `x[i]`.

@@ -21,31 +21,97 @@ pub fn time_series(
     series: &[Series],
     zoom: Option<(f64, f64)>,
 ) -> Result<(), PlotError> {
-    let plot = Lines::new(title, x_label, y_label, series.into(), false, 0.0).and_then(|p| {
-        let Some((a, b)) = zoom else { return Ok(p) };
-        if !(a.is_finite() && b.is_finite() && a < b) {
-            return Err(format!(
-                "zoom window ({a}, {b}) is not an increasing finite range"
-            ));
-        }
-        let inside = series
-            .iter()
-            .flat_map(|s| s.x.iter().zip(&s.y))
-            .filter(|&(&x, _)| (a..=b).contains(&x))
-            .map(|(_, &y)| y);
-        let ya = Axis::fit(inside, false, 0.05)
-            .ok_or_else(|| format!("zoom window ({a}, {b}) holds no finite points"))?;
-        let xa = Axis {
-            lo: a,
-            hi: b,
-            log: false,
-        };
-        Ok(Lines {
-            zoom: Some((xa, ya)),
-            ..p
-        })
-    });
+    let plot =
+        Lines::new(title, x_label, y_label, series.into(), false, 0.0).and_then(|p| p.zoomed(zoom));
     render::save(path.as_ref(), plot)
+}
+
+/// The axes of a zoom panel over the x window `(a, b)`: y fitted to the points inside it.
+fn zoom_axes(series: &[Series], (a, b): (f64, f64)) -> Result<(Axis, Axis), String> {
+    if !(a.is_finite() && b.is_finite() && a < b) {
+        return Err(format!(
+            "zoom window ({a}, {b}) is not an increasing finite range"
+        ));
+    }
+    let inside = series
+        .iter()
+        .flat_map(|s| s.x.iter().zip(&s.y))
+        .filter(|&(&x, _)| (a..=b).contains(&x))
+        .map(|(_, &y)| y);
+    let ya = Axis::fit(inside, false, 0.05)
+        .ok_or_else(|| format!("zoom window ({a}, {b}) holds no finite points"))?;
+    let xa = Axis {
+        lo: a,
+        hi: b,
+        log: false,
+    };
+    Ok((xa, ya))
+}
+
+/// Panels of lines over one x axis, stacked, each with its own y axis: signals of different
+/// units (an input in V, an output in rad/s) over the same time. Each panel is `(y_label,
+/// series)`. With `zoom = Some((t0, t1))` each panel has a zoom panel beside it showing only
+/// that window (shaded in the full panel), scaled to the data inside it.
+pub fn time_panels(
+    path: impl AsRef<Path>,
+    title: &str,
+    x_label: &str,
+    panels: &[(&str, &[Series])],
+    zoom: Option<(f64, f64)>,
+) -> Result<(), PlotError> {
+    let plot = || -> Result<Panels, String> {
+        if panels.is_empty() {
+            return Err("no panels to plot".into());
+        }
+        let rows = panels
+            .iter()
+            .map(|&(y_label, series)| {
+                Lines::new(title, x_label, y_label, series.into(), false, 0.0)?.zoomed(zoom)
+            })
+            .collect::<Result<_, String>>()?;
+        Ok(Panels { title, rows })
+    };
+    render::save(path.as_ref(), plot())
+}
+
+/// The figure of [`time_panels`]: one row per panel, its zoom (if any) to the right.
+struct Panels<'a> {
+    title: &'a str,
+    rows: Vec<Lines<'a>>,
+}
+
+/// Height of one row of [`Panels`].
+const PANEL_HEIGHT: u32 = 420;
+
+impl Plot for Panels<'_> {
+    fn size(&self) -> (u32, u32) {
+        let width = if self.rows[0].zoom.is_some() {
+            1400
+        } else {
+            render::SIZE.0
+        };
+        (width, 40 + PANEL_HEIGHT * self.rows.len() as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let area = render::titled(root, self.title)?;
+        let cells = area.split_evenly((self.rows.len(), 1));
+        for (row, cell) in self.rows.iter().zip(&cells) {
+            let full = (row.xa, row.ya);
+            let Some((zx, zy)) = row.zoom else {
+                row.panel(cell, None, full, None, None)?;
+                continue;
+            };
+            let (left, right) = cell.split_horizontally(cell.dim_in_pixel().0 / 2);
+            row.panel(&left, None, full, Some((zx.lo, zx.hi)), None)?;
+            let caption = format!("zoom: {} to {}", render::tick(zx.lo), render::tick(zx.hi));
+            row.panel(&right, Some(&caption), (zx, zy), None, Some((zx.lo, zx.hi)))?;
+        }
+        Ok(())
+    }
 }
 
 /// `y` against `x` for each series, e.g. target vs input, as thin lines.
@@ -156,6 +222,12 @@ impl<'a> Lines<'a> {
             stroke: 2,
             zoom: None,
         })
+    }
+
+    /// With a zoom panel over the x window `zoom`, if given.
+    fn zoomed(self, zoom: Option<(f64, f64)>) -> Result<Self, String> {
+        let zoom = zoom.map(|w| zoom_axes(&self.series, w)).transpose()?;
+        Ok(Lines { zoom, ..self })
     }
 
     fn panel<DB: DrawingBackend>(

@@ -289,7 +289,7 @@ where
         let style = colour(i).stroke_width(opts.stroke);
         let mut runs = axis::runs(&s.x, &s.y, xa, ya, opts.window)
             .into_iter()
-            .map(|run| one_per_pixel(chart, run))
+            .map(|run| per_pixel_envelope(chart, run))
             .collect::<Vec<_>>()
             .into_iter();
         // The first (possibly empty) run carries the legend entry.
@@ -308,9 +308,12 @@ where
     Ok(())
 }
 
-/// Drops points that land on the pixel of the point before: the bitmap backend's wide lines
-/// turn a zero-length segment into a spike across the figure, and dense data loses nothing.
-fn one_per_pixel<DB, X, Y>(
+/// What of a run its pixels can show: in each run of consecutive points on one pixel column,
+/// the first, lowest, highest and last (a min/max envelope, in their order), and no point on
+/// the pixel of the point before. A 30,000-sample record keeps its look in a few thousand
+/// points, which keeps SVG files small; and the bitmap backend's wide lines would turn a
+/// zero-length segment into a spike across the figure.
+fn per_pixel_envelope<DB, X, Y>(
     chart: &ChartContext<'_, DB, Cartesian2d<X, Y>>,
     run: Vec<(f64, f64)>,
 ) -> Vec<(f64, f64)>
@@ -319,13 +322,27 @@ where
     X: Ranged<ValueType = f64>,
     Y: Ranged<ValueType = f64>,
 {
-    let mut last = None;
-    run.into_iter()
-        .filter(|p| {
-            let px = Some(chart.backend_coord(p));
-            std::mem::replace(&mut last, px) != px
-        })
-        .collect()
+    let px: Vec<(i32, i32)> = run.iter().map(|p| chart.backend_coord(p)).collect();
+    let mut keep: Vec<usize> = Vec::new();
+    let mut start = 0;
+    while start < run.len() {
+        let column = px[start].0;
+        let end = (start..run.len())
+            .find(|&i| px[i].0 != column)
+            .unwrap_or(run.len());
+        let group = start..end;
+        let top = group.clone().min_by_key(|&i| px[i].1).unwrap_or(start);
+        let bottom = group.clone().max_by_key(|&i| px[i].1).unwrap_or(start);
+        let mut picks = [start, top, bottom, end - 1];
+        picks.sort_unstable();
+        for i in picks {
+            if keep.last().map(|&j| px[j]) != Some(px[i]) {
+                keep.push(i);
+            }
+        }
+        start = end;
+    }
+    keep.into_iter().map(|i| run[i]).collect()
 }
 
 /// The legend, framed and mostly opaque so lines under it do not garble the labels.

@@ -2,8 +2,8 @@ use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 
 use sysid_report::{
-    amplitude_spectrum, bode, correlation, spectrum, time_series, training_curves, xy, BodeSeries,
-    PlotError, Series,
+    amplitude_spectrum, bode, correlation, correlations, spectrum, time_panels, time_series,
+    training_curves, xy, BodeSeries, PlotError, Series,
 };
 
 fn series(label: &str, n: usize, f: impl Fn(f64) -> f64) -> Series {
@@ -86,6 +86,35 @@ fn time_series_with_and_without_zoom() {
             Some((1.0, 1.5)),
         )
     });
+}
+
+#[test]
+fn stacked_panels_with_and_without_zoom() {
+    let u = vec![series("u", 500, |t| (t * 3.0).floor() % 2.0)];
+    let y = two_series();
+    let panels: [(&str, &[Series]); 2] = [("input [V]", &u), ("output [rad/s]", &y)];
+    let texts = ["Record", "time [s]", "input [V]", "output [rad/s]", "model"];
+    check_both((1000, 880), &texts, |p| {
+        time_panels(p, "Record", "time [s]", &panels, None)
+    });
+    check_both((1400, 880), &[texts.as_slice(), &["zoom"]].concat(), |p| {
+        time_panels(p, "Record", "time [s]", &panels, Some((1.0, 1.5)))
+    });
+}
+
+#[test]
+fn dense_records_are_drawn_as_a_per_pixel_envelope() {
+    // 30,000 noisy samples: an SVG with every point would hold about 30,000 coordinates.
+    let mut state = 1u64;
+    let noisy = series("noisy", 30_000, |t| {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+        t.sin() + (state >> 11) as f64 / (1u64 << 53) as f64
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("dense.svg");
+    time_series(&svg, "dense", "t [s]", "y", &[noisy], None).unwrap();
+    let points = std::fs::read_to_string(&svg).unwrap().matches(',').count();
+    assert!(points < 5_000, "{points} points drawn");
 }
 
 #[test]
@@ -183,6 +212,33 @@ fn correlation_plot() {
 }
 
 #[test]
+fn stacked_correlations() {
+    let auto: Vec<i64> = (1..=20).collect();
+    let cross: Vec<i64> = (-20..=20).collect();
+    let values = |lags: &[i64]| {
+        lags.iter()
+            .map(|&l| 0.02 * (l as f64).cos())
+            .collect::<Vec<_>>()
+    };
+    let (a, c) = (values(&auto), values(&cross));
+    check_both(
+        (1000, 1050),
+        &["Residual tests", "autocorrelation", "cross-correlation"],
+        |p| {
+            correlations(
+                p,
+                "Residual tests",
+                &[
+                    ("autocorrelation", &auto, &a),
+                    ("cross-correlation", &cross, &c),
+                ],
+                0.05,
+            )
+        },
+    );
+}
+
+#[test]
 fn sine_spectrum_peaks_at_its_frequency_with_its_amplitude() {
     let (fs, f0, a, n) = (200.0, 12.5, 1.7, 1600);
     let signal: Vec<f64> = (0..n)
@@ -266,6 +322,15 @@ fn bad_input_is_an_error_naming_the_file() {
     data_err(correlation(&png, "t", &[0, 1], &[1.0], 0.1));
     data_err(correlation(&png, "t", &[], &[], 0.1));
     data_err(correlation(&png, "t", &[0], &[1.0], f64::NAN));
+    data_err(correlations(&png, "t", &[], 0.1));
+    data_err(time_panels(&png, "t", "x", &[], None));
+    data_err(time_panels(
+        &png,
+        "t",
+        "x",
+        &[("y", &s)],
+        Some((100.0, 200.0)),
+    ));
     // Nothing was written, not even a temporary.
     assert!(files_in(dir.path()).is_empty());
 

@@ -13,6 +13,8 @@ use faer::Mat;
 use serde::{Deserialize, Serialize};
 
 pub const N_STATES: usize = 5;
+/// The state the model outputs: the gyro rate `g`.
+pub const OUTPUT: usize = 3;
 
 /// Continuous-time `(A, B)`, row-major `5 x 5` and `5 x 2`.
 pub fn continuous(p: &GimbalParams) -> ([f64; 25], [f64; 10]) {
@@ -209,7 +211,7 @@ impl PhysicsModel {
         }
         let states = Discrete::new(&self.params, ds.fs())
             .simulate(rest_state(&self.params), &ds.inputs()[0].data);
-        let mut y: Vec<f64> = states.iter().map(|x| x[3]).collect();
+        let mut y: Vec<f64> = states.iter().map(|x| x[OUTPUT]).collect();
         y[..init].copy_from_slice(&ds.outputs()[0].data[..init]);
         Ok(Prediction {
             outputs: vec![y],

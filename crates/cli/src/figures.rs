@@ -1,0 +1,383 @@
+//! Figures of records, models and training runs, drawn by `sysid-report` as PNG or SVG (by the
+//! file's extension): what `plot` and `eval --plot` write.
+//!
+//! Channels without a unit are labelled as the gimbal's: inputs in V, outputs in rad/s.
+//! Samples before a prediction's `first` hold measured values, not predictions, so they are
+//! not drawn as the model's.
+
+use anyhow::{bail, ensure, Result};
+use std::path::Path;
+use sysid_core::plant::GimbalParams;
+use sysid_core::train::{EpochRecord, TrialReport};
+use sysid_core::validate::residual_tests;
+use sysid_core::{
+    empirical_tf, physics_response, Channel, Dataset, FrequencyResponse, Mode, Model, Prediction,
+};
+use sysid_report::{BodeSeries, Series};
+
+/// The unit of `channels` for an axis label: theirs when they agree, `default` when none has
+/// one, all of them otherwise.
+fn unit(channels: &[Channel], default: &str) -> String {
+    let mut units: Vec<&str> = Vec::new();
+    for c in channels {
+        if !c.unit.is_empty() && !units.contains(&c.unit.as_str()) {
+            units.push(&c.unit);
+        }
+    }
+    match units.as_slice() {
+        [] => default.into(),
+        _ => units.join(", "),
+    }
+}
+
+fn input_unit(ds: &Dataset) -> String {
+    unit(ds.inputs(), "V")
+}
+
+fn output_unit(ds: &Dataset) -> String {
+    unit(ds.outputs(), "rad/s")
+}
+
+/// Sample times (s).
+fn times(ds: &Dataset) -> Vec<f64> {
+    (0..ds.len()).map(|n| n as f64 / ds.fs()).collect()
+}
+
+fn channel_series(t: &[f64], channels: &[Channel]) -> Vec<Series> {
+    channels
+        .iter()
+        .map(|c| Series {
+            label: c.name.clone(),
+            x: t.to_vec(),
+            y: c.data.clone(),
+        })
+        .collect()
+}
+
+/// The input(s) above the output(s) over time; with `zoom = Some((t0, t1))` (s) each has a
+/// panel beside it showing only that window.
+pub fn time_io(path: &Path, ds: &Dataset, zoom: Option<(f64, f64)>) -> Result<()> {
+    let t = times(ds);
+    let inputs = channel_series(&t, ds.inputs());
+    let outputs = channel_series(&t, ds.outputs());
+    let in_label = format!("input [{}]", input_unit(ds));
+    let out_label = format!("output [{}]", output_unit(ds));
+    sysid_report::time_panels(
+        path,
+        &format!("{}: input and output", ds.name()),
+        "time [s]",
+        &[(&in_label, &inputs), (&out_label, &outputs)],
+        zoom,
+    )?;
+    Ok(())
+}
+
+/// Each output against each input, as the training targets the network maps from.
+pub fn target_vs_input(path: &Path, ds: &Dataset) -> Result<()> {
+    let several = ds.n_inputs() * ds.n_outputs() > 1;
+    let series: Vec<Series> = ds
+        .outputs()
+        .iter()
+        .flat_map(|y| {
+            ds.inputs().iter().map(move |u| Series {
+                label: if several {
+                    format!("{} vs {}", y.name, u.name)
+                } else {
+                    y.name.clone()
+                },
+                x: u.data.clone(),
+                y: y.data.clone(),
+            })
+        })
+        .collect();
+    sysid_report::xy(
+        path,
+        &format!("{}: target vs input", ds.name()),
+        &format!("input [{}]", input_unit(ds)),
+        &format!("target (output) [{}]", output_unit(ds)),
+        &series,
+    )?;
+    Ok(())
+}
+
+/// Single-sided amplitude spectra of every input and output, on one log-log plot: each line
+/// is in its own signal's unit, named in the legend.
+pub fn spectra(path: &Path, ds: &Dataset) -> Result<()> {
+    let named = |c: &Channel, default: &str| {
+        let unit = if c.unit.is_empty() { default } else { &c.unit };
+        format!("{} [{unit}]", c.name)
+    };
+    let labels: Vec<String> = ds
+        .inputs()
+        .iter()
+        .map(|c| named(c, "V"))
+        .chain(ds.outputs().iter().map(|c| named(c, "rad/s")))
+        .collect();
+    let signals: Vec<(&str, &[f64])> = labels
+        .iter()
+        .zip(ds.inputs().iter().chain(ds.outputs()))
+        .map(|(l, c)| (l.as_str(), &c.data[..]))
+        .collect();
+    sysid_report::spectrum(
+        path,
+        &format!("{}: amplitude spectra", ds.name()),
+        "amplitude [unit of the signal]",
+        ds.fs(),
+        &signals,
+    )?;
+    Ok(())
+}
+
+/// Training MSE (on scaled targets) vs epoch, log scale: per trial, its staged phases (the
+/// one-step fit, then each horizon of free-run training) and final phase as separate lines
+/// on one continued epoch axis, and its validation MSE where recorded.
+pub fn training(path: &Path, title: &str, trials: &[TrialReport]) -> Result<()> {
+    let mut series = Vec::new();
+    for (i, trial) in trials.iter().enumerate() {
+        let name = format!("trial {} (seed {})", i + 1, trial.seed);
+        let phases = trial
+            .phases
+            .iter()
+            .map(|p| (p.label.as_str(), &p.record[..]))
+            .chain([("final", &trial.record[..])]);
+        let mut offset = 0;
+        for (phase, record) in phases {
+            let label = if trial.phases.is_empty() {
+                name.clone()
+            } else {
+                format!("{name} {phase}")
+            };
+            series.extend(curves(&label, record, offset));
+            offset += record.last().map_or(0, |r| r.epoch);
+        }
+    }
+    ensure!(!series.is_empty(), "no training epochs to plot");
+    sysid_report::training_curves(path, title, "MSE (scaled targets)", &series)?;
+    Ok(())
+}
+
+/// A physics fit's record: the simulation MSE in (rad/s)^2 vs epoch, log scale.
+pub fn fit_record(path: &Path, title: &str, record: &[EpochRecord]) -> Result<()> {
+    let series = curves("grey-box fit", record, 0);
+    ensure!(!series.is_empty(), "no fit epochs to plot");
+    sysid_report::training_curves(path, title, "simulation MSE [(rad/s)^2]", &series)?;
+    Ok(())
+}
+
+/// The training MSE of `record`, epochs shifted by `offset`, and its validation MSE if any.
+fn curves(label: &str, record: &[EpochRecord], offset: usize) -> Vec<Series> {
+    if record.is_empty() {
+        return Vec::new();
+    }
+    let x: Vec<f64> = record.iter().map(|r| (r.epoch + offset) as f64).collect();
+    let mut out = vec![Series {
+        label: label.into(),
+        x: x.clone(),
+        y: record.iter().map(|r| r.mse).collect(),
+    }];
+    if record.iter().any(|r| r.val_mse.is_some()) {
+        out.push(Series {
+            label: format!("{label} validation"),
+            x,
+            y: record
+                .iter()
+                .map(|r| r.val_mse.unwrap_or(f64::NAN))
+                .collect(),
+        });
+    }
+    out
+}
+
+/// The measured output(s) against each model's, one panel per output; `lines` are `(label,
+/// prediction on ds)` and each label should say the mode (one-step and free-run are
+/// different claims).
+pub fn overlay(
+    path: &Path,
+    title: &str,
+    ds: &Dataset,
+    lines: &[(&str, &Prediction)],
+    zoom: Option<(f64, f64)>,
+) -> Result<()> {
+    for (label, pred) in lines {
+        check_prediction(ds, label, pred)?;
+    }
+    let t = times(ds);
+    let panels: Vec<(String, Vec<Series>)> = ds
+        .outputs()
+        .iter()
+        .enumerate()
+        .map(|(k, ch)| {
+            let measured = Series {
+                label: "measured".into(),
+                x: t.clone(),
+                y: ch.data.clone(),
+            };
+            let models = lines.iter().map(|(label, pred)| Series {
+                label: (*label).into(),
+                x: t[pred.first..].to_vec(),
+                y: pred.outputs[k][pred.first..].to_vec(),
+            });
+            let unit = if ch.unit.is_empty() {
+                "rad/s"
+            } else {
+                &ch.unit
+            };
+            (
+                format!("{} [{unit}]", ch.name),
+                std::iter::once(measured).chain(models).collect(),
+            )
+        })
+        .collect();
+    let panels: Vec<(&str, &[Series])> = panels.iter().map(|(l, s)| (l.as_str(), &s[..])).collect();
+    sysid_report::time_panels(path, title, "time [s]", &panels, zoom)?;
+    Ok(())
+}
+
+/// `pred` must be a prediction over `ds`: as many outputs, each as long, `first` inside it.
+fn check_prediction(ds: &Dataset, label: &str, pred: &Prediction) -> Result<()> {
+    ensure!(
+        pred.outputs.len() == ds.n_outputs()
+            && pred.outputs.iter().all(|o| o.len() == ds.len())
+            && pred.first < ds.len(),
+        "the prediction '{label}' is not one over `{}` ({} output(s) of {} samples)",
+        ds.name(),
+        ds.n_outputs(),
+        ds.len()
+    );
+    Ok(())
+}
+
+/// What a model contributes to a Bode diagram.
+#[derive(Debug, Clone)]
+pub enum ModelResponse {
+    /// A physics model: its exact frequency response.
+    Exact(GimbalParams),
+    /// Any model's free-run output over the record, whose response is estimated from the
+    /// record's input as the data's is.
+    Simulated(Prediction),
+}
+
+impl ModelResponse {
+    /// The exact response of a physics model, the free-run simulation of a network on
+    /// `started` (the record as the model starts on it, e.g. `StartArgs::prepare`d).
+    pub fn of(model: &Model, started: &Dataset, init: usize) -> sysid_core::Result<Self> {
+        Ok(match model {
+            Model::Physics(m) => ModelResponse::Exact(*m.params()),
+            Model::Neural(_) => {
+                ModelResponse::Simulated(model.predict(started, Mode::FreeRun, init)?)
+            }
+        })
+    }
+}
+
+/// Points of an exact response on the log frequency axis.
+const EXACT_POINTS: usize = 400;
+
+/// The response from input to output estimated from the record (Welch's H1, see
+/// [`empirical_tf`]) against each model's: exact for a physics model, estimated the same way
+/// from a simulated output otherwise. `segment` is the Welch segment length in samples;
+/// `None` takes [`default_segment`]. One input and one output only.
+pub fn bode(
+    path: &Path,
+    title: &str,
+    ds: &Dataset,
+    models: &[(&str, ModelResponse)],
+    segment: Option<usize>,
+) -> Result<()> {
+    if ds.n_inputs() != 1 || ds.n_outputs() != 1 {
+        bail!(
+            "`{}` has {} input(s) and {} output(s); a Bode diagram needs one of each",
+            ds.name(),
+            ds.n_inputs(),
+            ds.n_outputs()
+        );
+    }
+    let seg = segment.unwrap_or_else(|| default_segment(ds.len()));
+    let u = &ds.inputs()[0].data;
+    let at = |what: &str, e: sysid_core::CoreError| anyhow::anyhow!("{what}: {e}");
+    let measured = empirical_tf(u, &ds.outputs()[0].data, ds.fs(), seg)
+        .map_err(|e| at(&format!("`{}`", ds.name()), e))?;
+    let (lo, hi) = (
+        measured.freq_hz[0],
+        measured.freq_hz[measured.freq_hz.len() - 1],
+    );
+    let grid: Vec<f64> = (0..EXACT_POINTS)
+        .map(|i| lo * (hi / lo).powf(i as f64 / (EXACT_POINTS - 1) as f64))
+        .collect();
+    let mut lines = vec![bode_series("measured (H1 estimate)", measured)];
+    for (label, response) in models {
+        let r = match response {
+            ModelResponse::Exact(p) => physics_response(p, ds.fs(), &grid),
+            ModelResponse::Simulated(pred) => {
+                check_prediction(ds, label, pred)?;
+                let first = pred.first;
+                empirical_tf(&u[first..], &pred.outputs[0][first..], ds.fs(), seg)
+                    .map_err(|e| at(label, e))?
+            }
+        };
+        lines.push(bode_series(label, r));
+    }
+    sysid_report::bode(path, title, &lines)?;
+    Ok(())
+}
+
+/// The Welch segment for a record of `len` samples: the largest power of two up to half of
+/// it, so that at least three half-overlapping segments are averaged.
+pub fn default_segment(len: usize) -> usize {
+    let half = (len / 2).max(4);
+    1 << (usize::BITS - 1 - half.leading_zeros())
+}
+
+fn bode_series(label: &str, r: FrequencyResponse) -> BodeSeries {
+    BodeSeries {
+        label: label.into(),
+        freq_hz: r.freq_hz,
+        magnitude_db: r.magnitude_db,
+        phase_deg: r.phase_deg,
+    }
+}
+
+/// The residual tests of `pred` on `ds` (validate::residual_tests, lags 1..=`max_lag`): per
+/// output the residual's autocorrelation and, per input, the input-residual cross-correlation,
+/// with the 99 % band.
+pub fn residual_correlation(
+    path: &Path,
+    title: &str,
+    ds: &Dataset,
+    pred: &Prediction,
+    max_lag: usize,
+) -> Result<()> {
+    check_prediction(ds, title, pred)?;
+    let first = pred.first;
+    let mut panels: Vec<(String, Vec<i64>, Vec<f64>)> = Vec::new();
+    let mut band = 0.0;
+    for (meas, e) in ds.outputs().iter().zip(pred.residuals(ds)) {
+        let m = max_lag as i64;
+        for (i, input) in ds.inputs().iter().enumerate() {
+            let tests = residual_tests(&e, &input.data[first..], max_lag)
+                .map_err(|err| anyhow::anyhow!("`{}`: {err}", ds.name()))?;
+            band = tests.band;
+            if i == 0 {
+                panels.push((
+                    format!("autocorrelation of the residual of {}", meas.name),
+                    (1..=m).collect(),
+                    tests.autocorr,
+                ));
+            }
+            panels.push((
+                format!(
+                    "cross-correlation of input {} (lag k: u(t-k)) and the residual of {}",
+                    input.name, meas.name
+                ),
+                (-m..=m).collect(),
+                tests.crosscorr,
+            ));
+        }
+    }
+    let panels: Vec<(&str, &[i64], &[f64])> = panels
+        .iter()
+        .map(|(c, l, v)| (c.as_str(), &l[..], &v[..]))
+        .collect();
+    sysid_report::correlations(path, title, &panels, band)?;
+    Ok(())
+}
