@@ -38,6 +38,15 @@ fn output_unit(ds: &Dataset) -> String {
     unit(ds.outputs(), "rad/s")
 }
 
+/// `input u [V]` for one channel (which a panel then shows without a legend), `input [V]`
+/// for several.
+fn axis_label(kind: &str, channels: &[Channel], unit: &str) -> String {
+    match channels {
+        [one] => format!("{kind} {} [{unit}]", one.name),
+        _ => format!("{kind} [{unit}]"),
+    }
+}
+
 /// Sample times (s).
 fn times(ds: &Dataset) -> Vec<f64> {
     (0..ds.len()).map(|n| n as f64 / ds.fs()).collect()
@@ -60,8 +69,8 @@ pub fn time_io(path: &Path, ds: &Dataset, zoom: Option<(f64, f64)>) -> Result<()
     let t = times(ds);
     let inputs = channel_series(&t, ds.inputs());
     let outputs = channel_series(&t, ds.outputs());
-    let in_label = format!("input [{}]", input_unit(ds));
-    let out_label = format!("output [{}]", output_unit(ds));
+    let in_label = axis_label("input", ds.inputs(), &input_unit(ds));
+    let out_label = axis_label("output", ds.outputs(), &output_unit(ds));
     sysid_report::time_panels(
         path,
         &format!("{}: input and output", ds.name()),
@@ -93,8 +102,8 @@ pub fn target_vs_input(path: &Path, ds: &Dataset) -> Result<()> {
     sysid_report::xy(
         path,
         &format!("{}: target vs input", ds.name()),
-        &format!("input [{}]", input_unit(ds)),
-        &format!("target (output) [{}]", output_unit(ds)),
+        &axis_label("input", ds.inputs(), &input_unit(ds)),
+        &axis_label("target", ds.outputs(), &output_unit(ds)),
         &series,
     )?;
     Ok(())
@@ -152,7 +161,7 @@ pub fn training(path: &Path, title: &str, trials: &[TrialReport]) -> Result<()> 
         }
     }
     ensure!(!series.is_empty(), "no training epochs to plot");
-    sysid_report::training_curves(path, title, "MSE (scaled targets)", &series)?;
+    sysid_report::training_curves(path, title, "training MSE (scaled targets)", &series)?;
     Ok(())
 }
 
@@ -223,7 +232,7 @@ pub fn overlay(
                 &ch.unit
             };
             (
-                format!("{} [{unit}]", ch.name),
+                format!("output {} [{unit}]", ch.name),
                 std::iter::once(measured).chain(models).collect(),
             )
         })
@@ -321,11 +330,12 @@ pub fn bode(
     Ok(())
 }
 
-/// The Welch segment for a record of `len` samples: the largest power of two up to half of
-/// it, so that at least three half-overlapping segments are averaged.
+/// The Welch segment for a record of `len` samples: the largest power of two up to a
+/// quarter of it, so that at least seven half-overlapping segments are averaged. Not more:
+/// the gimbal's resonance needs the finest frequency resolution a record allows.
 pub fn default_segment(len: usize) -> usize {
-    let half = (len / 2).max(4);
-    1 << (usize::BITS - 1 - half.leading_zeros())
+    let quarter = (len / 4).max(4);
+    1 << (usize::BITS - 1 - quarter.leading_zeros())
 }
 
 fn bode_series(label: &str, r: FrequencyResponse) -> BodeSeries {

@@ -97,8 +97,9 @@ pub struct BodeArgs {
     /// the response estimated from its free-run simulation on the data's input.
     #[arg(long, value_name = "FILE")]
     pub model: Vec<PathBuf>,
-    /// Welch segment length (samples); default the largest power of two up to half the
-    /// record. Longer segments resolve finer frequencies with a noisier estimate.
+    /// Welch segment length (samples); default the largest power of two up to a quarter of
+    /// the record. Longer segments resolve finer frequencies but average fewer segments, so
+    /// the estimate is noisier.
     #[arg(long, value_name = "SAMPLES")]
     pub segment: Option<usize>,
     #[command(flatten)]
@@ -188,7 +189,7 @@ fn training(a: &TrainingArgs) -> Result<()> {
     let path = output(&a.out)?;
     let file = ModelFile::load(&a.model)?;
     let name = model_name(&a.model);
-    let what = || format!("{}", a.model.display());
+    let what = || a.model.display().to_string();
     match (&file.training, &file.physics_fit) {
         (Some(t), _) => figures::training(
             path,
@@ -287,7 +288,7 @@ fn residuals(a: &ResidualArgs) -> Result<()> {
     figures::residual_correlation(
         path,
         &format!(
-            "{}: residual tests of {} ({mode} residuals)",
+            "{}: residual tests of {} ({mode} residuals, 99 % band)",
             ds.name(),
             model_name(&a.model)
         ),

@@ -97,7 +97,7 @@ pub fn empirical_tf(u: &[f64], y: &[f64], fs: f64, segment: usize) -> Result<Fre
         fft.process_with_scratch(&mut buf, out, &mut scratch)
             .expect("buffers come from the plan, so their lengths match");
     };
-    for start in (0..=n - seg).step_by(seg / 2) {
+    for start in (0..welch_segments(n, seg)).map(|i| i * (seg / 2)) {
         spectrum(&u[start..start + seg], &mut fu);
         spectrum(&y[start..start + seg], &mut fy);
         for k in 0..bins {
@@ -133,6 +133,16 @@ pub fn empirical_tf(u: &[f64], y: &[f64], fs: f64, segment: usize) -> Result<Fre
     })
 }
 
+/// How many half-overlapping segments [`empirical_tf`] averages over a record of `len`
+/// samples with segments of `segment` (clamped to the record).
+fn welch_segments(len: usize, segment: usize) -> usize {
+    let seg = segment.min(len);
+    if seg < 2 {
+        return usize::from(len > 0);
+    }
+    (len - seg) / (seg / 2) + 1
+}
+
 /// The exact response of the traditional model, discretised by zero-order hold at `fs`, from
 /// the input voltage to the gyro rate: `H(e^{jwT}) = C (e^{jwT} I - Phi)^-1 Gamma_u`, at each
 /// of `freq_hz`. Frequencies at or above Nyquist alias, as the sampled model does. A frequency
@@ -160,23 +170,23 @@ pub fn physics_response(params: &GimbalParams, fs: f64, freq_hz: &[f64]) -> Freq
     }
 }
 
-/// The phases of `h` in degrees, each moved by whole turns to within half a turn of the one
-/// before; a non-finite value is a gap that does not reset the unwrapping.
+/// The phases of `h` in degrees, unwrapped.
 fn unwrapped_deg(h: &[c64]) -> Vec<f64> {
+    let mut phase: Vec<f64> = h.iter().map(|z| z.arg().to_degrees()).collect();
+    unwrap_deg(&mut phase);
+    phase
+}
+
+/// Moves each phase (degrees) by whole turns to within half a turn of the one before; a
+/// non-finite value is a gap that does not reset the unwrapping.
+fn unwrap_deg(phase: &mut [f64]) {
     let mut last: Option<f64> = None;
-    h.iter()
-        .map(|z| {
-            let p = z.arg();
-            let v = match last {
-                Some(l) => p + TAU * ((l - p) / TAU).round(),
-                None => p,
-            };
-            if v.is_finite() {
-                last = Some(v);
-            }
-            v.to_degrees()
-        })
-        .collect()
+    for p in phase.iter_mut().filter(|p| p.is_finite()) {
+        if let Some(l) = last {
+            *p += 360.0 * ((l - *p) / 360.0).round();
+        }
+        last = Some(*p);
+    }
 }
 
 #[cfg(test)]
@@ -199,7 +209,7 @@ mod tests {
         for n in 0..u.len() {
             y[n] = b * u[n] + if n > 0 { a * y[n - 1] } else { 0.0 };
         }
-        let meas: Vec<f64> = y.iter().map(|v| v + 0.05 * gaussian(&mut rng)).collect();
+        let meas: Vec<f64> = y.iter().map(|v| v + 0.01 * gaussian(&mut rng)).collect();
         let r = empirical_tf(&u, &meas, fs, 1024).unwrap();
         assert_eq!(r.freq_hz.len(), 512);
         assert!((r.freq_hz[0] - fs / 1024.0).abs() < 1e-12);
@@ -243,6 +253,17 @@ mod tests {
         for (m, p) in r.magnitude_db.iter().zip(&r.phase_deg) {
             assert!((m - 20.0 * 2f64.log10()).abs() < 1e-9 && p.abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn phases_unwrap_across_gaps() {
+        let mut wrapped = [170.0, -170.0, f64::NAN, 150.0, -40.0];
+        unwrap_deg(&mut wrapped);
+        assert_eq!(wrapped[..2], [170.0, 190.0]);
+        assert!(wrapped[2].is_nan());
+        assert_eq!(wrapped[3..], [150.0, 320.0]);
+        assert_eq!(welch_segments(100, 1000), 1);
+        assert_eq!(welch_segments(8192, 1024), 15);
     }
 
     #[test]

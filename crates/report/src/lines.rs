@@ -90,7 +90,9 @@ impl Plot for Panels<'_> {
         } else {
             render::SIZE.0
         };
-        (width, 40 + PANEL_HEIGHT * self.rows.len() as u32)
+        // One row alone gets a single plot's height, not a strip.
+        let height = (40 + PANEL_HEIGHT * self.rows.len() as u32).max(render::SIZE.1);
+        (width, height)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
