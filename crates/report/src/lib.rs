@@ -20,8 +20,8 @@ use std::path::PathBuf;
 
 pub use bode::bode;
 pub use correlation::{correlation, correlations};
-pub use lines::{spectrum, time_panels, time_series, training_curves, xy};
 pub use document::{Block, Document, Figure, Table};
+pub use lines::{spectrum, time_panels, time_series, training_curves, xy};
 pub use spectrum::amplitude_spectrum;
 
 /// One named line: `y[i]` drawn at `x[i]`.

@@ -3,6 +3,7 @@
 //! thesis's numbers beside ours, figures, and a report (Markdown, HTML, results.json).
 
 mod plan;
+mod plots;
 mod report;
 mod stages;
 mod tables;

@@ -1,6 +1,7 @@
 //! The study's report: results.json (every number), report.md and a self-contained
 //! report.html (the same document), the kept models, and a summary on stdout.
 
+use super::plots::{self, Section};
 use super::stages::{generalisation_specs, Results, GENERALISATION_SET, STRUCTURE_SET};
 use super::tables::{StudyTable, Value};
 use super::{set_index, Lab};
@@ -8,6 +9,7 @@ use anyhow::Result;
 use serde_json::json;
 use std::path::Path;
 use std::time::Instant;
+use sysid_core::plant::datasets::NAMES;
 use sysid_io::{atomic_write, ModelFile};
 use sysid_report::Document;
 
@@ -17,10 +19,32 @@ pub const FORMAT_VERSION: u32 = 1;
 
 pub fn write(out: &Path, lab: &Lab, results: &Results, started: Instant) -> Result<()> {
     let figures_started = Instant::now();
+    let figures = plots::draw_all(out, lab, results)?;
+    let add_figures = |doc: &mut Document, section: Section| {
+        for (_, f) in figures.iter().filter(|(s, _)| *s == section) {
+            doc.figure(f.clone());
+        }
+    };
     let mut doc = Document::new("gimbal-sysid study: the thesis's studies, re-run");
     introduction(&mut doc, lab);
+    doc.heading(2, "The data sets");
+    doc.paragraph(format!(
+        "The seven sets of the thesis ({}). Zoom windows show the detail the full records hide.",
+        NAMES.join(", ")
+    ));
+    add_figures(&mut doc, Section::Data);
     for table in &results.tables {
         section(&mut doc, table);
+        let section = match table.id {
+            "structure-sets" => Some(Section::Structure),
+            "per-set" => Some(Section::PerSet),
+            "generalisation" => Some(Section::Generalisation),
+            "traditional" => Some(Section::Traditional),
+            _ => None,
+        };
+        if let Some(s) = section {
+            add_figures(&mut doc, s);
+        }
     }
     reading(&mut doc, results);
     let models = save_models(out, lab, results)?;
