@@ -2,6 +2,7 @@
 //! report.html (the same document), the kept models, and a summary on stdout.
 
 use super::plots::{self, Section};
+use super::plan::{NARX_FINAL_FREE_RUN, NARX_SP_FINAL};
 use super::stages::{generalisation_specs, Results, GENERALISATION_SET, STRUCTURE_SET};
 use super::tables::{StudyTable, Value};
 use super::{set_index, Lab};
@@ -58,6 +59,13 @@ pub fn write(out: &Path, lab: &Lab, results: &Results, started: Instant) -> Resu
         ),
         "`results.json` holds every number of the tables above, the settings and every training's record; `models/` the kept models, for `gimbal-sysid eval` and `validate`.".to_string(),
         format!("Models: {}.", models.join(", ")),
+        format!(
+            "Reproduce: `gimbal-sysid study {}--seed {} --trials {} --epochs {}`; every random number comes from these seeds, so the tables come out the same.",
+            if lab.config.quick { "--quick " } else { "" },
+            lab.config.seed,
+            lab.config.trials,
+            lab.config.epochs
+        ),
     ]);
     let trainings: Vec<_> = lab
         .trained
@@ -176,6 +184,17 @@ fn reading(doc: &mut Document, results: &Results) {
         })
     };
     let mut items = Vec::new();
+    if let Some(p) = table("per-set") {
+        let sp = count_at_least(p, &format!("{} free-run R2", NARX_SP_FINAL.label), 0.99);
+        let fr = count_at_least(p, &format!("{} free-run R2", NARX_FINAL_FREE_RUN.label), 0.99);
+        let os = count_at_least(p, &format!("{} one-step R2", NARX_SP_FINAL.label), 0.99);
+        if let (Some(sp), Some(fr), Some(os)) = (sp, fr, os) {
+            items.push(format!(
+                "Trained and scored on each set: {} reaches R2 >= 0.99 one step ahead on {os} of 7 sets, but in free run on {sp} of 7; the same network trained on the free-run error, {}, on {fr} of 7.",
+                NARX_SP_FINAL.label, NARX_FINAL_FREE_RUN.label
+            ));
+        }
+    }
     if let Some(g) = table("generalisation") {
         for spec in generalisation_specs() {
             let one = count_at_least(g, &format!("{} one-step R2", spec.label), 0.99);
@@ -222,6 +241,11 @@ fn reading(doc: &mut Document, results: &Results) {
                 .count();
             items.push(format!(
                 "The grey-box physics model, fitted on {GENERALISATION_SET}, has a lower free-run MSE than the hand-tuned one on {wins} of 7 sets."
+            ));
+        }
+        if let Some(computed) = count_at_least(t, "thesis-computed free-run R2", 0.99) {
+            items.push(format!(
+                "The thesis-computed parameters are the twin's own linear part, so that model simulates the twin with R2 >= 0.99 on {computed} of 7 sets: what it misses is the nonlinearity (stops, friction, cable). A fit on a set that drives the gimbal into its stops (random) books those effects as damping and gain."
             ));
         }
     }
