@@ -105,10 +105,9 @@ fn stacked_panels_with_and_without_zoom() {
 #[test]
 fn dense_records_are_drawn_as_a_per_pixel_envelope() {
     // 30,000 noisy samples: an SVG with every point would hold about 30,000 coordinates.
-    let mut state = 1u64;
+    // A stateless pseudo-random jitter: every sample lands on another pixel row.
     let noisy = series("noisy", 30_000, |t| {
-        state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
-        t.sin() + (state >> 11) as f64 / (1u64 << 53) as f64
+        t.sin() + ((t * 1e4).sin() * 43_758.545).fract()
     });
     let dir = tempfile::tempdir().unwrap();
     let svg = dir.path().join("dense.svg");
