@@ -282,17 +282,33 @@ impl ModelResponse {
 /// Points of an exact response on the log frequency axis.
 const EXACT_POINTS: usize = 400;
 
+/// How a Bode diagram estimates and shows the responses.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct BodeOptions {
+    /// Welch segment length (samples); `None` takes [`default_segment`].
+    pub segment: Option<usize>,
+    /// Highest frequency drawn (Hz); `None` for the Nyquist rate. Above the band the input
+    /// excites, the measured estimate is noise and its unwrapped phase wanders off by
+    /// thousands of degrees, crushing the rest of the axis.
+    pub max_hz: Option<f64>,
+}
+
 /// The response from input to output estimated from the record (Welch's H1, see
 /// [`empirical_tf`]) against each model's: exact for a physics model, estimated the same way
-/// from a simulated output otherwise. `segment` is the Welch segment length in samples;
-/// `None` takes [`default_segment`]. One input and one output only.
+/// from a simulated output otherwise. One input and one output only.
 pub fn bode(
     path: &Path,
     title: &str,
     ds: &Dataset,
     models: &[(&str, ModelResponse)],
-    segment: Option<usize>,
+    options: BodeOptions,
 ) -> Result<()> {
+    if let Some(f) = options.max_hz {
+        ensure!(
+            f.is_finite() && f > 0.0,
+            "the highest frequency must be a positive number of Hz, got {f}"
+        );
+    }
     if ds.n_inputs() != 1 || ds.n_outputs() != 1 {
         bail!(
             "`{}` has {} input(s) and {} output(s); a Bode diagram needs one of each",
@@ -301,11 +317,17 @@ pub fn bode(
             ds.n_outputs()
         );
     }
-    let seg = segment.unwrap_or_else(|| default_segment(ds.len()));
+    let seg = options.segment.unwrap_or_else(|| default_segment(ds.len()));
     let u = &ds.inputs()[0].data;
     let at = |what: &str, e: sysid_core::CoreError| anyhow::anyhow!("{what}: {e}");
     let measured = empirical_tf(u, &ds.outputs()[0].data, ds.fs(), seg)
         .map_err(|e| at(&format!("`{}`", ds.name()), e))?;
+    let measured = below(measured, options.max_hz);
+    ensure!(
+        !measured.freq_hz.is_empty(),
+        "no frequency of `{}` lies below the highest frequency asked for",
+        ds.name()
+    );
     let (lo, hi) = (
         measured.freq_hz[0],
         measured.freq_hz[measured.freq_hz.len() - 1],
@@ -313,21 +335,55 @@ pub fn bode(
     let grid: Vec<f64> = (0..EXACT_POINTS)
         .map(|i| lo * (hi / lo).powf(i as f64 / (EXACT_POINTS - 1) as f64))
         .collect();
-    let mut lines = vec![bode_series("measured (H1 estimate)", measured)];
+    // Phase is only defined modulo 360 degrees, and unwrapping an estimate through bins of
+    // noise adds whole turns at random. With a physics model at hand, every estimate is
+    // shown at the turn nearest that model's phase, so noise scatters about it instead.
+    let reference = models.iter().find_map(|(_, r)| match r {
+        ModelResponse::Exact(p) => Some(*p),
+        ModelResponse::Simulated(_) => None,
+    });
+    let nearest_turn = |mut r: FrequencyResponse| {
+        if let Some(p) = &reference {
+            let exact = physics_response(p, ds.fs(), &r.freq_hz);
+            for (phase, reference) in r.phase_deg.iter_mut().zip(&exact.phase_deg) {
+                *phase -= 360.0 * ((*phase - reference) / 360.0).round();
+            }
+        }
+        r
+    };
+    let mut lines = vec![bode_series(
+        "measured (H1 estimate)",
+        nearest_turn(measured),
+    )];
     for (label, response) in models {
         let r = match response {
             ModelResponse::Exact(p) => physics_response(p, ds.fs(), &grid),
             ModelResponse::Simulated(pred) => {
                 check_prediction(ds, label, pred)?;
                 let first = pred.first;
-                empirical_tf(&u[first..], &pred.outputs[0][first..], ds.fs(), seg)
-                    .map_err(|e| at(label, e))?
+                let estimate = empirical_tf(&u[first..], &pred.outputs[0][first..], ds.fs(), seg)
+                    .map_err(|e| at(label, e))?;
+                nearest_turn(below(estimate, options.max_hz))
             }
         };
-        lines.push(bode_series(label, r));
+        lines.push(bode_series(label, below(r, options.max_hz)));
     }
     sysid_report::bode(path, title, &lines)?;
     Ok(())
+}
+
+/// The response up to `max_hz`.
+fn below(mut r: FrequencyResponse, max_hz: Option<f64>) -> FrequencyResponse {
+    if let Some(f) = max_hz {
+        let keep = r.freq_hz.partition_point(|&x| x <= f);
+        r.freq_hz.truncate(keep);
+        r.magnitude_db.truncate(keep);
+        r.phase_deg.truncate(keep);
+        if let Some(c) = &mut r.coherence {
+            c.truncate(keep);
+        }
+    }
+    r
 }
 
 /// The Welch segment for a record of `len` samples: the largest power of two up to a

@@ -102,6 +102,10 @@ pub struct BodeArgs {
     /// the estimate is noisier.
     #[arg(long, value_name = "SAMPLES")]
     pub segment: Option<usize>,
+    /// Highest frequency drawn (Hz), e.g. the top of the band the input excites; default the
+    /// Nyquist rate.
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub max_freq: Option<f64>,
     #[command(flatten)]
     pub start: StartArgs,
     #[command(flatten)]
@@ -270,7 +274,10 @@ fn bode(a: &BodeArgs) -> Result<()> {
         &format!("{}: frequency response, input to output", ds.name()),
         ds,
         &models,
-        a.segment,
+        figures::BodeOptions {
+            segment: a.segment,
+            max_hz: a.max_freq,
+        },
     )
     .with_context(|| record.path.display().to_string())
 }

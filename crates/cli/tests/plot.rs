@@ -69,6 +69,7 @@ fn every_kind_draws_png_and_svg() {
             vec!["--model", "narx.json", "--mode", "k-step:5", "--rest-start"],
         ),
         ("bode", vec!["--model", "narx.json", "--model", "phys.json"]),
+        ("bode", vec!["--model", "phys.json", "--max-freq", "250"]),
         ("residuals", vec!["--model", "narx.json", "--lags", "10"]),
     ];
     for (i, (kind, extra)) in kinds.iter().enumerate() {
@@ -148,6 +149,20 @@ fn bad_input_fails_naming_the_file() {
         d.path(),
         &["plot", "training", "--model", "bad.json", "-o", "x.png"],
         &["bad.json"],
+    );
+    fails(
+        d.path(),
+        &[
+            "plot",
+            "bode",
+            "--data",
+            data,
+            "--max-freq",
+            "-5",
+            "-o",
+            "x.png",
+        ],
+        &["highest frequency"],
     );
     fails(
         d.path(),

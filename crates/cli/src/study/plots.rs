@@ -32,6 +32,10 @@ struct Plot<'a> {
     draw: Draw<'a>,
 }
 
+/// Top of the Bode diagrams (Hz): past the gyro's 100 Hz mode, below the band where the
+/// thesis sets' rate is sensor noise.
+const BODE_MAX_HZ: f64 = 250.0;
+
 /// Residual correlations up to this lag (samples).
 const RESIDUAL_LAGS: usize = 50;
 
@@ -321,7 +325,8 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
             lines,
         ));
     }
-    for name in ["chirp", "random"] {
+    // The 1 s chirp is too short for the 1.8 Hz resonance, whose ringing outlasts it.
+    for name in ["random", "sines_multi"] {
         let k = set_index(name);
         let mut models: Vec<(String, &Model)> =
             physics.iter().map(|(l, m)| (l.to_string(), m)).collect();
@@ -343,7 +348,11 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
                     .collect();
                 let refs: Vec<(&str, ModelResponse)> =
                     responses.iter().map(|(l, r)| (l.as_str(), r.clone())).collect();
-                figures::bode(p, &title, &lab.sets[k], &refs, None)
+                let options = figures::BodeOptions {
+                    segment: None,
+                    max_hz: Some(BODE_MAX_HZ),
+                };
+                figures::bode(p, &title, &lab.sets[k], &refs, options)
             }),
         });
     }

@@ -1,8 +1,8 @@
 //! The study's report: results.json (every number), report.md and a self-contained
 //! report.html (the same document), the kept models, and a summary on stdout.
 
-use super::plots::{self, Section};
 use super::plan::{NARX_FINAL_FREE_RUN, NARX_SP_FINAL};
+use super::plots::{self, Section};
 use super::stages::{generalisation_specs, Results, GENERALISATION_SET, STRUCTURE_SET};
 use super::tables::{StudyTable, Value};
 use super::{set_index, Lab};
@@ -186,7 +186,11 @@ fn reading(doc: &mut Document, results: &Results) {
     let mut items = Vec::new();
     if let Some(p) = table("per-set") {
         let sp = count_at_least(p, &format!("{} free-run R2", NARX_SP_FINAL.label), 0.99);
-        let fr = count_at_least(p, &format!("{} free-run R2", NARX_FINAL_FREE_RUN.label), 0.99);
+        let fr = count_at_least(
+            p,
+            &format!("{} free-run R2", NARX_FINAL_FREE_RUN.label),
+            0.99,
+        );
         let os = count_at_least(p, &format!("{} one-step R2", NARX_SP_FINAL.label), 0.99);
         if let (Some(sp), Some(fr), Some(os)) = (sp, fr, os) {
             items.push(format!(
