@@ -231,9 +231,10 @@ pub fn overlay(
             } else {
                 &ch.unit
             };
+            // Measured last, on top: a model hidden under it is one that fits.
             (
                 format!("output {} [{unit}]", ch.name),
-                std::iter::once(measured).chain(models).collect(),
+                models.chain([measured]).collect(),
             )
         })
         .collect();
