@@ -6,17 +6,9 @@ mod common;
 use common::*;
 use serde_json::Value;
 use std::path::Path;
+use sysid_core::plant::datasets::NAMES as SETS;
 use tempfile::TempDir;
 
-const SETS: [&str; 7] = [
-    "sine5",
-    "sine35",
-    "multifreq",
-    "sines_multi",
-    "chirp",
-    "random",
-    "step",
-];
 
 /// The Markdown tables of `md`, each as rows of trimmed cells (header first, the `---` line
 /// left out).
