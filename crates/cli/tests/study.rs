@@ -140,6 +140,18 @@ fn check_report(dir: &Path) {
     assert!(one_step_mse("NARX-SP 2/2+2") < 1e-3 * one_step_mse("FF 5"));
     let html = std::fs::read_to_string(dir.join("report.html")).unwrap();
     assert!(html.starts_with("<!DOCTYPE html>"));
+    // Self-contained: every figure of the Markdown report is embedded, and exists as PNG
+    // and SVG.
+    let figures = md.matches("](figures/").count() / 2;
+    assert!(figures >= 40, "{figures} figures");
+    assert_eq!(html.matches("src=\"data:image/png;base64,").count(), figures);
+    for entry in std::fs::read_dir(dir.join("figures")).unwrap() {
+        let path = entry.unwrap().path();
+        let ext = path.extension().unwrap().to_str().unwrap();
+        assert!(ext == "png" || ext == "svg", "{}", path.display());
+        assert!(std::fs::metadata(&path).unwrap().len() > 5_000, "{}", path.display());
+    }
+    assert_eq!(std::fs::read_dir(dir.join("figures")).unwrap().count(), 2 * figures);
     for id in ["structure", "per-set", "generalisation", "traditional"] {
         let title = tables.iter().find(|t| t["id"] == id).unwrap()["title"]
             .as_str()
