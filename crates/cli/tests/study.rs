@@ -9,7 +9,6 @@ use std::path::Path;
 use sysid_core::plant::datasets::NAMES as SETS;
 use tempfile::TempDir;
 
-
 /// The Markdown tables of `md`, each as rows of trimmed cells (header first, the `---` line
 /// left out).
 fn markdown_tables(md: &str) -> Vec<Vec<Vec<String>>> {
@@ -144,14 +143,24 @@ fn check_report(dir: &Path) {
     // and SVG.
     let figures = md.matches("](figures/").count() / 2;
     assert!(figures >= 40, "{figures} figures");
-    assert_eq!(html.matches("src=\"data:image/png;base64,").count(), figures);
+    assert_eq!(
+        html.matches("src=\"data:image/png;base64,").count(),
+        figures
+    );
     for entry in std::fs::read_dir(dir.join("figures")).unwrap() {
         let path = entry.unwrap().path();
         let ext = path.extension().unwrap().to_str().unwrap();
         assert!(ext == "png" || ext == "svg", "{}", path.display());
-        assert!(std::fs::metadata(&path).unwrap().len() > 5_000, "{}", path.display());
+        assert!(
+            std::fs::metadata(&path).unwrap().len() > 5_000,
+            "{}",
+            path.display()
+        );
     }
-    assert_eq!(std::fs::read_dir(dir.join("figures")).unwrap().count(), 2 * figures);
+    assert_eq!(
+        std::fs::read_dir(dir.join("figures")).unwrap().count(),
+        2 * figures
+    );
     for id in ["structure", "per-set", "generalisation", "traditional"] {
         let title = tables.iter().find(|t| t["id"] == id).unwrap()["title"]
             .as_str()

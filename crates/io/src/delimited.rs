@@ -3,7 +3,7 @@
 
 use crate::error::{IoError, RowKind};
 use crate::table::{Cell, Grid};
-use std::io::Write;
+use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
 
 /// How fields are separated on a line.
@@ -13,34 +13,60 @@ enum Sep {
     Whitespace,
 }
 
-/// Reads the non-empty, non-comment lines of a text file as a grid. Lines starting with `#`
-/// or `%` (MATLAB) are comments; a UTF-8 BOM and CRLF line ends are tolerated.
+/// Lines sampled to detect the separator.
+const SAMPLE_LINES: usize = 20;
+
+/// Reads the non-empty, non-comment lines of a text file as a grid, streaming: only the
+/// cells are kept, not the text. Lines starting with `#` or `%` (MATLAB) are comments; a
+/// UTF-8 BOM and CRLF line ends are tolerated.
 pub(crate) fn read_grid(path: &Path) -> Result<Grid, IoError> {
-    let bytes = std::fs::read(path).map_err(|e| IoError::open(path, e))?;
-    // Invalid UTF-8 becomes U+FFFD and is then reported as a non-numeric cell with its place.
-    let text = String::from_utf8_lossy(&bytes);
-    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
-    let lines: Vec<(usize, &str)> = text
-        .split('\n')
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim_end_matches('\r')))
-        .filter(|(_, l)| {
-            let l = l.trim();
-            !(l.is_empty() || l.starts_with('#') || l.starts_with('%'))
-        })
-        .collect();
-    let sample: Vec<&str> = lines.iter().take(20).map(|(_, l)| *l).collect();
-    let sep = detect(&sample);
-    let rows = lines
-        .iter()
-        .map(|&(n, l)| (n, split(l, sep).into_iter().map(Cell::Text).collect()))
-        .collect();
-    Ok(Grid {
-        file: path.to_path_buf(),
-        kind: RowKind::Line,
-        rows,
-        decimal_comma: sep != Sep::Char(','),
-    })
+    let file = std::fs::File::open(path).map_err(|e| IoError::open(path, e))?;
+    let mut reader = BufReader::new(file);
+    let mut bytes = Vec::new();
+    let mut number = 0;
+    // The next data line with its number, or None at the end of the file.
+    let mut next_line = || -> Result<Option<(usize, String)>, IoError> {
+        loop {
+            bytes.clear();
+            if reader
+                .read_until(b'\n', &mut bytes)
+                .map_err(|e| IoError::open(path, e))?
+                == 0
+            {
+                return Ok(None);
+            }
+            number += 1;
+            // Invalid UTF-8 becomes U+FFFD and is then reported as a non-numeric cell.
+            let text = String::from_utf8_lossy(&bytes);
+            let text = if number == 1 {
+                text.strip_prefix('\u{feff}').unwrap_or(&text)
+            } else {
+                &text
+            };
+            let line = text.trim_end_matches(['\n', '\r']);
+            let trimmed = line.trim();
+            if !(trimmed.is_empty() || trimmed.starts_with('#') || trimmed.starts_with('%')) {
+                return Ok(Some((number, line.to_string())));
+            }
+        }
+    };
+    let mut sample = Vec::with_capacity(SAMPLE_LINES);
+    while sample.len() < SAMPLE_LINES {
+        match next_line()? {
+            Some(line) => sample.push(line),
+            None => break,
+        }
+    }
+    let sep = detect(&sample.iter().map(|(_, l)| l.as_str()).collect::<Vec<_>>());
+    let mut grid = Grid::new(path.to_path_buf(), RowKind::Line, sep != Sep::Char(','));
+    let mut push = |(n, l): (usize, String)| {
+        grid.push_row(n, split(&l, sep).into_iter().map(Cell::Text));
+    };
+    sample.into_iter().for_each(&mut push);
+    while let Some(line) = next_line()? {
+        push(line);
+    }
+    Ok(grid)
 }
 
 /// The separator that splits every sampled line into the same number (> 1) of fields,

@@ -36,7 +36,7 @@ pub(crate) fn read_grid(path: &Path, sheet: Option<&str>) -> Result<Grid, IoErro
     .map_err(excel)?;
 
     let first_row = range.start().map_or(0, |(r, _)| r as usize);
-    let mut rows = Vec::new();
+    let mut grid = Grid::new(path.to_path_buf(), RowKind::Row, false);
     for (i, row) in range.rows().enumerate() {
         let mut cells: Vec<Cell> = row.iter().map(cell).collect();
         while cells.last() == Some(&Cell::Text(String::new())) {
@@ -44,15 +44,10 @@ pub(crate) fn read_grid(path: &Path, sheet: Option<&str>) -> Result<Grid, IoErro
         }
         let comment = matches!(cells.first(), Some(Cell::Text(s)) if s.starts_with(['#', '%']));
         if !cells.is_empty() && !comment {
-            rows.push((first_row + i + 1, cells));
+            grid.push_row(first_row + i + 1, cells);
         }
     }
-    Ok(Grid {
-        file: path.to_path_buf(),
-        kind: RowKind::Row,
-        rows,
-        decimal_comma: false,
-    })
+    Ok(grid)
 }
 
 fn cell(data: &Data) -> Cell {

@@ -1,11 +1,13 @@
-//! A grid of cells read from text or a spreadsheet, turned into a data set. Cells stay text
-//! until a column is used, so that notes or labels in ignored columns do no harm.
+//! A grid of cells read from text or a spreadsheet, turned into a data set. Cells are kept
+//! as numbers, with the text of any cell that is not a finite number beside them, so that
+//! notes or labels in ignored columns do no harm and a million-row file costs 8 bytes a cell.
 
 use crate::error::{IoError, Place, RowKind};
 use crate::select::{channel, choose, finish, Heading, Loaded, Picked, ReadOptions, TimeData};
+use std::collections::HashMap;
 use std::path::PathBuf;
 
-/// One cell as the source gave it.
+/// One cell as the source gives it.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum Cell {
     Num(f64),
@@ -16,49 +18,101 @@ pub(crate) enum Cell {
 pub(crate) struct Grid {
     pub file: PathBuf,
     pub kind: RowKind,
-    pub rows: Vec<(usize, Vec<Cell>)>,
     /// Read `1,5` as 1.5: set when the separator is not a comma.
-    pub decimal_comma: bool,
+    decimal_comma: bool,
+    /// Line (or row) number of each row.
+    lines: Vec<usize>,
+    /// Where each row starts in `values`; it ends where the next starts.
+    starts: Vec<usize>,
+    /// Every cell as a number; NaN where the cell is not a finite number.
+    values: Vec<f64>,
+    /// The text of every cell that is not a finite number, by its index in `values`.
+    texts: HashMap<usize, String>,
 }
 
 impl Grid {
+    pub fn new(file: PathBuf, kind: RowKind, decimal_comma: bool) -> Self {
+        Grid {
+            file,
+            kind,
+            decimal_comma,
+            lines: Vec::new(),
+            starts: Vec::new(),
+            values: Vec::new(),
+            texts: HashMap::new(),
+        }
+    }
+
+    pub fn push_row(&mut self, line: usize, cells: impl IntoIterator<Item = Cell>) {
+        self.lines.push(line);
+        self.starts.push(self.values.len());
+        for cell in cells {
+            let (value, text) = match cell {
+                Cell::Num(v) => (v, None),
+                Cell::Text(s) => match self.parse(&s) {
+                    Some(v) => (v, (!v.is_finite()).then_some(s)),
+                    None => (f64::NAN, Some(s)),
+                },
+            };
+            if !value.is_finite() {
+                let text = text.unwrap_or_else(|| value.to_string());
+                self.texts.insert(self.values.len(), text);
+            }
+            self.values.push(value);
+        }
+    }
+
+    fn n_rows(&self) -> usize {
+        self.lines.len()
+    }
+
+    /// The cells of row `r` as indices into `values`.
+    fn row(&self, r: usize) -> std::ops::Range<usize> {
+        let end = self.starts.get(r + 1).copied().unwrap_or(self.values.len());
+        self.starts[r]..end
+    }
+
+    /// The text of cell `i` as the source gave it (for a number, its shortest form).
+    fn text(&self, i: usize) -> String {
+        self.texts
+            .get(&i)
+            .cloned()
+            .unwrap_or_else(|| self.values[i].to_string())
+    }
+
     /// Detects a header, checks the shape and reads the chosen columns.
     pub fn into_loaded(self, opts: &ReadOptions) -> Result<Loaded, IoError> {
         let file = &self.file;
-        let Some((_, first)) = self.rows.first() else {
+        if self.n_rows() == 0 {
             return Err(IoError::Empty { file: file.clone() });
-        };
-        let has_header = first
-            .iter()
-            .any(|c| matches!(c, Cell::Text(s) if self.parse(s).is_none()));
-        let headings: Option<Vec<Heading>> = has_header.then(|| {
-            first
-                .iter()
-                .map(|c| match c {
-                    Cell::Text(s) => Heading::parse(s),
-                    Cell::Num(v) => Heading::parse(&v.to_string()),
-                })
-                .collect()
-        });
-        let data = &self.rows[usize::from(has_header)..];
+        }
+        let has_header = self
+            .row(0)
+            .any(|i| self.texts.get(&i).is_some_and(|t| self.parse(t).is_none()));
+        let headings: Option<Vec<Heading>> =
+            has_header.then(|| self.row(0).map(|i| Heading::parse(&self.text(i))).collect());
+        let data = usize::from(has_header)..self.n_rows();
         if data.is_empty() {
             return Err(IoError::Empty { file: file.clone() });
         }
-        let width = headings.as_ref().map_or(data[0].1.len(), Vec::len);
-        for (line, cells) in data {
-            if cells.len() != width {
+        let width = headings
+            .as_ref()
+            .map_or(self.row(data.start).len(), Vec::len);
+        for r in data.clone() {
+            let found = self.row(r).len();
+            if found != width {
                 return Err(IoError::Ragged {
                     file: file.clone(),
-                    place: self.place(*line, None, None),
+                    place: self.place(self.lines[r], None, None),
                     expected: width,
-                    found: cells.len(),
+                    found,
                 });
             }
         }
 
         let h = headings.as_deref();
         let chosen = choose(file, h, width, opts)?;
-        let column = |j: usize| self.column(data, h, j);
+        let column = |j: usize| self.column(data.clone(), h, j);
         let time = match chosen.time {
             Some(j) => Some(TimeData {
                 values: column(j)?,
@@ -77,7 +131,7 @@ impl Grid {
         let outputs = channels(&chosen.outputs, 'y')?;
         let picked = Picked {
             kind: self.kind,
-            lines: data.iter().map(|(line, _)| *line).collect(),
+            lines: self.lines[data].to_vec(),
             time,
             inputs,
             outputs,
@@ -104,34 +158,64 @@ impl Grid {
         }
     }
 
-    /// Column `j` as finite numbers; the first bad cell is reported with its place.
+    /// Column `j` of the rows `data` as finite numbers; the first bad cell is reported with
+    /// its place.
     fn column(
         &self,
-        data: &[(usize, Vec<Cell>)],
+        data: std::ops::Range<usize>,
         h: Option<&[Heading]>,
         j: usize,
     ) -> Result<Vec<f64>, IoError> {
-        data.iter()
-            .map(|(line, cells)| {
-                let (value, text) = match &cells[j] {
-                    Cell::Num(v) => (Some(*v), v.to_string()),
-                    Cell::Text(s) => (self.parse(s), s.clone()),
-                };
-                let place = || self.place(*line, Some(j), h);
-                match value {
-                    Some(v) if v.is_finite() => Ok(v),
-                    Some(_) => Err(IoError::NotFinite {
-                        file: self.file.clone(),
-                        place: place(),
-                        text,
-                    }),
-                    None => Err(IoError::NotNumeric {
-                        file: self.file.clone(),
-                        place: place(),
-                        text,
-                    }),
-                }
+        data.map(|r| {
+            let i = self.starts[r] + j;
+            let v = self.values[i];
+            if v.is_finite() {
+                return Ok(v);
+            }
+            let text = self.text(i);
+            let place = self.place(self.lines[r], Some(j), h);
+            let file = self.file.clone();
+            Err(match self.parse(&text) {
+                Some(_) => IoError::NotFinite { file, place, text },
+                None => IoError::NotNumeric { file, place, text },
             })
-            .collect()
+        })
+        .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keeps_numbers_compact_and_the_text_of_everything_else() {
+        let mut g = Grid::new("f.csv".into(), RowKind::Line, true);
+        g.push_row(3, ["1,5", "note", "NaN", "2"].map(|s| Cell::Text(s.into())));
+        g.push_row(4, [Cell::Num(f64::INFINITY), Cell::Num(7.0)]);
+        assert_eq!(g.n_rows(), 2);
+        assert_eq!(g.row(0), 0..4);
+        assert_eq!(g.row(1), 4..6);
+        assert_eq!(g.values[0], 1.5);
+        assert_eq!(g.values[3], 2.0);
+        // Only the cells that are not finite numbers keep their text.
+        assert_eq!(g.texts.len(), 3);
+        assert_eq!(g.text(1), "note");
+        assert_eq!(g.text(2), "NaN");
+        assert_eq!(g.text(4), "inf");
+        assert_eq!(g.text(5), "7");
+        assert!(matches!(
+            g.column(0..1, None, 1),
+            Err(IoError::NotNumeric { .. })
+        ));
+        assert!(matches!(
+            g.column(0..1, None, 2),
+            Err(IoError::NotFinite { .. })
+        ));
+        assert!(matches!(
+            g.column(1..2, None, 0),
+            Err(IoError::NotFinite { .. })
+        ));
+        assert_eq!(g.column(0..1, None, 3).unwrap(), [2.0]);
     }
 }
