@@ -89,10 +89,20 @@ pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), 
         .map_err(io_err)?;
     let size = plot.size();
     match format {
-        Format::Png => draw_on(RobustLines(BitMapBackend::new(tmp.path(), size)), &plot),
-        Format::Svg => draw_on(SVGBackend::new(tmp.path(), size), &plot),
+        Format::Png => {
+            let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+            draw_on(
+                RobustLines(BitMapBackend::with_buffer(&mut rgb, size)),
+                &plot,
+            )
+            .map_err(draw_err)?;
+            write_png(tmp.as_file(), size, &rgb).map_err(|e| PlotError::Draw {
+                path: path.into(),
+                reason: format!("PNG encoding failed: {e}"),
+            })?;
+        }
+        Format::Svg => draw_on(SVGBackend::new(tmp.path(), size), &plot).map_err(draw_err)?,
     }
-    .map_err(draw_err)?;
     // Temporary files are private (0600); a plot should be as readable as any other output.
     #[cfg(unix)]
     {
@@ -102,6 +112,24 @@ pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), 
     }
     tmp.persist(path).map_err(|e| io_err(e.error))?;
     Ok(())
+}
+
+/// Encodes an RGB image with the best deflate level and adaptive filtering: a figure of
+/// dense, noisy records compresses about 5x better than at plotters' default level, which
+/// keeps a report that embeds fifty of them to a few megabytes.
+fn write_png(
+    file: &std::fs::File,
+    (w, h): (u32, u32),
+    rgb: &[u8],
+) -> Result<(), png::EncodingError> {
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Best);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(rgb)?;
+    writer.finish()
 }
 
 fn draw_on<DB: DrawingBackend>(backend: DB, plot: &impl Plot) -> DrawResult
