@@ -5,18 +5,18 @@
 //! factor (seconds of data per second of wall time), on one thread and through the parallel
 //! `thesis_sets`; the target is at least 250x.
 
+#[path = "common/sets.rs"]
+mod sets;
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 use std::time::Instant;
-use sysid_core::plant::datasets::{spec, thesis_sets, FS, NAMES};
+use sysid_core::plant::datasets::{thesis_sets, FS};
 use sysid_core::plant::{simulate, TwinParams};
 
 fn bench(c: &mut Criterion) {
     let p = TwinParams::default();
-    let inputs: Vec<Vec<f64>> = NAMES
-        .iter()
-        .map(|n| spec(n).unwrap().generate(FS, 1).unwrap())
-        .collect();
+    let inputs = sets::thesis_inputs();
     let samples: usize = inputs.iter().map(Vec::len).sum();
     let simulate_all = || {
         for u in &inputs {
