@@ -81,8 +81,31 @@ impl FreeRun {
     }
 
     /// Simulates one record; with `normal`, also accumulates the normal equations. Returns
-    /// `None` when the simulation diverges.
-    fn record(&self, params: &[f64], (u, y): &ScaledRecord, normal: bool) -> Option<Normal> {
+    /// `None` when the simulation diverges. Compiled for AVX2 where the CPU has it, as the
+    /// series-parallel kernels are: the sensitivity and J^T J updates are element-wise, so
+    /// only the vector width differs and the bits are the same.
+    fn record(&self, params: &[f64], record: &ScaledRecord, normal: bool) -> Option<Normal> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { self.record_avx2(params, record, normal) };
+        }
+        self.record_impl(params, record, normal)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn record_avx2(
+        &self,
+        params: &[f64],
+        record: &ScaledRecord,
+        normal: bool,
+    ) -> Option<Normal> {
+        self.record_impl(params, record, normal)
+    }
+
+    #[inline(always)]
+    fn record_impl(&self, params: &[f64], (u, y): &ScaledRecord, normal: bool) -> Option<Normal> {
         let s = &self.structure;
         let topo = &self.topology;
         let (p, n_out) = (topo.n_params(), topo.n_outputs());
