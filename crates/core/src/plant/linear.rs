@@ -137,7 +137,7 @@ pub fn rest_state(p: &GimbalParams) -> [f64; N_STATES] {
 /// Matrix exponential by scaling and squaring with a Taylor series: the argument is scaled
 /// below norm 1/2, where 20 terms are exact to rounding, then squared back. Written here
 /// because faer has no matrix exponential; the matrices are 7 x 7.
-fn expm(m: &Mat<f64>) -> Mat<f64> {
+pub(crate) fn expm(m: &Mat<f64>) -> Mat<f64> {
     let n = m.nrows();
     let norm = (0..n)
         .map(|k| (0..n).map(|i| m[(i, k)].abs()).sum::<f64>())

@@ -1,15 +1,28 @@
 //! The digital twin in motion: continuous-time dynamics driven by a zero-order-held input,
-//! integrated by classic RK4 with a fixed number of sub-steps per sample, then the sensor
-//! chain (noise, bias drift, ADC, delay) at the samples.
+//! stepped a sample at a time, then the sensor chain (noise, bias drift, ADC, delay) at the
+//! samples.
 //!
 //! Sample `n` is taken at `t = n / fs` before `u(n)` acts, so `y(n)` depends on
-//! `u(0..n)` exclusive: the plant is strictly proper, as a real loop samples it. Sub-steps
-//! never straddle a sample, so the held input is smooth within each one and RK4 keeps its
-//! fourth order wherever the enabled nonlinearities are smooth.
+//! `u(0..n)` exclusive: the plant is strictly proper, as a real loop samples it.
+//!
+//! Two integrators share the state. By default the step is exponential: while the supply does
+//! not clip and the stops are not touched, every equation but the Dahl and cable laws is
+//! linear, so its transition over a step is exact (`exp(A h)`, as in the traditional model's
+//! discretisation); the Dahl and cable torques enter it as a forcing interpolated linearly
+//! over the step (ETD2RK, second order), and their own states follow their closed-form
+//! solution along the angle's path. Neither the 7.3e4 1/s current loop nor the Dahl
+//! relaxation then limits the step. A step where the supply may clip or a stop may be
+//! reached is integrated instead by classic RK4, with sub-steps sized from the fastest
+//! dynamics; a set `substeps` uses RK4 everywhere, which is the reference the exponential
+//! step is checked against. RK4 sub-steps never straddle a sample, so the held input is
+//! smooth within each one and RK4 keeps its fourth order wherever the enabled
+//! nonlinearities are smooth.
 
-use super::twin::TwinParams;
+use super::linear::expm;
+use super::twin::{TwinParams, EXACT_RATE, FALLBACK_FINER, FALLBACK_LEAVES};
 use crate::error::{CoreError, Result};
 use crate::rng::{gaussian, seeded};
+use faer::Mat;
 use serde::{Deserialize, Serialize};
 
 /// The continuous state, SI.
@@ -71,9 +84,18 @@ impl State {
 pub struct Twin {
     c: Coef,
     x: X,
-    /// Sub-step length (s) and count per sample.
+    /// Exponential steps by depth, each half as long as the one before. A sample is `pieces`
+    /// steps of `levels[0]`; a step that does not apply is halved, down to the last level, where
+    /// RK4 takes over. Empty when `substeps` is set: RK4 over whole samples.
+    levels: Vec<Exact>,
+    pieces: usize,
+    /// Steps of the last level per sample (1 with `levels` empty).
+    leaves: usize,
+    /// RK4 sub-step length (s) and count per RK4-integrated step.
     h: f64,
     substeps: usize,
+    /// Steps integrated by RK4 so far.
+    rk4_steps: usize,
 }
 
 impl Twin {
@@ -87,22 +109,48 @@ impl Twin {
                 format!("must be positive, got {fs}"),
             ));
         }
-        let substeps = params.substeps_for(fs);
+        let c = Coef::new(params);
+        let rk4 = params.substeps_for(fs);
+        let (levels, pieces, leaves, substeps) = if params.substeps == 0 {
+            let pieces = ((EXACT_RATE / fs).ceil() as usize).next_power_of_two();
+            let leaves = pieces.max(FALLBACK_LEAVES);
+            let levels = (pieces.trailing_zeros()..=leaves.trailing_zeros())
+                .map(|d| Exact::new(&c, 1.0 / (fs * (1u64 << d) as f64)))
+                .collect();
+            (
+                levels,
+                pieces,
+                leaves,
+                (FALLBACK_FINER * rk4).div_ceil(leaves),
+            )
+        } else {
+            (Vec::new(), 1, 1, rk4)
+        };
         let rest = State {
             angle: params.gimbal.rest_angle(),
             ..State::default()
         };
         Ok(Twin {
-            c: Coef::new(params),
+            c,
             x: rest.to_array(),
-            h: 1.0 / (fs * substeps as f64),
+            levels,
+            pieces,
+            leaves,
+            h: 1.0 / (fs * (leaves * substeps) as f64),
             substeps,
+            rk4_steps: 0,
         })
     }
 
-    /// RK4 sub-steps per sample in use.
+    /// RK4 sub-steps per sample where RK4 is used.
     pub fn substeps(&self) -> usize {
-        self.substeps
+        self.leaves * self.substeps
+    }
+
+    /// The share of the `samples` stepped so far that RK4 integrated: 1 with `substeps` set,
+    /// else where the supply may clip or a stop may be reached.
+    pub fn rk4_share(&self, samples: usize) -> f64 {
+        self.rk4_steps as f64 / (samples * self.leaves).max(1) as f64
     }
 
     pub fn state(&self) -> State {
@@ -122,28 +170,257 @@ impl Twin {
 
     /// Advances one sample period with the input `u` (V) held.
     pub fn step(&mut self, u: f64) {
-        let (c, h) = (&self.c, self.h);
-        let mut x = self.x;
-        for _ in 0..self.substeps {
-            let k1 = c.deriv(&x, u);
-            let k2 = c.deriv(&axpy(&x, 0.5 * h, &k1), u);
-            let k3 = c.deriv(&axpy(&x, 0.5 * h, &k2), u);
-            let k4 = c.deriv(&axpy(&x, h, &k3), u);
-            x = std::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]));
-            // The exact flows never leave these bounds; clamping guards RK4 against a rate
-            // far above the one the sub-steps were sized for.
-            if c.friction {
-                x[3] = x[3].clamp(-c.coulomb, c.coulomb);
-            }
-            if c.cable {
-                x[4] = x[4].clamp(-c.hysteresis, c.hysteresis);
-            }
+        if self.levels.is_empty() {
+            return self.rk4(u);
         }
-        self.x = x;
+        for _ in 0..self.pieces {
+            self.advance(u, 0);
+        }
+    }
+
+    /// One exponential step of `levels[d]`, or its two halves where it does not apply.
+    fn advance(&mut self, u: f64, d: usize) {
+        if let Some(x) = self.levels[d].step(&self.c, &self.x, u) {
+            self.x = x;
+        } else if d + 1 < self.levels.len() {
+            self.advance(u, d + 1);
+            self.advance(u, d + 1);
+        } else {
+            self.rk4(u);
+        }
+    }
+
+    fn rk4(&mut self, u: f64) {
+        self.rk4_steps += 1;
+        self.x = self.c.rk4(self.x, u, self.h, self.substeps);
     }
 }
 
 impl Coef {
+    /// `n` classic RK4 steps of `h` from `x` with `u` held.
+    fn rk4(&self, mut x: X, u: f64, h: f64, n: usize) -> X {
+        for _ in 0..n {
+            let k1 = self.deriv(&x, u);
+            let k2 = self.deriv(&axpy(&x, 0.5 * h, &k1), u);
+            let k3 = self.deriv(&axpy(&x, 0.5 * h, &k2), u);
+            let k4 = self.deriv(&axpy(&x, h, &k3), u);
+            x = std::array::from_fn(|i| x[i] + h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]));
+            // The exact flows never leave these bounds; clamping guards RK4 against a rate
+            // far above the one the sub-steps were sized for.
+            if self.friction {
+                x[3] = x[3].clamp(-self.coulomb, self.coulomb);
+            }
+            if self.cable {
+                x[4] = x[4].clamp(-self.hysteresis, self.hysteresis);
+            }
+        }
+        x
+    }
+}
+
+/// The states the exponential step treats as linear, indices into [`X`]: all but the Dahl
+/// and cable torques.
+const LIN: [usize; 7] = [0, 1, 2, 5, 6, 7, 8];
+const M: usize = LIN.len();
+
+/// Largest amplifier command, as a share of the supply, at which a step is taken as unclipped
+/// from its two ends. Within the step the command moves from its start value by the current's
+/// exponential transient (monotone) towards a quasi-static value that drifts with the back-EMF
+/// by `G Kc Ke / (R + G Kc) dω` (~1.6 V per rad/s, 1e-2 V over a sample at the thesis's
+/// accelerations), so it cannot pass either end by more than that drift: far under the 1%
+/// (0.28 V at 28 V) left here.
+const CLIP_MARGIN: f64 = 0.99;
+
+/// The exponential step of length `h`: the exact transition of the linear dynamics and their
+/// responses to the held input and to a torque, held or rising linearly over the step.
+#[derive(Debug, Clone)]
+struct Exact {
+    h: f64,
+    /// `exp(A h)` on [`LIN`], row-major.
+    phi: [f64; M * M],
+    /// `h phi1(A h) b`: the response to a volt of input held over the step.
+    input: [f64; M],
+    /// `h phi1(A h) e` and `h phi2(A h) e`: the responses to a newton-metre of torque, held
+    /// and rising linearly from 0 over the step.
+    held: [f64; M],
+    ramp: [f64; M],
+}
+
+impl Exact {
+    fn new(c: &Coef, h: f64) -> Exact {
+        let (a, b, e) = c.linear_part();
+        // exp([[A, b, e], [0, 0, 0]] h) holds exp(A h), h phi1(A h) b and h phi1(A h) e in its
+        // top rows; exp([[A, e, 0], [0, 0, 1/h], [0, 0, 0]] h), the forcing e t/h, holds
+        // h phi2(A h) e = int_0^h exp(A (h - s)) e s/h ds in its last column.
+        let held = expm(&Mat::from_fn(M + 2, M + 2, |i, k| match (i < M, k) {
+            (true, k) if k < M => a[i][k] * h,
+            (true, M) => b[i] * h,
+            (true, _) => e[i] * h,
+            _ => 0.0,
+        }));
+        let ramp = expm(&Mat::from_fn(M + 2, M + 2, |i, k| match (i < M, k) {
+            (true, k) if k < M => a[i][k] * h,
+            (true, M) => e[i] * h,
+            (false, _) if i == M && k == M + 1 => 1.0,
+            _ => 0.0,
+        }));
+        Exact {
+            h,
+            phi: std::array::from_fn(|n| held[(n / M, n % M)]),
+            input: std::array::from_fn(|i| held[(i, M)]),
+            held: std::array::from_fn(|i| held[(i, M + 1)]),
+            ramp: std::array::from_fn(|i| ramp[(i, M + 1)]),
+        }
+    }
+
+    /// One step from `x` with `u` held, or `None` where it does not apply: the supply may clip
+    /// or a stop may be reached within it.
+    fn step(&self, c: &Coef, x: &X, u: f64) -> Option<X> {
+        if !c.linear_at(x, u, self.h) {
+            return None;
+        }
+        let t0 = c.hysteresis_torque(x);
+        let lin = LIN.map(|k| x[k]);
+        // Predictor: the hysteresis torque held at its start value.
+        let mut a = *x;
+        for (r, &k) in LIN.iter().enumerate() {
+            let row = &self.phi[r * M..(r + 1) * M];
+            a[k] = row.iter().zip(&lin).map(|(p, v)| p * v).sum::<f64>()
+                + self.input[r] * u
+                + self.held[r] * (c.bias + c.external + t0);
+        }
+        c.follow_angle(x, &mut a, self.h);
+        // Corrector: the torque linear from its start to its predicted end value.
+        let rise = c.hysteresis_torque(&a) - t0;
+        let mut x1 = a;
+        for (r, &k) in LIN.iter().enumerate() {
+            x1[k] += self.ramp[r] * rise;
+        }
+        c.follow_angle(x, &mut x1, self.h);
+        c.linear_at(&x1, u, self.h).then_some(x1)
+    }
+}
+
+impl Coef {
+    /// The dynamics on [`LIN`] without the supply's clip and the stops: `x' = A x + b u + e T`,
+    /// `T` the torque outside `A` (bias, external, Dahl, cable).
+    fn linear_part(&self) -> ([[f64; M]; M], [f64; M], [f64; M]) {
+        let c = self;
+        let (i, th, om, q, qd, g, gd) = (0, 1, 2, 3, 4, 5, 6);
+        let mut a = [[0.0; M]; M];
+        a[i][i] = -(c.resistance + c.amp_gain * c.current_scale) * c.inv_inductance;
+        a[i][om] = -c.back_emf * c.inv_inductance;
+        a[th][om] = 1.0;
+        a[om][i] = c.torque_constant * c.inv_inertia;
+        a[om][th] = -c.spring * c.inv_inertia;
+        a[om][om] = -c.damping * c.inv_inertia;
+        let mut e = [0.0; M];
+        e[om] = c.inv_inertia;
+        if c.mode {
+            // q'' = -omega' - 2 zeta wm q' - wm^2 q, and the gyro senses omega + q'.
+            a[qd] = a[om].map(|v| -v);
+            a[qd][qd] = -c.mode_2zw;
+            a[qd][q] = -c.mode_w2;
+            a[q][qd] = 1.0;
+            e[qd] = -c.inv_inertia;
+            a[gd][qd] = c.gyro_w2;
+        }
+        a[g][gd] = 1.0;
+        a[gd][om] = c.gyro_w2;
+        a[gd][g] = -c.gyro_w2;
+        a[gd][gd] = -c.gyro_w_q;
+        let mut b = [0.0; M];
+        b[i] = c.amp_gain * c.inv_inductance;
+        (a, b, e)
+    }
+
+    /// Whether a step of `h` from `x` stays linear at its end: the amplifier command inside
+    /// the supply (see [`CLIP_MARGIN`]) and the angle clear of the stops by more than `|omega| h`
+    /// (with the rate nearly linear over a step, the angle between its ends stays within
+    /// `|omega| h / 2` of the nearer end).
+    fn linear_at(&self, x: &X, u: f64, h: f64) -> bool {
+        (self.amp_gain * (u - self.current_scale * x[0])).abs() <= CLIP_MARGIN * self.supply
+            && (!self.stops || x[1].abs() + x[2].abs() * h < self.stop_angle)
+    }
+
+    /// The Dahl and cable torques acting on the gimbal at `x` (N m).
+    fn hysteresis_torque(&self, x: &X) -> f64 {
+        let mut t = 0.0;
+        if self.friction {
+            t -= x[3];
+        }
+        if self.cable {
+            t -= x[4];
+        }
+        t
+    }
+
+    /// Sets the Dahl and cable torques of `x1` to where the angle's path from `x0` (over `h`)
+    /// takes them. Both laws are rate-independent, `dT/dtheta` a function of `T` and the
+    /// direction alone, so along a leg of one direction they have closed forms. Where the rate
+    /// changes sign the path has two legs, split where a rate linear over the step vanishes:
+    /// at `t* = h w0 / (w0 - w1)`, after the angle moved `w0 t* / 2`.
+    fn follow_angle(&self, x0: &X, x1: &mut X, h: f64) {
+        if !(self.friction || self.cable) {
+            return;
+        }
+        let (w0, w1) = (x0[2], x1[2]);
+        let moved = x1[1] - x0[1];
+        let legs = if w0 * w1 < 0.0 {
+            let out = 0.5 * w0 * w0 * h / (w0 - w1);
+            [out, moved - out]
+        } else {
+            [moved, 0.0]
+        };
+        if self.friction {
+            x1[3] = legs.iter().fold(x0[3], |t, &d| self.dahl_along(t, d));
+        }
+        if self.cable {
+            x1[4] = legs.iter().fold(x0[4], |t, &d| self.cable_along(t, d));
+        }
+    }
+
+    /// The Dahl torque after the angle moves `d` (rad) one way from torque `t`. With
+    /// `dir = sgn d` and `w = 1 - dir t / Tc`, `dt/dtheta = s (1 - t sgn(omega)/Tc)^i` reads
+    /// `dw/da = -(s/Tc) w^i` over the travel `a = |d|`: `w = w0 exp(-s a/Tc)` for `i = 1`, else
+    /// `w^(1-i) = w0^(1-i) + (i - 1) s a/Tc`, floored at 0 where `i < 1` reaches it (the
+    /// derivative's base is floored there too).
+    fn dahl_along(&self, t: f64, d: f64) -> f64 {
+        if d == 0.0 {
+            return t;
+        }
+        let dir = d.signum();
+        let w0 = (1.0 - dir * t * self.inv_coulomb).max(0.0);
+        let travel = self.dahl_stiffness * self.inv_coulomb * d.abs();
+        let w = if self.dahl_exponent == 1.0 {
+            w0 * (-travel).exp()
+        } else {
+            let p = 1.0 - self.dahl_exponent;
+            (w0.powf(p) - p * travel).max(0.0).powf(1.0 / p)
+        };
+        dir * self.coulomb * (1.0 - w)
+    }
+
+    /// The cable torque after the angle moves `d` (rad) one way from torque `t`. With
+    /// `dir = sgn d` and `g = dir t`, `dh/dtheta = k - k/(2H) (sgn(omega) h + |h|)` reads
+    /// `dg/da = k` while `g < 0` (unloading, elastic), then `dg/da = k - (k/H) g`, so
+    /// `g = H - (H - g0) exp(-k a/H)` over the travel `a` left.
+    fn cable_along(&self, t: f64, d: f64) -> f64 {
+        if d == 0.0 {
+            return t;
+        }
+        let dir = d.signum();
+        let (g, k) = (dir * t, self.cable_stiffness);
+        let g = if g + k * d.abs() <= 0.0 {
+            g + k * d.abs()
+        } else {
+            let travel = d.abs() + g.min(0.0) / k;
+            let h = self.hysteresis;
+            h - (h - g.max(0.0)) * (-k * travel / h).exp()
+        };
+        dir * g
+    }
+
     /// The state derivative at input `u` (V).
     fn deriv(&self, x: &X, u: f64) -> X {
         let c = self;
@@ -296,8 +573,10 @@ pub struct TwinRun {
     pub angle: Vec<f64>,
     /// Coil current (A).
     pub current: Vec<f64>,
-    /// RK4 sub-steps per sample used.
+    /// RK4 sub-steps per sample where RK4 is used.
     pub substeps: usize,
+    /// The share of the run RK4 integrated (see [`Twin::rk4_share`]).
+    pub rk4_share: f64,
 }
 
 /// Simulates the twin from rest with the input `u` (V) sampled at `fs` Hz and held between
@@ -318,6 +597,7 @@ pub fn simulate(params: &TwinParams, u: &[f64], fs: f64, seed: u64) -> Result<Tw
         angle: Vec::with_capacity(len),
         current: Vec::with_capacity(len),
         substeps: twin.substeps(),
+        rk4_share: 0.0,
     };
     let mut rng = seeded(seed);
     let s = &params.sensor;
@@ -343,6 +623,7 @@ pub fn simulate(params: &TwinParams, u: &[f64], fs: f64, seed: u64) -> Result<Tw
         run.current.push(x.current);
         twin.step(un);
     }
+    run.rk4_share = twin.rk4_share(len);
     if s.delay_samples == 1 && len > 1 {
         for v in [&mut run.y, &mut run.y_true] {
             v.copy_within(0..len - 1, 1);

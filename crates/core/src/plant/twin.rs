@@ -19,8 +19,9 @@ pub struct TwinParams {
     /// Sample rate the plant is meant to be driven at (Hz): the thesis's 2500 Hz loop rate.
     /// The CLI refuses input files at another rate; [`super::simulate`] takes any rate.
     pub sample_rate: f64,
-    /// RK4 sub-steps per sample; 0 chooses them from the fastest dynamics (see
-    /// [`TwinParams::substeps_for`]).
+    /// RK4 sub-steps per sample, used everywhere; 0 (the default) steps exponentially and
+    /// sub-steps by RK4, as many as [`TwinParams::substeps_for`] chooses from the fastest
+    /// dynamics, only where the supply may clip or a stop may be reached (see [`super::sim`]).
     pub substeps: usize,
     /// Amplifier, coil, motor, rigid body, pivot spring, viscous damping, gyro.
     pub gimbal: GimbalParams,
@@ -163,6 +164,20 @@ pub const RESOLVED_RATE: f64 = 1.0;
 
 /// Largest `|lambda| h` per sub-step: RK4 is stable to 2.8 and accurate well below it.
 pub const LAMBDA_H: f64 = 1.0;
+
+/// Lowest rate of the exponential steps (Hz): the thesis's 2500 Hz, where their agreement
+/// with fine RK4 was shown; a slower sample rate takes several per sample.
+pub const EXACT_RATE: f64 = 2500.0;
+
+/// Steps per sample (a power of two) RK4 integrates where the exponential step does not apply:
+/// a clip of the supply after a jump of the input lasts tens of microseconds, so halving
+/// down to 1/32 of a sample leaves the rest of the sample exponential.
+pub const FALLBACK_LEAVES: usize = 32;
+
+/// How much finer than [`TwinParams::substeps_for`] the RK4 sub-steps are there: at the clip's
+/// edges and a stop's contact the right-hand side has kinks and jumps, where RK4 falls to
+/// first or second order, and those short stretches are now all RK4 is used for.
+pub const FALLBACK_FINER: usize = 4;
 
 impl Default for TwinParams {
     fn default() -> Self {
@@ -312,9 +327,9 @@ impl TwinParams {
         rates.into_iter().fold(0.0, f64::max)
     }
 
-    /// Sub-steps per sample at `fs` (Hz): `substeps` if set, else the fewest with
+    /// RK4 sub-steps per sample at `fs` (Hz): `substeps` if set, else the fewest with
     /// `fastest_rate * h <= LAMBDA_H` (30 for the defaults at 2500 Hz: `lambda h` = 0.98
-    /// for the 7.3e4 1/s electrical pole).
+    /// for the 7.3e4 1/s electrical pole), used where the exponential step does not apply.
     pub fn substeps_for(&self, fs: f64) -> usize {
         if self.substeps > 0 {
             return self.substeps;
