@@ -5,7 +5,7 @@ use crate::data_args::check_output_path;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
-use sysid_core::plant::{simulate, TwinParams, TwinRun};
+use sysid_core::plant::{simulate, Twin, TwinParams, TwinRun};
 use sysid_io::{read_dataset, read_plant_file, ColumnSel, ReadOptions};
 
 #[derive(Args, Debug)]
@@ -107,8 +107,9 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
     let run = simulate(&params, u, fs, a.seed)?;
     write_run(&a.output, u, &run, fs)?;
     println!(
-        "{} samples at {fs} Hz ({} RK4 sub-steps each), seed {}, written to {}",
+        "{} samples at {fs} Hz ({:.1}% by RK4 at {} sub-steps a sample), seed {}, written to {}",
         u.len(),
+        100.0 * run.rk4_share,
         run.substeps,
         a.seed,
         a.output.display()
@@ -175,8 +176,8 @@ fn run_show(a: &ShowArgs) -> Result<()> {
         g.rest_angle()
     );
     println!(
-        "  RK4 sub-steps            {} per sample at {} Hz",
-        p.substeps_for(p.sample_rate),
+        "  RK4 sub-steps            {} per sample at {} Hz, where used",
+        Twin::new(&p, p.sample_rate)?.substeps(),
         p.sample_rate
     );
     Ok(())

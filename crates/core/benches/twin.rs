@@ -1,9 +1,10 @@
 //! The digital twin on all seven thesis data sets (118,500 samples, 47.4 s of data at
-//! 2500 Hz) with the default plant: every nonlinearity and the noise on, 30 RK4 sub-steps.
+//! 2500 Hz) with the default plant: every nonlinearity and the noise on, exponential steps with
+//! RK4 where the supply clips or a stop is reached.
 //!
 //! `cargo bench -p sysid-core --bench twin`. Prints the time per pass and the real-time
 //! factor (seconds of data per second of wall time), on one thread and through the parallel
-//! `thesis_sets`; the target is at least 250x.
+//! `thesis_sets`; the target is at least 500x.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;

@@ -112,8 +112,10 @@ fn distance(a: &sysid_core::plant::TwinRun, b: &sysid_core::plant::TwinRun) -> f
 
 #[test]
 fn rk4_converges_with_fourth_order() {
-    // Smooth settings: no saturation, friction or stops; the mode on, so its fast
-    // dynamics count too. Sub-steps never straddle the held input's jumps.
+    // The RK4 integrator (a set `substeps` uses it everywhere; the default, where the
+    // exponential step does not apply). Smooth settings: no saturation, friction or stops;
+    // the mode on, so its fast dynamics count too. Sub-steps never straddle the held input's
+    // jumps.
     let mut p = TwinParams::linear();
     p.mode.enabled = true;
     p.mode.frequency = 2.0 * std::f64::consts::PI * 1000.0;
@@ -134,6 +136,35 @@ fn rk4_converges_with_fourth_order() {
         let order = (w[0] / w[1]).log2();
         println!("errors {errs:?}, observed order {order:.2}");
         assert!((3.6..4.4).contains(&order), "order {order}");
+    }
+}
+
+#[test]
+fn exponential_step_matches_fine_rk4_on_every_thesis_set() {
+    // Every nonlinearity on; the reference is RK4 everywhere at 16x the default sub-steps
+    // (converged: at 64x the differences below agree to two digits).
+    use sysid_core::plant::datasets::thesis_sets;
+    let p = TwinParams::default();
+    let reference = TwinParams {
+        substeps: 16 * p.substeps_for(FS),
+        ..p.clone()
+    };
+    let (new, fine) = (thesis_sets(&p, 1).unwrap(), thesis_sets(&reference, 1).unwrap());
+    for (a, b) in new.iter().zip(&fine) {
+        let (x, r) = (&a.run.y_true, &b.run.y_true);
+        let n = r.len() as f64;
+        let rms = (r.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
+        let d: Vec<f64> = x.iter().zip(r).map(|(p, q)| (p - q).abs()).collect();
+        let max = d.iter().fold(0.0f64, |m, &v| m.max(v)) / rms;
+        let drms = (d.iter().map(|v| v * v).sum::<f64>() / n).sqrt() / rms;
+        println!(
+            "{:12} RK4 on {:.2}%: max {max:.2e}, RMS {drms:.2e} of the output's RMS",
+            a.name,
+            100.0 * a.run.rk4_share
+        );
+        assert!(drms < 1e-5 && max < 3e-4, "{}: {max:e} {drms:e}", a.name);
+        // RK4 is left only the clip's and the stops' short stretches.
+        assert!(a.run.rk4_share < 0.2, "{}", a.name);
     }
 }
 

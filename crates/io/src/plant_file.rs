@@ -61,7 +61,7 @@ pub const KEYS: &[Key] = &[
     ),
     count(
         "substeps",
-        "RK4 sub-steps per sample; 0 chooses them from the fastest dynamics",
+        "RK4 sub-steps per sample, everywhere; 0 steps exponentially, RK4 only at the clip and stops",
     ),
     num(
         "gimbal.amp_gain",
