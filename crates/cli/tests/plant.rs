@@ -112,7 +112,7 @@ fn show_prints_si_thesis_units_and_the_derived_figures() {
         "period 0.5600 s",
         "damping ratio",
         "static gain",
-        "30 per sample",
+        "128 per sample",
     ] {
         assert!(out.contains(needle), "no `{needle}` in\n{out}");
     }
