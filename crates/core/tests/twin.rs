@@ -149,7 +149,10 @@ fn exponential_step_matches_fine_rk4_on_every_thesis_set() {
         substeps: 16 * p.substeps_for(FS),
         ..p.clone()
     };
-    let (new, fine) = (thesis_sets(&p, 1).unwrap(), thesis_sets(&reference, 1).unwrap());
+    let (new, fine) = (
+        thesis_sets(&p, 1).unwrap(),
+        thesis_sets(&reference, 1).unwrap(),
+    );
     for (a, b) in new.iter().zip(&fine) {
         let (x, r) = (&a.run.y_true, &b.run.y_true);
         let n = r.len() as f64;
