@@ -109,7 +109,7 @@ impl Plot for Panels<'_> {
             };
             let (left, right) = cell.split_horizontally(cell.dim_in_pixel().0 / 2);
             row.panel(&left, None, full, Some((zx.lo, zx.hi)), None)?;
-            let caption = format!("zoom: {} to {}", render::tick(zx.lo), render::tick(zx.hi));
+            let caption = row.zoom_caption(zx);
             row.panel(&right, Some(&caption), (zx, zy), None, Some((zx.lo, zx.hi)))?;
         }
         Ok(())
@@ -204,6 +204,16 @@ struct Lines<'a> {
 }
 
 impl<'a> Lines<'a> {
+    /// The zoom panel's title: the window, with the x axis's name and unit.
+    fn zoom_caption(&self, zx: Axis) -> String {
+        format!(
+            "zoom: {} to {} ({})",
+            render::tick(zx.lo),
+            render::tick(zx.hi),
+            self.x_label
+        )
+    }
+
     fn new(
         title: &'a str,
         x_label: &'a str,
@@ -277,7 +287,7 @@ impl Plot for Lines<'_> {
         };
         let (top, bottom) = area.split_vertically(area.dim_in_pixel().1 / 2);
         self.panel(&top, None, full, Some((zx.lo, zx.hi)), None)?;
-        let caption = format!("zoom: {} to {}", render::tick(zx.lo), render::tick(zx.hi));
+        let caption = self.zoom_caption(zx);
         self.panel(
             &bottom,
             Some(&caption),
