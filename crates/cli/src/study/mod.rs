@@ -8,6 +8,7 @@ mod report;
 mod stages;
 mod tables;
 
+use crate::data_args::StartArgs;
 use crate::plant::PlantSel;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -315,14 +316,13 @@ impl<'a> Lab<'a> {
     }
 
     /// The record as `model` starts on it in `mode`: free runs of rest-start records begin
-    /// from the mean of the first samples.
+    /// from the mean of the first samples, as `eval --rest-start` does.
     pub fn prepared(&self, model: &Model, set: usize, mode: Mode) -> std::borrow::Cow<'a, Dataset> {
-        let ds = &self.sets[set];
-        if mode == Mode::FreeRun && self.config.rest_start {
-            std::borrow::Cow::Owned(ds.rest_start(model.state_samples(0)))
-        } else {
-            std::borrow::Cow::Borrowed(ds)
-        }
+        let start = StartArgs {
+            init: 0,
+            rest_start: mode == Mode::FreeRun && self.config.rest_start,
+        };
+        start.prepare(model, &self.sets[set])
     }
 
     /// The model's metrics on `set` in `mode`, or `None` where its simulation diverged.

@@ -102,11 +102,15 @@ fn overlay<'a>(
     k: usize,
     lines: Vec<(String, &'a Model, Mode)>,
 ) -> Plot<'a> {
-    let diverged: Vec<String> = lines
-        .iter()
-        .filter(|(_, m, mode)| predict(lab, m, k, *mode).is_none())
-        .map(|(l, _, mode)| format!("{l} ({})", mode_name(*mode)))
-        .collect();
+    // Each simulation runs once, here, and serves the caption and both formats.
+    let mut preds: Vec<(String, Prediction)> = Vec::new();
+    let mut diverged: Vec<String> = Vec::new();
+    for (l, m, mode) in &lines {
+        match predict(lab, m, k, *mode) {
+            Some(p) => preds.push((format!("{l}, {}", mode_name(*mode)), p)),
+            None => diverged.push(format!("{l} ({})", mode_name(*mode))),
+        }
+    }
     let caption = if diverged.is_empty() {
         title.clone()
     } else {
@@ -117,12 +121,6 @@ fn overlay<'a>(
         stem,
         caption,
         draw: Box::new(move |path| {
-            let preds: Vec<(String, Prediction)> = lines
-                .iter()
-                .filter_map(|(l, m, mode)| {
-                    predict(lab, m, k, *mode).map(|p| (format!("{l}, {}", mode_name(*mode)), p))
-                })
-                .collect();
             let refs: Vec<(&str, &Prediction)> =
                 preds.iter().map(|(l, p)| (l.as_str(), p)).collect();
             let ds = &lab.sets[k];
@@ -292,16 +290,15 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
             Mode::FreeRun,
         ),
     ] {
-        if predict(lab, model, k, mode).is_none() {
+        let Some(pred) = predict(lab, model, k, mode) else {
             continue;
-        }
+        };
         let caption = format!("{title}: residual autocorrelation and input-residual cross-correlation with the 99 % band");
         plots.push(Plot {
             section: Section::Generalisation,
             stem: stem.to_string(),
             caption,
             draw: Box::new(move |p| {
-                let pred = predict(lab, model, k, mode).context("the simulation diverged")?;
                 figures::residual_correlation(p, &title, &lab.sets[k], &pred, RESIDUAL_LAGS)
             }),
         });
@@ -334,18 +331,21 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
         models.push((format!("{} (free run)", NARX_BEST_FREE_RUN.label), best));
         let title =
             format!("{name}: frequency response, empirical estimate from the data vs the models");
+        // Simulated once for both formats.
+        let responses: Vec<(String, ModelResponse)> = models
+            .iter()
+            .filter_map(|(l, m)| {
+                let started = lab.prepared(m, k, Mode::FreeRun);
+                ModelResponse::of(m, &started, 0)
+                    .ok()
+                    .map(|r| (l.clone(), r))
+            })
+            .collect();
         plots.push(Plot {
             section: Section::Traditional,
             stem: format!("bode_{name}"),
             caption: format!("{title} (physics models exact, networks estimated from their simulation; diverged simulations left out)"),
             draw: Box::new(move |p| {
-                let responses: Vec<(String, ModelResponse)> = models
-                    .iter()
-                    .filter_map(|(l, m)| {
-                        let started = lab.prepared(m, k, Mode::FreeRun);
-                        ModelResponse::of(m, &started, 0).ok().map(|r| (l.clone(), r))
-                    })
-                    .collect();
                 let refs: Vec<(&str, ModelResponse)> =
                     responses.iter().map(|(l, r)| (l.as_str(), r.clone())).collect();
                 let options = figures::BodeOptions {
