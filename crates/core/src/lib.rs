@@ -21,6 +21,7 @@ pub mod plant;
 pub mod rng;
 pub mod scaling;
 pub mod signal;
+pub mod ssm;
 pub mod structure;
 pub mod testsystem;
 pub mod train;

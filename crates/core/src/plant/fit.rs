@@ -56,7 +56,7 @@ impl FitParam {
         }
     }
 
-    fn get(self, p: &GimbalParams) -> f64 {
+    pub(crate) fn get(self, p: &GimbalParams) -> f64 {
         match self {
             FitParam::Inertia => p.inertia,
             FitParam::Spring => p.spring,
@@ -68,7 +68,7 @@ impl FitParam {
         }
     }
 
-    fn slot(self, p: &mut GimbalParams) -> &mut f64 {
+    pub(crate) fn slot(self, p: &mut GimbalParams) -> &mut f64 {
         match self {
             FitParam::Inertia => &mut p.inertia,
             FitParam::Spring => &mut p.spring,
@@ -81,13 +81,13 @@ impl FitParam {
     }
 
     /// The bias may have either sign and is fitted as is (N m); the rest as logarithms.
-    fn is_log(self) -> bool {
+    pub(crate) fn is_log(self) -> bool {
         self != FitParam::Bias
     }
 
     /// `d(A, B)/d(param)` of [`super::linear::continuous`] and `d(rest state)/d(param)`,
     /// by hand from the matrices' entries (checked against differences in the tests).
-    fn derivative(self, p: &GimbalParams) -> (([f64; 25], [f64; 10]), [f64; N_STATES]) {
+    pub(crate) fn derivative(self, p: &GimbalParams) -> (([f64; 25], [f64; 10]), [f64; N_STATES]) {
         let (mut da, mut db, mut dx0) = ([0.0; 25], [0.0; 10], [0.0; N_STATES]);
         let j = p.inertia;
         let wn = p.gyro_wn;

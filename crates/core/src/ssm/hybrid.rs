@@ -1,0 +1,402 @@
+//! The hybrid model: the thesis's traditional linear model with a network torque inside
+//! its torque balance,
+//! `J domega/dt = K I - Ks theta - c omega + bias + T_nn(I, theta, omega, u)`.
+//!
+//! Each sample is integrated exactly for the linear part with the network torque held over
+//! the sample (exponential Euler): `x(n+1) = Phi x(n) + Gamma [u, 1] + gamma_T T_nn(n)`,
+//! where `gamma_T` is the zero-order-hold response to a unit torque. With the network's
+//! output weights at zero this is, bit for bit, the physics model's own simulation.
+//!
+//! The network torque is anchored at rest: `T_nn = s (net(z) - net(z_rest))`, so the rest
+//! state (angle `bias / Ks`, all else zero, no input) stays an equilibrium and a record
+//! that starts at rest starts the model at rest. The free physical parameters are stored
+//! as logarithms of their ratio to the starting values, so weight decay on the whole
+//! vector is a prior towards the starting physics and towards a zero network.
+
+use super::StateModel;
+use crate::dataset::Dataset;
+use crate::error::{CoreError, Result};
+use crate::model::Prediction;
+use crate::net::{self, Topology};
+use crate::plant::fit::FitParam;
+use crate::plant::linear::{rest_state, Discrete, N_STATES, OUTPUT};
+use crate::plant::GimbalParams;
+use crate::scaling::MinMax;
+use serde::{Deserialize, Serialize};
+
+/// The quantities the network torque sees, in this order: current (A), angle (rad),
+/// rate (rad/s), input (V). The gyro states are a sensor, not a cause of torque.
+pub const FEATURES: [&str; 4] = ["current", "angle", "rate", "input"];
+/// The state each of the first three features reads.
+const FEATURE_STATES: [usize; 3] = [0, 1, 2];
+
+/// A hybrid model. Deserialising re-checks every size.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "HybridSpec", into = "HybridSpec")]
+pub struct Hybrid {
+    spec: HybridSpec,
+}
+
+/// The stored form of a [`Hybrid`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HybridSpec {
+    /// The physical parameters the training started from; the free ones move by
+    /// `exp(params[i])`.
+    pub physics: GimbalParams,
+    /// The physical parameters trained, in the order of the first `params`.
+    pub free: Vec<FitParam>,
+    /// Network from the scaled features to one (scaled) torque.
+    pub topology: Topology,
+    /// Min-max scaling of each feature ([`FEATURES`]).
+    pub feature_scaling: Vec<MinMax>,
+    /// Torque of one unit of network output (N m).
+    pub torque_scale: f64,
+    /// Log ratios of the free physical parameters, then the network's weights.
+    pub params: Vec<f64>,
+}
+
+impl TryFrom<HybridSpec> for Hybrid {
+    type Error = CoreError;
+    fn try_from(spec: HybridSpec) -> Result<Self> {
+        Hybrid::new(spec)
+    }
+}
+
+impl From<Hybrid> for HybridSpec {
+    fn from(h: Hybrid) -> Self {
+        h.spec
+    }
+}
+
+/// What one parameter vector gives at one sample rate.
+pub struct HybridSetup {
+    model: Discrete,
+    /// `gamma_T`: the state after one sample of a unit torque from the zero state.
+    torque: [f64; N_STATES],
+    /// Per free physical parameter, derivatives (with respect to its log ratio) of `model`
+    /// and `torque`.
+    d_model: Vec<Discrete>,
+    d_torque: Vec<[f64; N_STATES]>,
+    rest: [f64; N_STATES],
+    /// `net(z_rest)` and its gradient with respect to the network's weights.
+    anchor: f64,
+    d_anchor: Vec<f64>,
+}
+
+impl Hybrid {
+    /// Checks the sizes and that the physics is physical; the spring and the bias set the
+    /// rest angle the network is anchored at, so they cannot be free.
+    pub fn new(spec: HybridSpec) -> Result<Self> {
+        spec.physics.validate()?;
+        let bad = |f: &str, why: String| Err(CoreError::setting(f, why));
+        if let Some(f) = spec
+            .free
+            .iter()
+            .find(|f| matches!(f, FitParam::Spring | FitParam::Bias))
+        {
+            return bad(
+                "free",
+                format!(
+                    "`{}` sets the rest angle the network torque is anchored at; fix it (the torque-angle test gives it)",
+                    f.name()
+                ),
+            );
+        }
+        if spec.topology.n_inputs() != FEATURES.len() || spec.topology.n_outputs() != 1 {
+            return bad(
+                "topology",
+                format!(
+                    "the network maps the {} features to one torque",
+                    FEATURES.len()
+                ),
+            );
+        }
+        if spec.feature_scaling.len() != FEATURES.len()
+            || !spec.feature_scaling.iter().all(MinMax::is_finite)
+        {
+            return bad(
+                "feature_scaling",
+                "one finite min-max scaling per feature is needed".into(),
+            );
+        }
+        if !(spec.torque_scale.is_finite() && spec.torque_scale > 0.0) {
+            return bad("torque_scale", "must be a positive number".into());
+        }
+        let n = spec.free.len() + spec.topology.n_params();
+        if spec.params.len() != n {
+            return bad(
+                "params",
+                format!("{} parameters for a model that has {n}", spec.params.len()),
+            );
+        }
+        if spec.params.iter().any(|p| !p.is_finite()) {
+            return bad("params", "a parameter is not finite".into());
+        }
+        let h = Hybrid { spec };
+        h.physics_at(&h.spec.params).validate()?;
+        Ok(h)
+    }
+
+    pub fn spec(&self) -> &HybridSpec {
+        &self.spec
+    }
+
+    pub fn params(&self) -> &[f64] {
+        &self.spec.params
+    }
+
+    /// The same model with other parameters (as training produces).
+    pub fn with_params(&self, params: Vec<f64>) -> Result<Self> {
+        Hybrid::new(HybridSpec {
+            params,
+            ..self.spec.clone()
+        })
+    }
+
+    /// The physical parameters the model holds now.
+    pub fn physics(&self) -> GimbalParams {
+        self.physics_at(&self.spec.params)
+    }
+
+    fn physics_at(&self, params: &[f64]) -> GimbalParams {
+        let mut p = self.spec.physics;
+        for (&f, &t) in self.spec.free.iter().zip(params) {
+            let slot = f.slot(&mut p);
+            *slot *= t.exp();
+        }
+        p
+    }
+
+    fn n_free(&self) -> usize {
+        self.spec.free.len()
+    }
+
+    /// Scaled features of state `x` and input `u`.
+    fn features(&self, x: &[f64], u: f64) -> [f64; 4] {
+        let s = &self.spec.feature_scaling;
+        [
+            s[0].apply(x[FEATURE_STATES[0]]),
+            s[1].apply(x[FEATURE_STATES[1]]),
+            s[2].apply(x[FEATURE_STATES[2]]),
+            s[3].apply(u),
+        ]
+    }
+
+    /// Simulates from rest; the first `init` samples take the measured values and are not
+    /// scored, as for the physics model.
+    pub fn predict(&self, ds: &Dataset, init: usize) -> Result<Prediction> {
+        if ds.n_inputs() != 1 || ds.n_outputs() != 1 {
+            return Err(CoreError::InvalidData(format!(
+                "`{}` has {} input(s) and {} output(s); the gimbal model has one of each",
+                ds.name(),
+                ds.n_inputs(),
+                ds.n_outputs()
+            )));
+        }
+        if init >= ds.len() {
+            return Err(CoreError::InvalidData(format!(
+                "`{}` has {} samples; the initialisation window of {init} leaves none to score",
+                ds.name(),
+                ds.len()
+            )));
+        }
+        let record = super::SimRecord {
+            u: vec![ds.inputs()[0].data.clone()],
+            y: vec![ds.outputs()[0].data.clone()],
+            fs: ds.fs(),
+        };
+        let mut y = super::simulate(self, &self.spec.params, &record, 0, ds.len())
+            .ok_or_else(|| {
+                CoreError::Numerical(format!(
+                    "the hybrid model's simulation of `{}` diverged",
+                    ds.name()
+                ))
+            })?
+            .remove(0);
+        y[..init].copy_from_slice(&ds.outputs()[0].data[..init]);
+        Ok(Prediction {
+            outputs: vec![y],
+            first: init,
+        })
+    }
+}
+
+impl StateModel for Hybrid {
+    type Setup = HybridSetup;
+
+    fn n_states(&self) -> usize {
+        N_STATES
+    }
+    fn n_inputs(&self) -> usize {
+        1
+    }
+    fn n_outputs(&self) -> usize {
+        1
+    }
+    fn n_params(&self) -> usize {
+        self.spec.params.len()
+    }
+    fn history(&self) -> Option<usize> {
+        None
+    }
+
+    fn setup(&self, params: &[f64], fs: f64, sensitivities: bool) -> Option<HybridSetup> {
+        let p = self.physics_at(params);
+        p.validate().ok()?;
+        // With a unit bias, the bias column of Gamma is the response to a unit torque.
+        let unit = GimbalParams {
+            bias_torque: 1.0,
+            ..p
+        };
+        let free = &self.spec.free;
+        let (model, unit_model, d_model, d_torque) = if sensitivities {
+            let d =
+                |q: &GimbalParams| -> Vec<_> { free.iter().map(|f| f.derivative(q).0).collect() };
+            let (model, d_model) = Discrete::with_derivatives(&p, fs, &d(&p));
+            let (unit_model, d_unit) = Discrete::with_derivatives(&unit, fs, &d(&unit));
+            // Chain to the log ratio: d/dt = value * d/dvalue.
+            let scale = |i: usize, v: f64| v * free[i].get(&p);
+            let d_model = d_model
+                .into_iter()
+                .enumerate()
+                .map(|(i, m)| Discrete {
+                    phi: m.phi.map(|v| scale(i, v)),
+                    gamma: m.gamma.map(|v| scale(i, v)),
+                })
+                .collect();
+            let d_torque = d_unit
+                .iter()
+                .enumerate()
+                .map(|(i, m)| std::array::from_fn(|k| scale(i, m.gamma[k * 2 + 1])))
+                .collect();
+            (model, unit_model, d_model, d_torque)
+        } else {
+            (
+                Discrete::new(&p, fs),
+                Discrete::new(&unit, fs),
+                Vec::new(),
+                Vec::new(),
+            )
+        };
+        let torque = std::array::from_fn(|k| unit_model.gamma[k * 2 + 1]);
+        let rest = rest_state(&p);
+        let topo = &self.spec.topology;
+        let weights = &params[self.n_free()..];
+        let z = self.features(&rest, 0.0);
+        let mut acts = vec![0.0; topo.n_neurons()];
+        net::forward(topo, weights, &z, &mut acts);
+        let anchor = acts[topo.n_neurons() - 1];
+        let mut d_anchor = vec![0.0; if sensitivities { topo.n_params() } else { 0 }];
+        if sensitivities {
+            let mut delta = vec![0.0; topo.n_neurons()];
+            net::output_gradient(topo, weights, &z, &acts, 0, &mut delta, &mut d_anchor);
+        }
+        Some(HybridSetup {
+            model,
+            torque,
+            d_model,
+            d_torque,
+            rest,
+            anchor,
+            d_anchor,
+        })
+    }
+
+    fn initial(
+        &self,
+        setup: &HybridSetup,
+        _params: &[f64],
+        _u: &[Vec<f64>],
+        _y: &[Vec<f64>],
+        _start: usize,
+        x0: &mut [f64],
+        dx0: Option<&mut [f64]>,
+    ) {
+        x0.copy_from_slice(&setup.rest);
+        // The rest state depends only on the spring and the bias, which are never free.
+        if let Some(d) = dx0 {
+            d.fill(0.0);
+        }
+    }
+
+    fn step(
+        &self,
+        setup: &HybridSetup,
+        params: &[f64],
+        x: &[f64],
+        u: &[f64],
+        next: &mut [f64],
+        jac: Option<(&mut [f64], &mut [f64])>,
+    ) {
+        let topo = &self.spec.topology;
+        let nf = self.n_free();
+        let weights = &params[nf..];
+        let scale = self.spec.torque_scale;
+        let z = self.features(x, u[0]);
+        let mut acts = [0.0; 64];
+        let mut heap;
+        let acts: &mut [f64] = if topo.n_neurons() <= acts.len() {
+            &mut acts[..topo.n_neurons()]
+        } else {
+            heap = vec![0.0; topo.n_neurons()];
+            &mut heap
+        };
+        net::forward(topo, weights, &z, acts);
+        let torque = scale * (acts[topo.n_neurons() - 1] - setup.anchor);
+        let x: &[f64; N_STATES] = x.try_into().expect("five states");
+        let linear = setup.model.step(x, u[0], 1.0);
+        for k in 0..N_STATES {
+            next[k] = linear[k] + setup.torque[k] * torque;
+        }
+        let Some((fx, fp)) = jac else {
+            return;
+        };
+        let np = params.len();
+        let mut delta = vec![0.0; topo.n_neurons()];
+        let mut d_net = vec![0.0; topo.n_params()];
+        net::output_gradient(topo, weights, &z, acts, 0, &mut delta, &mut d_net);
+        let mut dz = [0.0; 4];
+        net::input_gradient(topo, weights, &delta, &mut dz);
+        // F_x = Phi + gamma_T dT/dx, where T sees three of the states.
+        fx.copy_from_slice(&setup.model.phi);
+        let s = &self.spec.feature_scaling;
+        for (f, &state) in FEATURE_STATES.iter().enumerate() {
+            let dt_dx = scale * dz[f] / s[f].unit();
+            for k in 0..N_STATES {
+                fx[k * N_STATES + state] += setup.torque[k] * dt_dx;
+            }
+        }
+        for k in 0..N_STATES {
+            let row = &mut fp[k * np..(k + 1) * np];
+            for (i, (dm, dg)) in setup.d_model.iter().zip(&setup.d_torque).enumerate() {
+                let lin = dm.phi[k * N_STATES..(k + 1) * N_STATES]
+                    .iter()
+                    .zip(x)
+                    .map(|(a, b)| a * b)
+                    .sum::<f64>()
+                    + dm.gamma[k * 2] * u[0]
+                    + dm.gamma[k * 2 + 1];
+                row[i] = lin + dg[k] * torque;
+            }
+            let g = setup.torque[k] * scale;
+            for ((r, &dn), &da) in row[nf..].iter_mut().zip(&d_net).zip(&setup.d_anchor) {
+                *r = g * (dn - da);
+            }
+        }
+    }
+
+    fn output(
+        &self,
+        _params: &[f64],
+        x: &[f64],
+        y: &mut [f64],
+        jac: Option<(&mut [f64], &mut [f64])>,
+    ) {
+        y[0] = x[OUTPUT];
+        if let Some((hx, hp)) = jac {
+            hx.fill(0.0);
+            hx[OUTPUT] = 1.0;
+            hp.fill(0.0);
+        }
+    }
+}

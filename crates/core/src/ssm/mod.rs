@@ -1,0 +1,339 @@
+//! Models with an internal state that simulate: the hybrid physics + network model
+//! ([`Hybrid`]) and the neural state-space model ([`NeuralSs`]).
+//!
+//! Both are `x(n+1) = F(x(n), u(n); p)`, `y(n) = h(x(n); p)`, started from a state
+//! `x0(p)` (rest for the hybrid, an encoder of past data for the neural model). One
+//! least-squares problem ([`Simulation`]) trains either on the free-run simulation error,
+//! with the exact Jacobian by forward sensitivities `S = dx/dp`:
+//! `S(n+1) = F_x S(n) + F_p`, `dy/dp = h_x S + h_p`, `S(start) = dx0/dp`.
+
+mod hybrid;
+mod neural_ss;
+mod train;
+
+pub use hybrid::{Hybrid, HybridSpec};
+pub use neural_ss::{NeuralSs, NeuralSsSpec};
+pub use train::{train_hybrid, train_neural_ss, HybridSettings, NeuralSsSettings, SsOutcome};
+
+use crate::train::LeastSquares;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+use rayon::prelude::*;
+
+/// A simulated state beyond this magnitude (in the model's units) means the simulation
+/// diverged: the error is then infinite, so Levenberg-Marquardt rejects the step.
+const DIVERGED: f64 = 1e6;
+
+/// Rows of the Jacobian gathered before they are folded into `J^T J` by one matrix product.
+const BLOCK: usize = 256;
+
+/// One window's SSE, `J^T J` (full, row-major) and `J^T e`.
+type Normal = (f64, Vec<f64>, Vec<f64>);
+
+/// The dynamics and output of a state model, with their derivatives.
+pub trait StateModel: Sync {
+    /// What depends on the parameters and the sample rate only (a discretisation).
+    type Setup: Sync;
+    fn n_states(&self) -> usize;
+    fn n_inputs(&self) -> usize;
+    fn n_outputs(&self) -> usize;
+    fn n_params(&self) -> usize;
+    /// Samples before a window's start that its initial state is computed from; a model
+    /// that only starts from rest returns `None` and is simulated over whole records.
+    fn history(&self) -> Option<usize>;
+    /// `None` where the parameters are unphysical. `sensitivities` asks for what
+    /// [`StateModel::step`]'s Jacobians need.
+    fn setup(&self, params: &[f64], fs: f64, sensitivities: bool) -> Option<Self::Setup>;
+    /// The state at sample `start` of the record `(u, y)`, and `dx0/dp` (`nx x np`,
+    /// row-major) when asked.
+    #[allow(clippy::too_many_arguments)]
+    fn initial(
+        &self,
+        setup: &Self::Setup,
+        params: &[f64],
+        u: &[Vec<f64>],
+        y: &[Vec<f64>],
+        start: usize,
+        x0: &mut [f64],
+        dx0: Option<&mut [f64]>,
+    );
+    /// `next = F(x, u)`; with `jac`, also `F_x` (`nx x nx`) and `F_p` (`nx x np`), row-major.
+    fn step(
+        &self,
+        setup: &Self::Setup,
+        params: &[f64],
+        x: &[f64],
+        u: &[f64],
+        next: &mut [f64],
+        jac: Option<(&mut [f64], &mut [f64])>,
+    );
+    /// `y = h(x)`; with `jac`, also `h_x` (`ny x nx`) and `h_p` (`ny x np`), row-major.
+    fn output(
+        &self,
+        params: &[f64],
+        x: &[f64],
+        y: &mut [f64],
+        jac: Option<(&mut [f64], &mut [f64])>,
+    );
+}
+
+/// One record in the model's units: channels of inputs and outputs, and its sample rate.
+#[derive(Debug, Clone)]
+pub struct SimRecord {
+    pub u: Vec<Vec<f64>>,
+    pub y: Vec<Vec<f64>>,
+    pub fs: f64,
+}
+
+impl SimRecord {
+    fn len(&self) -> usize {
+        self.u[0].len()
+    }
+}
+
+/// A stretch `[start, end)` of record `record` that is simulated from its own initial state.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    record: usize,
+    start: usize,
+    end: usize,
+}
+
+/// Simulates `model` over `u` from the state it takes at `start`, returning the outputs at
+/// samples `start..len` (one vector per channel), or `None` where the simulation diverges.
+pub fn simulate<M: StateModel>(
+    model: &M,
+    params: &[f64],
+    record: &SimRecord,
+    start: usize,
+    end: usize,
+) -> Option<Vec<Vec<f64>>> {
+    let setup = model.setup(params, record.fs, false)?;
+    let (nx, ny) = (model.n_states(), model.n_outputs());
+    let mut x = vec![0.0; nx];
+    let mut next = vec![0.0; nx];
+    let mut u = vec![0.0; model.n_inputs()];
+    let mut y = vec![0.0; ny];
+    let mut out = vec![Vec::with_capacity(end - start); ny];
+    model.initial(&setup, params, &record.u, &record.y, start, &mut x, None);
+    for n in start..end {
+        model.output(params, &x, &mut y, None);
+        for (ch, v) in out.iter_mut().zip(&y) {
+            ch.push(*v);
+        }
+        gather(&record.u, n, &mut u);
+        model.step(&setup, params, &x, &u, &mut next, None);
+        if !next.iter().all(|v| v.is_finite() && v.abs() < DIVERGED) {
+            return None;
+        }
+        std::mem::swap(&mut x, &mut next);
+    }
+    Some(out)
+}
+
+fn gather(channels: &[Vec<f64>], n: usize, out: &mut [f64]) {
+    for (o, ch) in out.iter_mut().zip(channels) {
+        *o = ch[n];
+    }
+}
+
+/// The free-run simulation error of a state model over windows of records.
+pub struct Simulation<'a, M> {
+    model: &'a M,
+    records: &'a [SimRecord],
+    windows: Vec<Window>,
+}
+
+impl<'a, M: StateModel> Simulation<'a, M> {
+    /// Every record simulated whole, from its first sample after the model's history (or
+    /// from sample `skip` when that is later: a record's initialisation window).
+    pub fn full(model: &'a M, records: &'a [SimRecord], skip: usize) -> Self {
+        let first = model.history().unwrap_or(0).max(skip);
+        let windows = records
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.len() > first)
+            .map(|(record, r)| Window {
+                record,
+                start: first,
+                end: r.len(),
+            })
+            .collect();
+        Simulation {
+            model,
+            records,
+            windows,
+        }
+    }
+
+    /// Windows of `horizon` samples, each from its own initial state (multiple shooting),
+    /// starting every `horizon` samples. A model that only starts from rest gets whole
+    /// records instead.
+    pub fn windows(model: &'a M, records: &'a [SimRecord], skip: usize, horizon: usize) -> Self {
+        let Some(history) = model.history() else {
+            return Self::full(model, records, skip);
+        };
+        let first = history.max(skip);
+        let horizon = horizon.max(1);
+        let mut windows = Vec::new();
+        for (record, r) in records.iter().enumerate() {
+            let mut start = first;
+            while start < r.len() {
+                let end = (start + horizon).min(r.len());
+                windows.push(Window { record, start, end });
+                start = end;
+            }
+        }
+        Simulation {
+            model,
+            records,
+            windows,
+        }
+    }
+
+    /// Whether there is anything to score.
+    pub fn is_empty(&self) -> bool {
+        self.windows.is_empty()
+    }
+
+    /// SSE of one window and, with `normal`, its `J^T J` (full) and `J^T e`.
+    fn window(&self, params: &[f64], w: Window, normal: bool) -> Option<Normal> {
+        let m = self.model;
+        let (nx, ny, np) = (m.n_states(), m.n_outputs(), m.n_params());
+        let record = &self.records[w.record];
+        let setup = m.setup(params, record.fs, normal)?;
+        let mut x = vec![0.0; nx];
+        let mut next = vec![0.0; nx];
+        let mut u = vec![0.0; m.n_inputs()];
+        let mut y = vec![0.0; ny];
+        let mut sse = 0.0;
+        if !normal {
+            m.initial(&setup, params, &record.u, &record.y, w.start, &mut x, None);
+            for n in w.start..w.end {
+                m.output(params, &x, &mut y, None);
+                for (k, v) in y.iter().enumerate() {
+                    let e = record.y[k][n] - v;
+                    sse += e * e;
+                }
+                gather(&record.u, n, &mut u);
+                m.step(&setup, params, &x, &u, &mut next, None);
+                if !next.iter().all(|v| v.is_finite() && v.abs() < DIVERGED) {
+                    return None;
+                }
+                std::mem::swap(&mut x, &mut next);
+            }
+            return sse.is_finite().then_some((sse, Vec::new(), Vec::new()));
+        }
+        let mut s = vec![0.0; nx * np];
+        let mut s_next = vec![0.0; nx * np];
+        let (mut fx, mut fp) = (vec![0.0; nx * nx], vec![0.0; nx * np]);
+        let (mut hx, mut hp) = (vec![0.0; ny * nx], vec![0.0; ny * np]);
+        let mut jtj = vec![0.0; np * np];
+        let mut jte = vec![0.0; np];
+        // Jacobian rows (`dy/dp` per scored output), column-major `np x BLOCK`.
+        let mut rows = vec![0.0; np * BLOCK];
+        let mut filled = 0;
+        m.initial(
+            &setup,
+            params,
+            &record.u,
+            &record.y,
+            w.start,
+            &mut x,
+            Some(&mut s),
+        );
+        for n in w.start..w.end {
+            m.output(params, &x, &mut y, Some((&mut hx, &mut hp)));
+            for k in 0..ny {
+                let e = record.y[k][n] - y[k];
+                sse += e * e;
+                let row = &mut rows[filled * np..(filled + 1) * np];
+                row.copy_from_slice(&hp[k * np..(k + 1) * np]);
+                for (i, &h) in hx[k * nx..(k + 1) * nx].iter().enumerate() {
+                    if h != 0.0 {
+                        for (r, &si) in row.iter_mut().zip(&s[i * np..(i + 1) * np]) {
+                            *r += h * si;
+                        }
+                    }
+                }
+                for (g, &r) in jte.iter_mut().zip(row.iter()) {
+                    *g += r * e;
+                }
+                filled += 1;
+                if filled == BLOCK {
+                    fold(&mut jtj, &rows, np, filled);
+                    filled = 0;
+                }
+            }
+            gather(&record.u, n, &mut u);
+            m.step(&setup, params, &x, &u, &mut next, Some((&mut fx, &mut fp)));
+            if !next.iter().all(|v| v.is_finite() && v.abs() < DIVERGED) {
+                return None;
+            }
+            // S(n+1) = F_x S(n) + F_p.
+            s_next.copy_from_slice(&fp);
+            for i in 0..nx {
+                let out = &mut s_next[i * np..(i + 1) * np];
+                for (j, &a) in fx[i * nx..(i + 1) * nx].iter().enumerate() {
+                    if a != 0.0 {
+                        for (o, &sj) in out.iter_mut().zip(&s[j * np..(j + 1) * np]) {
+                            *o += a * sj;
+                        }
+                    }
+                }
+            }
+            std::mem::swap(&mut s, &mut s_next);
+            std::mem::swap(&mut x, &mut next);
+        }
+        fold(&mut jtj, &rows, np, filled);
+        (sse.is_finite() && jte.iter().all(|v| v.is_finite())).then_some((sse, jtj, jte))
+    }
+
+    /// Every window in parallel, reduced in window order so that results repeat bit for bit.
+    fn all(&self, params: &[f64], normal: bool) -> Option<Vec<Normal>> {
+        self.windows
+            .par_iter()
+            .map(|&w| self.window(params, w, normal))
+            .collect()
+    }
+}
+
+/// `jtj += R R^T` for the first `filled` columns of `rows` (`np x BLOCK`, column-major).
+fn fold(jtj: &mut [f64], rows: &[f64], np: usize, filled: usize) {
+    if filled == 0 {
+        return;
+    }
+    let r = MatRef::from_column_major_slice(&rows[..np * filled], np, filled);
+    let dst = MatMut::from_column_major_slice_mut(jtj, np, np);
+    matmul(dst, Accum::Add, r, r.transpose(), 1.0, Par::Seq);
+}
+
+impl<M: StateModel> LeastSquares for Simulation<'_, M> {
+    fn n_params(&self) -> usize {
+        self.model.n_params()
+    }
+
+    fn n_residuals(&self) -> usize {
+        self.windows.iter().map(|w| w.end - w.start).sum::<usize>() * self.model.n_outputs()
+    }
+
+    fn sse(&self, params: &[f64]) -> f64 {
+        self.all(params, false)
+            .map_or(f64::INFINITY, |parts| parts.iter().map(|p| p.0).sum())
+    }
+
+    fn normal_equations(&self, params: &[f64], jtj: &mut [f64], jte: &mut [f64]) -> f64 {
+        jtj.fill(0.0);
+        jte.fill(0.0);
+        let Some(parts) = self.all(params, true) else {
+            return f64::INFINITY;
+        };
+        let mut sse = 0.0;
+        for (s, a, g) in parts {
+            sse += s;
+            jtj.iter_mut().zip(&a).for_each(|(t, v)| *t += v);
+            jte.iter_mut().zip(&g).for_each(|(t, v)| *t += v);
+        }
+        sse
+    }
+}

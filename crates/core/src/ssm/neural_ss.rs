@@ -1,0 +1,432 @@
+//! The neural state-space model, in scaled units (inputs and outputs min-max scaled):
+//! `x(n+1) = A x(n) + B u(n) + b + f(x(n), u(n))`, `y(n) = C x(n)`, where `f` is a network
+//! whose output weights start at zero. This is the issue's `x + Ts f_c(x, u)` with
+//! `f_c = ((A - I) x + B u + b + f) / Ts`: a linear path and a network residual, as SUBNET.
+//!
+//! An encoder estimates the state at a window's start from the `lags` outputs and inputs
+//! before it: `x(s) = E [y(s-1..s-lags), u(s-1..s-lags)] + e`. It is linear, and exact for
+//! the linear part: started from an output-error model in observer canonical form, whose
+//! state is a fixed linear function of the past `order` samples, model and encoder begin
+//! exactly at that linear model.
+
+use super::StateModel;
+use crate::dataset::Dataset;
+use crate::error::{CoreError, Result};
+use crate::model::{scale_all, Mode, Prediction};
+use crate::net::{self, Topology};
+use crate::scaling::MinMax;
+use serde::{Deserialize, Serialize};
+
+/// A neural state-space model. Deserialising re-checks every size.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "NeuralSsSpec", into = "NeuralSsSpec")]
+pub struct NeuralSs {
+    spec: NeuralSsSpec,
+    layout: Layout,
+}
+
+/// The stored form of a [`NeuralSs`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NeuralSsSpec {
+    pub n_states: usize,
+    /// Past samples of each output and input the encoder reads.
+    pub encoder_lags: usize,
+    /// Network from `[x, u]` (scaled) to the state increment.
+    pub topology: Topology,
+    pub input_scaling: Vec<MinMax>,
+    pub output_scaling: Vec<MinMax>,
+    /// `A, B, b, C, E, e` (row-major), then the network's weights.
+    pub params: Vec<f64>,
+}
+
+/// Where each block starts in the parameter vector.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Layout {
+    nx: usize,
+    nu: usize,
+    ny: usize,
+    lags: usize,
+    a: usize,
+    b: usize,
+    bias: usize,
+    c: usize,
+    e: usize,
+    e_bias: usize,
+    net: usize,
+    len: usize,
+}
+
+impl Layout {
+    fn new(nx: usize, nu: usize, ny: usize, lags: usize, net_params: usize) -> Self {
+        let a = 0;
+        let b = a + nx * nx;
+        let bias = b + nx * nu;
+        let c = bias + nx;
+        let e = c + ny * nx;
+        let e_bias = e + nx * lags * (ny + nu);
+        let net = e_bias + nx;
+        Layout {
+            nx,
+            nu,
+            ny,
+            lags,
+            a,
+            b,
+            bias,
+            c,
+            e,
+            e_bias,
+            net,
+            len: net + net_params,
+        }
+    }
+
+    /// Encoder inputs: `lags` past values of each output, then of each input.
+    fn encoder_width(&self) -> usize {
+        self.lags * (self.ny + self.nu)
+    }
+}
+
+impl TryFrom<NeuralSsSpec> for NeuralSs {
+    type Error = CoreError;
+    fn try_from(spec: NeuralSsSpec) -> Result<Self> {
+        NeuralSs::new(spec)
+    }
+}
+
+impl From<NeuralSs> for NeuralSsSpec {
+    fn from(m: NeuralSs) -> Self {
+        m.spec
+    }
+}
+
+impl NeuralSs {
+    pub fn new(spec: NeuralSsSpec) -> Result<Self> {
+        let bad = |f: &str, why: String| Err(CoreError::setting(f, why));
+        let (nx, nu, ny) = (
+            spec.n_states,
+            spec.input_scaling.len(),
+            spec.output_scaling.len(),
+        );
+        if nx == 0 {
+            return bad("states", "the model needs at least one state".into());
+        }
+        if spec.encoder_lags == 0 {
+            return bad(
+                "encoder-lags",
+                "the encoder needs at least one past sample".into(),
+            );
+        }
+        if nu == 0 || ny == 0 {
+            return bad(
+                "scaling",
+                "one min-max scaling per input and output channel is needed".into(),
+            );
+        }
+        if spec.topology.n_inputs() != nx + nu || spec.topology.n_outputs() != nx {
+            return bad(
+                "topology",
+                format!(
+                    "the network maps {} states and inputs to {nx} state increments",
+                    nx + nu
+                ),
+            );
+        }
+        if !spec
+            .input_scaling
+            .iter()
+            .chain(&spec.output_scaling)
+            .all(MinMax::is_finite)
+        {
+            return bad(
+                "scaling",
+                "a scaling range is not finite or has min > max".into(),
+            );
+        }
+        let layout = Layout::new(nx, nu, ny, spec.encoder_lags, spec.topology.n_params());
+        if spec.params.len() != layout.len {
+            return bad(
+                "params",
+                format!(
+                    "{} parameters for a model that has {}",
+                    spec.params.len(),
+                    layout.len
+                ),
+            );
+        }
+        if spec.params.iter().any(|p| !p.is_finite()) {
+            return bad("params", "a parameter is not finite".into());
+        }
+        Ok(NeuralSs { spec, layout })
+    }
+
+    /// Parameters before the network's: `A, B, b, C, E, e`.
+    pub fn linear_len(nx: usize, nu: usize, ny: usize, lags: usize) -> usize {
+        Layout::new(nx, nu, ny, lags, 0).len
+    }
+
+    pub fn spec(&self) -> &NeuralSsSpec {
+        &self.spec
+    }
+
+    pub fn params(&self) -> &[f64] {
+        &self.spec.params
+    }
+
+    pub fn with_params(&self, params: Vec<f64>) -> Result<Self> {
+        NeuralSs::new(NeuralSsSpec {
+            params,
+            ..self.spec.clone()
+        })
+    }
+
+    /// The linear part and exact encoder of the SISO or MISO output-error model
+    /// `y(n) = sum_i a_i y(n-i) + sum_{c,i} b_{c,i} u_c(n-i) + d` (`i = 1..=order`), in
+    /// observer canonical form with `order` states: `x_1 = y`,
+    /// `x_j(n+1) = a_j x_1(n) + x_{j+1}(n) + sum_c b_{c,j} u_c(n)`. The state `x_j(n)` is
+    /// `sum_{i>=j} a_i y(n+j-1-i) + b_i u(n+j-1-i)`, plus `d` for `j = 1`: the encoder.
+    /// Writes `A, B, b, C, E, e` of `params`; the network's weights are left as they are.
+    pub fn write_canonical(
+        &self,
+        a: &[f64],
+        b: &[Vec<f64>],
+        d: f64,
+        params: &mut [f64],
+    ) -> Result<()> {
+        let l = self.layout;
+        if l.ny != 1 || a.len() != l.nx || b.len() != l.nu || b.iter().any(|c| c.len() != l.nx) {
+            return Err(CoreError::setting(
+                "states",
+                "the linear start needs one output and as many states as the model's order",
+            ));
+        }
+        if l.lags < l.nx {
+            return Err(CoreError::setting(
+                "encoder-lags",
+                format!("the encoder needs at least {} lags, one per state", l.nx),
+            ));
+        }
+        params[..l.net].fill(0.0);
+        let w = l.encoder_width();
+        for j in 0..l.nx {
+            params[l.a + j * l.nx] = a[j];
+            if j + 1 < l.nx {
+                params[l.a + j * l.nx + j + 1] = 1.0;
+            }
+            for (c, bc) in b.iter().enumerate() {
+                params[l.b + j * l.nu + c] = bc[j];
+            }
+            // Lag m (1-based) of y and u_c carries a_{m+j} and b_{c, m+j} (0-based j).
+            for m in 1..=l.nx - j {
+                params[l.e + j * w + (m - 1)] = a[m + j - 1];
+                for (c, bc) in b.iter().enumerate() {
+                    params[l.e + j * w + l.lags * (1 + c) + (m - 1)] = bc[m + j - 1];
+                }
+            }
+        }
+        params[l.bias] = d;
+        params[l.e_bias] = d;
+        params[l.c] = 1.0;
+        Ok(())
+    }
+
+    /// Scaled copies of a record's channels.
+    pub(crate) fn scaled(&self, ds: &Dataset) -> super::SimRecord {
+        super::SimRecord {
+            u: scale_all(
+                ds.inputs().iter().map(|c| &c.data[..]),
+                &self.spec.input_scaling,
+            ),
+            y: scale_all(
+                ds.outputs().iter().map(|c| &c.data[..]),
+                &self.spec.output_scaling,
+            ),
+            fs: ds.fs(),
+        }
+    }
+
+    /// Samples at a record's start that only feed the encoder.
+    pub fn history_len(&self) -> usize {
+        self.spec.encoder_lags
+    }
+
+    /// Runs the model over `ds`. Free run: the encoder sets the state at
+    /// `first = max(init, lags)`, then the model simulates to the end. K steps: each sample
+    /// `n` is simulated from the encoder's state at `n - K + 1` (one step: the encoder acts
+    /// as an observer at every sample).
+    pub fn predict(&self, ds: &Dataset, mode: Mode, init: usize) -> Result<Prediction> {
+        let l = self.layout;
+        if ds.n_inputs() != l.nu || ds.n_outputs() != l.ny {
+            return Err(CoreError::InvalidData(format!(
+                "`{}` has {} input(s) and {} output(s); the model expects {} and {}",
+                ds.name(),
+                ds.n_inputs(),
+                ds.n_outputs(),
+                l.nu,
+                l.ny
+            )));
+        }
+        let first = init.max(l.lags);
+        if ds.len() <= first {
+            return Err(CoreError::InvalidData(format!(
+                "`{}` has {} samples; the encoder's {} lags and the initialisation window need more than {first}",
+                ds.name(),
+                ds.len(),
+                l.lags
+            )));
+        }
+        let record = self.scaled(ds);
+        let diverged = || {
+            CoreError::Numerical(format!(
+                "the neural state-space simulation of `{}` diverged",
+                ds.name()
+            ))
+        };
+        let scaled = match mode {
+            Mode::FreeRun => super::simulate(self, &self.spec.params, &record, first, ds.len())
+                .ok_or_else(diverged)?,
+            Mode::OneStep | Mode::KStep(_) => {
+                let k = if let Mode::KStep(k) = mode { k } else { 1 };
+                let mut out = vec![Vec::with_capacity(ds.len() - first); l.ny];
+                for n in first..ds.len() {
+                    let origin = (n + 1).saturating_sub(k).max(first);
+                    let sim = super::simulate(self, &self.spec.params, &record, origin, n + 1)
+                        .ok_or_else(diverged)?;
+                    for (o, s) in out.iter_mut().zip(sim) {
+                        o.push(s[n - origin]);
+                    }
+                }
+                out
+            }
+        };
+        let outputs = scaled
+            .into_iter()
+            .zip(&self.spec.output_scaling)
+            .zip(ds.outputs())
+            .map(|((ch, s), meas)| {
+                let mut out = meas.data[..first].to_vec();
+                out.extend(ch.iter().map(|&v| s.invert(v)));
+                out
+            })
+            .collect();
+        Ok(Prediction { outputs, first })
+    }
+}
+
+impl StateModel for NeuralSs {
+    type Setup = ();
+
+    fn n_states(&self) -> usize {
+        self.layout.nx
+    }
+    fn n_inputs(&self) -> usize {
+        self.layout.nu
+    }
+    fn n_outputs(&self) -> usize {
+        self.layout.ny
+    }
+    fn n_params(&self) -> usize {
+        self.layout.len
+    }
+    fn history(&self) -> Option<usize> {
+        Some(self.layout.lags)
+    }
+    fn setup(&self, _params: &[f64], _fs: f64, _sensitivities: bool) -> Option<()> {
+        Some(())
+    }
+
+    fn initial(
+        &self,
+        _setup: &(),
+        params: &[f64],
+        u: &[Vec<f64>],
+        y: &[Vec<f64>],
+        start: usize,
+        x0: &mut [f64],
+        dx0: Option<&mut [f64]>,
+    ) {
+        let l = self.layout;
+        let w = l.encoder_width();
+        let past: Vec<f64> = y
+            .iter()
+            .chain(u)
+            .flat_map(|ch| (1..=l.lags).map(move |m| ch[start - m]))
+            .collect();
+        for (j, x) in x0.iter_mut().enumerate() {
+            let row = &params[l.e + j * w..l.e + (j + 1) * w];
+            *x = params[l.e_bias + j] + net::dot(row, &past);
+        }
+        if let Some(d) = dx0 {
+            d.fill(0.0);
+            let np = l.len;
+            for j in 0..l.nx {
+                d[j * np + l.e + j * w..j * np + l.e + (j + 1) * w].copy_from_slice(&past);
+                d[j * np + l.e_bias + j] = 1.0;
+            }
+        }
+    }
+
+    fn step(
+        &self,
+        _setup: &(),
+        params: &[f64],
+        x: &[f64],
+        u: &[f64],
+        next: &mut [f64],
+        jac: Option<(&mut [f64], &mut [f64])>,
+    ) {
+        let l = self.layout;
+        let topo = &self.spec.topology;
+        let weights = &params[l.net..];
+        let mut z = Vec::with_capacity(l.nx + l.nu);
+        z.extend_from_slice(x);
+        z.extend_from_slice(u);
+        let mut acts = vec![0.0; topo.n_neurons()];
+        net::forward(topo, weights, &z, &mut acts);
+        let out_at = topo.n_neurons() - l.nx;
+        for (j, nj) in next.iter_mut().enumerate() {
+            let a = &params[l.a + j * l.nx..l.a + (j + 1) * l.nx];
+            let b = &params[l.b + j * l.nu..l.b + (j + 1) * l.nu];
+            *nj = net::dot(a, x) + net::dot(b, u) + params[l.bias + j] + acts[out_at + j];
+        }
+        let Some((fx, fp)) = jac else {
+            return;
+        };
+        let np = l.len;
+        fx.copy_from_slice(&params[l.a..l.a + l.nx * l.nx]);
+        fp.fill(0.0);
+        let mut delta = vec![0.0; topo.n_neurons()];
+        let mut dz = vec![0.0; l.nx + l.nu];
+        for j in 0..l.nx {
+            let row = &mut fp[j * np..(j + 1) * np];
+            row[l.a + j * l.nx..l.a + (j + 1) * l.nx].copy_from_slice(x);
+            row[l.b + j * l.nu..l.b + (j + 1) * l.nu].copy_from_slice(u);
+            row[l.bias + j] = 1.0;
+            net::output_gradient(topo, weights, &z, &acts, j, &mut delta, &mut row[l.net..]);
+            net::input_gradient(topo, weights, &delta, &mut dz);
+            for (f, &d) in fx[j * l.nx..(j + 1) * l.nx].iter_mut().zip(&dz) {
+                *f += d;
+            }
+        }
+    }
+
+    fn output(
+        &self,
+        params: &[f64],
+        x: &[f64],
+        y: &mut [f64],
+        jac: Option<(&mut [f64], &mut [f64])>,
+    ) {
+        let l = self.layout;
+        for (k, yk) in y.iter_mut().enumerate() {
+            *yk = net::dot(&params[l.c + k * l.nx..l.c + (k + 1) * l.nx], x);
+        }
+        if let Some((hx, hp)) = jac {
+            hx.copy_from_slice(&params[l.c..l.c + l.ny * l.nx]);
+            hp.fill(0.0);
+            for k in 0..l.ny {
+                hp[k * l.len + l.c + k * l.nx..k * l.len + l.c + (k + 1) * l.nx].copy_from_slice(x);
+            }
+        }
+    }
+}

@@ -1,0 +1,490 @@
+//! Training the state models: Levenberg-Marquardt on the free-run simulation error
+//! ([`super::Simulation`]), through the same loop, stop rules, validation and weight decay
+//! as the networks ([`crate::train::run_validated`]).
+
+use super::{Hybrid, HybridSpec, NeuralSs, NeuralSsSpec, SimRecord, Simulation, StateModel};
+use crate::dataset::Dataset;
+use crate::error::{CoreError, Result};
+use crate::net::{Activation, Topology};
+use crate::plant::fit::{self, FitParam, FitSettings};
+use crate::plant::linear::{rest_state, Discrete};
+use crate::plant::GimbalParams;
+use crate::rng::seeded;
+use crate::scaling::MinMax;
+use crate::structure::StructureKind;
+use crate::train::{
+    self, Algorithm, Control, Damping, EpochRecord, LeastSquares, LmSettings, Phase, Progress,
+    StopRules, TrainMode, TrainSettings, TrialReport, WeightDecay,
+};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// The stop rules both families start with: 100 epochs a phase, no gradient floor (the
+/// simulation error's gradient is small in physical units without being converged).
+fn default_stop() -> StopRules {
+    StopRules {
+        epochs: 100,
+        min_grad: 0.0,
+        ..StopRules::default()
+    }
+}
+
+/// Marquardt's scale-invariant damping: the sensitivities of a lightly damped simulation
+/// span many decades (see [`Damping::Diagonal`]).
+fn default_lm() -> LmSettings {
+    LmSettings {
+        damping: Damping::Diagonal,
+        ..LmSettings::default()
+    }
+}
+
+/// How to train a hybrid model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HybridSettings {
+    /// Hidden layer sizes of the torque network (tanh, linear output).
+    pub hidden: Vec<usize>,
+    /// Physical parameters trained with the network (neither the spring nor the bias).
+    pub free: Vec<FitParam>,
+    /// Fit `free` by the grey-box fit of issue 3 first, then add the network.
+    pub greybox_first: bool,
+    pub lm: LmSettings,
+    pub stop: StopRules,
+    /// `SSE + lambda |p|^2`: a prior towards the starting physics and a zero network.
+    pub weight_decay: f64,
+    pub trials: usize,
+    pub seed: u64,
+}
+
+impl Default for HybridSettings {
+    fn default() -> Self {
+        HybridSettings {
+            hidden: vec![8],
+            free: vec![
+                FitParam::Inertia,
+                FitParam::Damping,
+                FitParam::TorqueConstant,
+            ],
+            greybox_first: true,
+            lm: default_lm(),
+            stop: default_stop(),
+            weight_decay: 0.0,
+            trials: 1,
+            seed: 1,
+        }
+    }
+}
+
+/// How to train a neural state-space model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NeuralSsSettings {
+    pub states: usize,
+    /// Past samples the encoder reads; at least `states`.
+    pub encoder_lags: usize,
+    pub hidden: Vec<usize>,
+    /// Window lengths (samples) trained in turn (multiple shooting, every window started
+    /// by the encoder) before the whole records.
+    pub horizons: Vec<usize>,
+    /// Samples at each record's start that are not scored (the initialisation window);
+    /// the encoder reads its lags from them.
+    pub skip: usize,
+    pub lm: LmSettings,
+    pub stop: StopRules,
+    pub weight_decay: f64,
+    pub trials: usize,
+    pub seed: u64,
+}
+
+impl Default for NeuralSsSettings {
+    fn default() -> Self {
+        NeuralSsSettings {
+            states: 3,
+            encoder_lags: 3,
+            hidden: vec![8],
+            horizons: vec![200, 1000],
+            skip: 0,
+            lm: default_lm(),
+            stop: default_stop(),
+            weight_decay: 0.0,
+            trials: 1,
+            seed: 1,
+        }
+    }
+}
+
+/// A trained state model and every trial's account (MSE in the model's units: (rad/s)^2
+/// for the hybrid, scaled outputs for the neural model).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SsOutcome<M> {
+    pub model: M,
+    pub trials: Vec<TrialReport>,
+    pub best: usize,
+}
+
+fn check_records(data: &[&Dataset], n_inputs: usize, n_outputs: usize) -> Result<()> {
+    if data.is_empty() {
+        return Err(CoreError::InvalidData("no training data given".into()));
+    }
+    for ds in data {
+        if ds.n_inputs() != n_inputs || ds.n_outputs() != n_outputs {
+            return Err(CoreError::InvalidData(format!(
+                "`{}` has {} input(s) and {} output(s); the model has {n_inputs} and {n_outputs}",
+                ds.name(),
+                ds.n_inputs(),
+                ds.n_outputs()
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn check_trials(trials: usize) -> Result<()> {
+    if trials == 0 {
+        return Err(CoreError::setting("trials", "at least one trial is needed"));
+    }
+    Ok(())
+}
+
+/// A network with hidden weights by Nguyen-Widrow (seeded) and output layer zero.
+fn residual_network(topology: &Topology, seed: u64) -> Vec<f64> {
+    let mut w = topology.init_params(&mut seeded(seed));
+    let sizes = topology.sizes();
+    let last = (sizes[sizes.len() - 2] + 1) * sizes[sizes.len() - 1];
+    let n = w.len();
+    w[n - last..].fill(0.0);
+    w
+}
+
+/// Runs the phases of one trial in turn, each from the previous one's parameters, and
+/// returns the final parameters and the trial's report.
+#[allow(clippy::too_many_arguments)]
+fn run_phases<M: StateModel>(
+    phases: Vec<(String, Simulation<'_, M>)>,
+    validation: Option<&Simulation<'_, M>>,
+    mut params: Vec<f64>,
+    settings: (&LmSettings, &StopRules, f64),
+    earlier: Vec<Phase>,
+    seed: u64,
+    observe: &mut dyn FnMut(&EpochRecord) -> Control,
+) -> Result<(Vec<f64>, TrialReport)> {
+    let (lm, stop, lambda) = settings;
+    let started = Instant::now();
+    let mut done = earlier;
+    let mut last = None;
+    let n_phases = phases.len();
+    for (k, (label, problem)) in phases.into_iter().enumerate() {
+        let decayed = WeightDecay::fixed(&problem, lambda);
+        let val = validation.map(|v| v as &dyn LeastSquares);
+        // Validation judges the whole-record phase only: a window phase is a step on the way.
+        let val = if k + 1 == n_phases { val } else { None };
+        let out = train::run_validated(&decayed, val, params, &Algorithm::Lm(*lm), stop, observe)?;
+        params = out.params;
+        if k + 1 < n_phases {
+            done.push(Phase {
+                label,
+                record: out.record,
+            });
+        } else {
+            last = Some((
+                out.record,
+                out.stop,
+                problem.sse(&params) / problem.n_residuals() as f64,
+            ));
+        }
+    }
+    let (record, stop_reason, mse) = last.expect("the whole-record phase always runs");
+    let report = TrialReport {
+        seed,
+        stop: stop_reason,
+        mse,
+        val_mse: validation.map(|v| v.sse(&params) / v.n_residuals() as f64),
+        wall_time_s: started.elapsed().as_secs_f64(),
+        effective_params: None,
+        record,
+        phases: done,
+    };
+    Ok((params, report))
+}
+
+/// Keeps the trial with the lowest validation MSE (or training MSE without validation).
+fn best_trial(trials: &[TrialReport]) -> usize {
+    let score = |t: &TrialReport| t.val_mse.unwrap_or(t.mse);
+    (0..trials.len())
+        .min_by(|&a, &b| score(&trials[a]).total_cmp(&score(&trials[b])))
+        .unwrap_or(0)
+}
+
+fn physical(ds: &Dataset) -> SimRecord {
+    SimRecord {
+        u: vec![ds.inputs()[0].data.clone()],
+        y: vec![ds.outputs()[0].data.clone()],
+        fs: ds.fs(),
+    }
+}
+
+/// Trains a hybrid model on records that start at rest (one input in V, one rate output in
+/// rad/s). `start` holds the physical parameters (the thesis's or a plant file's); the
+/// free ones are fitted first when `greybox_first`.
+pub fn train_hybrid(
+    start: &GimbalParams,
+    data: &[&Dataset],
+    validation: &[&Dataset],
+    s: &HybridSettings,
+    observer: &mut dyn FnMut(&Progress) -> Control,
+) -> Result<SsOutcome<Hybrid>> {
+    check_records(data, 1, 1)?;
+    if !validation.is_empty() {
+        check_records(validation, 1, 1)?;
+    }
+    check_trials(s.trials)?;
+    let topology = Topology::new(
+        super::hybrid::FEATURES.len(),
+        &s.hidden,
+        1,
+        &hidden_activations(&s.hidden),
+    )?;
+    let mut earlier = Vec::new();
+    let physics = if s.greybox_first && !s.free.is_empty() {
+        let fitted = fit::fit(
+            start,
+            data,
+            &FitSettings {
+                free: s.free.clone(),
+                lm: s.lm,
+                stop: s.stop,
+                init: 0,
+            },
+        )?;
+        earlier.push(Phase {
+            label: "grey-box".into(),
+            record: fitted.record,
+        });
+        fitted.params
+    } else {
+        *start
+    };
+    // Feature ranges and the torque unit from the physics model's own simulation.
+    let mut ranges: [Vec<f64>; 4] = Default::default();
+    let mut torque_scale: f64 = 0.0;
+    for ds in data {
+        let u = &ds.inputs()[0].data;
+        let states = Discrete::new(&physics, ds.fs()).simulate(rest_state(&physics), u);
+        for (x, &un) in states.iter().zip(u) {
+            ranges[0].push(x[0]);
+            ranges[1].push(x[1]);
+            ranges[2].push(x[2]);
+            ranges[3].push(un);
+            torque_scale = torque_scale.max((physics.torque_constant * x[0]).abs());
+        }
+    }
+    let feature_scaling: Vec<MinMax> = ranges.iter().map(MinMax::fit).collect();
+    let torque_scale = if torque_scale > 0.0 {
+        torque_scale
+    } else {
+        1.0
+    };
+    let records: Vec<SimRecord> = data.iter().map(|d| physical(d)).collect();
+    let val_records: Vec<SimRecord> = validation.iter().map(|d| physical(d)).collect();
+    let mut trials = Vec::with_capacity(s.trials);
+    let mut kept = Vec::with_capacity(s.trials);
+    for trial in 0..s.trials {
+        let seed = s.seed.wrapping_add(trial as u64);
+        let mut params = vec![0.0; s.free.len()];
+        params.extend(residual_network(&topology, seed));
+        let model = Hybrid::new(HybridSpec {
+            physics,
+            free: s.free.clone(),
+            topology: topology.clone(),
+            feature_scaling: feature_scaling.clone(),
+            torque_scale,
+            params: params.clone(),
+        })?;
+        let phases = vec![(
+            "whole records".to_string(),
+            Simulation::full(&model, &records, 0),
+        )];
+        let val = (!val_records.is_empty()).then(|| Simulation::full(&model, &val_records, 0));
+        let mut observe = |e: &EpochRecord| {
+            observer(&Progress {
+                trial,
+                trials: s.trials,
+                epochs: s.stop.epochs,
+                epoch: e,
+            })
+        };
+        let (params, report) = run_phases(
+            phases,
+            val.as_ref(),
+            params,
+            (&s.lm, &s.stop, s.weight_decay),
+            earlier.clone(),
+            seed,
+            &mut observe,
+        )?;
+        kept.push(model.with_params(params)?);
+        trials.push(report);
+    }
+    let best = best_trial(&trials);
+    Ok(SsOutcome {
+        model: kept.swap_remove(best),
+        trials,
+        best,
+    })
+}
+
+fn hidden_activations(hidden: &[usize]) -> Vec<Activation> {
+    let mut a = vec![Activation::Tanh; hidden.len()];
+    a.push(Activation::Linear);
+    a
+}
+
+/// Trains a neural state-space model (one output; any number of inputs): a linear
+/// output-error model of order `states` first (ARX, then its simulation error), written
+/// in observer canonical form with its exact encoder; then the network and everything
+/// else on windows of each horizon, then on the whole records.
+pub fn train_neural_ss(
+    data: &[&Dataset],
+    validation: &[&Dataset],
+    s: &NeuralSsSettings,
+    observer: &mut dyn FnMut(&Progress) -> Control,
+) -> Result<SsOutcome<NeuralSs>> {
+    let nu = data.first().map_or(1, |d| d.n_inputs());
+    check_records(data, nu, 1).map_err(|e| match data.first() {
+        Some(d) if d.n_outputs() != 1 => CoreError::setting(
+            "structure",
+            format!(
+                "`{}` has {} outputs; the neural state-space model is trained on one output (train one per output)",
+                d.name(),
+                d.n_outputs()
+            ),
+        ),
+        _ => e,
+    })?;
+    if !validation.is_empty() {
+        check_records(validation, nu, 1)?;
+    }
+    check_trials(s.trials)?;
+    if s.states == 0 {
+        return Err(CoreError::setting(
+            "states",
+            "the model needs at least one state",
+        ));
+    }
+    if s.encoder_lags < s.states {
+        return Err(CoreError::setting(
+            "encoder-lags",
+            format!(
+                "need at least one lag per state ({}), got {}",
+                s.states, s.encoder_lags
+            ),
+        ));
+    }
+    if let Some(h) = s.horizons.iter().find(|&&h| h == 0) {
+        return Err(CoreError::setting(
+            "horizons",
+            format!("a horizon of {h} samples"),
+        ));
+    }
+    let first = s.encoder_lags.max(s.skip);
+    if let Some(d) = data.iter().find(|d| d.len() <= first + s.states) {
+        return Err(CoreError::InvalidData(format!(
+            "`{}` has {} samples; the encoder's {} lags and the initialisation window need more",
+            d.name(),
+            d.len(),
+            first
+        )));
+    }
+    // The linear output-error start, through the network trainer (no hidden layer).
+    let lags: Vec<usize> = (1..=s.states).collect();
+    let mut oe = TrainSettings::thesis(StructureKind::Narx, 0, lags.clone(), lags);
+    oe.hidden = Vec::new();
+    oe.mode = TrainMode::FreeRun;
+    oe.algorithm = Algorithm::Lm(s.lm);
+    oe.stop = s.stop;
+    let checked = oe.check(nu, 1)?;
+    let linear = train::train(&checked, data, &mut |p| observer(p))?;
+    let w = linear.model.params();
+    let k = s.states;
+    let b: Vec<Vec<f64>> = (0..nu).map(|c| w[c * k..(c + 1) * k].to_vec()).collect();
+    let a = &w[nu * k..(nu + 1) * k];
+    let d = w[(nu + 1) * k];
+    let earlier: Vec<Phase> = {
+        let t = &linear.trials[linear.best];
+        let mut p = t.phases.clone();
+        p.push(Phase {
+            label: "linear free-run".into(),
+            record: t.record.clone(),
+        });
+        p.iter_mut()
+            .for_each(|ph| ph.label = format!("linear OE: {}", ph.label));
+        p
+    };
+    let topology = Topology::new(
+        s.states + nu,
+        &s.hidden,
+        s.states,
+        &hidden_activations(&s.hidden),
+    )?;
+    let shell = |params: Vec<f64>| {
+        NeuralSs::new(NeuralSsSpec {
+            n_states: s.states,
+            encoder_lags: s.encoder_lags,
+            topology: topology.clone(),
+            input_scaling: linear.model.input_scaling().to_vec(),
+            output_scaling: linear.model.output_scaling().to_vec(),
+            params,
+        })
+    };
+    let n_linear = NeuralSs::linear_len(s.states, nu, 1, s.encoder_lags);
+    let template = shell(vec![0.0; n_linear + topology.n_params()])?;
+    let records: Vec<SimRecord> = data.iter().map(|d| template.scaled(d)).collect();
+    let val_records: Vec<SimRecord> = validation.iter().map(|d| template.scaled(d)).collect();
+    let mut trials = Vec::with_capacity(s.trials);
+    let mut kept = Vec::with_capacity(s.trials);
+    for trial in 0..s.trials {
+        let seed = s.seed.wrapping_add(trial as u64);
+        let mut params = vec![0.0; n_linear];
+        params.extend(residual_network(&topology, seed));
+        template.write_canonical(a, &b, d, &mut params)?;
+        let model = template.with_params(params.clone())?;
+        let mut phases: Vec<(String, Simulation<'_, NeuralSs>)> = s
+            .horizons
+            .iter()
+            .map(|&h| {
+                (
+                    format!("horizon {h}"),
+                    Simulation::windows(&model, &records, s.skip, h),
+                )
+            })
+            .collect();
+        phases.push((
+            "whole records".into(),
+            Simulation::full(&model, &records, s.skip),
+        ));
+        let val = (!val_records.is_empty()).then(|| Simulation::full(&model, &val_records, s.skip));
+        let mut observe = |e: &EpochRecord| {
+            observer(&Progress {
+                trial,
+                trials: s.trials,
+                epochs: s.stop.epochs,
+                epoch: e,
+            })
+        };
+        let (params, report) = run_phases(
+            phases,
+            val.as_ref(),
+            params,
+            (&s.lm, &s.stop, s.weight_decay),
+            earlier.clone(),
+            seed,
+            &mut observe,
+        )?;
+        kept.push(model.with_params(params)?);
+        trials.push(report);
+    }
+    let best = best_trial(&trials);
+    Ok(SsOutcome {
+        model: kept.swap_remove(best),
+        trials,
+        best,
+    })
+}

@@ -1,0 +1,393 @@
+//! The hybrid and neural state-space models: exact sensitivities, the hybrid's physics
+//! limit, and teacher-student recovery for each family.
+
+mod common;
+
+use common::{normal_from_columns, rel_err};
+use sysid_core::model::Mode;
+use sysid_core::net::{Activation, Topology};
+use sysid_core::plant::fit::FitParam;
+use sysid_core::plant::{GimbalParams, PhysicsModel};
+use sysid_core::rng::{gaussian, seeded};
+use sysid_core::scaling::MinMax;
+use sysid_core::signal::{RandomSteps, SignalSpec};
+use sysid_core::ssm::{
+    self, train_hybrid, train_neural_ss, Hybrid, HybridSettings, HybridSpec, NeuralSs,
+    NeuralSsSettings, NeuralSsSpec, SimRecord, Simulation, StateModel,
+};
+use sysid_core::train::{Control, LeastSquares};
+use sysid_core::Dataset;
+
+const FS: f64 = 2500.0;
+
+fn steps(seed: u64, seconds: f64, amplitude: f64, min_hold: f64, max_hold: f64) -> Vec<f64> {
+    SignalSpec::RandomSteps(RandomSteps {
+        min: -amplitude,
+        max: amplitude,
+        min_hold,
+        max_hold,
+        duration: seconds,
+        ..RandomSteps::default()
+    })
+    .generate(FS, seed)
+    .unwrap()
+}
+
+/// A hybrid on the thesis's parameters with J, c and K free, at log ratios `ratios`, and a
+/// torque network of `hidden` units drawn from `seed` with output weights scaled by `gain`.
+fn hybrid(ratios: [f64; 3], hidden: usize, seed: u64, gain: f64) -> Hybrid {
+    let topology = Topology::new(4, &[hidden], 1, &[Activation::Tanh, Activation::Linear]).unwrap();
+    let mut w = topology.init_params(&mut seeded(seed));
+    let n = w.len();
+    w[n - hidden - 1..].iter_mut().for_each(|v| *v *= gain);
+    let mut params = ratios.to_vec();
+    params.extend(w);
+    Hybrid::new(HybridSpec {
+        physics: GimbalParams::thesis_computed(),
+        free: vec![
+            FitParam::Inertia,
+            FitParam::Damping,
+            FitParam::TorqueConstant,
+        ],
+        topology,
+        feature_scaling: vec![
+            MinMax {
+                min: -0.5,
+                max: 0.5,
+            },
+            MinMax {
+                min: -0.05,
+                max: 0.05,
+            },
+            MinMax {
+                min: -0.5,
+                max: 0.5,
+            },
+            MinMax {
+                min: -0.3,
+                max: 0.3,
+            },
+        ],
+        torque_scale: 0.05,
+        params,
+    })
+    .unwrap()
+}
+
+fn record_of(u: Vec<f64>, y: Vec<f64>) -> SimRecord {
+    SimRecord {
+        u: vec![u],
+        y: vec![y],
+        fs: FS,
+    }
+}
+
+/// Compares `normal_equations` with `J^T J` and `J^T e` from central differences of the
+/// simulated outputs, with relative steps `step`.
+fn check_against_differences<M: StateModel>(
+    params: &[f64],
+    sim: &Simulation<'_, M>,
+    outputs: impl Fn(&[f64]) -> Vec<f64>,
+    targets: &[f64],
+    step: f64,
+    tol: f64,
+) {
+    let np = params.len();
+    let base = outputs(params);
+    let e: Vec<f64> = targets.iter().zip(&base).map(|(t, s)| t - s).collect();
+    // Central differences with one Richardson step: the simulation rounds too much for
+    // small steps and curves too much for large ones (as in the grey-box test).
+    let central = |i: usize, h: f64| -> Vec<f64> {
+        let mut p = params.to_vec();
+        p[i] += h;
+        let plus = outputs(&p);
+        p[i] -= 2.0 * h;
+        let minus = outputs(&p);
+        plus.iter()
+            .zip(&minus)
+            .map(|(a, b)| (a - b) / (2.0 * h))
+            .collect()
+    };
+    let cols: Vec<Vec<f64>> = (0..np)
+        .map(|i| {
+            let h = step * params[i].abs().max(1.0);
+            let (coarse, fine) = (central(i, h), central(i, h / 2.0));
+            fine.iter()
+                .zip(&coarse)
+                .map(|(f, c)| (4.0 * f - c) / 3.0)
+                .collect()
+        })
+        .collect();
+    let (jtj_fd, jte_fd) = normal_from_columns(&cols, &e);
+    let (mut jtj, mut jte) = (vec![0.0; np * np], vec![0.0; np]);
+    let sse = sim.normal_equations(params, &mut jtj, &mut jte);
+    let sse_ref: f64 = e.iter().map(|v| v * v).sum();
+    assert!(
+        (sse - sse_ref).abs() <= 1e-12 * sse_ref.max(1e-30),
+        "{sse} vs {sse_ref}"
+    );
+    assert!((sim.sse(params) - sse).abs() <= 1e-12 * sse.max(1e-30));
+    let (ea, eb) = (rel_err(&jtj, &jtj_fd), rel_err(&jte, &jte_fd));
+
+    assert!(
+        ea < tol && eb < tol,
+        "J^T J rel err {ea:e}, J^T e rel err {eb:e}"
+    );
+}
+
+#[test]
+fn hybrid_sensitivities_match_finite_differences() {
+    let model = hybrid([0.03, -0.2, 0.05], 4, 5, 1.0);
+    let u = steps(3, 0.6, 0.5, 0.005, 0.05);
+    let n = u.len();
+    let mut rng = seeded(9);
+    let truth = ssm::simulate(
+        &model,
+        model.params(),
+        &record_of(u.clone(), vec![0.0; n]),
+        0,
+        n,
+    )
+    .unwrap();
+    let y: Vec<f64> = truth[0]
+        .iter()
+        .map(|v| v * 1.1 + 0.01 * gaussian(&mut rng))
+        .collect();
+    let records = [record_of(u, y.clone())];
+    let sim = Simulation::full(&model, &records, 0);
+    let outputs = |p: &[f64]| {
+        ssm::simulate(&model, p, &records[0], 0, n)
+            .unwrap()
+            .remove(0)
+    };
+    check_against_differences(model.params(), &sim, outputs, &y, 1e-3, 1e-6);
+}
+
+#[test]
+fn hybrid_with_zero_network_output_is_the_physics_model_bit_for_bit() {
+    // Hidden weights drawn, output layer zero: the torque is exactly zero.
+    let model = hybrid([0.0; 3], 6, 2, 0.0);
+    let u = steps(11, 2.0, 0.8, 0.01, 0.3);
+    let ds = Dataset::siso("zero", FS, u.clone(), vec![0.0; u.len()]).unwrap();
+    let physics = PhysicsModel::new(GimbalParams::thesis_computed()).unwrap();
+    let a = model.predict(&ds, 0).unwrap();
+    let b = physics.predict(&ds, 0).unwrap();
+    assert_eq!(a.outputs, b.outputs);
+}
+
+#[test]
+fn hybrid_student_recovers_teacher_physics_and_torque() {
+    // The teacher: J 4 % and c 30 % off the thesis's values, and a network torque.
+    let teacher = hybrid([0.04, 0.26, 0.0], 3, 21, 2.0);
+    let sim_of = |u: &[f64]| {
+        let n = u.len();
+        ssm::simulate(
+            &teacher,
+            teacher.params(),
+            &record_of(u.to_vec(), vec![0.0; n]),
+            0,
+            n,
+        )
+        .unwrap()
+        .remove(0)
+    };
+    let u_train = steps(31, 8.0, 0.3, 0.0004, 0.8);
+    let u_test = steps(32, 4.0, 0.3, 0.0004, 0.8);
+    let (y_train, y_test) = (sim_of(&u_train), sim_of(&u_test));
+    let train = Dataset::siso("teacher", FS, u_train, y_train).unwrap();
+    let test = Dataset::siso("teacher test", FS, u_test, y_test.clone()).unwrap();
+    let settings = HybridSettings {
+        hidden: vec![3],
+        greybox_first: true,
+        seed: 4,
+        ..HybridSettings::default()
+    };
+    let out = train_hybrid(
+        &GimbalParams::thesis_computed(),
+        &[&train],
+        &[],
+        &settings,
+        &mut |_| Control::Continue,
+    )
+    .unwrap();
+    let student = out.model.predict(&test, 0).unwrap().outputs.remove(0);
+    let physics_only = PhysicsModel::new(GimbalParams::thesis_computed())
+        .unwrap()
+        .predict(&test, 0)
+        .unwrap()
+        .outputs
+        .remove(0);
+    let rms = |a: &[f64], b: &[f64]| {
+        (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
+    };
+    let (err, start) = (rms(&student, &y_test), rms(&physics_only, &y_test));
+    assert!(
+        err < 0.02 * start,
+        "student {err:e} vs physics {start:e} (test record)"
+    );
+    let p = out.model.physics();
+    let t = teacher.physics();
+    assert!(
+        (p.inertia / t.inertia - 1.0).abs() < 0.01,
+        "{} vs {}",
+        p.inertia,
+        t.inertia
+    );
+}
+
+/// A neural state-space teacher: a second-order lightly damped linear part, a network
+/// residual, one input.
+fn nss_teacher() -> NeuralSs {
+    let topology = Topology::new(3, &[4], 2, &[Activation::Tanh, Activation::Linear]).unwrap();
+    let scaling = vec![MinMax {
+        min: -1.0,
+        max: 1.0,
+    }];
+    let n_linear = NeuralSs::linear_len(2, 1, 1, 2);
+    let mut params = vec![0.0; n_linear];
+    let mut w = topology.init_params(&mut seeded(8));
+    let n = w.len();
+    w[n - 10..].iter_mut().for_each(|v| *v *= 0.02);
+    params.extend(w);
+    let shell = NeuralSs::new(NeuralSsSpec {
+        n_states: 2,
+        encoder_lags: 2,
+        topology,
+        input_scaling: scaling.clone(),
+        output_scaling: scaling,
+        params: params.clone(),
+    })
+    .unwrap();
+    // y(n) = 1.9 y(n-1) - 0.95 y(n-2) + 0.02 u(n-1) + 0.01 u(n-2): poles at 0.975 radius.
+    shell
+        .write_canonical(&[1.9, -0.95], &[vec![0.02, 0.01]], 0.0, &mut params)
+        .unwrap();
+    shell.with_params(params).unwrap()
+}
+
+#[test]
+fn neural_ss_sensitivities_match_finite_differences() {
+    let mut teacher = nss_teacher();
+    // Perturb every block so that no derivative is trivially zero.
+    let mut p = teacher.params().to_vec();
+    let mut rng = seeded(4);
+    p.iter_mut().for_each(|v| *v += 0.01 * gaussian(&mut rng));
+    teacher = teacher.with_params(p).unwrap();
+    let u = steps(5, 0.3, 0.8, 0.001, 0.01);
+    let n = u.len();
+    let y: Vec<f64> = (0..n).map(|k| (k as f64 * 0.01).sin() * 0.3).collect();
+    let records = [record_of(u, y.clone())];
+    // Windows of 100 samples, each started by the encoder.
+    let sim = Simulation::windows(&teacher, &records, 0, 100);
+    let outputs = |p: &[f64]| {
+        let mut out = Vec::new();
+        let mut start = 2;
+        while start < n {
+            let end = (start + 100).min(n);
+            out.extend(
+                ssm::simulate(&teacher, p, &records[0], start, end)
+                    .unwrap()
+                    .remove(0),
+            );
+            start = end;
+        }
+        out
+    };
+    check_against_differences(teacher.params(), &sim, outputs, &y[2..], 1e-5, 1e-6);
+}
+
+#[test]
+fn neural_ss_starts_at_its_linear_model_and_the_encoder_is_exact() {
+    // With the network at zero and the canonical encoder, free run from any start equals
+    // the linear recursion run on the measured past.
+    let teacher = nss_teacher();
+    let mut p = teacher.params().to_vec();
+    let n_linear = NeuralSs::linear_len(2, 1, 1, 2);
+    let topo_params = p.len() - n_linear;
+    p[n_linear + topo_params - 10..].fill(0.0);
+    let linear = teacher.with_params(p).unwrap();
+    let u = steps(6, 0.2, 1.0, 0.001, 0.01);
+    let n = u.len();
+    let mut y = vec![0.0; n];
+    y[0] = 0.3;
+    y[1] = -0.1;
+    for k in 2..n {
+        y[k] = 1.9 * y[k - 1] - 0.95 * y[k - 2] + 0.02 * u[k - 1] + 0.01 * u[k - 2];
+    }
+    let ds = Dataset::siso("linear", FS, u, y.clone()).unwrap();
+    let pred = linear.predict(&ds, Mode::FreeRun, 40).unwrap();
+    let err = pred.outputs[0][40..]
+        .iter()
+        .zip(&y[40..])
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(err < 1e-12, "{err:e}");
+}
+
+#[test]
+fn neural_ss_student_recovers_teacher() {
+    let teacher = nss_teacher();
+    let gen = |seed: u64, seconds: f64| {
+        let u = steps(seed, seconds, 1.0, 0.0004, 0.05);
+        let n = u.len();
+        let rec = record_of(u.clone(), vec![0.0; n]);
+        let y = ssm::simulate(&teacher, teacher.params(), &rec, 2, n)
+            .unwrap()
+            .remove(0);
+        let mut full = vec![0.0; 2];
+        full.extend(y);
+        Dataset::siso(format!("teacher {seed}"), FS, u, full).unwrap()
+    };
+    let (train, test) = (gen(41, 2.0), gen(42, 1.0));
+    let settings = NeuralSsSettings {
+        states: 2,
+        encoder_lags: 2,
+        hidden: vec![4],
+        horizons: vec![100],
+        seed: 3,
+        ..NeuralSsSettings::default()
+    };
+    let out = train_neural_ss(&[&train], &[], &settings, &mut |_| Control::Continue).unwrap();
+    let pred = out.model.predict(&test, Mode::FreeRun, 2).unwrap();
+    let m = &pred.metrics(&test)[0];
+    assert!(
+        m.r2 > 0.9999,
+        "free-run R2 {} on the teacher's test record",
+        m.r2
+    );
+}
+
+#[test]
+fn bad_state_model_settings_are_refused() {
+    let ds = Dataset::siso("short", FS, vec![0.0; 5], vec![0.0; 5]).unwrap();
+    let e = train_neural_ss(&[&ds], &[], &NeuralSsSettings::default(), &mut |_| {
+        Control::Continue
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("short"), "{e}");
+    let zero = NeuralSsSettings {
+        states: 0,
+        ..NeuralSsSettings::default()
+    };
+    let e = train_neural_ss(&[&ds], &[], &zero, &mut |_| Control::Continue)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("states"), "{e}");
+    let spring = HybridSettings {
+        free: vec![FitParam::Spring],
+        greybox_first: false,
+        ..HybridSettings::default()
+    };
+    let long = Dataset::siso("rest", FS, vec![0.0; 50], vec![0.0; 50]).unwrap();
+    let e = train_hybrid(
+        &GimbalParams::thesis_computed(),
+        &[&long],
+        &[],
+        &spring,
+        &mut |_| Control::Continue,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("spring"), "{e}");
+}
