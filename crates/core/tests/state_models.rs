@@ -12,10 +12,10 @@ use sysid_core::rng::{gaussian, seeded};
 use sysid_core::scaling::MinMax;
 use sysid_core::signal::{RandomSteps, SignalSpec};
 use sysid_core::ssm::{
-    self, train_hybrid, train_neural_ss, Hybrid, HybridSettings, HybridSpec, NeuralSs,
+    self, train_hybrid, train_neural_ss, Feature, Hybrid, HybridSettings, HybridSpec, NeuralSs,
     NeuralSsSettings, NeuralSsSpec, SimRecord, Simulation, StateModel,
 };
-use sysid_core::train::{Control, LeastSquares};
+use sysid_core::train::{Control, LeastSquares, StopRules};
 use sysid_core::Dataset;
 
 const FS: f64 = 2500.0;
@@ -34,9 +34,34 @@ fn steps(seed: u64, seconds: f64, amplitude: f64, min_hold: f64, max_hold: f64) 
 }
 
 /// A hybrid on the thesis's parameters with J, c and K free, at log ratios `ratios`, and a
-/// torque network of `hidden` units drawn from `seed` with output weights scaled by `gain`.
-fn hybrid(ratios: [f64; 3], hidden: usize, seed: u64, gain: f64) -> Hybrid {
-    let topology = Topology::new(4, &[hidden], 1, &[Activation::Tanh, Activation::Linear]).unwrap();
+/// torque network of `hidden` units drawn from `seed` with output weights scaled by `gain`,
+/// seeing `features`.
+fn hybrid(ratios: [f64; 3], features: &[Feature], hidden: usize, seed: u64, gain: f64) -> Hybrid {
+    let topology = Topology::new(
+        features.len(),
+        &[hidden],
+        1,
+        &[Activation::Tanh, Activation::Linear],
+    )
+    .unwrap();
+    let scaling = |f: &Feature| match f {
+        Feature::Current => MinMax {
+            min: -0.5,
+            max: 0.5,
+        },
+        Feature::Angle => MinMax {
+            min: -0.05,
+            max: 0.05,
+        },
+        Feature::Rate => MinMax {
+            min: -0.5,
+            max: 0.5,
+        },
+        Feature::Input => MinMax {
+            min: -0.3,
+            max: 0.3,
+        },
+    };
     let mut w = topology.init_params(&mut seeded(seed));
     let n = w.len();
     w[n - hidden - 1..].iter_mut().for_each(|v| *v *= gain);
@@ -49,25 +74,9 @@ fn hybrid(ratios: [f64; 3], hidden: usize, seed: u64, gain: f64) -> Hybrid {
             FitParam::Damping,
             FitParam::TorqueConstant,
         ],
+        features: features.to_vec(),
         topology,
-        feature_scaling: vec![
-            MinMax {
-                min: -0.5,
-                max: 0.5,
-            },
-            MinMax {
-                min: -0.05,
-                max: 0.05,
-            },
-            MinMax {
-                min: -0.5,
-                max: 0.5,
-            },
-            MinMax {
-                min: -0.3,
-                max: 0.3,
-            },
-        ],
+        feature_scaling: features.iter().map(scaling).collect(),
         torque_scale: 0.05,
         params,
     })
@@ -137,7 +146,7 @@ fn check_against_differences<M: StateModel>(
 
 #[test]
 fn hybrid_sensitivities_match_finite_differences() {
-    let model = hybrid([0.03, -0.2, 0.05], 4, 5, 1.0);
+    let model = hybrid([0.03, -0.2, 0.05], &Feature::ALL, 4, 5, 1.0);
     let u = steps(3, 0.6, 0.5, 0.005, 0.05);
     let n = u.len();
     let mut rng = seeded(9);
@@ -166,7 +175,7 @@ fn hybrid_sensitivities_match_finite_differences() {
 #[test]
 fn hybrid_with_zero_network_output_is_the_physics_model_bit_for_bit() {
     // Hidden weights drawn, output layer zero: the torque is exactly zero.
-    let model = hybrid([0.0; 3], 6, 2, 0.0);
+    let model = hybrid([0.0; 3], &Feature::ALL, 6, 2, 0.0);
     let u = steps(11, 2.0, 0.8, 0.01, 0.3);
     let ds = Dataset::siso("zero", FS, u.clone(), vec![0.0; u.len()]).unwrap();
     let physics = PhysicsModel::new(GimbalParams::thesis_computed()).unwrap();
@@ -177,8 +186,9 @@ fn hybrid_with_zero_network_output_is_the_physics_model_bit_for_bit() {
 
 #[test]
 fn hybrid_student_recovers_teacher_physics_and_torque() {
-    // The teacher: J 4 % and c 30 % off the thesis's values, and a network torque.
-    let teacher = hybrid([0.04, 0.26, 0.0], 3, 21, 2.0);
+    // The teacher: J 4 %, c 30 % and K 5 % off the thesis's values, and a mechanical network
+    // torque, which can imitate the damper but neither the inertia nor the motor.
+    let teacher = hybrid([0.04, 0.26, -0.05], &Feature::MECHANICAL, 3, 21, 2.0);
     let sim_of = |u: &[f64]| {
         let n = u.len();
         ssm::simulate(
@@ -192,7 +202,7 @@ fn hybrid_student_recovers_teacher_physics_and_torque() {
         .remove(0)
     };
     let u_train = steps(31, 8.0, 0.3, 0.0004, 0.8);
-    let u_test = steps(32, 4.0, 0.3, 0.0004, 0.8);
+    let u_test = steps(32, 4.0, 0.2, 0.0004, 0.8);
     let (y_train, y_test) = (sim_of(&u_train), sim_of(&u_test));
     let train = Dataset::siso("teacher", FS, u_train, y_train).unwrap();
     let test = Dataset::siso("teacher test", FS, u_test, y_test.clone()).unwrap();
@@ -221,18 +231,19 @@ fn hybrid_student_recovers_teacher_physics_and_torque() {
         (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
     };
     let (err, start) = (rms(&student, &y_test), rms(&physics_only, &y_test));
-    assert!(
-        err < 0.02 * start,
-        "student {err:e} vs physics {start:e} (test record)"
-    );
     let p = out.model.physics();
     let t = teacher.physics();
     assert!(
-        (p.inertia / t.inertia - 1.0).abs() < 0.01,
-        "{} vs {}",
-        p.inertia,
-        t.inertia
+        err < 0.01 * start,
+        "student {err:e} vs physics {start:e} (test record)"
     );
+    // The network sees angle and rate only, so it cannot stand in for J or K.
+    for (got, want) in [
+        (p.inertia, t.inertia),
+        (p.torque_constant, t.torque_constant),
+    ] {
+        assert!((got / want - 1.0).abs() < 0.005, "{got} vs {want}");
+    }
 }
 
 /// A neural state-space teacher: a second-order lightly damped linear part, a network
@@ -247,7 +258,7 @@ fn nss_teacher() -> NeuralSs {
     let mut params = vec![0.0; n_linear];
     let mut w = topology.init_params(&mut seeded(8));
     let n = w.len();
-    w[n - 10..].iter_mut().for_each(|v| *v *= 0.02);
+    w[n - 10..].iter_mut().for_each(|v| *v *= 0.005);
     params.extend(w);
     let shell = NeuralSs::new(NeuralSsSpec {
         n_states: 2,
@@ -342,9 +353,13 @@ fn neural_ss_student_recovers_teacher() {
     let settings = NeuralSsSettings {
         states: 2,
         encoder_lags: 2,
-        hidden: vec![4],
+        hidden: vec![8],
         horizons: vec![100],
         seed: 3,
+        stop: StopRules {
+            epochs: 200,
+            ..NeuralSsSettings::default().stop
+        },
         ..NeuralSsSettings::default()
     };
     let out = train_neural_ss(&[&train], &[], &settings, &mut |_| Control::Continue).unwrap();

@@ -24,11 +24,76 @@ use crate::plant::GimbalParams;
 use crate::scaling::MinMax;
 use serde::{Deserialize, Serialize};
 
-/// The quantities the network torque sees, in this order: current (A), angle (rad),
-/// rate (rad/s), input (V). The gyro states are a sensor, not a cause of torque.
-pub const FEATURES: [&str; 4] = ["current", "angle", "rate", "input"];
-/// The state each of the first three features reads.
-const FEATURE_STATES: [usize; 3] = [0, 1, 2];
+/// A quantity the network torque may see. The gyro states are a sensor, not a cause of
+/// torque, so they are not offered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Feature {
+    /// Coil current (A).
+    Current,
+    /// Gimbal angle (rad).
+    Angle,
+    /// Gimbal rate (rad/s).
+    Rate,
+    /// Input voltage (V).
+    Input,
+}
+
+impl Feature {
+    pub const ALL: [Feature; 4] = [
+        Feature::Current,
+        Feature::Angle,
+        Feature::Rate,
+        Feature::Input,
+    ];
+
+    /// Torques of mechanical origin (stops, friction, cable) depend on angle and rate:
+    /// the default. With the current or the input, the network can also imitate the motor's
+    /// `K I`, and the torque constant is no longer identified.
+    pub const MECHANICAL: [Feature; 2] = [Feature::Angle, Feature::Rate];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Feature::Current => "current",
+            Feature::Angle => "angle",
+            Feature::Rate => "rate",
+            Feature::Input => "input",
+        }
+    }
+
+    /// The state this feature reads, or `None` for the input.
+    fn state(self) -> Option<usize> {
+        match self {
+            Feature::Current => Some(0),
+            Feature::Angle => Some(1),
+            Feature::Rate => Some(2),
+            Feature::Input => None,
+        }
+    }
+
+    pub(crate) fn value(self, x: &[f64], u: f64) -> f64 {
+        self.state().map_or(u, |k| x[k])
+    }
+}
+
+impl std::str::FromStr for Feature {
+    type Err = CoreError;
+    fn from_str(s: &str) -> Result<Self> {
+        let s = s.trim().to_ascii_lowercase();
+        Feature::ALL
+            .into_iter()
+            .find(|f| f.name() == s)
+            .ok_or_else(|| {
+                CoreError::setting(
+                    "features",
+                    format!(
+                        "unknown feature `{s}`; choose from {}",
+                        Feature::ALL.map(Feature::name).join(", ")
+                    ),
+                )
+            })
+    }
+}
 
 /// A hybrid model. Deserialising re-checks every size.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,9 +110,11 @@ pub struct HybridSpec {
     pub physics: GimbalParams,
     /// The physical parameters trained, in the order of the first `params`.
     pub free: Vec<FitParam>,
+    /// What the network sees, in order.
+    pub features: Vec<Feature>,
     /// Network from the scaled features to one (scaled) torque.
     pub topology: Topology,
-    /// Min-max scaling of each feature ([`FEATURES`]).
+    /// Min-max scaling of each feature.
     pub feature_scaling: Vec<MinMax>,
     /// Torque of one unit of network output (N m).
     pub torque_scale: f64,
@@ -102,16 +169,22 @@ impl Hybrid {
                 ),
             );
         }
-        if spec.topology.n_inputs() != FEATURES.len() || spec.topology.n_outputs() != 1 {
+        if spec.features.is_empty() {
+            return bad(
+                "features",
+                "the network torque needs at least one feature".into(),
+            );
+        }
+        if spec.topology.n_inputs() != spec.features.len() || spec.topology.n_outputs() != 1 {
             return bad(
                 "topology",
                 format!(
                     "the network maps the {} features to one torque",
-                    FEATURES.len()
+                    spec.features.len()
                 ),
             );
         }
-        if spec.feature_scaling.len() != FEATURES.len()
+        if spec.feature_scaling.len() != spec.features.len()
             || !spec.feature_scaling.iter().all(MinMax::is_finite)
         {
             return bad(
@@ -172,14 +245,14 @@ impl Hybrid {
     }
 
     /// Scaled features of state `x` and input `u`.
-    fn features(&self, x: &[f64], u: f64) -> [f64; 4] {
-        let s = &self.spec.feature_scaling;
-        [
-            s[0].apply(x[FEATURE_STATES[0]]),
-            s[1].apply(x[FEATURE_STATES[1]]),
-            s[2].apply(x[FEATURE_STATES[2]]),
-            s[3].apply(u),
-        ]
+    fn features(&self, x: &[f64], u: f64, z: &mut [f64]) {
+        for ((z, f), s) in z
+            .iter_mut()
+            .zip(&self.spec.features)
+            .zip(&self.spec.feature_scaling)
+        {
+            *z = s.apply(f.value(x, u));
+        }
     }
 
     /// Simulates from rest; the first `init` samples take the measured values and are not
@@ -282,7 +355,8 @@ impl StateModel for Hybrid {
         let rest = rest_state(&p);
         let topo = &self.spec.topology;
         let weights = &params[self.n_free()..];
-        let z = self.features(&rest, 0.0);
+        let mut z = vec![0.0; self.spec.features.len()];
+        self.features(&rest, 0.0, &mut z);
         let mut acts = vec![0.0; topo.n_neurons()];
         net::forward(topo, weights, &z, &mut acts);
         let anchor = acts[topo.n_neurons() - 1];
@@ -332,16 +406,11 @@ impl StateModel for Hybrid {
         let nf = self.n_free();
         let weights = &params[nf..];
         let scale = self.spec.torque_scale;
-        let z = self.features(x, u[0]);
-        let mut acts = [0.0; 64];
-        let mut heap;
-        let acts: &mut [f64] = if topo.n_neurons() <= acts.len() {
-            &mut acts[..topo.n_neurons()]
-        } else {
-            heap = vec![0.0; topo.n_neurons()];
-            &mut heap
-        };
-        net::forward(topo, weights, &z, acts);
+        let mut z = [0.0; Feature::ALL.len()];
+        let z = &mut z[..self.spec.features.len()];
+        self.features(x, u[0], z);
+        let mut acts = vec![0.0; topo.n_neurons()];
+        net::forward(topo, weights, z, &mut acts);
         let torque = scale * (acts[topo.n_neurons() - 1] - setup.anchor);
         let x: &[f64; N_STATES] = x.try_into().expect("five states");
         let linear = setup.model.step(x, u[0], 1.0);
@@ -354,13 +423,17 @@ impl StateModel for Hybrid {
         let np = params.len();
         let mut delta = vec![0.0; topo.n_neurons()];
         let mut d_net = vec![0.0; topo.n_params()];
-        net::output_gradient(topo, weights, &z, acts, 0, &mut delta, &mut d_net);
-        let mut dz = [0.0; 4];
-        net::input_gradient(topo, weights, &delta, &mut dz);
-        // F_x = Phi + gamma_T dT/dx, where T sees three of the states.
+        net::output_gradient(topo, weights, z, &acts, 0, &mut delta, &mut d_net);
+        let mut dz = [0.0; Feature::ALL.len()];
+        let dz = &mut dz[..z.len()];
+        net::input_gradient(topo, weights, &delta, dz);
+        // F_x = Phi + gamma_T dT/dx, through the features that read a state.
         fx.copy_from_slice(&setup.model.phi);
         let s = &self.spec.feature_scaling;
-        for (f, &state) in FEATURE_STATES.iter().enumerate() {
+        for (f, feature) in self.spec.features.iter().enumerate() {
+            let Some(state) = feature.state() else {
+                continue;
+            };
             let dt_dx = scale * dz[f] / s[f].unit();
             for k in 0..N_STATES {
                 fx[k * N_STATES + state] += setup.torque[k] * dt_dx;

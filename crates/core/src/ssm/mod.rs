@@ -11,7 +11,7 @@ mod hybrid;
 mod neural_ss;
 mod train;
 
-pub use hybrid::{Hybrid, HybridSpec};
+pub use hybrid::{Feature, Hybrid, HybridSpec};
 pub use neural_ss::{NeuralSs, NeuralSsSpec};
 pub use train::{train_hybrid, train_neural_ss, HybridSettings, NeuralSsSettings, SsOutcome};
 

@@ -2,7 +2,9 @@
 //! ([`super::Simulation`]), through the same loop, stop rules, validation and weight decay
 //! as the networks ([`crate::train::run_validated`]).
 
-use super::{Hybrid, HybridSpec, NeuralSs, NeuralSsSpec, SimRecord, Simulation, StateModel};
+use super::{
+    Feature, Hybrid, HybridSpec, NeuralSs, NeuralSsSpec, SimRecord, Simulation, StateModel,
+};
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
 use crate::net::{Activation, Topology};
@@ -43,6 +45,8 @@ fn default_lm() -> LmSettings {
 pub struct HybridSettings {
     /// Hidden layer sizes of the torque network (tanh, linear output).
     pub hidden: Vec<usize>,
+    /// What the torque network sees.
+    pub features: Vec<Feature>,
     /// Physical parameters trained with the network (neither the spring nor the bias).
     pub free: Vec<FitParam>,
     /// Fit `free` by the grey-box fit of issue 3 first, then add the network.
@@ -59,6 +63,7 @@ impl Default for HybridSettings {
     fn default() -> Self {
         HybridSettings {
             hidden: vec![8],
+            features: Feature::MECHANICAL.to_vec(),
             free: vec![
                 FitParam::Inertia,
                 FitParam::Damping,
@@ -237,7 +242,7 @@ pub fn train_hybrid(
     }
     check_trials(s.trials)?;
     let topology = Topology::new(
-        super::hybrid::FEATURES.len(),
+        s.features.len(),
         &s.hidden,
         1,
         &hidden_activations(&s.hidden),
@@ -263,16 +268,15 @@ pub fn train_hybrid(
         *start
     };
     // Feature ranges and the torque unit from the physics model's own simulation.
-    let mut ranges: [Vec<f64>; 4] = Default::default();
+    let mut ranges = vec![Vec::new(); s.features.len()];
     let mut torque_scale: f64 = 0.0;
     for ds in data {
         let u = &ds.inputs()[0].data;
         let states = Discrete::new(&physics, ds.fs()).simulate(rest_state(&physics), u);
         for (x, &un) in states.iter().zip(u) {
-            ranges[0].push(x[0]);
-            ranges[1].push(x[1]);
-            ranges[2].push(x[2]);
-            ranges[3].push(un);
+            for (r, f) in ranges.iter_mut().zip(&s.features) {
+                r.push(f.value(x, un));
+            }
             torque_scale = torque_scale.max((physics.torque_constant * x[0]).abs());
         }
     }
@@ -293,6 +297,7 @@ pub fn train_hybrid(
         let model = Hybrid::new(HybridSpec {
             physics,
             free: s.free.clone(),
+            features: s.features.clone(),
             topology: topology.clone(),
             feature_scaling: feature_scaling.clone(),
             torque_scale,
