@@ -268,12 +268,12 @@ pub enum ModelResponse {
 }
 
 impl ModelResponse {
-    /// The exact response of a physics model, the free-run simulation of a network on
+    /// The exact response of a physics model, the free-run simulation of any other on
     /// `started` (the record as the model starts on it, e.g. `StartArgs::prepare`d).
     pub fn of(model: &Model, started: &Dataset, init: usize) -> sysid_core::Result<Self> {
         Ok(match model {
             Model::Physics(m) => ModelResponse::Exact(*m.params()),
-            Model::Neural(_) => {
+            Model::Neural(_) | Model::Hybrid(_) | Model::NeuralSs(_) => {
                 ModelResponse::Simulated(model.predict(started, Mode::FreeRun, init)?)
             }
         })

@@ -14,6 +14,7 @@ mod progress;
 mod signal;
 mod study;
 mod train;
+mod train_state;
 mod validate;
 
 use clap::{Parser, Subcommand};

@@ -38,13 +38,15 @@ pub struct FitArgs {
     pub output: PathBuf,
 }
 
-fn start_params(text: &str) -> Result<GimbalParams> {
+/// A named parameter set or the physical parameters of a model file.
+pub(crate) fn start_params(text: &str) -> Result<GimbalParams> {
     Ok(match text {
         "thesis" | "computed" => GimbalParams::thesis_computed(),
         "hand-tuned" | "tuned" => GimbalParams::thesis_hand_tuned(),
         path => match ModelFile::load(path.as_ref())?.model {
             Model::Physics(m) => *m.params(),
-            Model::Neural(_) => {
+            Model::Hybrid(m) => m.physics(),
+            Model::Neural(_) | Model::NeuralSs(_) => {
                 bail!("--start {path}: a neural model file has no physical parameters")
             }
         },

@@ -205,7 +205,15 @@ fn training(a: &TrainingArgs) -> Result<()> {
             figures::fit_record(path, &format!("grey-box fit of {name}"), &fit.record)
                 .with_context(what)
         }
-        (None, None) => bail!("{}: the model file holds no training record", what()),
+        (None, None) => match &file.state_training {
+            Some(t) => figures::training(
+                path,
+                &format!("training of {name} (best: trial {})", t.best + 1),
+                &t.trials,
+            )
+            .with_context(what),
+            None => bail!("{}: the model file holds no training record", what()),
+        },
     }
 }
 

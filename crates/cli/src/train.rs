@@ -20,19 +20,19 @@ pub struct TrainArgs {
     pub data: DataArgs,
     /// Model structure: ff (static), ftdnn (tapped delays on the input), narx (parallel: own
     /// outputs fed back when run), narx-sp (series-parallel: measured outputs fed in).
-    /// See --mode for which error they are trained on.
+    /// See --mode for which error they are trained on. Or a state model, always trained on
+    /// the free-run error: hybrid (the thesis's physics model with a network torque in its
+    /// torque balance; one input in V, one rate output in rad/s, records starting at rest)
+    /// or neural-ss (a neural state-space model with an encoder of its initial state).
     #[arg(long, default_value = "narx-sp")]
     pub structure: String,
     /// Hidden layer sizes (neurons), comma-separated for several layers, e.g. 5 or 10,5;
     /// `none` for no hidden layer (with the default linear output: a linear ARX model, or an
-    /// output-error model in free-run mode).
-    #[arg(
-        long,
-        default_value = "2",
-        value_name = "N[,N...]",
-        allow_hyphen_values = true
-    )]
-    pub hidden: String,
+    /// output-error model in free-run mode). Default: 2, and 8 for hybrid and neural-ss.
+    #[arg(long, value_name = "N[,N...]", allow_hyphen_values = true)]
+    pub hidden: Option<String>,
+    #[command(flatten)]
+    pub state: crate::train_state::StateArgs,
     /// Input delays (samples): a count d (lags 0..=d, MATLAB's 0:d) or a list such as 0,2,4
     /// or 1:3. Default: 0 for ff, 2 otherwise.
     #[arg(long, value_name = "D|LIST", allow_hyphen_values = true)]
@@ -134,6 +134,45 @@ pub struct TrainArgs {
 }
 
 impl TrainArgs {
+    /// `--hidden`, or `default` when not given.
+    pub(crate) fn hidden_layers(&self, default: &str) -> Result<Vec<usize>> {
+        let text = self.hidden.as_deref().unwrap_or(default).trim();
+        if text == "none" {
+            return Ok(Vec::new());
+        }
+        text.split(',')
+            .map(|h| {
+                h.trim()
+                    .parse::<usize>()
+                    .with_context(|| format!("--hidden: `{h}` is not a whole number of neurons"))
+            })
+            .collect()
+    }
+
+    /// The LM settings of the flags; `diagonal` unless asked otherwise or in one-step mode.
+    pub(crate) fn lm(&self, one_step: bool) -> LmSettings {
+        LmSettings {
+            mu: self.mu,
+            mu_dec: self.mu_dec,
+            mu_inc: self.mu_inc,
+            mu_max: self.mu_max,
+            damping: match (self.lm_damping.as_deref(), one_step) {
+                (Some("identity"), _) | (None, true) => Damping::Identity,
+                _ => Damping::Diagonal,
+            },
+        }
+    }
+
+    pub(crate) fn stop(&self) -> StopRules {
+        StopRules {
+            epochs: self.epochs,
+            time_limit_s: self.time_limit,
+            goal: self.goal,
+            min_grad: self.min_grad,
+            max_fail: self.max_fail,
+        }
+    }
+
     fn settings(&self) -> Result<TrainSettings> {
         let structure: StructureKind = self.structure.parse()?;
         let input_lags = match (&self.input_delays, structure) {
@@ -148,34 +187,14 @@ impl TrainArgs {
         };
         // `none`: no hidden layer, so a linear output gives a linear ARX (one-step) or
         // OE (free-run) model.
-        let hidden = if self.hidden.trim() == "none" {
-            Vec::new()
-        } else {
-            self.hidden
-                .split(',')
-                .map(|h| {
-                    h.trim().parse::<usize>().with_context(|| {
-                        format!("--hidden: `{h}` is not a whole number of neurons")
-                    })
-                })
-                .collect::<Result<Vec<_>>>()?
-        };
+        let hidden = self.hidden_layers("2")?;
         let activations = self
             .activations
             .iter()
             .map(|a| a.parse::<Activation>())
             .collect::<Result<Vec<_>, _>>()?;
         let algorithm = match self.algorithm.as_str() {
-            "lm" | "trainlm" => Algorithm::Lm(LmSettings {
-                mu: self.mu,
-                mu_dec: self.mu_dec,
-                mu_inc: self.mu_inc,
-                mu_max: self.mu_max,
-                damping: match (self.lm_damping.as_deref(), self.mode.as_str()) {
-                    (Some("identity"), _) | (None, "one-step") => Damping::Identity,
-                    _ => Damping::Diagonal,
-                },
-            }),
+            "lm" | "trainlm" => Algorithm::Lm(self.lm(self.mode == "one-step")),
             "gdm" | "gdm-seq" | "traingdm" => Algorithm::Gdm(GdmSettings {
                 lr: self.lr,
                 momentum: self.momentum,
@@ -200,13 +219,7 @@ impl TrainArgs {
             hidden,
             activations,
             algorithm,
-            stop: StopRules {
-                epochs: self.epochs,
-                time_limit_s: self.time_limit,
-                goal: self.goal,
-                min_grad: self.min_grad,
-                max_fail: self.max_fail,
-            },
+            stop: self.stop(),
             trials: self.trials,
             seed: self.seed,
             mode: if self.mode == "free-run" {
@@ -225,6 +238,9 @@ impl TrainArgs {
 }
 
 pub fn run(args: &TrainArgs) -> Result<()> {
+    if crate::train_state::is_state_structure(&args.structure) {
+        return crate::train_state::run(args);
+    }
     check_output_path(&args.output)?;
     let settings = args.settings()?;
     let records = args.data.load()?;
@@ -329,7 +345,10 @@ pub fn run(args: &TrainArgs) -> Result<()> {
 
 /// Checks each record against the first and the delays, naming its file (the trainer's
 /// own checks know records only by name).
-fn check_records<'a>(records: impl IntoIterator<Item = &'a Record>, max_lag: usize) -> Result<()> {
+pub(crate) fn check_records<'a>(
+    records: impl IntoIterator<Item = &'a Record>,
+    max_lag: usize,
+) -> Result<()> {
     let mut records = records.into_iter().peekable();
     let Some(&first) = records.peek() else {
         return Ok(());
@@ -359,7 +378,7 @@ fn check_records<'a>(records: impl IntoIterator<Item = &'a Record>, max_lag: usi
 }
 
 /// The LAMBDA of `decay:LAMBDA`.
-fn parse_decay(text: &str) -> Result<f64> {
+pub(crate) fn parse_decay(text: &str) -> Result<f64> {
     match text.split_once(':') {
         Some(("decay", v)) => v
             .trim()

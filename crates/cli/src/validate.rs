@@ -91,12 +91,14 @@ pub fn run(args: &ValidateArgs) -> Result<()> {
     Ok(())
 }
 
-/// Networks are tested as predictors (one-step residuals); a physics model has no
-/// predictor form, so its simulation residuals are tested.
+/// Networks are tested as predictors (one-step residuals; a neural state-space model's
+/// encoder is its observer); the models that start from rest have no predictor form, so
+/// their simulation residuals are tested.
 pub(crate) fn residual_mode(model: &Model) -> Mode {
-    match model {
-        Model::Neural(_) => Mode::OneStep,
-        Model::Physics(_) => Mode::FreeRun,
+    if model.starts_at_rest() {
+        Mode::FreeRun
+    } else {
+        Mode::OneStep
     }
 }
 
@@ -170,9 +172,10 @@ fn print_curve(what: &str, model: &Model, ds: &Dataset, curve: &[(Mode, Vec<Metr
             "k-step-ahead prediction on {what}, output {} ({} scored samples){}:",
             ch.name,
             curve[0].1[i].samples,
-            match model {
-                Model::Physics(_) => " (a physics model simulates at every horizon)",
-                Model::Neural(_) => "",
+            if model.starts_at_rest() {
+                " (a model that starts from rest simulates at every horizon)"
+            } else {
+                ""
             }
         );
         println!(

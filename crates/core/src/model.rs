@@ -7,6 +7,7 @@ use crate::metrics::Metrics;
 use crate::net::{self, Topology};
 use crate::plant::PhysicsModel;
 use crate::scaling::MinMax;
+use crate::ssm::{Hybrid, NeuralSs};
 use crate::structure::{Structure, StructureKind};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -66,15 +67,21 @@ pub enum Model {
     Neural(NeuralModel),
     /// The gimbal's traditional (physics) model.
     Physics(PhysicsModel),
+    /// The physics model with a network torque in its torque balance.
+    Hybrid(Hybrid),
+    /// A neural state-space model with an encoder of its initial state.
+    NeuralSs(NeuralSs),
 }
 
 impl Model {
-    /// Runs the model over `ds`; see [`NeuralModel::predict`]. A physics model is an
-    /// output-error model: its prediction at every horizon is its simulation from rest.
+    /// Runs the model over `ds`; see [`NeuralModel::predict`]. Physics and hybrid models are
+    /// output-error models: their prediction at every horizon is their simulation from rest.
     pub fn predict(&self, ds: &Dataset, mode: Mode, init: usize) -> Result<Prediction> {
         match self {
             Model::Neural(m) => m.predict(ds, mode, init),
             Model::Physics(m) => m.predict(ds, init),
+            Model::Hybrid(m) => m.predict(ds, init),
+            Model::NeuralSs(m) => m.predict(ds, mode, init),
         }
     }
 
@@ -84,20 +91,28 @@ impl Model {
     }
 
     /// Samples at the start of a record that set the model's state and are not predicted:
-    /// `max(init, longest lag)` for a network, `init` for a physics model.
+    /// `max(init, longest lag)` for a network, `max(init, encoder lags)` for a neural
+    /// state-space model, `init` for the models that start from rest.
     pub fn state_samples(&self, init: usize) -> usize {
         match self {
             Model::Neural(m) => init.max(m.structure().max_lag()),
-            Model::Physics(_) => init,
+            Model::NeuralSs(m) => init.max(m.history_len()),
+            Model::Physics(_) | Model::Hybrid(_) => init,
         }
     }
 
-    /// The mode the model is meant to run in: narx and physics models simulate, the other
-    /// networks predict one step ahead.
+    /// Whether the model starts from rest and simulates at every horizon (an output-error
+    /// model: the physics and hybrid models).
+    pub fn starts_at_rest(&self) -> bool {
+        matches!(self, Model::Physics(_) | Model::Hybrid(_))
+    }
+
+    /// The mode the model is meant to run in: narx, physics and state models simulate, the
+    /// other networks predict one step ahead.
     pub fn default_mode(&self) -> Mode {
         match self {
             Model::Neural(m) => m.default_mode(),
-            Model::Physics(_) => Mode::FreeRun,
+            Model::Physics(_) | Model::Hybrid(_) | Model::NeuralSs(_) => Mode::FreeRun,
         }
     }
 }

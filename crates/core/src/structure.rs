@@ -51,7 +51,7 @@ impl FromStr for StructureKind {
             "narx-sp" | "narxsp" | "narx_sp" => Ok(StructureKind::NarxSp),
             other => Err(CoreError::setting(
                 "structure",
-                format!("unknown structure `{other}`; choose ff, ftdnn, narx or narx-sp"),
+                format!("unknown structure `{other}`; choose ff, ftdnn, narx, narx-sp, hybrid or neural-ss"),
             )),
         }
     }

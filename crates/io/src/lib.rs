@@ -17,7 +17,9 @@ mod units;
 
 pub use atomic::{atomic_write, sha256_file};
 pub use error::{IoError, Place, RowKind};
-pub use model_file::{DataRef, ModelFile, PhysicsFit, Training, FORMAT, FORMAT_VERSION};
+pub use model_file::{
+    DataRef, ModelFile, PhysicsFit, StateSettings, StateTraining, Training, FORMAT, FORMAT_VERSION,
+};
 pub use plant_file::{parse_plant, plant_toml, read_plant_file, shown, Key, Kind, Shown, KEYS};
 pub use select::{ColumnSel, FsSource, Loaded, ReadOptions, ASSUMED_FS};
 

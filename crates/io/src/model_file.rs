@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use sysid_core::plant::fit::FitSettings;
 use sysid_core::plant::GimbalParams;
+use sysid_core::ssm::{HybridSettings, NeuralSsSettings};
 use sysid_core::train::{EpochRecord, StopReason, TrainSettings, TrialReport};
 use sysid_core::Model;
 
@@ -47,6 +48,28 @@ pub struct PhysicsFit {
     pub record: Vec<EpochRecord>,
 }
 
+/// Settings of a state model's training, by family.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "family", rename_all = "kebab-case")]
+pub enum StateSettings {
+    Hybrid {
+        /// The physical parameters given as the start (before the grey-box fit).
+        start: GimbalParams,
+        settings: HybridSettings,
+    },
+    NeuralSs(NeuralSsSettings),
+}
+
+/// How a hybrid or neural state-space model was trained (`train --structure hybrid|neural-ss`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StateTraining {
+    pub settings: StateSettings,
+    pub data: Vec<DataRef>,
+    pub trials: Vec<TrialReport>,
+    /// Index of the trial whose parameters the model holds.
+    pub best: usize,
+}
+
 /// Everything a model file holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelFile {
@@ -58,6 +81,8 @@ pub struct ModelFile {
     pub training: Option<Training>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub physics_fit: Option<PhysicsFit>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_training: Option<StateTraining>,
 }
 
 impl ModelFile {
@@ -70,6 +95,7 @@ impl ModelFile {
             model: model.into(),
             training,
             physics_fit: None,
+            state_training: None,
         }
     }
 
