@@ -1,0 +1,64 @@
+#!/bin/bash
+# Issue 7's digital-twin figures: the hybrid and neural state-space models beside the
+# grey-box physics model, the best free-run NARX of issue 4 and the one-step NARX-SP run
+# free. Run from the repository root:
+#   bash docs/state-protocols.sh [OUT_DIR]
+# Every seed is fixed. Protocols: (a) random.csv only; (b) issue 4's broadband record
+# (docs/twin-protocols.sh); (b+) that record and a second one of the same design at
+# +-0.6 V (seeds 778/4243), which reaches the travel stops as random.csv does.
+set -euo pipefail
+G=${G:-target/release/gimbal-sysid}
+[ -x "$G" ] || cargo build --release
+OUT=${1:-state-protocols}
+mkdir -p "$OUT"
+SETS="sine5 sine35 multifreq sines_multi chirp random step"
+"$G" datasets --out "$OUT/sets" --seed 1 >/dev/null
+broadband() { # amplitude signal-seed noise-seed file
+  "$G" signal random-steps --hold-spacing log --min-hold 0.0004 --max-hold 1 --amplitude "$1" \
+    --duration 40 --seed "$2" -o "$OUT/$4_u.csv" >/dev/null
+  "$G" plant simulate --input "$OUT/$4_u.csv" --seed "$3" -o "$OUT/$4.csv" >/dev/null
+}
+broadband 0.2 777 4242 broadband
+broadband 0.6 778 4243 broadband_large
+
+metric() { # model set column -> "R2 RMSE"
+  "$G" eval --model "$1" --data "$OUT/sets/$2.csv" --outputs "$3" --mode free-run --rest-start --json 2>/dev/null |
+    python3 -c "import json,sys; d=json.load(sys.stdin); print('%.5f %.3e' % (d['r2'], d['rmse']))" ||
+    echo "diverged -"
+}
+table() { # title models...
+  echo; echo "### $1"; echo
+  echo "free-run R2 (thesis: squared correlation) and RMSE (rad/s) against y (measured) / y_true (noise-free)"; echo
+  printf "| set |"; for m in "${@:2}"; do printf " %s R2 y | RMSE y | RMSE y_true |" "$(basename "$m" .json)"; done; echo
+  printf "|---|"; for m in "${@:2}"; do printf -- "---|---|---|"; done; echo
+  for s in $SETS; do
+    printf "| %s |" "$s"
+    for m in "${@:2}"; do
+      read -r r2 rmse < <(metric "$m" "$s" y); read -r _ rmse_t < <(metric "$m" "$s" y_true)
+      printf " %s | %s | %s |" "$r2" "$rmse" "$rmse_t"
+    done; echo
+  done
+}
+run() { # name log args... (wall time into the log)
+  local name=$1; shift
+  /usr/bin/time -f "%e s wall" "$G" "$@" --output "$OUT/$name.json" > "$OUT/$name.log" 2>&1
+}
+for proto in a b b+; do
+  case $proto in
+    a) data=("$OUT/sets/random.csv");;
+    b) data=("$OUT/broadband.csv");;
+    b+) data=("$OUT/broadband.csv" "$OUT/broadband_large.csv");;
+  esac
+  d=(); for f in "${data[@]}"; do d+=(--data "$f"); done
+  run "$proto-hybrid" train "${d[@]}" --outputs y --structure hybrid --epochs 200 --seed 1 --quiet
+  run "$proto-neural_ss" train "${d[@]}" --outputs y --structure neural-ss --states 3 --horizons 500 \
+    --epochs 100 --rest-start --seed 1 --quiet
+  run "$proto-greybox" physics fit "${d[@]}" --outputs y
+  run "$proto-narx_free_run" train "${d[@]}" --outputs y --structure narx --hidden 5 --input-delays 5 \
+    --output-delays 5 --mode free-run --rest-start --epochs 100 --seed 1 --quiet
+  run "$proto-narx_sp_one_step" train "${d[@]}" --outputs y --structure narx-sp --hidden 2 \
+    --input-delays 2 --output-delays 2 --trials 3 --seed 1 --quiet
+  table "protocol ($proto): trained on $(for f in "${data[@]}"; do basename "$f"; done | paste -sd+)" \
+    "$OUT/$proto-hybrid.json" "$OUT/$proto-neural_ss.json" "$OUT/$proto-greybox.json" \
+    "$OUT/$proto-narx_free_run.json" "$OUT/$proto-narx_sp_one_step.json"
+done
