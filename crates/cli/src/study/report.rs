@@ -91,6 +91,7 @@ pub fn write(out: &Path, lab: &Lab, results: &Results, started: Instant) -> Resu
         "wall_time_s": wall,
         "tables": results.tables,
         "greybox_fit": results.physics.fit,
+        "hybrid_training": results.physics.hybrid,
         "physics": results.physics.models.iter().map(|(label, m)| json!({"label": label, "model": m})).collect::<Vec<_>>(),
         "trainings": trainings,
     });
@@ -245,6 +246,14 @@ fn reading(doc: &mut Document, results: &Results) {
                 .count();
             items.push(format!(
                 "The grey-box physics model, fitted on {GENERALISATION_SET}, has a lower free-run MSE than the hand-tuned one on {wins} of 7 sets."
+            ));
+        }
+        if let (Some(hybrid), Some(greybox)) = (
+            count_at_least(t, "hybrid free-run R2", 0.99),
+            count_at_least(t, "grey-box free-run R2", 0.99),
+        ) {
+            items.push(format!(
+                "The hybrid model (the grey-box model with a network torque of angle and rate, trained on the free-run error of {GENERALISATION_SET} only) simulates with R2 >= 0.99 on {hybrid} of 7 sets, the grey-box model alone on {greybox}."
             ));
         }
         if let Some(computed) = count_at_least(t, "thesis-computed free-run R2", 0.99) {

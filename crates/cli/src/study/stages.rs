@@ -9,6 +9,8 @@ use std::time::Instant;
 use sysid_core::plant::datasets::NAMES;
 use sysid_core::plant::fit::{fit, FitSettings};
 use sysid_core::plant::{GimbalParams, PhysicsModel};
+use sysid_core::ssm::{train_hybrid, HybridSettings};
+use sysid_core::train::{Control, StopRules};
 use sysid_core::{Mode, Model};
 
 /// Training set of the structure comparison (thesis section 4.2).
@@ -24,10 +26,12 @@ pub struct Results {
 
 /// The traditional models of Table 5.1.
 pub struct Physics {
-    /// Thesis-computed, hand-tuned and grey-box, with their labels.
+    /// Thesis-computed, hand-tuned, grey-box and hybrid, with their labels.
     pub models: Vec<(&'static str, Model)>,
     /// Epochs and stop reason of the grey-box fit.
     pub fit: String,
+    /// Size, epochs and stop reason of the hybrid's training.
+    pub hybrid: String,
 }
 
 pub fn run_all(lab: &mut Lab) -> Result<Results> {
@@ -283,6 +287,32 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
         fitted.record.last().map_or(0, |r| r.epoch),
         fitted.stop.describe()
     );
+    // The hybrid: the grey-box model with a network torque in its torque balance, trained
+    // on the same set's free-run error (issue 7).
+    lab.bar.set_message("hybrid physics + network model");
+    let defaults = HybridSettings::default();
+    let hybrid_settings = HybridSettings {
+        greybox_first: false,
+        stop: StopRules {
+            epochs: lab.config.epochs,
+            ..defaults.stop
+        },
+        seed: lab.config.seed,
+        ..defaults
+    };
+    let hybrid = train_hybrid(
+        &fitted.params,
+        &[&lab.sets[train_set]],
+        &[],
+        &hybrid_settings,
+        &mut |_| Control::Continue,
+    )?;
+    let hybrid_fit = format!(
+        "{} tanh units on angle and rate, {} epochs, {}",
+        hybrid_settings.hidden[0],
+        hybrid.trials[0].record.last().map_or(0, |r| r.epoch),
+        hybrid.trials[0].stop.describe()
+    );
     let physics = vec![
         (
             "thesis-computed",
@@ -296,6 +326,7 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
             "grey-box",
             Model::Physics(PhysicsModel::new(fitted.params)?),
         ),
+        ("hybrid", Model::Hybrid(hybrid.model)),
     ];
     let mut t = StudyTable::new(
         "traditional",
@@ -303,9 +334,10 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
         format!(
             "The physics model is a simulator: its figures are free-run from rest. thesis-computed \
              and hand-tuned use the thesis's parameters; grey-box is fitted on {GENERALISATION_SET} \
-             (J, c, K free; {greybox_fit}). The networks are the kept trials trained on \
-             {GENERALISATION_SET}. The thesis's traditional figures are its hand-tuned model on the \
-             real gimbal."
+             (J, c, K free; {greybox_fit}); hybrid is the grey-box model with a network torque in \
+             its torque balance, trained with J, c, K on the free-run error of {GENERALISATION_SET} \
+             ({hybrid_fit}). The networks are the kept trials trained on {GENERALISATION_SET}. The \
+             thesis's traditional figures are its hand-tuned model on the real gimbal."
         ),
     );
     for (label, _) in &physics {
@@ -348,6 +380,7 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
         Physics {
             models: physics,
             fit: greybox_fit,
+            hybrid: hybrid_fit,
         },
     ))
 }
