@@ -13,7 +13,7 @@
 //! as logarithms of their ratio to the starting values, so weight decay on the whole
 //! vector is a prior towards the starting physics and towards a zero network.
 
-use super::StateModel;
+use super::{Scratch, StateModel};
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
 use crate::model::Prediction;
@@ -401,6 +401,7 @@ impl StateModel for Hybrid {
         u: &[f64],
         next: &mut [f64],
         jac: Option<(&mut [f64], &mut [f64])>,
+        scratch: &mut Scratch,
     ) {
         let topo = &self.spec.topology;
         let nf = self.n_free();
@@ -409,8 +410,9 @@ impl StateModel for Hybrid {
         let mut z = [0.0; Feature::ALL.len()];
         let z = &mut z[..self.spec.features.len()];
         self.features(x, u[0], z);
-        let mut acts = vec![0.0; topo.n_neurons()];
-        net::forward(topo, weights, z, &mut acts);
+        let n_grad = if jac.is_some() { topo.n_params() } else { 0 };
+        let [acts, delta, d_net, _] = scratch.take([topo.n_neurons(), topo.n_neurons(), n_grad, 0]);
+        net::forward(topo, weights, z, acts);
         let torque = scale * (acts[topo.n_neurons() - 1] - setup.anchor);
         let x: &[f64; N_STATES] = x.try_into().expect("five states");
         let linear = setup.model.step(x, u[0], 1.0);
@@ -421,12 +423,10 @@ impl StateModel for Hybrid {
             return;
         };
         let np = params.len();
-        let mut delta = vec![0.0; topo.n_neurons()];
-        let mut d_net = vec![0.0; topo.n_params()];
-        net::output_gradient(topo, weights, z, &acts, 0, &mut delta, &mut d_net);
+        net::output_gradient(topo, weights, z, acts, 0, delta, d_net);
         let mut dz = [0.0; Feature::ALL.len()];
         let dz = &mut dz[..z.len()];
-        net::input_gradient(topo, weights, &delta, dz);
+        net::input_gradient(topo, weights, delta, dz);
         // F_x = Phi + gamma_T dT/dx, through the features that read a state.
         fx.copy_from_slice(&setup.model.phi);
         let s = &self.spec.feature_scaling;
@@ -452,7 +452,7 @@ impl StateModel for Hybrid {
                 row[i] = lin + dg[k] * torque;
             }
             let g = setup.torque[k] * scale;
-            for ((r, &dn), &da) in row[nf..].iter_mut().zip(&d_net).zip(&setup.d_anchor) {
+            for ((r, &dn), &da) in row[nf..].iter_mut().zip(d_net.iter()).zip(&setup.d_anchor) {
                 *r = g * (dn - da);
             }
         }

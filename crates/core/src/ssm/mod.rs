@@ -16,7 +16,7 @@ pub use neural_ss::{NeuralSs, NeuralSsSpec};
 pub use train::{train_hybrid, train_neural_ss, HybridSettings, NeuralSsSettings, SsOutcome};
 
 use crate::train::LeastSquares;
-use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, MatMut, MatRef, Par};
 use rayon::prelude::*;
 
@@ -25,10 +25,33 @@ use rayon::prelude::*;
 const DIVERGED: f64 = 1e6;
 
 /// Rows of the Jacobian gathered before they are folded into `J^T J` by one matrix product.
-const BLOCK: usize = 256;
+const BLOCK: usize = 1024;
 
 /// One window's SSE, `J^T J` (full, row-major) and `J^T e`.
 type Normal = (f64, Vec<f64>, Vec<f64>);
+
+/// Buffers a model's step works in, kept by the caller so that the hot loop allocates
+/// nothing.
+#[derive(Debug, Default)]
+pub struct Scratch {
+    bufs: [Vec<f64>; 4],
+}
+
+impl Scratch {
+    /// Four zeroed buffers of the given lengths.
+    fn take(&mut self, lens: [usize; 4]) -> [&mut [f64]; 4] {
+        let [a, b, c, d] = &mut self.bufs;
+        let get = |v: &mut Vec<f64>, n: usize| {
+            v.clear();
+            v.resize(n, 0.0);
+        };
+        get(a, lens[0]);
+        get(b, lens[1]);
+        get(c, lens[2]);
+        get(d, lens[3]);
+        [&mut a[..], &mut b[..], &mut c[..], &mut d[..]]
+    }
+}
 
 /// The dynamics and output of a state model, with their derivatives.
 pub trait StateModel: Sync {
@@ -58,6 +81,7 @@ pub trait StateModel: Sync {
         dx0: Option<&mut [f64]>,
     );
     /// `next = F(x, u)`; with `jac`, also `F_x` (`nx x nx`) and `F_p` (`nx x np`), row-major.
+    #[allow(clippy::too_many_arguments)]
     fn step(
         &self,
         setup: &Self::Setup,
@@ -66,6 +90,7 @@ pub trait StateModel: Sync {
         u: &[f64],
         next: &mut [f64],
         jac: Option<(&mut [f64], &mut [f64])>,
+        scratch: &mut Scratch,
     );
     /// `y = h(x)`; with `jac`, also `h_x` (`ny x nx`) and `h_p` (`ny x np`), row-major.
     fn output(
@@ -115,6 +140,7 @@ pub fn simulate<M: StateModel>(
     let mut u = vec![0.0; model.n_inputs()];
     let mut y = vec![0.0; ny];
     let mut out = vec![Vec::with_capacity(end - start); ny];
+    let mut scratch = Scratch::default();
     model.initial(&setup, params, &record.u, &record.y, start, &mut x, None);
     for n in start..end {
         model.output(params, &x, &mut y, None);
@@ -122,7 +148,7 @@ pub fn simulate<M: StateModel>(
             ch.push(*v);
         }
         gather(&record.u, n, &mut u);
-        model.step(&setup, params, &x, &u, &mut next, None);
+        model.step(&setup, params, &x, &u, &mut next, None, &mut scratch);
         if !next.iter().all(|v| v.is_finite() && v.abs() < DIVERGED) {
             return None;
         }
@@ -207,6 +233,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
         let mut u = vec![0.0; m.n_inputs()];
         let mut y = vec![0.0; ny];
         let mut sse = 0.0;
+        let mut scratch = Scratch::default();
         if !normal {
             m.initial(&setup, params, &record.u, &record.y, w.start, &mut x, None);
             for n in w.start..w.end {
@@ -216,7 +243,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
                     sse += e * e;
                 }
                 gather(&record.u, n, &mut u);
-                m.step(&setup, params, &x, &u, &mut next, None);
+                m.step(&setup, params, &x, &u, &mut next, None, &mut scratch);
                 if !next.iter().all(|v| v.is_finite() && v.abs() < DIVERGED) {
                     return None;
                 }
@@ -266,7 +293,15 @@ impl<'a, M: StateModel> Simulation<'a, M> {
                 }
             }
             gather(&record.u, n, &mut u);
-            m.step(&setup, params, &x, &u, &mut next, Some((&mut fx, &mut fp)));
+            m.step(
+                &setup,
+                params,
+                &x,
+                &u,
+                &mut next,
+                Some((&mut fx, &mut fp)),
+                &mut scratch,
+            );
             if !next.iter().all(|v| v.is_finite() && v.abs() < DIVERGED) {
                 return None;
             }
@@ -298,14 +333,35 @@ impl<'a, M: StateModel> Simulation<'a, M> {
     }
 }
 
-/// `jtj += R R^T` for the first `filled` columns of `rows` (`np x BLOCK`, column-major).
+/// `jtj += R R^T` for the first `filled` columns of `rows` (`np x BLOCK`, column-major),
+/// the lower triangle only (column-major; [`mirror`] completes it once at the end).
 fn fold(jtj: &mut [f64], rows: &[f64], np: usize, filled: usize) {
     if filled == 0 {
         return;
     }
     let r = MatRef::from_column_major_slice(&rows[..np * filled], np, filled);
     let dst = MatMut::from_column_major_slice_mut(jtj, np, np);
-    matmul(dst, Accum::Add, r, r.transpose(), 1.0, Par::Seq);
+    triangular::matmul(
+        dst,
+        BlockStructure::TriangularLower,
+        Accum::Add,
+        r,
+        BlockStructure::Rectangular,
+        r.transpose(),
+        BlockStructure::Rectangular,
+        1.0,
+        Par::Seq,
+    );
+}
+
+/// Copies the lower triangle of a column-major `np x np` matrix to its upper triangle,
+/// which makes it the row-major symmetric matrix the optimisers take.
+fn mirror(jtj: &mut [f64], np: usize) {
+    for col in 0..np {
+        for row in col + 1..np {
+            jtj[row * np + col] = jtj[col * np + row];
+        }
+    }
 }
 
 impl<M: StateModel> LeastSquares for Simulation<'_, M> {
@@ -334,6 +390,7 @@ impl<M: StateModel> LeastSquares for Simulation<'_, M> {
             jtj.iter_mut().zip(&a).for_each(|(t, v)| *t += v);
             jte.iter_mut().zip(&g).for_each(|(t, v)| *t += v);
         }
+        mirror(jtj, self.model.n_params());
         sse
     }
 }

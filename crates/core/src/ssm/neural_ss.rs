@@ -9,7 +9,7 @@
 //! state is a fixed linear function of the past `order` samples, model and encoder begin
 //! exactly at that linear model.
 
-use super::StateModel;
+use super::{Scratch, StateModel};
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
 use crate::model::{scale_all, Mode, Prediction};
@@ -374,15 +374,16 @@ impl StateModel for NeuralSs {
         u: &[f64],
         next: &mut [f64],
         jac: Option<(&mut [f64], &mut [f64])>,
+        scratch: &mut Scratch,
     ) {
         let l = self.layout;
         let topo = &self.spec.topology;
         let weights = &params[l.net..];
-        let mut z = Vec::with_capacity(l.nx + l.nu);
-        z.extend_from_slice(x);
-        z.extend_from_slice(u);
-        let mut acts = vec![0.0; topo.n_neurons()];
-        net::forward(topo, weights, &z, &mut acts);
+        let width = l.nx + l.nu;
+        let [z, acts, delta, dz] = scratch.take([width, topo.n_neurons(), topo.n_neurons(), width]);
+        z[..l.nx].copy_from_slice(x);
+        z[l.nx..].copy_from_slice(u);
+        net::forward(topo, weights, z, acts);
         let out_at = topo.n_neurons() - l.nx;
         for (j, nj) in next.iter_mut().enumerate() {
             let a = &params[l.a + j * l.nx..l.a + (j + 1) * l.nx];
@@ -395,16 +396,14 @@ impl StateModel for NeuralSs {
         let np = l.len;
         fx.copy_from_slice(&params[l.a..l.a + l.nx * l.nx]);
         fp.fill(0.0);
-        let mut delta = vec![0.0; topo.n_neurons()];
-        let mut dz = vec![0.0; l.nx + l.nu];
         for j in 0..l.nx {
             let row = &mut fp[j * np..(j + 1) * np];
             row[l.a + j * l.nx..l.a + (j + 1) * l.nx].copy_from_slice(x);
             row[l.b + j * l.nu..l.b + (j + 1) * l.nu].copy_from_slice(u);
             row[l.bias + j] = 1.0;
-            net::output_gradient(topo, weights, &z, &acts, j, &mut delta, &mut row[l.net..]);
-            net::input_gradient(topo, weights, &delta, &mut dz);
-            for (f, &d) in fx[j * l.nx..(j + 1) * l.nx].iter_mut().zip(&dz) {
+            net::output_gradient(topo, weights, z, acts, j, delta, &mut row[l.net..]);
+            net::input_gradient(topo, weights, delta, dz);
+            for (f, &d) in fx[j * l.nx..(j + 1) * l.nx].iter_mut().zip(dz.iter()) {
                 *f += d;
             }
         }
