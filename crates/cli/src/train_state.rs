@@ -41,6 +41,10 @@ pub struct StateArgs {
     /// number of states, the least that starts it exactly at its linear model).
     #[arg(long, value_name = "N")]
     pub encoder_lags: Option<usize>,
+    /// neural-ss: hidden layer sizes of an output network, y = C x + g(x), for a static
+    /// output nonlinearity (e.g. a sensor that cannot see the sign); default none (y = C x).
+    #[arg(long, value_delimiter = ',', value_name = "N[,N...]")]
+    pub output_hidden: Vec<usize>,
     /// neural-ss: samples at each record's start that are not scored (the initialisation
     /// window); the encoder reads them.
     #[arg(long, default_value_t = 0, value_name = "SAMPLES")]
@@ -145,6 +149,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 states: args.state.states,
                 encoder_lags: args.state.encoder_lags.unwrap_or(args.state.states),
                 hidden,
+                output_hidden: args.state.output_hidden.clone(),
                 horizons: args.horizons.clone(),
                 skip: args.state.init,
                 lm: args.lm(false),

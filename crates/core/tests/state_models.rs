@@ -247,9 +247,12 @@ fn hybrid_student_recovers_teacher_physics_and_torque() {
 }
 
 /// A neural state-space teacher: a second-order lightly damped linear part, a network
-/// residual, one input.
-fn nss_teacher() -> NeuralSs {
+/// residual, one input; with `output_net`, also an output network of 3 units (output
+/// weights zero).
+fn nss_teacher(output_net: bool) -> NeuralSs {
     let topology = Topology::new(3, &[4], 2, &[Activation::Tanh, Activation::Linear]).unwrap();
+    let output_topology = output_net
+        .then(|| Topology::new(2, &[3], 1, &[Activation::Tanh, Activation::Linear]).unwrap());
     let scaling = vec![MinMax {
         min: -1.0,
         max: 1.0,
@@ -260,10 +263,17 @@ fn nss_teacher() -> NeuralSs {
     let n = w.len();
     w[n - 10..].iter_mut().for_each(|v| *v *= 0.005);
     params.extend(w);
+    if let Some(t) = &output_topology {
+        let mut g = t.init_params(&mut seeded(9));
+        let m = g.len();
+        g[m - 4..].fill(0.0);
+        params.extend(g);
+    }
     let shell = NeuralSs::new(NeuralSsSpec {
         n_states: 2,
         encoder_lags: 2,
         topology,
+        output_topology,
         input_scaling: scaling.clone(),
         output_scaling: scaling,
         params: params.clone(),
@@ -278,7 +288,7 @@ fn nss_teacher() -> NeuralSs {
 
 #[test]
 fn neural_ss_sensitivities_match_finite_differences() {
-    let mut teacher = nss_teacher();
+    let mut teacher = nss_teacher(true);
     // Perturb every block so that no derivative is trivially zero.
     let mut p = teacher.params().to_vec();
     let mut rng = seeded(4);
@@ -311,7 +321,7 @@ fn neural_ss_sensitivities_match_finite_differences() {
 fn neural_ss_starts_at_its_linear_model_and_the_encoder_is_exact() {
     // With the network at zero and the canonical encoder, free run from any start equals
     // the linear recursion run on the measured past.
-    let teacher = nss_teacher();
+    let teacher = nss_teacher(false);
     let mut p = teacher.params().to_vec();
     let n_linear = NeuralSs::linear_len(2, 1, 1, 2);
     let topo_params = p.len() - n_linear;
@@ -337,7 +347,7 @@ fn neural_ss_starts_at_its_linear_model_and_the_encoder_is_exact() {
 
 #[test]
 fn neural_ss_student_recovers_teacher() {
-    let teacher = nss_teacher();
+    let teacher = nss_teacher(false);
     let gen = |seed: u64, seconds: f64| {
         let u = steps(seed, seconds, 1.0, 0.0004, 0.05);
         let n = u.len();

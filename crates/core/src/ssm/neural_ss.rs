@@ -1,6 +1,6 @@
 //! The neural state-space model, in scaled units (inputs and outputs min-max scaled):
-//! `x(n+1) = A x(n) + B u(n) + b + f(x(n), u(n))`, `y(n) = C x(n)`, where `f` is a network
-//! whose output weights start at zero. This is the issue's `x + Ts f_c(x, u)` with
+//! `x(n+1) = A x(n) + B u(n) + b + f(x(n), u(n))`, `y(n) = C x(n) + g(x(n))`, where `f` and
+//! the optional `g` are networks whose output weights start at zero. This is the issue's `x + Ts f_c(x, u)` with
 //! `f_c = ((A - I) x + B u + b + f) / Ts`: a linear path and a network residual, as SUBNET.
 //!
 //! An encoder estimates the state at a window's start from the `lags` outputs and inputs
@@ -33,9 +33,14 @@ pub struct NeuralSsSpec {
     pub encoder_lags: usize,
     /// Network from `[x, u]` (scaled) to the state increment.
     pub topology: Topology,
+    /// Network from `x` to an output correction (a static output nonlinearity); none for a
+    /// linear output map.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output_topology: Option<Topology>,
     pub input_scaling: Vec<MinMax>,
     pub output_scaling: Vec<MinMax>,
-    /// `A, B, b, C, E, e` (row-major), then the network's weights.
+    /// `A, B, b, C, E, e` (row-major), then the state network's weights, then the output
+    /// network's.
     pub params: Vec<f64>,
 }
 
@@ -53,11 +58,12 @@ struct Layout {
     e: usize,
     e_bias: usize,
     net: usize,
+    out_net: usize,
     len: usize,
 }
 
 impl Layout {
-    fn new(nx: usize, nu: usize, ny: usize, lags: usize, net_params: usize) -> Self {
+    fn new(nx: usize, nu: usize, ny: usize, lags: usize, nets: [usize; 2]) -> Self {
         let a = 0;
         let b = a + nx * nx;
         let bias = b + nx * nu;
@@ -77,7 +83,8 @@ impl Layout {
             e,
             e_bias,
             net,
-            len: net + net_params,
+            out_net: net + nets[0],
+            len: net + nets[0] + nets[1],
         }
     }
 
@@ -143,7 +150,24 @@ impl NeuralSs {
                 "a scaling range is not finite or has min > max".into(),
             );
         }
-        let layout = Layout::new(nx, nu, ny, spec.encoder_lags, spec.topology.n_params());
+        if let Some(t) = &spec.output_topology {
+            if t.n_inputs() != nx || t.n_outputs() != ny {
+                return bad(
+                    "output_topology",
+                    format!("the output network maps {nx} states to {ny} outputs"),
+                );
+            }
+        }
+        let layout = Layout::new(
+            nx,
+            nu,
+            ny,
+            spec.encoder_lags,
+            [
+                spec.topology.n_params(),
+                spec.output_topology.as_ref().map_or(0, Topology::n_params),
+            ],
+        );
         if spec.params.len() != layout.len {
             return bad(
                 "params",
@@ -162,7 +186,7 @@ impl NeuralSs {
 
     /// Parameters before the network's: `A, B, b, C, E, e`.
     pub fn linear_len(nx: usize, nu: usize, ny: usize, lags: usize) -> usize {
-        Layout::new(nx, nu, ny, lags, 0).len
+        Layout::new(nx, nu, ny, lags, [0, 0]).len
     }
 
     pub fn spec(&self) -> &NeuralSsSpec {
@@ -378,7 +402,7 @@ impl StateModel for NeuralSs {
     ) {
         let l = self.layout;
         let topo = &self.spec.topology;
-        let weights = &params[l.net..];
+        let weights = &params[l.net..l.out_net];
         let width = l.nx + l.nu;
         let [z, acts, delta, dz] = scratch.take([width, topo.n_neurons(), topo.n_neurons(), width]);
         z[..l.nx].copy_from_slice(x);
@@ -401,7 +425,7 @@ impl StateModel for NeuralSs {
             row[l.a + j * l.nx..l.a + (j + 1) * l.nx].copy_from_slice(x);
             row[l.b + j * l.nu..l.b + (j + 1) * l.nu].copy_from_slice(u);
             row[l.bias + j] = 1.0;
-            net::output_gradient(topo, weights, z, acts, j, delta, &mut row[l.net..]);
+            net::output_gradient(topo, weights, z, acts, j, delta, &mut row[l.net..l.out_net]);
             net::input_gradient(topo, weights, delta, dz);
             for (f, &d) in fx[j * l.nx..(j + 1) * l.nx].iter_mut().zip(dz.iter()) {
                 *f += d;
@@ -420,11 +444,33 @@ impl StateModel for NeuralSs {
         for (k, yk) in y.iter_mut().enumerate() {
             *yk = net::dot(&params[l.c + k * l.nx..l.c + (k + 1) * l.nx], x);
         }
-        if let Some((hx, hp)) = jac {
-            hx.copy_from_slice(&params[l.c..l.c + l.ny * l.nx]);
-            hp.fill(0.0);
+        let mut acts = Vec::new();
+        if let Some(t) = &self.spec.output_topology {
+            acts.resize(t.n_neurons(), 0.0);
+            net::forward(t, &params[l.out_net..], x, &mut acts);
+            let at = t.n_neurons() - l.ny;
+            for (k, yk) in y.iter_mut().enumerate() {
+                *yk += acts[at + k];
+            }
+        }
+        let Some((hx, hp)) = jac else {
+            return;
+        };
+        hx.copy_from_slice(&params[l.c..l.c + l.ny * l.nx]);
+        hp.fill(0.0);
+        for k in 0..l.ny {
+            hp[k * l.len + l.c + k * l.nx..k * l.len + l.c + (k + 1) * l.nx].copy_from_slice(x);
+        }
+        if let Some(t) = &self.spec.output_topology {
+            let mut delta = vec![0.0; t.n_neurons()];
+            let mut dx = vec![0.0; l.nx];
             for k in 0..l.ny {
-                hp[k * l.len + l.c + k * l.nx..k * l.len + l.c + (k + 1) * l.nx].copy_from_slice(x);
+                let row = &mut hp[k * l.len + l.out_net..(k + 1) * l.len];
+                net::output_gradient(t, &params[l.out_net..], x, &acts, k, &mut delta, row);
+                net::input_gradient(t, &params[l.out_net..], &delta, &mut dx);
+                for (h, d) in hx[k * l.nx..(k + 1) * l.nx].iter_mut().zip(&dx) {
+                    *h += d;
+                }
             }
         }
     }

@@ -86,6 +86,9 @@ pub struct NeuralSsSettings {
     /// Past samples the encoder reads; at least `states`.
     pub encoder_lags: usize,
     pub hidden: Vec<usize>,
+    /// Hidden layer sizes of the output network `g(x)`; empty for a linear output map.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub output_hidden: Vec<usize>,
     /// Window lengths (samples) trained in turn (multiple shooting, every window started
     /// by the encoder) before the whole records.
     pub horizons: Vec<usize>,
@@ -105,6 +108,7 @@ impl Default for NeuralSsSettings {
             states: 3,
             encoder_lags: 3,
             hidden: vec![8],
+            output_hidden: Vec::new(),
             horizons: vec![200, 1000],
             skip: 0,
             lm: default_lm(),
@@ -429,18 +433,30 @@ pub fn train_neural_ss(
         s.states,
         &hidden_activations(&s.hidden),
     )?;
+    let output_topology = (!s.output_hidden.is_empty())
+        .then(|| {
+            Topology::new(
+                s.states,
+                &s.output_hidden,
+                1,
+                &hidden_activations(&s.output_hidden),
+            )
+        })
+        .transpose()?;
     let shell = |params: Vec<f64>| {
         NeuralSs::new(NeuralSsSpec {
             n_states: s.states,
             encoder_lags: s.encoder_lags,
             topology: topology.clone(),
+            output_topology: output_topology.clone(),
             input_scaling: linear.model.input_scaling().to_vec(),
             output_scaling: linear.model.output_scaling().to_vec(),
             params,
         })
     };
     let n_linear = NeuralSs::linear_len(s.states, nu, 1, s.encoder_lags);
-    let template = shell(vec![0.0; n_linear + topology.n_params()])?;
+    let n_output = output_topology.as_ref().map_or(0, Topology::n_params);
+    let template = shell(vec![0.0; n_linear + topology.n_params() + n_output])?;
     let records: Vec<SimRecord> = data.iter().map(|d| template.scaled(d)).collect();
     let val_records: Vec<SimRecord> = validation.iter().map(|d| template.scaled(d)).collect();
     let mut trials = Vec::with_capacity(s.trials);
@@ -449,6 +465,9 @@ pub fn train_neural_ss(
         let seed = s.seed.wrapping_add(trial as u64);
         let mut params = vec![0.0; n_linear];
         params.extend(residual_network(&topology, seed));
+        if let Some(t) = &output_topology {
+            params.extend(residual_network(t, seed.wrapping_add(1 << 32)));
+        }
         template.write_canonical(a, &b, d, &mut params)?;
         let model = template.with_params(params.clone())?;
         let mut phases: Vec<(String, Simulation<'_, NeuralSs>)> = s
