@@ -33,9 +33,9 @@ enum Command {
     /// neural) with one-step and free-run figures, plots and a report (Markdown, HTML, JSON).
     Study(study::StudyArgs),
     /// Generate an excitation signal and write it as CSV or .xlsx (columns t, u).
-    Signal(signal::SignalArgs),
+    Signal(Box<signal::SignalArgs>),
     /// Train a neural model on measured data and save it as a model file (JSON).
-    Train(train::TrainArgs),
+    Train(Box<train::TrainArgs>),
     /// Evaluate a saved model on data: one-step, k-step or free-run metrics.
     Eval(eval::EvalArgs),
     /// The traditional physics model: classical identification (thesis ch. 5) and grey-box fit.
