@@ -105,6 +105,11 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let mut bar = TrainBar::new(args.quiet);
     let trained = match args.structure.as_str() {
         "hybrid" => {
+            ensure!(
+                args.horizons.is_empty(),
+                "--horizons: the hybrid trains on whole records from rest (its windows would need \
+                 an estimate of the physical state at each window start, which the data do not give)"
+            );
             let start = start_params(&args.state.physics)?;
             let free = args
                 .state

@@ -480,7 +480,11 @@ fn unknown_structure() {
         d.path(),
         &["good.csv"],
         &["--structure", "rnn"],
-        &["structure", "`rnn`", "ff, ftdnn, narx or narx-sp"],
+        &[
+            "structure",
+            "`rnn`",
+            "ff, ftdnn, narx, narx-sp, hybrid or neural-ss",
+        ],
     );
 }
 

@@ -181,6 +181,23 @@ fn hybrid_trains_saves_and_runs_like_any_model() {
         ],
         &["--algorithm", "lm"],
     );
+    fails(
+        d,
+        &[
+            "train",
+            "--structure",
+            "hybrid",
+            "--data",
+            &train,
+            "--outputs",
+            "y",
+            "--horizons",
+            "100",
+            "-o",
+            "x.json",
+        ],
+        &["--horizons", "whole records"],
+    );
 }
 
 #[test]

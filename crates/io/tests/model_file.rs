@@ -41,7 +41,7 @@ fn save_then_load_is_bit_exact_and_predicts_identically() {
     assert_eq!(loaded, file);
     let weights = |f: &ModelFile| match &f.model {
         Model::Neural(m) => m.params().iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-        Model::Physics(_) => unreachable!("a network was saved"),
+        _ => unreachable!("a network was saved"),
     };
     assert_eq!(weights(&loaded), weights(&file));
     for mode in [Mode::OneStep, Mode::KStep(4), Mode::FreeRun] {
@@ -123,4 +123,81 @@ fn physics_models_round_trip_too() {
     std::fs::write(&path, bad).unwrap();
     let e = ModelFile::load(&path).unwrap_err().to_string();
     assert!(e.contains("inertia"), "{e}");
+}
+
+/// Round trip of a state model: the loaded model predicts bit for bit the same, and a file
+/// with one parameter missing is refused.
+fn state_model_round_trip(model: Model, ds: &Dataset, modes: &[Mode]) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.json");
+    ModelFile::new(model.clone(), None).save(&path).unwrap();
+    let loaded = ModelFile::load(&path).unwrap();
+    assert_eq!(loaded.model, model);
+    for &mode in modes {
+        let bits = |m: &Model| {
+            m.predict(ds, mode, 0).unwrap().outputs[0]
+                .iter()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&loaded.model), bits(&model));
+    }
+    let text = std::fs::read_to_string(&path).unwrap();
+    let at = text.find("\"params\": [").unwrap() + "\"params\": [".len();
+    let end = at + text[at..].find(',').unwrap() + 1;
+    std::fs::write(&path, format!("{}{}", &text[..at], &text[end..])).unwrap();
+    let e = ModelFile::load(&path).unwrap_err().to_string();
+    assert!(e.contains("parameters for a model that has"), "{e}");
+}
+
+#[test]
+fn state_models_round_trip_and_corrupt_ones_are_refused() {
+    use sysid_core::ssm::{train_hybrid, train_neural_ss, HybridSettings, NeuralSsSettings};
+    let (_, ds) = trained();
+    let quick = train::StopRules {
+        epochs: 3,
+        min_grad: 0.0,
+        ..train::StopRules::default()
+    };
+    let nss = train_neural_ss(
+        &[&ds],
+        &[],
+        &NeuralSsSettings {
+            states: 2,
+            encoder_lags: 2,
+            hidden: vec![3],
+            horizons: vec![50],
+            stop: quick,
+            ..NeuralSsSettings::default()
+        },
+        &mut |_| Control::Continue,
+    )
+    .unwrap()
+    .model;
+    state_model_round_trip(
+        Model::NeuralSs(nss),
+        &ds,
+        &[Mode::OneStep, Mode::KStep(5), Mode::FreeRun],
+    );
+    // The hybrid on a gimbal record: the physics model's response to a short input.
+    let u: Vec<f64> = (0..2500)
+        .map(|n| if n % 500 < 250 { 0.2 } else { -0.2 })
+        .collect();
+    let physics = PhysicsModel::new(GimbalParams::thesis_computed()).unwrap();
+    let rest = Dataset::siso("gimbal", 2500.0, u.clone(), vec![0.0; u.len()]).unwrap();
+    let y = physics.predict(&rest, 0).unwrap().outputs.remove(0);
+    let gimbal = Dataset::siso("gimbal", 2500.0, u, y.iter().map(|v| v * 1.05).collect()).unwrap();
+    let hybrid = train_hybrid(
+        &GimbalParams::thesis_computed(),
+        &[&gimbal],
+        &[],
+        &HybridSettings {
+            stop: quick,
+            ..HybridSettings::default()
+        },
+        &mut |_| Control::Continue,
+    )
+    .unwrap()
+    .model;
+    state_model_round_trip(Model::Hybrid(hybrid), &gimbal, &[Mode::FreeRun]);
 }

@@ -1,0 +1,55 @@
+#!/bin/bash
+# Issue 7's real-data figures: the neural state-space model on the public benchmarks of
+# ../shared/data (see its README for splits and published figures). Run from the repository
+# root: bash docs/state-real-data.sh [OUT_DIR]. Every seed is fixed; free-run test RMSE after
+# each benchmark's initialisation window (its measured samples feed the encoder, unscored).
+set -euo pipefail
+G=${G:-target/release/gimbal-sysid}
+[ -x "$G" ] || cargo build --release
+D=${D:-../shared/data}
+OUT=${1:-state-real-data}
+mkdir -p "$OUT"
+rmse() { # model scale args... -> RMSE (times scale) or "diverged"
+  local m=$1 k=$2; shift 2
+  "$G" eval --model "$m" "$@" --mode free-run --json 2>/dev/null |
+    python3 -c "import json,sys; print('%.4f' % (json.load(sys.stdin)['rmse'] * $k))" || echo diverged
+}
+train() { # name args...
+  local name=$1; shift
+  /usr/bin/time -f "%e" -o "$OUT/$name.time" "$G" train --structure neural-ss "$@" \
+    -o "$OUT/$name.json" --quiet > "$OUT/$name.log" 2>&1
+}
+
+echo "### Silverbox (mV; arrow full / arrow without extrapolation / multisine)"
+SB=(--data "$D/silverbox.csv" --fs 610.35)
+for cfg in "4 8 10" "4 8 16"; do
+  read -r st lags h <<< "$cfg"
+  name="sb_s${st}_l${lags}_h${h}"
+  train "$name" "${SB[@]}" --range 40650:105712 --states "$st" --encoder-lags "$lags" --init 50 \
+    --hidden "$h" --horizons 200 --epochs 100 --seed 1
+  echo "$name: $(rmse "$OUT/$name.json" 1000 "${SB[@]}" --range 100:40575 --init 50) /" \
+    "$(rmse "$OUT/$name.json" 1000 "${SB[@]}" --range 100:32100 --init 50) /" \
+    "$(rmse "$OUT/$name.json" 1000 "${SB[@]}" --range 105712:127400 --init 50)" \
+    "(train $(cat "$OUT/$name.time") s)"
+done
+
+echo; echo "### Cascaded tanks (V; test on cascaded_tanks_val.csv), seeds 1..5"
+for seed in 1 2 3 4 5; do
+  name="ct_seed$seed"
+  train "$name" --data "$D/cascaded_tanks_est.csv" --fs 0.25 --states 2 --encoder-lags 5 --init 5 \
+    --hidden 8 --horizons 50 --epochs 200 --regularization decay:0.1 --seed "$seed"
+  echo "$name: $(rmse "$OUT/$name.json" 1 --data "$D/cascaded_tanks_val.csv" --fs 0.25 --init 5)" \
+    "(train $(cat "$OUT/$name.time") s)"
+done
+
+echo; echo "### Coupled electric drives (ced_unif.csv; train [0,400), test [400,500)), seeds 1, 4, 7"
+for r in 1 2; do
+  for seed in 1 4 7; do
+    name="ced${r}_seed$seed"
+    C=(--data "$D/ced_unif.csv" --fs 50 --inputs "u$r" --outputs "y$r")
+    train "$name" "${C[@]}" --range 0:400 --states 3 --encoder-lags 4 --init 4 --hidden 4 \
+      --output-hidden 4 --horizons 50 --epochs 200 --trials 5 --seed "$seed"
+    echo "$name: $(rmse "$OUT/$name.json" 1 "${C[@]}" --range 400:500 --init 4)" \
+      "(train $(cat "$OUT/$name.time") s)"
+  done
+done
