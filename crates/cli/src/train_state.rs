@@ -30,6 +30,11 @@ pub struct StateArgs {
     /// or input it can imitate the motor torque, and K is no longer identified.
     #[arg(long, value_delimiter = ',', default_value = "angle,rate")]
     pub features: Vec<String>,
+    /// hybrid: continue training this hybrid model file (its physics and network, its
+    /// structure kept) on the data, e.g. to add large-signal records to a small-signal fit.
+    /// --physics, --free, --features and --hidden are then the model's own.
+    #[arg(long, value_name = "FILE")]
+    pub from: Option<std::path::PathBuf>,
     /// hybrid: start the network from the given physics as it is, without first fitting
     /// the free parameters by the grey-box fit.
     #[arg(long)]
@@ -105,11 +110,6 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let mut bar = TrainBar::new(args.quiet);
     let trained = match args.structure.as_str() {
         "hybrid" => {
-            ensure!(
-                args.horizons.is_empty(),
-                "--horizons: the hybrid trains on whole records from rest (its windows would need \
-                 an estimate of the physical state at each window start, which the data do not give)"
-            );
             let start = start_params(&args.state.physics)?;
             let free = args
                 .state
@@ -132,12 +132,23 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 lm: args.lm(false),
                 stop: args.stop(),
                 weight_decay,
+                horizons: args.horizons.clone(),
                 trials: args.trials,
                 seed: args.seed,
             };
-            let out = ssm::train_hybrid(&start, &data_refs, &val_refs, &settings, &mut |p| {
-                bar.observe(p)
-            });
+            if let Some(h) = settings.horizons.iter().find(|&&h| h == 0) {
+                bail!("--horizons: a horizon of {h} samples");
+            }
+            let mut observe = |p: &sysid_core::train::Progress| bar.observe(p);
+            let out = match &args.state.from {
+                None => ssm::train_hybrid(&start, &data_refs, &val_refs, &settings, &mut observe),
+                Some(path) => match ModelFile::load(path)?.model {
+                    Model::Hybrid(h) => {
+                        ssm::continue_hybrid(&h, &data_refs, &val_refs, &settings, &mut observe)
+                    }
+                    _ => bail!("--from {}: not a hybrid model file", path.display()),
+                },
+            };
             bar.finish();
             let out = out?;
             Trained {

@@ -192,11 +192,11 @@ fn hybrid_trains_saves_and_runs_like_any_model() {
             "--outputs",
             "y",
             "--horizons",
-            "100",
+            "0",
             "-o",
             "x.json",
         ],
-        &["--horizons", "whole records"],
+        &["--horizons", "0 samples"],
     );
 }
 

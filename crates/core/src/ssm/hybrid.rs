@@ -226,6 +226,18 @@ impl Hybrid {
         })
     }
 
+    /// The same model with its present physics as the base: the log ratios start at zero
+    /// again (and weight decay pulls towards these values).
+    pub fn rebased(&self) -> Result<Self> {
+        let mut params = self.spec.params.clone();
+        params[..self.n_free()].fill(0.0);
+        Hybrid::new(HybridSpec {
+            physics: self.physics(),
+            params,
+            ..self.spec.clone()
+        })
+    }
+
     /// The physical parameters the model holds now.
     pub fn physics(&self) -> GimbalParams {
         self.physics_at(&self.spec.params)

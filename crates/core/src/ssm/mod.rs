@@ -13,7 +13,9 @@ mod train;
 
 pub use hybrid::{Feature, Hybrid, HybridSpec};
 pub use neural_ss::{NeuralSs, NeuralSsSpec};
-pub use train::{train_hybrid, train_neural_ss, HybridSettings, NeuralSsSettings, SsOutcome};
+pub use train::{
+    continue_hybrid, train_hybrid, train_neural_ss, HybridSettings, NeuralSsSettings, SsOutcome,
+};
 
 use crate::train::LeastSquares;
 use faer::linalg::matmul::triangular::{self, BlockStructure};
@@ -193,14 +195,19 @@ impl<'a, M: StateModel> Simulation<'a, M> {
     }
 
     /// Windows of `horizon` samples, each from its own initial state (multiple shooting),
-    /// starting every `horizon` samples. A model that only starts from rest gets whole
-    /// records instead.
+    /// starting every `horizon` samples. A model that only starts from rest has no state to
+    /// start a window with: it gets the first `horizon` samples of each record instead, so a
+    /// growing horizon reaches the whole records without ever leaving rest.
     pub fn windows(model: &'a M, records: &'a [SimRecord], skip: usize, horizon: usize) -> Self {
+        let horizon = horizon.max(1);
         let Some(history) = model.history() else {
-            return Self::full(model, records, skip);
+            let mut prefixes = Self::full(model, records, skip);
+            for w in &mut prefixes.windows {
+                w.end = w.end.min(w.start + horizon);
+            }
+            return prefixes;
         };
         let first = history.max(skip);
-        let horizon = horizon.max(1);
         let mut windows = Vec::new();
         for (record, r) in records.iter().enumerate() {
             let mut start = first;

@@ -55,6 +55,10 @@ pub struct HybridSettings {
     pub stop: StopRules,
     /// `SSE + lambda |p|^2`: a prior towards the starting physics and a zero network.
     pub weight_decay: f64,
+    /// Lengths (samples) of the records' first parts trained in turn, from rest, before
+    /// the whole records: a growing horizon.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub horizons: Vec<usize>,
     pub trials: usize,
     pub seed: u64,
 }
@@ -73,6 +77,7 @@ impl Default for HybridSettings {
             lm: default_lm(),
             stop: default_stop(),
             weight_decay: 0.0,
+            horizons: Vec::new(),
             trials: 1,
             seed: 1,
         }
@@ -290,32 +295,84 @@ pub fn train_hybrid(
     } else {
         1.0
     };
+    let starts = (0..s.trials)
+        .map(|trial| {
+            let seed = s.seed.wrapping_add(trial as u64);
+            let mut params = vec![0.0; s.free.len()];
+            params.extend(residual_network(&topology, seed));
+            let model = Hybrid::new(HybridSpec {
+                physics,
+                free: s.free.clone(),
+                features: s.features.clone(),
+                topology: topology.clone(),
+                feature_scaling: feature_scaling.clone(),
+                torque_scale,
+                params,
+            })?;
+            Ok((seed, model))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    run_hybrid(starts, earlier, data, validation, s, observer)
+}
+
+/// Trains `model` further on `data`, physics and network together: a model trained on
+/// small signals can so learn what large ones add (the stops) without a new start.
+pub fn continue_hybrid(
+    model: &Hybrid,
+    data: &[&Dataset],
+    validation: &[&Dataset],
+    s: &HybridSettings,
+    observer: &mut dyn FnMut(&Progress) -> Control,
+) -> Result<SsOutcome<Hybrid>> {
+    check_records(data, 1, 1)?;
+    if !validation.is_empty() {
+        check_records(validation, 1, 1)?;
+    }
+    run_hybrid(
+        vec![(s.seed, model.rebased()?)],
+        Vec::new(),
+        data,
+        validation,
+        s,
+        observer,
+    )
+}
+
+/// Trains each starting model on the whole records and keeps the best.
+fn run_hybrid(
+    starts: Vec<(u64, Hybrid)>,
+    earlier: Vec<Phase>,
+    data: &[&Dataset],
+    validation: &[&Dataset],
+    s: &HybridSettings,
+    observer: &mut dyn FnMut(&Progress) -> Control,
+) -> Result<SsOutcome<Hybrid>> {
     let records: Vec<SimRecord> = data.iter().map(|d| physical(d)).collect();
     let val_records: Vec<SimRecord> = validation.iter().map(|d| physical(d)).collect();
-    let mut trials = Vec::with_capacity(s.trials);
-    let mut kept = Vec::with_capacity(s.trials);
-    for trial in 0..s.trials {
-        let seed = s.seed.wrapping_add(trial as u64);
-        let mut params = vec![0.0; s.free.len()];
-        params.extend(residual_network(&topology, seed));
-        let model = Hybrid::new(HybridSpec {
-            physics,
-            free: s.free.clone(),
-            features: s.features.clone(),
-            topology: topology.clone(),
-            feature_scaling: feature_scaling.clone(),
-            torque_scale,
-            params: params.clone(),
-        })?;
-        let phases = vec![(
-            "whole records".to_string(),
+    let n = starts.len();
+    let mut trials = Vec::with_capacity(n);
+    let mut kept = Vec::with_capacity(n);
+    for (trial, (seed, model)) in starts.into_iter().enumerate() {
+        let params = model.params().to_vec();
+        let mut phases: Vec<(String, Simulation<'_, Hybrid>)> = s
+            .horizons
+            .iter()
+            .map(|&h| {
+                (
+                    format!("first {h} samples"),
+                    Simulation::windows(&model, &records, 0, h),
+                )
+            })
+            .collect();
+        phases.push((
+            "whole records".into(),
             Simulation::full(&model, &records, 0),
-        )];
+        ));
         let val = (!val_records.is_empty()).then(|| Simulation::full(&model, &val_records, 0));
         let mut observe = |e: &EpochRecord| {
             observer(&Progress {
                 trial,
-                trials: s.trials,
+                trials: n,
                 epochs: s.stop.epochs,
                 epoch: e,
             })
