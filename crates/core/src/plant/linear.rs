@@ -160,6 +160,27 @@ pub(crate) fn expm(m: &Mat<f64>) -> Mat<f64> {
     sum
 }
 
+/// Checks that `ds` is a gimbal record (one input, one output) with samples to score after
+/// `init`.
+pub(crate) fn check_gimbal_record(ds: &Dataset, init: usize) -> Result<()> {
+    if ds.n_inputs() != 1 || ds.n_outputs() != 1 {
+        return Err(CoreError::InvalidData(format!(
+            "`{}` has {} input(s) and {} output(s); the gimbal model has one of each",
+            ds.name(),
+            ds.n_inputs(),
+            ds.n_outputs()
+        )));
+    }
+    if init >= ds.len() {
+        return Err(CoreError::InvalidData(format!(
+            "`{}` has {} samples; the initialisation window of {init} leaves none to score",
+            ds.name(),
+            ds.len()
+        )));
+    }
+    Ok(())
+}
+
 /// The traditional model as a model like any other: an output-error model, so its
 /// prediction at every horizon is its simulation from rest.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -194,21 +215,7 @@ impl PhysicsModel {
 
     /// Simulates the gyro output from rest; the first `init` samples are not scored.
     pub fn predict(&self, ds: &Dataset, init: usize) -> Result<Prediction> {
-        if ds.n_inputs() != 1 || ds.n_outputs() != 1 {
-            return Err(CoreError::InvalidData(format!(
-                "`{}` has {} input(s) and {} output(s); the gimbal model has one of each",
-                ds.name(),
-                ds.n_inputs(),
-                ds.n_outputs()
-            )));
-        }
-        if init >= ds.len() {
-            return Err(CoreError::InvalidData(format!(
-                "`{}` has {} samples; the initialisation window of {init} leaves none to score",
-                ds.name(),
-                ds.len()
-            )));
-        }
+        check_gimbal_record(ds, init)?;
         let states = Discrete::new(&self.params, ds.fs())
             .simulate(rest_state(&self.params), &ds.inputs()[0].data);
         let mut y: Vec<f64> = states.iter().map(|x| x[OUTPUT]).collect();

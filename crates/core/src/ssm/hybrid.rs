@@ -19,7 +19,7 @@ use crate::error::{CoreError, Result};
 use crate::model::Prediction;
 use crate::net::{self, Topology};
 use crate::plant::fit::FitParam;
-use crate::plant::linear::{rest_state, Discrete, N_STATES, OUTPUT};
+use crate::plant::linear::{check_gimbal_record, rest_state, Discrete, N_STATES, OUTPUT};
 use crate::plant::GimbalParams;
 use crate::scaling::MinMax;
 use serde::{Deserialize, Serialize};
@@ -270,21 +270,7 @@ impl Hybrid {
     /// Simulates from rest; the first `init` samples take the measured values and are not
     /// scored, as for the physics model.
     pub fn predict(&self, ds: &Dataset, init: usize) -> Result<Prediction> {
-        if ds.n_inputs() != 1 || ds.n_outputs() != 1 {
-            return Err(CoreError::InvalidData(format!(
-                "`{}` has {} input(s) and {} output(s); the gimbal model has one of each",
-                ds.name(),
-                ds.n_inputs(),
-                ds.n_outputs()
-            )));
-        }
-        if init >= ds.len() {
-            return Err(CoreError::InvalidData(format!(
-                "`{}` has {} samples; the initialisation window of {init} leaves none to score",
-                ds.name(),
-                ds.len()
-            )));
-        }
+        check_gimbal_record(ds, init)?;
         let record = super::SimRecord {
             u: vec![ds.inputs()[0].data.clone()],
             y: vec![ds.outputs()[0].data.clone()],

@@ -151,6 +151,17 @@ fn check_records(data: &[&Dataset], n_inputs: usize, n_outputs: usize) -> Result
     Ok(())
 }
 
+/// Training records for the hybrid (at least one) and validation records (any number),
+/// each with one input and one output.
+fn check_gimbal_records(data: &[&Dataset], validation: &[&Dataset]) -> Result<()> {
+    check_records(data, 1, 1)?;
+    if validation.is_empty() {
+        Ok(())
+    } else {
+        check_records(validation, 1, 1)
+    }
+}
+
 fn check_trials(trials: usize) -> Result<()> {
     if trials == 0 {
         return Err(CoreError::setting("trials", "at least one trial is needed"));
@@ -245,10 +256,7 @@ pub fn train_hybrid(
     s: &HybridSettings,
     observer: &mut dyn FnMut(&Progress) -> Control,
 ) -> Result<SsOutcome<Hybrid>> {
-    check_records(data, 1, 1)?;
-    if !validation.is_empty() {
-        check_records(validation, 1, 1)?;
-    }
+    check_gimbal_records(data, validation)?;
     check_trials(s.trials)?;
     let topology = Topology::new(
         s.features.len(),
@@ -324,10 +332,7 @@ pub fn continue_hybrid(
     s: &HybridSettings,
     observer: &mut dyn FnMut(&Progress) -> Control,
 ) -> Result<SsOutcome<Hybrid>> {
-    check_records(data, 1, 1)?;
-    if !validation.is_empty() {
-        check_records(validation, 1, 1)?;
-    }
+    check_gimbal_records(data, validation)?;
     run_hybrid(
         vec![(s.seed, model.rebased()?)],
         Vec::new(),
@@ -349,39 +354,95 @@ fn run_hybrid(
 ) -> Result<SsOutcome<Hybrid>> {
     let records: Vec<SimRecord> = data.iter().map(|d| physical(d)).collect();
     let val_records: Vec<SimRecord> = validation.iter().map(|d| physical(d)).collect();
+    let schedule = Schedule {
+        horizons: &s.horizons,
+        label: "first {h} samples",
+        skip: 0,
+        lm: &s.lm,
+        stop: &s.stop,
+        weight_decay: s.weight_decay,
+    };
+    run_trials(starts, &schedule, &records, &val_records, earlier, observer)
+}
+
+/// A model whose parameters training replaces.
+trait Trainable: StateModel + Sized {
+    fn params(&self) -> &[f64];
+    fn with_params(&self, params: Vec<f64>) -> Result<Self>;
+}
+
+impl Trainable for Hybrid {
+    fn params(&self) -> &[f64] {
+        Hybrid::params(self)
+    }
+    fn with_params(&self, params: Vec<f64>) -> Result<Self> {
+        Hybrid::with_params(self, params)
+    }
+}
+
+impl Trainable for NeuralSs {
+    fn params(&self) -> &[f64] {
+        NeuralSs::params(self)
+    }
+    fn with_params(&self, params: Vec<f64>) -> Result<Self> {
+        NeuralSs::with_params(self, params)
+    }
+}
+
+/// The phases every trial runs: one per horizon (`label` with `{h}` for it), then the
+/// whole records, each record's first `skip` samples unscored.
+struct Schedule<'s> {
+    horizons: &'s [usize],
+    label: &'static str,
+    skip: usize,
+    lm: &'s LmSettings,
+    stop: &'s StopRules,
+    weight_decay: f64,
+}
+
+/// Trains each `(seed, starting model)` through the schedule and keeps the trial with the
+/// lowest validation (else training) MSE.
+fn run_trials<M: Trainable>(
+    starts: Vec<(u64, M)>,
+    schedule: &Schedule<'_>,
+    records: &[SimRecord],
+    val_records: &[SimRecord],
+    earlier: Vec<Phase>,
+    observer: &mut dyn FnMut(&Progress) -> Control,
+) -> Result<SsOutcome<M>> {
     let n = starts.len();
     let mut trials = Vec::with_capacity(n);
     let mut kept = Vec::with_capacity(n);
     for (trial, (seed, model)) in starts.into_iter().enumerate() {
-        let params = model.params().to_vec();
-        let mut phases: Vec<(String, Simulation<'_, Hybrid>)> = s
+        let mut phases: Vec<(String, Simulation<'_, M>)> = schedule
             .horizons
             .iter()
             .map(|&h| {
                 (
-                    format!("first {h} samples"),
-                    Simulation::windows(&model, &records, 0, h),
+                    schedule.label.replace("{h}", &h.to_string()),
+                    Simulation::windows(&model, records, schedule.skip, h),
                 )
             })
             .collect();
         phases.push((
             "whole records".into(),
-            Simulation::full(&model, &records, 0),
+            Simulation::full(&model, records, schedule.skip),
         ));
-        let val = (!val_records.is_empty()).then(|| Simulation::full(&model, &val_records, 0));
+        let val =
+            (!val_records.is_empty()).then(|| Simulation::full(&model, val_records, schedule.skip));
         let mut observe = |e: &EpochRecord| {
             observer(&Progress {
                 trial,
                 trials: n,
-                epochs: s.stop.epochs,
+                epochs: schedule.stop.epochs,
                 epoch: e,
             })
         };
         let (params, report) = run_phases(
             phases,
             val.as_ref(),
-            params,
-            (&s.lm, &s.stop, s.weight_decay),
+            model.params().to_vec(),
+            (schedule.lm, schedule.stop, schedule.weight_decay),
             earlier.clone(),
             seed,
             &mut observe,
@@ -516,56 +577,25 @@ pub fn train_neural_ss(
     let template = shell(vec![0.0; n_linear + topology.n_params() + n_output])?;
     let records: Vec<SimRecord> = data.iter().map(|d| template.scaled(d)).collect();
     let val_records: Vec<SimRecord> = validation.iter().map(|d| template.scaled(d)).collect();
-    let mut trials = Vec::with_capacity(s.trials);
-    let mut kept = Vec::with_capacity(s.trials);
-    for trial in 0..s.trials {
-        let seed = s.seed.wrapping_add(trial as u64);
-        let mut params = vec![0.0; n_linear];
-        params.extend(residual_network(&topology, seed));
-        if let Some(t) = &output_topology {
-            params.extend(residual_network(t, seed.wrapping_add(1 << 32)));
-        }
-        template.write_canonical(a, &b, d, &mut params)?;
-        let model = template.with_params(params.clone())?;
-        let mut phases: Vec<(String, Simulation<'_, NeuralSs>)> = s
-            .horizons
-            .iter()
-            .map(|&h| {
-                (
-                    format!("horizon {h}"),
-                    Simulation::windows(&model, &records, s.skip, h),
-                )
-            })
-            .collect();
-        phases.push((
-            "whole records".into(),
-            Simulation::full(&model, &records, s.skip),
-        ));
-        let val = (!val_records.is_empty()).then(|| Simulation::full(&model, &val_records, s.skip));
-        let mut observe = |e: &EpochRecord| {
-            observer(&Progress {
-                trial,
-                trials: s.trials,
-                epochs: s.stop.epochs,
-                epoch: e,
-            })
-        };
-        let (params, report) = run_phases(
-            phases,
-            val.as_ref(),
-            params,
-            (&s.lm, &s.stop, s.weight_decay),
-            earlier.clone(),
-            seed,
-            &mut observe,
-        )?;
-        kept.push(model.with_params(params)?);
-        trials.push(report);
-    }
-    let best = best_trial(&trials);
-    Ok(SsOutcome {
-        model: kept.swap_remove(best),
-        trials,
-        best,
-    })
+    let starts = (0..s.trials)
+        .map(|trial| {
+            let seed = s.seed.wrapping_add(trial as u64);
+            let mut params = vec![0.0; n_linear];
+            params.extend(residual_network(&topology, seed));
+            if let Some(t) = &output_topology {
+                params.extend(residual_network(t, seed.wrapping_add(1 << 32)));
+            }
+            template.write_canonical(a, &b, d, &mut params)?;
+            Ok((seed, template.with_params(params)?))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let schedule = Schedule {
+        horizons: &s.horizons,
+        label: "horizon {h}",
+        skip: s.skip,
+        lm: &s.lm,
+        stop: &s.stop,
+        weight_decay: s.weight_decay,
+    };
+    run_trials(starts, &schedule, &records, &val_records, earlier, observer)
 }
