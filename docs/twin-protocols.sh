@@ -18,24 +18,7 @@ SETS="sine5 sine35 multifreq sines_multi chirp random step"
   --duration 40 --seed 777 -o "$OUT/broadband_u.csv" >/dev/null
 "$G" plant simulate --input "$OUT/broadband_u.csv" --seed 4242 -o "$OUT/broadband.csv" >/dev/null
 
-metric() { # model set column -> "R2 RMSE"
-  "$G" eval --model "$1" --data "$OUT/sets/$2.csv" --outputs "$3" --mode free-run --rest-start --json 2>/dev/null |
-    python3 -c "import json,sys; d=json.load(sys.stdin); print('%.4f %.3e' % (d['r2'], d['rmse']))" ||
-    echo "diverged -"
-}
-table() { # title models...
-  echo; echo "### $1"; echo
-  echo "free-run R2 (thesis: squared correlation) and RMSE (rad/s) against y (measured) / y_true (noise-free)"; echo
-  printf "| set |"; for m in "${@:2}"; do printf " %s R2 y | RMSE y | RMSE y_true |" "$(basename "$m" .json)"; done; echo
-  printf "|---|"; for m in "${@:2}"; do printf -- "---|---|---|"; done; echo
-  for s in $SETS; do
-    printf "| %s |" "$s"
-    for m in "${@:2}"; do
-      read -r r2 rmse < <(metric "$m" "$s" y); read -r _ rmse_t < <(metric "$m" "$s" y_true)
-      printf " %s | %s | %s |" "$r2" "$rmse" "$rmse_t"
-    done; echo
-  done
-}
+. "$(dirname "$0")/protocol-table.sh"
 for proto in a b; do
   if [ $proto = a ]; then data="$OUT/sets/random.csv"; else data="$OUT/broadband.csv"; fi
   "$G" train --data "$data" --structure narx-sp --hidden 2 --input-delays 2 --output-delays 2 \
