@@ -37,7 +37,7 @@ echo; echo "### Cascaded tanks (V; test on cascaded_tanks_val.csv), seeds 1..5"
 for seed in 1 2 3 4 5; do
   name="ct_seed$seed"
   train "$name" --data "$D/cascaded_tanks_est.csv" --fs 0.25 --states 2 --encoder-lags 5 --init 5 \
-    --hidden 8 --horizons 50 --epochs 200 --regularization decay:0.1 --seed "$seed"
+    --hidden 8 --output-hidden 4 --horizons 50 --epochs 200 --regularization decay:1 --seed "$seed"
   echo "$name: $(rmse "$OUT/$name.json" 1 --data "$D/cascaded_tanks_val.csv" --fs 0.25 --init 5)" \
     "(train $(cat "$OUT/$name.time") s)"
 done
