@@ -35,8 +35,8 @@ for proto in a b b+; do
   esac
   d=(); for f in "${data[@]}"; do d+=(--data "$f"); done
   run "$proto-hybrid" train "${d[@]}" --outputs y --structure hybrid --epochs 200 --seed 1 --quiet
-  run "$proto-neural_ss" train "${d[@]}" --outputs y --structure neural-ss --states 3 --horizons 500 \
-    --epochs 100 --rest-start --seed 1 --quiet
+  run "$proto-neural_ss" train "${d[@]}" --outputs y --structure neural-ss --states 3 \
+    --encoder-lags 25 --horizons 500 --epochs 100 --rest-start --seed 1 --quiet
   run "$proto-greybox" physics fit "${d[@]}" --outputs y
   run "$proto-narx_free_run" train "${d[@]}" --outputs y --structure narx --hidden 5 --input-delays 5 \
     --output-delays 5 --mode free-run --rest-start --epochs 100 --seed 1 --quiet

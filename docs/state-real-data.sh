@@ -22,11 +22,11 @@ train() { # name args...
 
 echo "### Silverbox (mV; arrow full / arrow without extrapolation / multisine)"
 SB=(--data "$D/silverbox.csv" --fs 610.35)
-for cfg in "4 8 10" "4 8 16"; do
-  read -r st lags h <<< "$cfg"
-  name="sb_s${st}_l${lags}_h${h}"
+for cfg in "4 8 10 oe 1" "4 8 10 oe 2" "4 8 10 oe 3" "4 8 10 subspace 1"; do
+  read -r st lags h start seed <<< "$cfg"
+  name="sb_s${st}_l${lags}_h${h}_${start}_seed$seed"
   train "$name" "${SB[@]}" --range 40650:105712 --states "$st" --encoder-lags "$lags" --init 50 \
-    --hidden "$h" --horizons 200 --epochs 100 --seed 1
+    --hidden "$h" --linear-start "$start" --horizons 200 --epochs 100 --seed "$seed"
   echo "$name: $(rmse "$OUT/$name.json" 1000 "${SB[@]}" --range 100:40575 --init 50) /" \
     "$(rmse "$OUT/$name.json" 1000 "${SB[@]}" --range 100:32100 --init 50) /" \
     "$(rmse "$OUT/$name.json" 1000 "${SB[@]}" --range 105712:127400 --init 50)" \
@@ -37,7 +37,8 @@ echo; echo "### Cascaded tanks (V; test on cascaded_tanks_val.csv), seeds 1..5"
 for seed in 1 2 3 4 5; do
   name="ct_seed$seed"
   train "$name" --data "$D/cascaded_tanks_est.csv" --fs 0.25 --states 2 --encoder-lags 5 --init 5 \
-    --hidden 8 --output-hidden 4 --horizons 50 --epochs 200 --regularization decay:1 --seed "$seed"
+    --hidden 8 --output-hidden 4 --linear-start oe --horizons 50 --epochs 200 \
+    --regularization decay:1 --seed "$seed"
   echo "$name: $(rmse "$OUT/$name.json" 1 --data "$D/cascaded_tanks_val.csv" --fs 0.25 --init 5)" \
     "(train $(cat "$OUT/$name.time") s)"
 done
@@ -48,7 +49,7 @@ for r in 1 2; do
     name="ced${r}_seed$seed"
     C=(--data "$D/ced_unif.csv" --fs 50 --inputs "u$r" --outputs "y$r")
     train "$name" "${C[@]}" --range 0:400 --states 3 --encoder-lags 4 --init 4 --hidden 4 \
-      --output-hidden 4 --horizons 50 --epochs 200 --trials 5 --seed "$seed"
+      --output-hidden 4 --linear-start oe --horizons 50 --epochs 200 --trials 5 --seed "$seed"
     echo "$name: $(rmse "$OUT/$name.json" 1 "${C[@]}" --range 400:500 --init 4)" \
       "(train $(cat "$OUT/$name.time") s)"
   done

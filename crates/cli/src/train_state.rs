@@ -9,7 +9,7 @@ use crate::train::{check_records, parse_decay, TrainArgs};
 use anyhow::{bail, ensure, Result};
 use clap::Args;
 use sysid_core::plant::fit::FitParam;
-use sysid_core::ssm::{self, Feature, HybridSettings, NeuralSsSettings};
+use sysid_core::ssm::{self, Feature, HybridSettings, LinearStartKind, NeuralSsSettings};
 use sysid_core::train::TrialReport;
 use sysid_core::{Dataset, Mode, Model};
 use sysid_io::{ModelFile, StateSettings, StateTraining};
@@ -50,6 +50,11 @@ pub struct StateArgs {
     /// output nonlinearity (e.g. a sensor that cannot see the sign); default none (y = C x).
     #[arg(long, value_delimiter = ',', value_name = "N[,N...]")]
     pub output_hidden: Vec<usize>,
+    /// neural-ss: where the linear part and encoder start: subspace (a balanced realisation
+    /// of a long ARX model, no iteration) or oe (an output-error model of order --states in
+    /// canonical form).
+    #[arg(long, default_value = "subspace", value_parser = ["subspace", "oe"])]
+    pub linear_start: String,
     /// neural-ss: samples at each record's start that are not scored (the initialisation
     /// window); the encoder reads them.
     #[arg(long, default_value_t = 0, value_name = "SAMPLES")]
@@ -168,6 +173,11 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 output_hidden: args.state.output_hidden.clone(),
                 horizons: args.horizons.clone(),
                 skip: args.state.init,
+                linear_start: if args.state.linear_start == "oe" {
+                    LinearStartKind::OutputError
+                } else {
+                    LinearStartKind::Subspace
+                },
                 lm: args.lm(false),
                 stop: args.stop(),
                 weight_decay,

@@ -12,8 +12,8 @@ use sysid_core::rng::{gaussian, seeded};
 use sysid_core::scaling::MinMax;
 use sysid_core::signal::{RandomSteps, SignalSpec};
 use sysid_core::ssm::{
-    self, train_hybrid, train_neural_ss, Feature, Hybrid, HybridSettings, HybridSpec, NeuralSs,
-    NeuralSsSettings, NeuralSsSpec, SimRecord, Simulation, StateModel,
+    self, train_hybrid, train_neural_ss, Feature, Hybrid, HybridSettings, HybridSpec,
+    LinearStartKind, NeuralSs, NeuralSsSettings, NeuralSsSpec, SimRecord, Simulation, StateModel,
 };
 use sysid_core::train::{Control, LeastSquares, StopRules};
 use sysid_core::Dataset;
@@ -360,26 +360,36 @@ fn neural_ss_student_recovers_teacher() {
         Dataset::siso(format!("teacher {seed}"), FS, u, full).unwrap()
     };
     let (train, test) = (gen(41, 2.0), gen(42, 1.0));
-    let settings = NeuralSsSettings {
-        states: 2,
-        encoder_lags: 2,
-        hidden: vec![8],
-        horizons: vec![100],
-        seed: 3,
-        stop: StopRules {
-            epochs: 200,
-            ..NeuralSsSettings::default().stop
-        },
-        ..NeuralSsSettings::default()
-    };
-    let out = train_neural_ss(&[&train], &[], &settings, &mut |_| Control::Continue).unwrap();
-    let pred = out.model.predict(&test, Mode::FreeRun, 2).unwrap();
-    let m = &pred.metrics(&test)[0];
-    assert!(
-        m.r2 > 0.9999,
-        "free-run R2 {} on the teacher's test record",
-        m.r2
-    );
+    // Both linear starts; the encoder reads twice the teacher's order. The output-error
+    // start is the teacher's own form (canonical, x_1 = y) and recovers it to rounding; the
+    // balanced realisation of the teacher's best linear approximation ends in another
+    // minimum, 2e-4 short of it in R2.
+    for (start, r2) in [
+        (LinearStartKind::OutputError, 0.9999),
+        (LinearStartKind::Subspace, 0.9995),
+    ] {
+        let settings = NeuralSsSettings {
+            states: 2,
+            encoder_lags: 4,
+            hidden: vec![8],
+            horizons: vec![100],
+            linear_start: start,
+            seed: 3,
+            stop: StopRules {
+                epochs: 200,
+                ..NeuralSsSettings::default().stop
+            },
+            ..NeuralSsSettings::default()
+        };
+        let out = train_neural_ss(&[&train], &[], &settings, &mut |_| Control::Continue).unwrap();
+        let pred = out.model.predict(&test, Mode::FreeRun, 4).unwrap();
+        let m = &pred.metrics(&test)[0];
+        assert!(
+            m.r2 > r2,
+            "{start:?} start: free-run R2 {} on the teacher's test record",
+            m.r2
+        );
+    }
 }
 
 #[test]

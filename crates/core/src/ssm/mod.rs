@@ -9,12 +9,14 @@
 
 mod hybrid;
 mod neural_ss;
+mod subspace;
 mod train;
 
 pub use hybrid::{Feature, Hybrid, HybridSpec};
 pub use neural_ss::{NeuralSs, NeuralSsSpec};
 pub use train::{
-    continue_hybrid, train_hybrid, train_neural_ss, HybridSettings, NeuralSsSettings, SsOutcome,
+    continue_hybrid, train_hybrid, train_neural_ss, HybridSettings, LinearStartKind,
+    NeuralSsSettings, SsOutcome,
 };
 
 use crate::train::LeastSquares;

@@ -9,6 +9,7 @@
 //! state is a fixed linear function of the past `order` samples, model and encoder begin
 //! exactly at that linear model.
 
+use super::subspace::LinearStart;
 use super::{Scratch, StateModel};
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
@@ -251,6 +252,37 @@ impl NeuralSs {
         params[l.bias] = d;
         params[l.e_bias] = d;
         params[l.c] = 1.0;
+        Ok(())
+    }
+
+    /// Writes the linear part and encoder of a realisation ([`super::subspace::realise`])
+    /// into `A, B, b, C, E, e` of `params`; the networks' weights are left as they are.
+    pub(crate) fn write_linear(&self, start: &LinearStart, params: &mut [f64]) -> Result<()> {
+        let l = self.layout;
+        let sizes = [
+            (start.a.len(), l.nx * l.nx),
+            (start.b.len(), l.nx * l.nu),
+            (start.bias.len(), l.nx),
+            (start.c.len(), l.ny * l.nx),
+            (start.e.len(), l.nx * l.encoder_width()),
+            (start.e_bias.len(), l.nx),
+        ];
+        if sizes.iter().any(|(got, want)| got != want) {
+            return Err(CoreError::setting(
+                "states",
+                "the linear start does not match the model's sizes",
+            ));
+        }
+        for (at, block) in [
+            (l.a, &start.a),
+            (l.b, &start.b),
+            (l.bias, &start.bias),
+            (l.c, &start.c),
+            (l.e, &start.e),
+            (l.e_bias, &start.e_bias),
+        ] {
+            params[at..at + block.len()].copy_from_slice(block);
+        }
         Ok(())
     }
 

@@ -100,6 +100,9 @@ pub struct NeuralSsSettings {
     /// Samples at each record's start that are not scored (the initialisation window);
     /// the encoder reads its lags from them.
     pub skip: usize,
+    /// Where the linear part starts.
+    #[serde(default)]
+    pub linear_start: LinearStartKind,
     pub lm: LmSettings,
     pub stop: StopRules,
     pub weight_decay: f64,
@@ -116,6 +119,7 @@ impl Default for NeuralSsSettings {
             output_hidden: Vec::new(),
             horizons: vec![200, 1000],
             skip: 0,
+            linear_start: LinearStartKind::default(),
             lm: default_lm(),
             stop: default_stop(),
             weight_decay: 0.0,
@@ -124,6 +128,37 @@ impl Default for NeuralSsSettings {
         }
     }
 }
+
+/// Where the neural state-space model's linear part and encoder start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinearStartKind {
+    /// A balanced realisation (ERA) of a long ARX model's impulse response, with its exact
+    /// encoder: no iteration, well-conditioned coordinates (see `ssm/subspace.rs`).
+    #[default]
+    Subspace,
+    /// An output-error model of order `states` in observer canonical form (ARX, then the
+    /// simulation error by Levenberg-Marquardt).
+    OutputError,
+}
+
+/// The linear start before the records are scaled.
+enum Linear {
+    Canonical {
+        a: Vec<f64>,
+        b: Vec<Vec<f64>>,
+        d: f64,
+    },
+    Realise,
+}
+
+/// ARX lags and Hankel rows of the subspace start: 20 lags resolve the twin's and the
+/// benchmarks' dynamics; 300 rows see 120 ms of the twin's response, which is rank-revealing
+/// for its few states, at an SVD of 300 x 600 per input.
+const REALISATION: super::subspace::RealisationSettings = super::subspace::RealisationSettings {
+    arx_lags: 20,
+    hankel: 300,
+};
 
 /// A trained state model and every trial's account (MSE in the model's units: (rad/s)^2
 /// for the hybrid, scaled outputs for the neural model).
@@ -520,30 +555,50 @@ pub fn train_neural_ss(
             first
         )));
     }
-    // The linear output-error start, through the network trainer (no hidden layer).
-    let lags: Vec<usize> = (1..=s.states).collect();
-    let mut oe = TrainSettings::thesis(StructureKind::Narx, 0, lags.clone(), lags);
-    oe.hidden = Vec::new();
-    oe.mode = TrainMode::FreeRun;
-    oe.algorithm = Algorithm::Lm(s.lm);
-    oe.stop = s.stop;
-    let checked = oe.check(nu, 1)?;
-    let linear = train::train(&checked, data, &mut |p| observer(p))?;
-    let w = linear.model.params();
-    let k = s.states;
-    let b: Vec<Vec<f64>> = (0..nu).map(|c| w[c * k..(c + 1) * k].to_vec()).collect();
-    let a = &w[nu * k..(nu + 1) * k];
-    let d = w[(nu + 1) * k];
-    let earlier: Vec<Phase> = {
-        let t = &linear.trials[linear.best];
-        let mut p = t.phases.clone();
-        p.push(Phase {
-            label: "linear free-run".into(),
-            record: t.record.clone(),
-        });
-        p.iter_mut()
-            .for_each(|ph| ph.label = format!("linear OE: {}", ph.label));
-        p
+    // The linear start: an output-error model through the network trainer (no hidden
+    // layer) in canonical form, or a balanced realisation of a long ARX model.
+    let (scaling, linear, earlier) = match s.linear_start {
+        LinearStartKind::OutputError => {
+            let lags: Vec<usize> = (1..=s.states).collect();
+            let mut oe = TrainSettings::thesis(StructureKind::Narx, 0, lags.clone(), lags);
+            oe.hidden = Vec::new();
+            oe.mode = TrainMode::FreeRun;
+            oe.algorithm = Algorithm::Lm(s.lm);
+            oe.stop = s.stop;
+            let checked = oe.check(nu, 1)?;
+            let fitted = train::train(&checked, data, &mut |p| observer(p))?;
+            let w = fitted.model.params();
+            let k = s.states;
+            let canonical = Linear::Canonical {
+                a: w[nu * k..(nu + 1) * k].to_vec(),
+                b: (0..nu).map(|c| w[c * k..(c + 1) * k].to_vec()).collect(),
+                d: w[(nu + 1) * k],
+            };
+            let t = &fitted.trials[fitted.best];
+            let mut phases = t.phases.clone();
+            phases.push(Phase {
+                label: "linear free-run".into(),
+                record: t.record.clone(),
+            });
+            phases
+                .iter_mut()
+                .for_each(|ph| ph.label = format!("linear OE: {}", ph.label));
+            let scaling = (
+                fitted.model.input_scaling().to_vec(),
+                fitted.model.output_scaling().to_vec(),
+            );
+            (scaling, canonical, phases)
+        }
+        LinearStartKind::Subspace => {
+            let fit_channel = |pick: &dyn Fn(&Dataset) -> &[crate::dataset::Channel], c: usize| {
+                MinMax::fit(data.iter().flat_map(|d| pick(d)[c].data.iter()))
+            };
+            let scaling = (
+                (0..nu).map(|c| fit_channel(&|d| d.inputs(), c)).collect(),
+                vec![fit_channel(&|d| d.outputs(), 0)],
+            );
+            (scaling, Linear::Realise, Vec::new())
+        }
     };
     let topology = Topology::new(
         s.states + nu,
@@ -567,8 +622,8 @@ pub fn train_neural_ss(
             encoder_lags: s.encoder_lags,
             topology: topology.clone(),
             output_topology: output_topology.clone(),
-            input_scaling: linear.model.input_scaling().to_vec(),
-            output_scaling: linear.model.output_scaling().to_vec(),
+            input_scaling: scaling.0.clone(),
+            output_scaling: scaling.1.clone(),
             params,
         })
     };
@@ -577,6 +632,15 @@ pub fn train_neural_ss(
     let template = shell(vec![0.0; n_linear + topology.n_params() + n_output])?;
     let records: Vec<SimRecord> = data.iter().map(|d| template.scaled(d)).collect();
     let val_records: Vec<SimRecord> = validation.iter().map(|d| template.scaled(d)).collect();
+    let realised = match linear {
+        Linear::Realise => Some(super::subspace::realise(
+            &records,
+            s.states,
+            s.encoder_lags,
+            REALISATION,
+        )?),
+        Linear::Canonical { .. } => None,
+    };
     let starts = (0..s.trials)
         .map(|trial| {
             let seed = s.seed.wrapping_add(trial as u64);
@@ -585,7 +649,13 @@ pub fn train_neural_ss(
             if let Some(t) = &output_topology {
                 params.extend(residual_network(t, seed.wrapping_add(1 << 32)));
             }
-            template.write_canonical(a, &b, d, &mut params)?;
+            match (&linear, &realised) {
+                (Linear::Canonical { a, b, d }, _) => {
+                    template.write_canonical(a, b, *d, &mut params)?
+                }
+                (Linear::Realise, Some(r)) => template.write_linear(r, &mut params)?,
+                (Linear::Realise, None) => unreachable!("realised above"),
+            }
             Ok((seed, template.with_params(params)?))
         })
         .collect::<Result<Vec<_>>>()?;
