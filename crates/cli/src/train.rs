@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use sysid_core::structure::parse_lags;
 use sysid_core::train::{
     self, Algorithm, Damping, FreeRunStart, GdmSettings, LmSettings, RpropSettings, StopRules,
-    TrainMode, TrainSettings,
+    TrainMode, TrainSettings, TrialReport,
 };
 use sysid_core::{Activation, Mode, StructureKind};
 use sysid_io::{ModelFile, Training};
@@ -279,32 +279,12 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         records.len(),
         datasets.iter().map(|d| d.len()).sum::<usize>()
     );
-    println!(
-        "trial  seed  epochs  stop                       training MSE (scaled, {:<8})  time (s)",
-        args.mode
+    print_trials(
+        &format!("scaled, {}", args.mode),
+        &outcome.trials,
+        outcome.best,
+        checked.topology().n_params(),
     );
-    for (i, t) in outcome.trials.iter().enumerate() {
-        println!(
-            "{:>5} {:>5} {:>7}  {:<26} {:>31.6e} {:>9.3}{}",
-            i + 1,
-            t.seed,
-            t.record.last().map_or(0, |r| r.epoch),
-            t.stop.describe(),
-            t.mse,
-            t.wall_time_s,
-            [
-                t.val_mse.map(|v| format!("  validation MSE {v:.6e}")),
-                t.effective_params.map(|g| format!(
-                    "  effective parameters {g:.1} of {}",
-                    checked.topology().n_params()
-                )),
-                (i == outcome.best).then(|| "  <- kept".to_string()),
-            ]
-            .into_iter()
-            .flatten()
-            .collect::<String>()
-        );
-    }
     let mode = outcome.model.default_mode();
     for r in &records {
         // Scored as training simulated it: from rest when asked.
@@ -375,6 +355,34 @@ pub(crate) fn check_records<'a>(
         );
     }
     Ok(())
+}
+
+/// One line per trial: seed, epochs, stop reason, training MSE (in `mse_unit`), time, and
+/// the validation MSE and effective parameters where there are any.
+pub(crate) fn print_trials(mse_unit: &str, trials: &[TrialReport], best: usize, n_params: usize) {
+    println!(
+        "trial  seed  epochs  stop                       training MSE ({mse_unit:<18})  time (s)"
+    );
+    for (i, t) in trials.iter().enumerate() {
+        println!(
+            "{:>5} {:>5} {:>7}  {:<26} {:>31.6e} {:>9.3}{}",
+            i + 1,
+            t.seed,
+            t.record.last().map_or(0, |r| r.epoch),
+            t.stop.describe(),
+            t.mse,
+            t.wall_time_s,
+            [
+                t.val_mse.map(|v| format!("  validation MSE {v:.6e}")),
+                t.effective_params
+                    .map(|g| format!("  effective parameters {g:.1} of {n_params}")),
+                (i == best).then(|| "  <- kept".to_string()),
+            ]
+            .into_iter()
+            .flatten()
+            .collect::<String>()
+        );
+    }
 }
 
 /// The LAMBDA of `decay:LAMBDA`.

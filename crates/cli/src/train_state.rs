@@ -5,7 +5,7 @@ use crate::data_args::{check_output_path, Record};
 use crate::eval::print_metrics;
 use crate::physics_fit::start_params;
 use crate::progress::TrainBar;
-use crate::train::{check_records, parse_decay, TrainArgs};
+use crate::train::{check_records, parse_decay, print_trials, TrainArgs};
 use anyhow::{bail, ensure, Result};
 use clap::Args;
 use sysid_core::plant::fit::FitParam;
@@ -206,25 +206,12 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         records.len(),
         data.iter().map(Dataset::len).sum::<usize>()
     );
-    println!(
-        "trial  seed  epochs  stop                       training MSE ({:<9}, free run)  time (s)",
-        trained.units
+    print_trials(
+        &format!("{}, free run", trained.units),
+        &trained.trials,
+        trained.best,
+        trained.n_params,
     );
-    for (i, t) in trained.trials.iter().enumerate() {
-        println!(
-            "{:>5} {:>5} {:>7}  {:<26} {:>31.6e} {:>9.3}{}{}",
-            i + 1,
-            t.seed,
-            t.record.last().map_or(0, |r| r.epoch),
-            t.stop.describe(),
-            t.mse,
-            t.wall_time_s,
-            t.val_mse
-                .map(|v| format!("  validation MSE {v:.6e}"))
-                .unwrap_or_default(),
-            if i == trained.best { "  <- kept" } else { "" }
-        );
-    }
     for (r, ds) in records.iter().zip(&data) {
         match trained.model.evaluate(ds, Mode::FreeRun, args.state.init) {
             Ok(m) => print_metrics(
