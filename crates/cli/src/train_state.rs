@@ -9,7 +9,9 @@ use crate::train::{check_records, parse_decay, print_trials, TrainArgs};
 use anyhow::{bail, ensure, Result};
 use clap::Args;
 use sysid_core::plant::fit::FitParam;
-use sysid_core::ssm::{self, Feature, HybridSettings, LinearStartKind, NeuralSsSettings};
+use sysid_core::ssm::{
+    self, Feature, HybridSettings, LinearStartKind, NeuralSsSettings, SsOutcome,
+};
 use sysid_core::train::TrialReport;
 use sysid_core::{Dataset, Mode, Model};
 use sysid_io::{ModelFile, StateSettings, StateTraining};
@@ -75,6 +77,25 @@ struct Trained {
     units: &'static str,
 }
 
+impl Trained {
+    fn new<M>(
+        out: SsOutcome<M>,
+        wrap: fn(M) -> Model,
+        n_params: usize,
+        settings: StateSettings,
+        units: &'static str,
+    ) -> Self {
+        Trained {
+            model: wrap(out.model),
+            trials: out.trials,
+            best: out.best,
+            settings,
+            n_params,
+            units,
+        }
+    }
+}
+
 pub fn run(args: &TrainArgs) -> Result<()> {
     check_output_path(&args.output)?;
     ensure!(
@@ -90,6 +111,9 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         args.input_delays.is_none() && args.output_delays.is_none(),
         "--input-delays/--output-delays: a state model has no delays (neural-ss: see --encoder-lags)"
     );
+    if let Some(h) = args.horizons.iter().find(|&&h| h == 0) {
+        bail!("--horizons: a horizon of {h} samples");
+    }
     let weight_decay = match args.regularization.as_deref() {
         None => 0.0,
         Some(text) => parse_decay(text)?,
@@ -141,9 +165,6 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 trials: args.trials,
                 seed: args.seed,
             };
-            if let Some(h) = settings.horizons.iter().find(|&&h| h == 0) {
-                bail!("--horizons: a horizon of {h} samples");
-            }
             let mut observe = |p: &sysid_core::train::Progress| bar.observe(p);
             let out = match &args.state.from {
                 None => ssm::train_hybrid(&start, &data_refs, &val_refs, &settings, &mut observe),
@@ -156,14 +177,14 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             };
             bar.finish();
             let out = out?;
-            Trained {
-                n_params: out.model.params().len(),
-                model: Model::Hybrid(out.model),
-                trials: out.trials,
-                best: out.best,
-                settings: StateSettings::Hybrid { start, settings },
-                units: "(rad/s)^2",
-            }
+            let n_params = out.model.params().len();
+            Trained::new(
+                out,
+                Model::Hybrid,
+                n_params,
+                StateSettings::Hybrid { start, settings },
+                "(rad/s)^2",
+            )
         }
         "neural-ss" => {
             let settings = NeuralSsSettings {
@@ -188,14 +209,14 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 ssm::train_neural_ss(&data_refs, &val_refs, &settings, &mut |p| bar.observe(p));
             bar.finish();
             let out = out?;
-            Trained {
-                n_params: out.model.params().len(),
-                model: Model::NeuralSs(out.model),
-                trials: out.trials,
-                best: out.best,
-                settings: StateSettings::NeuralSs(settings),
-                units: "scaled",
-            }
+            let n_params = out.model.params().len();
+            Trained::new(
+                out,
+                Model::NeuralSs,
+                n_params,
+                StateSettings::NeuralSs(settings),
+                "scaled",
+            )
         }
         other => bail!("--structure {other}: not a state model"),
     };

@@ -130,9 +130,15 @@ fn hybrid_trains_saves_and_runs_like_any_model() {
             "o.svg",
         ],
     );
-    fails(
-        d,
-        &[
+    // Refused, the flag or the reason named.
+    let refusals: [(&[&str], &[&str]); 4] = [
+        (&["--free", "ks"], &["spring", "rest angle"]),
+        (&["--features", "torque"], &["features", "torque"]),
+        (&["--algorithm", "gdm"], &["--algorithm", "lm"]),
+        (&["--horizons", "0"], &["--horizons", "0 samples"]),
+    ];
+    for (flags, needles) in refusals {
+        let mut args = vec![
             "train",
             "--structure",
             "hybrid",
@@ -140,64 +146,12 @@ fn hybrid_trains_saves_and_runs_like_any_model() {
             &train,
             "--outputs",
             "y",
-            "--free",
-            "ks",
             "-o",
             "x.json",
-        ],
-        &["spring", "rest angle"],
-    );
-    fails(
-        d,
-        &[
-            "train",
-            "--structure",
-            "hybrid",
-            "--data",
-            &train,
-            "--outputs",
-            "y",
-            "--features",
-            "torque",
-            "-o",
-            "x.json",
-        ],
-        &["features", "torque"],
-    );
-    fails(
-        d,
-        &[
-            "train",
-            "--structure",
-            "hybrid",
-            "--data",
-            &train,
-            "--outputs",
-            "y",
-            "--algorithm",
-            "gdm",
-            "-o",
-            "x.json",
-        ],
-        &["--algorithm", "lm"],
-    );
-    fails(
-        d,
-        &[
-            "train",
-            "--structure",
-            "hybrid",
-            "--data",
-            &train,
-            "--outputs",
-            "y",
-            "--horizons",
-            "0",
-            "-o",
-            "x.json",
-        ],
-        &["--horizons", "0 samples"],
-    );
+        ];
+        args.extend_from_slice(flags);
+        fails(d, &args, needles);
+    }
 }
 
 #[test]

@@ -62,11 +62,7 @@ fn main() {
         whole,
         trained.mse
     );
-    let records = [SimRecord {
-        u: vec![ds.inputs()[0].data.clone()],
-        y: vec![ds.outputs()[0].data.clone()],
-        fs: FS,
-    }];
+    let records = [SimRecord::of(&ds)];
     let model = &out.model;
     let problem = Simulation::full(model, &records, 0);
     let p = model.params().to_vec();

@@ -183,6 +183,27 @@ pub struct Prediction {
 }
 
 impl Prediction {
+    /// The prediction of scaled outputs `predicted` (each channel from `first` on): the
+    /// measured values of `ds` before `first` (themselves, not a scaling round trip), then
+    /// the predictions unscaled.
+    pub(crate) fn unscaled<'a>(
+        ds: &Dataset,
+        first: usize,
+        predicted: impl Iterator<Item = &'a [f64]>,
+        scaling: &[MinMax],
+    ) -> Self {
+        let outputs = predicted
+            .zip(scaling)
+            .zip(ds.outputs())
+            .map(|((ch, s), meas)| {
+                let mut out = meas.data[..first].to_vec();
+                out.extend(ch.iter().map(|&v| s.invert(v)));
+                out
+            })
+            .collect();
+        Prediction { outputs, first }
+    }
+
     /// Metrics per output channel against the record `ds` it was made on, over the scored
     /// samples.
     pub fn metrics(&self, ds: &Dataset) -> Vec<Metrics> {
@@ -349,18 +370,13 @@ impl NeuralModel {
             Mode::KStep(k) => self.run(&u, &y, first, k)?,
             Mode::FreeRun => self.run(&u, &y, first, usize::MAX)?,
         };
-        // Samples before `first` are the measured values themselves, not a scaling round trip.
-        let outputs = scaled
-            .into_iter()
-            .zip(&self.output_scaling)
-            .zip(ds.outputs())
-            .map(|((ch, s), meas)| {
-                let mut out = meas.data[..first].to_vec();
-                out.extend(ch[first..].iter().map(|&v| s.invert(v)));
-                out
-            })
-            .collect();
-        Ok(Prediction { outputs, first })
+        let predicted = scaled.iter().map(|ch| &ch[first..]);
+        Ok(Prediction::unscaled(
+            ds,
+            first,
+            predicted,
+            &self.output_scaling,
+        ))
     }
 
     /// Predicts each sample `n >= first` from the measured outputs up to `n - horizon` and

@@ -1,6 +1,19 @@
 //! Min-max scaling to [-1, 1], as MATLAB's `mapminmax`.
 
+use crate::dataset::{Channel, Dataset};
 use serde::{Deserialize, Serialize};
+
+/// The scaling of every input and every output channel, each fitted over all `data`
+/// together (which share their channel counts; none for no data).
+pub(crate) fn fit_channels(data: &[&Dataset]) -> (Vec<MinMax>, Vec<MinMax>) {
+    let fit = |pick: fn(&Dataset) -> &[Channel]| -> Vec<MinMax> {
+        let count = data.first().map_or(0, |d| pick(d).len());
+        (0..count)
+            .map(|c| MinMax::fit(data.iter().flat_map(|d| pick(d)[c].data.iter())))
+            .collect()
+    };
+    (fit(Dataset::inputs), fit(Dataset::outputs))
+}
 
 /// Maps `[min, max]` of the training data onto [-1, 1]. A constant channel (`min == max`)
 /// is only shifted, to 0, as scaling it would divide by zero.

@@ -13,7 +13,7 @@
 //! as logarithms of their ratio to the starting values, so weight decay on the whole
 //! vector is a prior towards the starting physics and towards a zero network.
 
-use super::{Scratch, StateModel};
+use super::{Scratch, SimRecord, StateModel};
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
 use crate::model::Prediction;
@@ -271,12 +271,7 @@ impl Hybrid {
     /// scored, as for the physics model.
     pub fn predict(&self, ds: &Dataset, init: usize) -> Result<Prediction> {
         check_gimbal_record(ds, init)?;
-        let record = super::SimRecord {
-            u: vec![ds.inputs()[0].data.clone()],
-            y: vec![ds.outputs()[0].data.clone()],
-            fs: ds.fs(),
-        };
-        let mut y = super::simulate(self, &self.spec.params, &record, 0, ds.len())
+        let mut y = super::simulate(self, &self.spec.params, &SimRecord::of(ds), 0, ds.len())
             .ok_or_else(|| {
                 CoreError::Numerical(format!(
                     "the hybrid model's simulation of `{}` diverged",
@@ -462,6 +457,7 @@ impl StateModel for Hybrid {
         x: &[f64],
         y: &mut [f64],
         jac: Option<(&mut [f64], &mut [f64])>,
+        _scratch: &mut Scratch,
     ) {
         y[0] = x[OUTPUT];
         if let Some((hx, hp)) = jac {

@@ -19,6 +19,7 @@ pub use train::{
     NeuralSsSettings, SsOutcome,
 };
 
+use crate::dataset::Dataset;
 use crate::train::LeastSquares;
 use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, MatMut, MatRef, Par};
@@ -103,6 +104,7 @@ pub trait StateModel: Sync {
         x: &[f64],
         y: &mut [f64],
         jac: Option<(&mut [f64], &mut [f64])>,
+        scratch: &mut Scratch,
     );
 }
 
@@ -115,6 +117,16 @@ pub struct SimRecord {
 }
 
 impl SimRecord {
+    /// A record's channels as they are (physical units).
+    pub fn of(ds: &Dataset) -> Self {
+        let data = |chs: &[crate::dataset::Channel]| chs.iter().map(|c| c.data.clone()).collect();
+        SimRecord {
+            u: data(ds.inputs()),
+            y: data(ds.outputs()),
+            fs: ds.fs(),
+        }
+    }
+
     fn len(&self) -> usize {
         self.u[0].len()
     }
@@ -129,7 +141,7 @@ struct Window {
 }
 
 /// Simulates `model` over `u` from the state it takes at `start`, returning the outputs at
-/// samples `start..len` (one vector per channel), or `None` where the simulation diverges.
+/// samples `start..end` (one vector per channel), or `None` where the simulation diverges.
 pub fn simulate<M: StateModel>(
     model: &M,
     params: &[f64],
@@ -137,28 +149,48 @@ pub fn simulate<M: StateModel>(
     start: usize,
     end: usize,
 ) -> Option<Vec<Vec<f64>>> {
+    let mut out = vec![Vec::with_capacity(end - start); model.n_outputs()];
+    run(model, params, record, start, end, |_, y| {
+        for (ch, v) in out.iter_mut().zip(y) {
+            ch.push(*v);
+        }
+    })?;
+    Some(out)
+}
+
+/// Simulates `model` over samples `start..end` of `record` without sensitivities, showing
+/// each sample's index and outputs to `visit`; `None` where the simulation diverges.
+fn run<M: StateModel>(
+    model: &M,
+    params: &[f64],
+    record: &SimRecord,
+    start: usize,
+    end: usize,
+    mut visit: impl FnMut(usize, &[f64]),
+) -> Option<()> {
     let setup = model.setup(params, record.fs, false)?;
-    let (nx, ny) = (model.n_states(), model.n_outputs());
-    let mut x = vec![0.0; nx];
-    let mut next = vec![0.0; nx];
+    let mut x = vec![0.0; model.n_states()];
+    let mut next = vec![0.0; model.n_states()];
     let mut u = vec![0.0; model.n_inputs()];
-    let mut y = vec![0.0; ny];
-    let mut out = vec![Vec::with_capacity(end - start); ny];
+    let mut y = vec![0.0; model.n_outputs()];
     let mut scratch = Scratch::default();
     model.initial(&setup, params, &record.u, &record.y, start, &mut x, None);
     for n in start..end {
-        model.output(params, &x, &mut y, None);
-        for (ch, v) in out.iter_mut().zip(&y) {
-            ch.push(*v);
-        }
+        model.output(params, &x, &mut y, None, &mut scratch);
+        visit(n, &y);
         gather(&record.u, n, &mut u);
         model.step(&setup, params, &x, &u, &mut next, None, &mut scratch);
-        if !next.iter().all(|v| v.is_finite() && v.abs() < DIVERGED) {
+        if !bounded(&next) {
             return None;
         }
         std::mem::swap(&mut x, &mut next);
     }
-    Some(out)
+    Some(())
+}
+
+/// Whether a simulated state is still finite and inside [`DIVERGED`].
+fn bounded(x: &[f64]) -> bool {
+    x.iter().all(|v| v.is_finite() && v.abs() < DIVERGED)
 }
 
 fn gather(channels: &[Vec<f64>], n: usize, out: &mut [f64]) {
@@ -226,48 +258,37 @@ impl<'a, M: StateModel> Simulation<'a, M> {
         }
     }
 
-    /// Whether there is anything to score.
-    pub fn is_empty(&self) -> bool {
-        self.windows.is_empty()
-    }
-
     /// SSE of one window and, with `normal`, its `J^T J` (full) and `J^T e`.
     fn window(&self, params: &[f64], w: Window, normal: bool) -> Option<Normal> {
         let m = self.model;
         let (nx, ny, np) = (m.n_states(), m.n_outputs(), m.n_params());
         let record = &self.records[w.record];
-        let setup = m.setup(params, record.fs, normal)?;
+        if !normal {
+            let mut sse = 0.0;
+            run(m, params, record, w.start, w.end, |n, y| {
+                for (k, v) in y.iter().enumerate() {
+                    let e = record.y[k][n] - v;
+                    sse += e * e;
+                }
+            })?;
+            return sse.is_finite().then_some((sse, Vec::new(), Vec::new()));
+        }
+        let setup = m.setup(params, record.fs, true)?;
         let mut x = vec![0.0; nx];
         let mut next = vec![0.0; nx];
         let mut u = vec![0.0; m.n_inputs()];
         let mut y = vec![0.0; ny];
         let mut sse = 0.0;
         let mut scratch = Scratch::default();
-        if !normal {
-            m.initial(&setup, params, &record.u, &record.y, w.start, &mut x, None);
-            for n in w.start..w.end {
-                m.output(params, &x, &mut y, None);
-                for (k, v) in y.iter().enumerate() {
-                    let e = record.y[k][n] - v;
-                    sse += e * e;
-                }
-                gather(&record.u, n, &mut u);
-                m.step(&setup, params, &x, &u, &mut next, None, &mut scratch);
-                if !next.iter().all(|v| v.is_finite() && v.abs() < DIVERGED) {
-                    return None;
-                }
-                std::mem::swap(&mut x, &mut next);
-            }
-            return sse.is_finite().then_some((sse, Vec::new(), Vec::new()));
-        }
         let mut s = vec![0.0; nx * np];
         let mut s_next = vec![0.0; nx * np];
         let (mut fx, mut fp) = (vec![0.0; nx * nx], vec![0.0; nx * np]);
         let (mut hx, mut hp) = (vec![0.0; ny * nx], vec![0.0; ny * np]);
         let mut jtj = vec![0.0; np * np];
         let mut jte = vec![0.0; np];
-        // Jacobian rows (`dy/dp` per scored output), column-major `np x BLOCK`.
-        let mut rows = vec![0.0; np * BLOCK];
+        // Jacobian rows (`dy/dp` per scored output), column-major `np x block`.
+        let block = BLOCK.min((w.end - w.start) * ny);
+        let mut rows = vec![0.0; np * block];
         let mut filled = 0;
         m.initial(
             &setup,
@@ -279,7 +300,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
             Some(&mut s),
         );
         for n in w.start..w.end {
-            m.output(params, &x, &mut y, Some((&mut hx, &mut hp)));
+            m.output(params, &x, &mut y, Some((&mut hx, &mut hp)), &mut scratch);
             for k in 0..ny {
                 let e = record.y[k][n] - y[k];
                 sse += e * e;
@@ -296,7 +317,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
                     *g += r * e;
                 }
                 filled += 1;
-                if filled == BLOCK {
+                if filled == block {
                     fold(&mut jtj, &rows, np, filled);
                     filled = 0;
                 }
@@ -311,7 +332,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
                 Some((&mut fx, &mut fp)),
                 &mut scratch,
             );
-            if !next.iter().all(|v| v.is_finite() && v.abs() < DIVERGED) {
+            if !bounded(&next) {
                 return None;
             }
             // S(n+1) = F_x S(n) + F_p.
@@ -342,7 +363,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
     }
 }
 
-/// `jtj += R R^T` for the first `filled` columns of `rows` (`np x BLOCK`, column-major),
+/// `jtj += R R^T` for the first `filled` columns of `rows` (`np x filled`, column-major),
 /// the lower triangle only (column-major; [`mirror`] completes it once at the end).
 fn fold(jtj: &mut [f64], rows: &[f64], np: usize, filled: usize) {
     if filled == 0 {

@@ -210,14 +210,7 @@ impl NeuralSs {
     /// observer canonical form with `order` states: `x_1 = y`,
     /// `x_j(n+1) = a_j x_1(n) + x_{j+1}(n) + sum_c b_{c,j} u_c(n)`. The state `x_j(n)` is
     /// `sum_{i>=j} a_i y(n+j-1-i) + b_i u(n+j-1-i)`, plus `d` for `j = 1`: the encoder.
-    /// Writes `A, B, b, C, E, e` of `params`; the network's weights are left as they are.
-    pub fn write_canonical(
-        &self,
-        a: &[f64],
-        b: &[Vec<f64>],
-        d: f64,
-        params: &mut [f64],
-    ) -> Result<()> {
+    pub(crate) fn canonical(&self, a: &[f64], b: &[Vec<f64>], d: f64) -> Result<LinearStart> {
         let l = self.layout;
         if l.ny != 1 || a.len() != l.nx || b.len() != l.nu || b.iter().any(|c| c.len() != l.nx) {
             return Err(CoreError::setting(
@@ -231,28 +224,47 @@ impl NeuralSs {
                 format!("the encoder needs at least {} lags, one per state", l.nx),
             ));
         }
-        params[..l.net].fill(0.0);
         let w = l.encoder_width();
+        let mut start = LinearStart {
+            a: vec![0.0; l.nx * l.nx],
+            b: vec![0.0; l.nx * l.nu],
+            bias: vec![0.0; l.nx],
+            c: vec![0.0; l.nx],
+            e: vec![0.0; l.nx * w],
+            e_bias: vec![0.0; l.nx],
+        };
         for j in 0..l.nx {
-            params[l.a + j * l.nx] = a[j];
+            start.a[j * l.nx] = a[j];
             if j + 1 < l.nx {
-                params[l.a + j * l.nx + j + 1] = 1.0;
+                start.a[j * l.nx + j + 1] = 1.0;
             }
             for (c, bc) in b.iter().enumerate() {
-                params[l.b + j * l.nu + c] = bc[j];
+                start.b[j * l.nu + c] = bc[j];
             }
             // Lag m (1-based) of y and u_c carries a_{m+j} and b_{c, m+j} (0-based j).
             for m in 1..=l.nx - j {
-                params[l.e + j * w + (m - 1)] = a[m + j - 1];
+                start.e[j * w + (m - 1)] = a[m + j - 1];
                 for (c, bc) in b.iter().enumerate() {
-                    params[l.e + j * w + l.lags * (1 + c) + (m - 1)] = bc[m + j - 1];
+                    start.e[j * w + l.lags * (1 + c) + (m - 1)] = bc[m + j - 1];
                 }
             }
         }
-        params[l.bias] = d;
-        params[l.e_bias] = d;
-        params[l.c] = 1.0;
-        Ok(())
+        start.bias[0] = d;
+        start.e_bias[0] = d;
+        start.c[0] = 1.0;
+        Ok(start)
+    }
+
+    /// Writes the [`NeuralSs::canonical`] start into `A, B, b, C, E, e` of `params`; the
+    /// networks' weights are left as they are.
+    pub fn write_canonical(
+        &self,
+        a: &[f64],
+        b: &[Vec<f64>],
+        d: f64,
+        params: &mut [f64],
+    ) -> Result<()> {
+        self.write_linear(&self.canonical(a, b, d)?, params)
     }
 
     /// Writes the linear part and encoder of a realisation ([`super::subspace::realise`])
@@ -355,17 +367,13 @@ impl NeuralSs {
                 out
             }
         };
-        let outputs = scaled
-            .into_iter()
-            .zip(&self.spec.output_scaling)
-            .zip(ds.outputs())
-            .map(|((ch, s), meas)| {
-                let mut out = meas.data[..first].to_vec();
-                out.extend(ch.iter().map(|&v| s.invert(v)));
-                out
-            })
-            .collect();
-        Ok(Prediction { outputs, first })
+        let predicted = scaled.iter().map(|ch| &ch[..]);
+        Ok(Prediction::unscaled(
+            ds,
+            first,
+            predicted,
+            &self.spec.output_scaling,
+        ))
     }
 }
 
@@ -471,18 +479,19 @@ impl StateModel for NeuralSs {
         x: &[f64],
         y: &mut [f64],
         jac: Option<(&mut [f64], &mut [f64])>,
+        scratch: &mut Scratch,
     ) {
         let l = self.layout;
         for (k, yk) in y.iter_mut().enumerate() {
             *yk = net::dot(&params[l.c + k * l.nx..l.c + (k + 1) * l.nx], x);
         }
-        let mut acts = Vec::new();
-        if let Some(t) = &self.spec.output_topology {
-            acts.resize(t.n_neurons(), 0.0);
-            net::forward(t, &params[l.out_net..], x, &mut acts);
-            let at = t.n_neurons() - l.ny;
-            for (k, yk) in y.iter_mut().enumerate() {
-                *yk += acts[at + k];
+        let output_net = self.spec.output_topology.as_ref();
+        let neurons = output_net.map_or(0, Topology::n_neurons);
+        let [acts, delta, dx, _] = scratch.take([neurons, neurons, l.nx, 0]);
+        if let Some(t) = output_net {
+            net::forward(t, &params[l.out_net..], x, acts);
+            for (yk, a) in y.iter_mut().zip(&acts[neurons - l.ny..]) {
+                *yk += a;
             }
         }
         let Some((hx, hp)) = jac else {
@@ -493,14 +502,12 @@ impl StateModel for NeuralSs {
         for k in 0..l.ny {
             hp[k * l.len + l.c + k * l.nx..k * l.len + l.c + (k + 1) * l.nx].copy_from_slice(x);
         }
-        if let Some(t) = &self.spec.output_topology {
-            let mut delta = vec![0.0; t.n_neurons()];
-            let mut dx = vec![0.0; l.nx];
+        if let Some(t) = output_net {
             for k in 0..l.ny {
                 let row = &mut hp[k * l.len + l.out_net..(k + 1) * l.len];
-                net::output_gradient(t, &params[l.out_net..], x, &acts, k, &mut delta, row);
-                net::input_gradient(t, &params[l.out_net..], &delta, &mut dx);
-                for (h, d) in hx[k * l.nx..(k + 1) * l.nx].iter_mut().zip(&dx) {
+                net::output_gradient(t, &params[l.out_net..], x, acts, k, delta, row);
+                net::input_gradient(t, &params[l.out_net..], delta, dx);
+                for (h, d) in hx[k * l.nx..(k + 1) * l.nx].iter_mut().zip(dx.iter()) {
                     *h += d;
                 }
             }

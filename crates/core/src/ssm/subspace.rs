@@ -122,12 +122,12 @@ pub fn realise(
     s: RealisationSettings,
 ) -> Result<LinearStart> {
     let nu = records[0].u.len();
-    let m = nu;
     let r = s.hankel.max(nx + 1);
     let (a_arx, b_arx, d) = arx(records, s.arx_lags.max(nx))?;
     let h = impulse_responses(&a_arx, &b_arx, 2 * r + 1);
-    let hankel =
-        |shift: usize| Mat::<f64>::from_fn(r, r * m, |i, col| h[i + col / m + 1 + shift][col % m]);
+    let hankel = |shift: usize| {
+        Mat::<f64>::from_fn(r, r * nu, |i, col| h[i + col / nu + 1 + shift][col % nu])
+    };
     let (h0, h1) = (hankel(0), hankel(1));
     let svd = h0
         .thin_svd()
@@ -155,8 +155,8 @@ pub fn realise(
         .unwrap_or(0.0);
     let c_norm2: f64 = (0..nx).map(|k| c[(0, k)] * c[(0, k)]).sum();
     let x_rest: Vec<f64> = (0..nx).map(|k| c[(0, k)] * y_rest / c_norm2).collect();
-    let bm = Mat::<f64>::from_fn(nx, m + 1, |i, j| {
-        if j < m {
+    let bm = Mat::<f64>::from_fn(nx, nu + 1, |i, j| {
+        if j < nu {
             sqrt[i] * v1[(j, i)]
         } else {
             x_rest[i] - (0..nx).map(|k| a[(i, k)] * x_rest[k]).sum::<f64>()
@@ -196,17 +196,19 @@ fn encoder(a: &Mat<f64>, b: &Mat<f64>, c: &Mat<f64>, lags: usize) -> Result<(Vec
     for i in 0..lags {
         powers.push(a * &powers[i]);
     }
-    // O_L (L x nx): row t is C A^t. T (L x L m): y(t) gets C A^(t-1-j) B from input time j < t.
-    let o = Mat::<f64>::from_fn(lags, nx, |t, k| (c * &powers[t])[(0, k)]);
-    let mut toeplitz = Mat::<f64>::zeros(lags, lags * m);
-    for t in 0..lags {
-        for j in 0..t {
-            let g = c * &powers[t - 1 - j] * b;
-            for q in 0..m {
-                toeplitz[(t, j * m + q)] = g[(0, q)];
-            }
+    // O_L (L x nx): row t is C A^t. T (L x L m): y(t) gets the Markov block C A^(t-1-j) B
+    // from input time j < t.
+    let observed: Vec<Mat<f64>> = powers[..lags].iter().map(|p| c * p).collect();
+    let markov: Vec<Mat<f64>> = observed.iter().map(|ca| ca * b).collect();
+    let o = Mat::<f64>::from_fn(lags, nx, |t, k| observed[t][(0, k)]);
+    let toeplitz = Mat::<f64>::from_fn(lags, lags * m, |t, col| {
+        let j = col / m;
+        if j < t {
+            markov[t - 1 - j][(0, col % m)]
+        } else {
+            0.0
         }
-    }
+    });
     // Left inverse of O_L by its normal equations (nx x nx, well conditioned for a balanced
     // realisation seen over at least nx samples).
     let oto = o.transpose() * &o;

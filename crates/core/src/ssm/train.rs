@@ -12,7 +12,7 @@ use crate::plant::fit::{self, FitParam, FitSettings};
 use crate::plant::linear::{rest_state, Discrete};
 use crate::plant::GimbalParams;
 use crate::rng::seeded;
-use crate::scaling::MinMax;
+use crate::scaling::{fit_channels, MinMax};
 use crate::structure::StructureKind;
 use crate::train::{
     self, Algorithm, Control, Damping, EpochRecord, LeastSquares, LmSettings, Phase, Progress,
@@ -142,16 +142,6 @@ pub enum LinearStartKind {
     OutputError,
 }
 
-/// The linear start before the records are scaled.
-enum Linear {
-    Canonical {
-        a: Vec<f64>,
-        b: Vec<Vec<f64>>,
-        d: f64,
-    },
-    Realise,
-}
-
 /// ARX lags and Hankel rows of the subspace start: 20 lags resolve the twin's and the
 /// benchmarks' dynamics; 300 rows see 120 ms of the twin's response, which is rank-revealing
 /// for its few states, at an SVD of 300 x 600 per input.
@@ -194,6 +184,16 @@ fn check_gimbal_records(data: &[&Dataset], validation: &[&Dataset]) -> Result<()
         Ok(())
     } else {
         check_records(validation, 1, 1)
+    }
+}
+
+fn check_horizons(horizons: &[usize]) -> Result<()> {
+    match horizons.iter().find(|&&h| h == 0) {
+        Some(h) => Err(CoreError::setting(
+            "horizons",
+            format!("a horizon of {h} samples"),
+        )),
+        None => Ok(()),
     }
 }
 
@@ -271,14 +271,6 @@ fn best_trial(trials: &[TrialReport]) -> usize {
     (0..trials.len())
         .min_by(|&a, &b| score(&trials[a]).total_cmp(&score(&trials[b])))
         .unwrap_or(0)
-}
-
-fn physical(ds: &Dataset) -> SimRecord {
-    SimRecord {
-        u: vec![ds.inputs()[0].data.clone()],
-        y: vec![ds.outputs()[0].data.clone()],
-        fs: ds.fs(),
-    }
 }
 
 /// Trains a hybrid model on records that start at rest (one input in V, one rate output in
@@ -387,8 +379,9 @@ fn run_hybrid(
     s: &HybridSettings,
     observer: &mut dyn FnMut(&Progress) -> Control,
 ) -> Result<SsOutcome<Hybrid>> {
-    let records: Vec<SimRecord> = data.iter().map(|d| physical(d)).collect();
-    let val_records: Vec<SimRecord> = validation.iter().map(|d| physical(d)).collect();
+    check_horizons(&s.horizons)?;
+    let records: Vec<SimRecord> = data.iter().map(|d| SimRecord::of(d)).collect();
+    let val_records: Vec<SimRecord> = validation.iter().map(|d| SimRecord::of(d)).collect();
     let schedule = Schedule {
         horizons: &s.horizons,
         label: "first {h} samples",
@@ -499,10 +492,10 @@ fn hidden_activations(hidden: &[usize]) -> Vec<Activation> {
     a
 }
 
-/// Trains a neural state-space model (one output; any number of inputs): a linear
-/// output-error model of order `states` first (ARX, then its simulation error), written
-/// in observer canonical form with its exact encoder; then the network and everything
-/// else on windows of each horizon, then on the whole records.
+/// Trains a neural state-space model (one output; any number of inputs): its linear part
+/// and encoder start as `s.linear_start` says (a balanced realisation, or an output-error
+/// model in observer canonical form), the networks at zero output; then everything trains
+/// on windows of each horizon, then on the whole records.
 pub fn train_neural_ss(
     data: &[&Dataset],
     validation: &[&Dataset],
@@ -540,12 +533,7 @@ pub fn train_neural_ss(
             ),
         ));
     }
-    if let Some(h) = s.horizons.iter().find(|&&h| h == 0) {
-        return Err(CoreError::setting(
-            "horizons",
-            format!("a horizon of {h} samples"),
-        ));
-    }
+    check_horizons(&s.horizons)?;
     let first = s.encoder_lags.max(s.skip);
     if let Some(d) = data.iter().find(|d| d.len() <= first + s.states) {
         return Err(CoreError::InvalidData(format!(
@@ -557,7 +545,7 @@ pub fn train_neural_ss(
     }
     // The linear start: an output-error model through the network trainer (no hidden
     // layer) in canonical form, or a balanced realisation of a long ARX model.
-    let (scaling, linear, earlier) = match s.linear_start {
+    let (scaling, oe, earlier) = match s.linear_start {
         LinearStartKind::OutputError => {
             let lags: Vec<usize> = (1..=s.states).collect();
             let mut oe = TrainSettings::thesis(StructureKind::Narx, 0, lags.clone(), lags);
@@ -569,11 +557,13 @@ pub fn train_neural_ss(
             let fitted = train::train(&checked, data, &mut |p| observer(p))?;
             let w = fitted.model.params();
             let k = s.states;
-            let canonical = Linear::Canonical {
-                a: w[nu * k..(nu + 1) * k].to_vec(),
-                b: (0..nu).map(|c| w[c * k..(c + 1) * k].to_vec()).collect(),
-                d: w[(nu + 1) * k],
-            };
+            let coefficients = (
+                w[nu * k..(nu + 1) * k].to_vec(),
+                (0..nu)
+                    .map(|c| w[c * k..(c + 1) * k].to_vec())
+                    .collect::<Vec<_>>(),
+                w[(nu + 1) * k],
+            );
             let t = &fitted.trials[fitted.best];
             let mut phases = t.phases.clone();
             phases.push(Phase {
@@ -587,18 +577,9 @@ pub fn train_neural_ss(
                 fitted.model.input_scaling().to_vec(),
                 fitted.model.output_scaling().to_vec(),
             );
-            (scaling, canonical, phases)
+            (scaling, Some(coefficients), phases)
         }
-        LinearStartKind::Subspace => {
-            let fit_channel = |pick: &dyn Fn(&Dataset) -> &[crate::dataset::Channel], c: usize| {
-                MinMax::fit(data.iter().flat_map(|d| pick(d)[c].data.iter()))
-            };
-            let scaling = (
-                (0..nu).map(|c| fit_channel(&|d| d.inputs(), c)).collect(),
-                vec![fit_channel(&|d| d.outputs(), 0)],
-            );
-            (scaling, Linear::Realise, Vec::new())
-        }
+        LinearStartKind::Subspace => (fit_channels(data), None, Vec::new()),
     };
     let topology = Topology::new(
         s.states + nu,
@@ -632,14 +613,9 @@ pub fn train_neural_ss(
     let template = shell(vec![0.0; n_linear + topology.n_params() + n_output])?;
     let records: Vec<SimRecord> = data.iter().map(|d| template.scaled(d)).collect();
     let val_records: Vec<SimRecord> = validation.iter().map(|d| template.scaled(d)).collect();
-    let realised = match linear {
-        Linear::Realise => Some(super::subspace::realise(
-            &records,
-            s.states,
-            s.encoder_lags,
-            REALISATION,
-        )?),
-        Linear::Canonical { .. } => None,
+    let linear = match &oe {
+        Some((a, b, d)) => template.canonical(a, b, *d)?,
+        None => super::subspace::realise(&records, s.states, s.encoder_lags, REALISATION)?,
     };
     let starts = (0..s.trials)
         .map(|trial| {
@@ -649,13 +625,7 @@ pub fn train_neural_ss(
             if let Some(t) = &output_topology {
                 params.extend(residual_network(t, seed.wrapping_add(1 << 32)));
             }
-            match (&linear, &realised) {
-                (Linear::Canonical { a, b, d }, _) => {
-                    template.write_canonical(a, b, *d, &mut params)?
-                }
-                (Linear::Realise, Some(r)) => template.write_linear(r, &mut params)?,
-                (Linear::Realise, None) => unreachable!("realised above"),
-            }
+            template.write_linear(&linear, &mut params)?;
             Ok((seed, template.with_params(params)?))
         })
         .collect::<Result<Vec<_>>>()?;

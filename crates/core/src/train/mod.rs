@@ -13,7 +13,7 @@ use crate::error::{CoreError, Result};
 use crate::model::{scale_all, NeuralModel};
 use crate::net::{Activation, Topology};
 use crate::rng::seeded;
-use crate::scaling::MinMax;
+use crate::scaling::fit_channels;
 use crate::structure::{Structure, StructureKind};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
@@ -511,19 +511,7 @@ pub fn train_validated(
             )));
         }
     }
-    let fit = |pick: &dyn Fn(&Dataset) -> Vec<&[f64]>, count: usize| -> Vec<MinMax> {
-        (0..count)
-            .map(|c| MinMax::fit(data.iter().flat_map(|ds| pick(ds)[c].iter())))
-            .collect()
-    };
-    let input_scaling = fit(
-        &|ds| ds.inputs().iter().map(|c| &c.data[..]).collect(),
-        structure.n_inputs(),
-    );
-    let output_scaling = fit(
-        &|ds| ds.outputs().iter().map(|c| &c.data[..]).collect(),
-        structure.n_outputs(),
-    );
+    let (input_scaling, output_scaling) = fit_channels(data);
     let scale = |sets: &[&Dataset]| -> Vec<ScaledRecord> {
         sets.iter()
             .map(|ds| {
