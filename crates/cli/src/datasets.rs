@@ -4,7 +4,7 @@ use crate::plant::{write_run, PlantSel};
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
-use sysid_core::plant::datasets::{thesis_sets, FS};
+use sysid_core::gimbal::datasets::{thesis_sets, FS};
 
 #[derive(Args, Debug)]
 pub struct DatasetsArgs {

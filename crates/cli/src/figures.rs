@@ -7,8 +7,8 @@
 
 use anyhow::{bail, ensure, Result};
 use std::path::Path;
-use sysid_core::plant::GimbalParams;
-use sysid_core::train::{EpochRecord, TrialReport};
+use sysid_core::gimbal::GimbalParams;
+use sysid_core::optim::{EpochRecord, TrialReport};
 use sysid_core::validate::residual_tests;
 use sysid_core::{
     empirical_tf, physics_response, Channel, Dataset, FrequencyResponse, Mode, Model, Prediction,

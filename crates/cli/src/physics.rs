@@ -5,11 +5,11 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use serde_json::json;
 use std::path::{Path, PathBuf};
-use sysid_core::plant::identify::{
+use sysid_core::gimbal::identify::{
     damping_from_decrement, identify_step, spring_from_torque_angle, Motion, SpringFit,
     StepIdentification, StepOptions,
 };
-use sysid_core::plant::{GimbalParams, IN_LB};
+use sysid_core::gimbal::{GimbalParams, IN_LB};
 use sysid_io::{read_dataset, ColumnSel, IoError, Loaded, ReadOptions};
 
 #[derive(Args, Debug)]

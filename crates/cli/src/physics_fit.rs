@@ -5,8 +5,8 @@ use crate::eval::print_metrics;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::path::PathBuf;
-use sysid_core::plant::fit::{fit, FitParam, FitSettings};
-use sysid_core::plant::{GimbalParams, PhysicsModel, IN_LB};
+use sysid_core::gimbal::greybox::{fit, FitParam, FitSettings};
+use sysid_core::gimbal::{GimbalParams, PhysicsModel, IN_LB};
 use sysid_core::{Mode, Model};
 use sysid_io::{ModelFile, PhysicsFit};
 
@@ -67,7 +67,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
     let settings = FitSettings {
         free,
         init: args.init,
-        stop: sysid_core::train::StopRules {
+        stop: sysid_core::optim::StopRules {
             epochs: args.epochs,
             ..FitSettings::default().stop
         },

@@ -5,7 +5,7 @@ use crate::data_args::check_output_path;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
-use sysid_core::plant::{simulate, Twin, TwinParams, TwinRun};
+use sysid_core::gimbal::{simulate, Twin, TwinParams, TwinRun};
 use sysid_io::{read_dataset, read_plant_file, ColumnSel, ReadOptions};
 
 #[derive(Args, Debug)]

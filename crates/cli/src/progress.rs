@@ -2,7 +2,7 @@
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
-use sysid_core::train::{Control, Progress};
+use sysid_core::optim::{Control, Progress};
 
 pub struct TrainBar {
     bar: ProgressBar,

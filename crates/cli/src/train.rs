@@ -6,10 +6,10 @@ use crate::progress::TrainBar;
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
-use sysid_core::structure::parse_lags;
-use sysid_core::train::{
-    self, Algorithm, Damping, FreeRunStart, GdmSettings, LmSettings, RpropSettings, StopRules,
-    TrainMode, TrainSettings, TrialReport,
+use sysid_core::narx::parse_lags;
+use sysid_core::narx::{self, FreeRunStart, TrainMode, TrainSettings};
+use sysid_core::optim::{
+    Algorithm, Damping, GdmSettings, LmSettings, RpropSettings, StopRules, TrialReport,
 };
 use sysid_core::{Activation, Mode, StructureKind};
 use sysid_io::{ModelFile, Training};
@@ -258,7 +258,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let datasets: Vec<_> = records.iter().map(|r| &r.dataset).collect();
     let val: Vec<_> = validation.iter().map(|r| &r.dataset).collect();
     let mut bar = TrainBar::new(args.quiet);
-    let outcome = train::train_validated(&checked, &datasets, &val, &mut |p| bar.observe(p));
+    let outcome = narx::train_validated(&checked, &datasets, &val, &mut |p| bar.observe(p));
     bar.finish();
     let outcome = outcome?;
     let s = checked.structure();

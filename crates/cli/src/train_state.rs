@@ -8,11 +8,10 @@ use crate::progress::TrainBar;
 use crate::train::{check_records, parse_decay, print_trials, TrainArgs};
 use anyhow::{bail, ensure, Result};
 use clap::Args;
-use sysid_core::plant::fit::FitParam;
-use sysid_core::ssm::{
-    self, Feature, HybridSettings, LinearStartKind, NeuralSsSettings, SsOutcome,
-};
-use sysid_core::train::TrialReport;
+use sysid_core::gimbal::greybox::FitParam;
+use sysid_core::gimbal::{Feature, HybridSettings};
+use sysid_core::optim::TrialReport;
+use sysid_core::ssm::{self, LinearStartKind, NeuralSsSettings, SsOutcome};
 use sysid_core::{Dataset, Mode, Model};
 use sysid_io::{ModelFile, StateSettings, StateTraining};
 
@@ -165,13 +164,23 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 trials: args.trials,
                 seed: args.seed,
             };
-            let mut observe = |p: &sysid_core::train::Progress| bar.observe(p);
+            let mut observe = |p: &sysid_core::optim::Progress| bar.observe(p);
             let out = match &args.state.from {
-                None => ssm::train_hybrid(&start, &data_refs, &val_refs, &settings, &mut observe),
+                None => sysid_core::gimbal::train_hybrid(
+                    &start,
+                    &data_refs,
+                    &val_refs,
+                    &settings,
+                    &mut observe,
+                ),
                 Some(path) => match ModelFile::load(path)?.model {
-                    Model::Hybrid(h) => {
-                        ssm::continue_hybrid(&h, &data_refs, &val_refs, &settings, &mut observe)
-                    }
+                    Model::Hybrid(h) => sysid_core::gimbal::continue_hybrid(
+                        &h,
+                        &data_refs,
+                        &val_refs,
+                        &settings,
+                        &mut observe,
+                    ),
                     _ => bail!("--from {}: not a hybrid model file", path.display()),
                 },
             };

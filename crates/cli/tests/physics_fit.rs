@@ -1,8 +1,8 @@
 //! `physics fit` end to end: fit, save, evaluate like any model.
 
 use std::process::Command;
-use sysid_core::plant::linear::{rest_state, Discrete};
-use sysid_core::plant::GimbalParams;
+use sysid_core::gimbal::linear::{rest_state, Discrete};
+use sysid_core::gimbal::GimbalParams;
 use sysid_core::rng::{gaussian, seeded};
 use sysid_core::signal::{RandomSteps, SignalSpec};
 use sysid_io::ModelFile;

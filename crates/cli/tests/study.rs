@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use serde_json::Value;
 use std::path::Path;
-use sysid_core::plant::datasets::NAMES as SETS;
+use sysid_core::gimbal::datasets::NAMES as SETS;
 use tempfile::TempDir;
 
 /// The Markdown tables of `md`, each as rows of trimmed cells (header first, the `---` line

@@ -14,7 +14,7 @@ mod problems;
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use problems::{free_run_case, series_parallel_case, Counting};
 use std::hint::black_box;
-use sysid_core::train::{self, Algorithm, Control, LeastSquares, LmSettings, StopRules};
+use sysid_core::optim::{self, Algorithm, Control, LeastSquares, LmSettings, StopRules};
 
 const SAMPLES: usize = 30_000;
 
@@ -53,7 +53,7 @@ fn bench(c: &mut Criterion) {
         b.iter_batched(
             || params.clone(),
             |w| {
-                train::run(
+                optim::run(
                     &problem,
                     w,
                     &Algorithm::Lm(LmSettings::default()),
@@ -68,7 +68,7 @@ fn bench(c: &mut Criterion) {
     group.finish();
     let counting = Counting::new(&problem);
     let lm = Algorithm::Lm(LmSettings::default());
-    train::run(&counting, params.clone(), &lm, &rules, &mut |_| {
+    optim::run(&counting, params.clone(), &lm, &rules, &mut |_| {
         Control::Continue
     })
     .unwrap();

@@ -15,11 +15,11 @@ use problems::{free_run_case, series_parallel_case, Case, Counting};
 use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
+use sysid_core::gimbal::{datasets::FS, simulate, TwinParams};
+use sysid_core::narx::{self, TrainSettings};
 use sysid_core::net;
-use sysid_core::plant::{datasets::FS, simulate, TwinParams};
-use sysid_core::train::{
+use sysid_core::optim::{
     self, Algorithm, Control, Damping, LeastSquares, LmSettings, RunOutcome, StopRules,
-    TrainSettings,
 };
 use sysid_core::{Dataset, Mode, NeuralModel, StructureKind};
 
@@ -62,7 +62,7 @@ fn run(
         min_grad: 0.0,
         ..StopRules::default()
     };
-    train::run(problem, case.params.clone(), algorithm, &rules, &mut |_| {
+    optim::run(problem, case.params.clone(), algorithm, &rules, &mut |_| {
         Control::Continue
     })
     .unwrap()
@@ -449,7 +449,7 @@ fn inference_rows(t: &mut Table) {
     let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 2, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 50;
     let checked = settings.check(1, 1).unwrap();
-    let model = train::train(&checked, &[&ds(&train_case)], &mut |_| Control::Continue)
+    let model = narx::train(&checked, &[&ds(&train_case)], &mut |_| Control::Continue)
         .unwrap()
         .model;
     // Another seed's record: data the model was not trained on.

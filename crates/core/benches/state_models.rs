@@ -5,10 +5,11 @@
 //! `cargo bench -p sysid-core --bench state_models`. Prints medians over repeats.
 
 use std::time::Instant;
-use sysid_core::plant::datasets::{thesis_sets, FS};
-use sysid_core::plant::{GimbalParams, TwinParams};
-use sysid_core::ssm::{train_hybrid, HybridSettings, SimRecord, Simulation};
-use sysid_core::train::{Control, LeastSquares, StopRules};
+use sysid_core::gimbal::datasets::{thesis_sets, FS};
+use sysid_core::gimbal::{train_hybrid, HybridSettings};
+use sysid_core::gimbal::{GimbalParams, TwinParams};
+use sysid_core::optim::{Control, LeastSquares, StopRules};
+use sysid_core::ssm::{SimRecord, Simulation};
 use sysid_core::Dataset;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -83,10 +84,10 @@ fn main() {
         ..StopRules::default()
     };
     let t = Instant::now();
-    let run = sysid_core::train::run(
+    let run = sysid_core::optim::run(
         &problem,
         p.clone(),
-        &sysid_core::train::Algorithm::Lm(settings.lm),
+        &sysid_core::optim::Algorithm::Lm(settings.lm),
         &rules,
         &mut |_| Control::Continue,
     )

@@ -12,8 +12,8 @@ mod sets;
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 use std::time::Instant;
-use sysid_core::plant::datasets::{thesis_sets, FS};
-use sysid_core::plant::{simulate, TwinParams};
+use sysid_core::gimbal::datasets::{thesis_sets, FS};
+use sysid_core::gimbal::{simulate, TwinParams};
 
 fn bench(c: &mut Criterion) {
     let p = TwinParams::default();

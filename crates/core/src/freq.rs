@@ -6,8 +6,8 @@
 //! resonance shows as a 180 degree drop rather than a jump back by 360.
 
 use crate::error::{positive, CoreError, Result};
-use crate::plant::linear::{Discrete, N_STATES, OUTPUT};
-use crate::plant::GimbalParams;
+use crate::gimbal::linear::{Discrete, N_STATES, OUTPUT};
+use crate::gimbal::GimbalParams;
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat};
 use realfft::RealFftPlanner;
@@ -307,7 +307,7 @@ mod tests {
         let u: Vec<f64> = (0..n)
             .map(|i| amp * (TAU * f * i as f64 / fs).sin())
             .collect();
-        let rest = crate::plant::linear::rest_state(&p);
+        let rest = crate::gimbal::linear::rest_state(&p);
         let states = Discrete::new(&p, fs).simulate(rest, &u);
         let tail = (3.0 * fs) as usize;
         let (mut s, mut c) = (0.0, 0.0);

@@ -67,3 +67,14 @@ impl MinMax {
         self.min.is_finite() && self.max.is_finite() && self.min <= self.max
     }
 }
+
+/// Scales every channel with its scaling.
+pub(crate) fn scale_all<'a>(
+    channels: impl Iterator<Item = &'a [f64]>,
+    scaling: &[MinMax],
+) -> Vec<Vec<f64>> {
+    channels
+        .zip(scaling)
+        .map(|(ch, s)| ch.iter().map(|&v| s.apply(v)).collect())
+        .collect()
+}

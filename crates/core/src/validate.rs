@@ -37,7 +37,8 @@
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
 use crate::metrics::Metrics;
-use crate::model::{Mode, Model};
+use crate::model::Model;
+use crate::prediction::Mode;
 use serde::{Deserialize, Serialize};
 
 /// Two-sided 99 % normal quantile z_0.995: the half-width of the correlation bands times

@@ -1,8 +1,9 @@
 //! Metrics, modes and the initialisation window.
 
 use rand::RngExt;
+use sysid_core::narx::{self, TrainSettings};
+use sysid_core::optim::Control;
 use sysid_core::rng::seeded;
-use sysid_core::train::{self, Control, TrainSettings};
 use sysid_core::{Channel, Dataset, Metrics, Mode, StructureKind};
 
 #[test]
@@ -67,7 +68,7 @@ fn mimo_narx_sp_trains_and_evaluates_per_output() {
     s.stop.epochs = 100;
     let checked = s.check(2, 2).unwrap();
     assert_eq!(checked.topology().n_inputs(), 2 * 2 + 2);
-    let out = train::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
+    let out = narx::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
     let m = out.model.evaluate(&ds, Mode::OneStep, 0).unwrap();
     assert_eq!(m.len(), 2);
     assert!(m.iter().all(|m| m.r2 > 0.999), "{m:?}");
@@ -88,7 +89,7 @@ fn initialisation_window_is_not_scored_and_sets_the_state() {
     let ds = Dataset::siso("init", 1.0, u, y.clone()).unwrap();
     let mut s = TrainSettings::thesis(StructureKind::Narx, 3, vec![0, 1, 2], vec![1, 2]);
     s.stop.epochs = 10;
-    let model = train::train(&s.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue)
+    let model = narx::train(&s.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue)
         .unwrap()
         .model;
     let p = model.predict(&ds, Mode::FreeRun, 50).unwrap();

@@ -4,13 +4,11 @@ mod common;
 
 use common::{normal_from_columns, rel_err};
 use rand::RngExt;
+use sysid_core::narx::{self, FreeRun, FreeRunStart, TrainMode, TrainSettings};
+use sysid_core::narx::{Structure, StructureKind};
 use sysid_core::net::{forward, Activation, Topology};
+use sysid_core::optim::{self, Algorithm, Control, Damping, LeastSquares, LmSettings, StopRules};
 use sysid_core::rng::seeded;
-use sysid_core::structure::{Structure, StructureKind};
-use sysid_core::train::{
-    self, Algorithm, Control, Damping, FreeRun, FreeRunStart, LeastSquares, LmSettings, StopRules,
-    TrainMode, TrainSettings,
-};
 use sysid_core::{Dataset, Mode};
 
 fn structure() -> Structure {
@@ -133,7 +131,7 @@ fn teacher_student_in_free_run_mode() {
     let mut reached = 0;
     for seed in [1, 2, 3] {
         let init = topo.init_params(&mut seeded(seed));
-        let out = train::run(
+        let out = optim::run(
             &problem,
             init,
             &Algorithm::Lm(LmSettings::default()),
@@ -160,7 +158,7 @@ fn teacher_student_in_free_run_mode() {
     let mut settings = TrainSettings::thesis(StructureKind::Narx, 2, vec![0, 1, 2], vec![1, 2]);
     settings.mode = TrainMode::FreeRun;
     settings.stop = rules;
-    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
@@ -181,12 +179,12 @@ fn free_run_training_beats_one_step_training_in_simulation_with_output_noise() {
     let truth = Dataset::siso("clean", 1.0, u, clean).unwrap();
     let mut settings = TrainSettings::thesis(StructureKind::Narx, 4, vec![0, 1], vec![1, 2]);
     settings.stop.epochs = 100;
-    let one = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let one = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
     settings.mode = TrainMode::FreeRun;
-    let free = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let free = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
@@ -247,7 +245,7 @@ fn a_horizon_of_one_is_one_step_prediction_and_a_long_one_the_free_run() {
     let y = teacher(&u);
     let records = vec![(vec![u.clone()], vec![y.clone()])];
     let params = topo.init_params(&mut seeded(6));
-    let one_step = sysid_core::train::SeriesParallel::new(&s, topo.clone(), &records).unwrap();
+    let one_step = sysid_core::narx::SeriesParallel::new(&s, topo.clone(), &records).unwrap();
     let h1 = FreeRun::windows(&s, topo.clone(), &records, 1).unwrap();
     assert_eq!(h1.n_residuals(), one_step.n_residuals());
     let (a, b) = (h1.sse(&params), one_step.sse(&params));
@@ -268,7 +266,7 @@ fn a_horizon_of_one_is_one_step_prediction_and_a_long_one_the_free_run() {
 /// unit circle) on broadband random steps, noise-free (with noise, the ARX start that the
 /// OE fit begins from is too biased at this sampling rate), with the ADC's quantisation.
 fn resonance(seconds: f64, seed: u64) -> Dataset {
-    use sysid_core::plant::{simulate, TwinParams};
+    use sysid_core::gimbal::{simulate, TwinParams};
     use sysid_core::signal::{HoldSpacing, RandomSteps, SignalSpec};
     let fs = 2500.0;
     let u = SignalSpec::RandomSteps(RandomSteps {
@@ -297,8 +295,7 @@ fn near_the_unit_circle_oe_needs_diagonal_damping_and_the_linear_start_only_impr
             damping,
             ..LmSettings::default()
         });
-        let out =
-            train::train(&s.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue).unwrap();
+        let out = narx::train(&s.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue).unwrap();
         out.model.evaluate(&ds, Mode::FreeRun, 0).unwrap()[0].r2
     };
     let (identity, diagonal) = (oe(Damping::Identity), oe(Damping::Diagonal));
@@ -315,7 +312,7 @@ fn near_the_unit_circle_oe_needs_diagonal_damping_and_the_linear_start_only_impr
         damping: Damping::Diagonal,
         ..LmSettings::default()
     });
-    let out = train::train(&s.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue).unwrap();
+    let out = narx::train(&s.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue).unwrap();
     let trial = &out.trials[0];
     let labels: Vec<&str> = trial.phases.iter().map(|p| p.label.as_str()).collect();
     assert_eq!(labels, ["linear one-step", "linear free-run"]);

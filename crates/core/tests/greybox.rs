@@ -1,8 +1,8 @@
 //! The grey-box fit recovers known physical parameters.
 
-use sysid_core::plant::fit::{fit, FitParam, FitSettings};
-use sysid_core::plant::linear::{rest_state, Discrete};
-use sysid_core::plant::GimbalParams;
+use sysid_core::gimbal::greybox::{fit, FitParam, FitSettings};
+use sysid_core::gimbal::linear::{rest_state, Discrete};
+use sysid_core::gimbal::GimbalParams;
 use sysid_core::rng::{gaussian, seeded};
 use sysid_core::signal::{RandomSteps, SignalSpec};
 use sysid_core::Dataset;

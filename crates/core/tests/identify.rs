@@ -1,12 +1,12 @@
 //! Classical identification (thesis ch. 5) on exact and noisy closed-form step responses, on
 //! the thesis's own numbers, and on bad data.
 
-use sysid_core::plant::identify::{
+use sysid_core::gimbal::identify::{
     angle_from_rate, damping_from_decrement, damping_from_peaks, detect_step, identify_step,
     inertia_from_damped_period, inertia_from_period, ringing, spring_from_torque_angle,
     torque_constant_from_steady_state, Motion, StepOptions,
 };
-use sysid_core::plant::IN_LB;
+use sysid_core::gimbal::IN_LB;
 use sysid_core::rng::{gaussian, seeded};
 use sysid_core::CoreError;
 

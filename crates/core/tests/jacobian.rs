@@ -4,10 +4,11 @@ mod common;
 
 use common::{normal_from_columns, rel_err};
 use rand::RngExt;
+use sysid_core::narx::SeriesParallel;
+use sysid_core::narx::{Structure, StructureKind};
 use sysid_core::net::{forward, output_gradient, Activation, Topology};
+use sysid_core::optim::LeastSquares;
 use sysid_core::rng::seeded;
-use sysid_core::structure::{Structure, StructureKind};
-use sysid_core::train::{LeastSquares, SeriesParallel};
 
 const ACTS: [Activation; 3] = [Activation::Linear, Activation::Logsig, Activation::Tanh];
 

@@ -1,7 +1,7 @@
 //! The traditional (LTI) model: exact discretisation and physical sanity.
 
-use sysid_core::plant::linear::{continuous, rest_state, Discrete, N_STATES};
-use sysid_core::plant::{GimbalParams, PhysicsModel};
+use sysid_core::gimbal::linear::{continuous, rest_state, Discrete, N_STATES};
+use sysid_core::gimbal::{GimbalParams, PhysicsModel};
 use sysid_core::{Dataset, Mode, Model};
 
 fn deriv(a: &[f64; 25], b: &[f64; 10], x: &[f64; N_STATES], u: f64) -> [f64; N_STATES] {

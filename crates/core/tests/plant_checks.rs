@@ -1,10 +1,10 @@
 //! The twin against the traditional model and the identification methods run on it.
 
-use sysid_core::plant::datasets::{spec, FS};
-use sysid_core::plant::fit::{fit, FitSettings};
-use sysid_core::plant::identify::{identify_step, spring_from_torque_angle, Motion, StepOptions};
-use sysid_core::plant::linear::{rest_state, Discrete};
-use sysid_core::plant::{simulate, torque_angle_test, GimbalParams, TwinParams};
+use sysid_core::gimbal::datasets::{spec, FS};
+use sysid_core::gimbal::greybox::{fit, FitSettings};
+use sysid_core::gimbal::identify::{identify_step, spring_from_torque_angle, Motion, StepOptions};
+use sysid_core::gimbal::linear::{rest_state, Discrete};
+use sysid_core::gimbal::{simulate, torque_angle_test, GimbalParams, TwinParams};
 use sysid_core::rng::{gaussian, seeded};
 use sysid_core::Dataset;
 

@@ -4,18 +4,19 @@
 mod common;
 
 use common::{normal_from_columns, rel_err};
-use sysid_core::model::Mode;
+use sysid_core::gimbal::greybox::FitParam;
+use sysid_core::gimbal::{train_hybrid, Feature, Hybrid, HybridSettings, HybridSpec};
+use sysid_core::gimbal::{GimbalParams, PhysicsModel};
 use sysid_core::net::{Activation, Topology};
-use sysid_core::plant::fit::FitParam;
-use sysid_core::plant::{GimbalParams, PhysicsModel};
+use sysid_core::optim::{Control, LeastSquares, StopRules};
+use sysid_core::prediction::Mode;
 use sysid_core::rng::{gaussian, seeded};
 use sysid_core::scaling::MinMax;
 use sysid_core::signal::{RandomSteps, SignalSpec};
 use sysid_core::ssm::{
-    self, train_hybrid, train_neural_ss, Feature, Hybrid, HybridSettings, HybridSpec,
-    LinearStartKind, NeuralSs, NeuralSsSettings, NeuralSsSpec, SimRecord, Simulation, StateModel,
+    self, train_neural_ss, LinearStartKind, NeuralSs, NeuralSsSettings, NeuralSsSpec, SimRecord,
+    Simulation, StateModel,
 };
-use sysid_core::train::{Control, LeastSquares, StopRules};
 use sysid_core::Dataset;
 
 const FS: f64 = 2500.0;

@@ -2,12 +2,11 @@
 
 use faer::linalg::solvers::Solve;
 use rand::RngExt;
+use sysid_core::narx::{self, TrainSettings};
+use sysid_core::narx::{Structure, StructureKind};
 use sysid_core::net::{forward, Activation, Topology};
+use sysid_core::optim::{self, Algorithm, Control, GdmSettings, RpropSettings, StopReason};
 use sysid_core::rng::seeded;
-use sysid_core::structure::{Structure, StructureKind};
-use sysid_core::train::{
-    self, Algorithm, Control, GdmSettings, RpropSettings, StopReason, TrainSettings,
-};
 use sysid_core::{Dataset, Mode};
 
 fn uniform(n: usize, amp: f64, seed: u64) -> Vec<f64> {
@@ -46,7 +45,7 @@ fn teacher_student_narx_sp_reaches_scaled_mse_below_1e_12() {
     for seed in [1, 2, 3] {
         settings.seed = seed;
         let checked = settings.check(1, 1).unwrap();
-        let out = train::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
+        let out = narx::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
         let t = &out.trials[0];
         let best = t.record.iter().map(|r| r.mse).fold(f64::INFINITY, f64::min);
         assert!(t.record.len() <= 201);
@@ -88,7 +87,7 @@ fn narx_sp_identifies_a_known_nonlinear_system_on_held_out_data() {
     let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 6, vec![0, 1, 2], vec![1, 2]);
     settings.trials = 2;
     let checked = settings.check(1, 1).unwrap();
-    let out = train::train(&checked, &[&train_ds], &mut |_| Control::Continue).unwrap();
+    let out = narx::train(&checked, &[&train_ds], &mut |_| Control::Continue).unwrap();
     let m = out.model.evaluate(&test_ds, Mode::OneStep, 0).unwrap()[0];
     eprintln!("held-out one-step: R2 {} rmse {}", m.r2, m.rmse);
     assert!(m.r2 > 0.9999, "one-step R2 {}", m.r2);
@@ -124,7 +123,7 @@ fn first_order_trainers_lower_the_error() {
             TrainSettings::thesis(StructureKind::NarxSp, 4, vec![0, 1, 2], vec![1, 2]);
         settings.algorithm = algorithm;
         settings.stop.epochs = 60;
-        let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
             Control::Continue
         })
         .unwrap();
@@ -142,7 +141,7 @@ fn lm_record_and_stop_rules_behave_like_trainlm() {
     let ds = Dataset::siso("rules", 1.0, u, y).unwrap();
     let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 3, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 7;
-    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
@@ -158,14 +157,14 @@ fn lm_record_and_stop_rules_behave_like_trainlm() {
     }
     // A goal that the start already meets stops at epoch 0; cancelling stops at once.
     settings.stop.goal = 1e9;
-    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
     assert_eq!(out.trials[0].stop, StopReason::Goal);
     settings.stop.goal = 0.0;
     settings.trials = 3;
-    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Cancel
     })
     .unwrap();
@@ -174,8 +173,8 @@ fn lm_record_and_stop_rules_behave_like_trainlm() {
     // Several trials: all reported, the best kept, seeds consecutive, results repeatable.
     settings.stop.epochs = 5;
     let checked = settings.check(1, 1).unwrap();
-    let a = train::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
-    let b = train::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
+    let a = narx::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
+    let b = narx::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
     assert_eq!(a.trials.len(), 3);
     assert_eq!(a.model, b.model);
     let best = a.trials.iter().map(|t| t.mse).fold(f64::INFINITY, f64::min);
@@ -200,7 +199,7 @@ fn results_do_not_depend_on_the_thread_count() {
             .build()
             .unwrap();
         pool.install(|| {
-            train::train(&checked, &[&ds], &mut |_| Control::Continue)
+            narx::train(&checked, &[&ds], &mut |_| Control::Continue)
                 .unwrap()
                 .model
         })
@@ -227,7 +226,7 @@ fn validation_stops_an_overfitting_run_and_keeps_the_best_validation_weights() {
     settings.stop.epochs = 300;
     settings.stop.min_grad = 0.0;
     let checked = settings.check(1, 1).unwrap();
-    let out = train::train_validated(&checked, &[&train_ds], &[&val_ds], &mut |_| {
+    let out = narx::train_validated(&checked, &[&train_ds], &[&val_ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
@@ -240,14 +239,15 @@ fn validation_stops_an_overfitting_run_and_keeps_the_best_validation_weights() {
     assert_eq!(vals.len() - 1 - at, settings.stop.max_fail);
     assert!((t.val_mse.unwrap() - best).abs() <= 1e-12 * best);
     // Without validation the same run goes on to the epoch limit.
-    let plain = train::train(&checked, &[&train_ds], &mut |_| Control::Continue).unwrap();
+    let plain = narx::train(&checked, &[&train_ds], &mut |_| Control::Continue).unwrap();
     assert_ne!(plain.trials[0].stop, StopReason::Validation);
     assert!(plain.trials[0].record.iter().all(|r| r.val_mse.is_none()));
 }
 
 #[test]
 fn weight_decay_adds_its_prior_to_the_normal_equations_and_shrinks_the_weights() {
-    use sysid_core::train::{LeastSquares, SeriesParallel, WeightDecay};
+    use sysid_core::narx::SeriesParallel;
+    use sysid_core::optim::{LeastSquares, WeightDecay};
     let u = uniform(400, 1.0, 70);
     let (_, y) = known_system(&u, 71);
     let s = Structure::new(StructureKind::NarxSp, vec![0, 1, 2], vec![1, 2], 1, 1).unwrap();
@@ -271,12 +271,12 @@ fn weight_decay_adds_its_prior_to_the_normal_equations_and_shrinks_the_weights()
     let ds = Dataset::siso("decay", 1.0, u, y).unwrap();
     let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 3, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 50;
-    let plain = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let plain = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
     settings.weight_decay = 1.0;
-    let shrunk = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let shrunk = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
@@ -292,7 +292,8 @@ fn weight_decay_adds_its_prior_to_the_normal_equations_and_shrinks_the_weights()
 
 #[test]
 fn bayesian_regularisation_follows_the_evidence_formulas_and_counts_effective_parameters() {
-    use sysid_core::train::{LeastSquares, SeriesParallel, WeightDecay};
+    use sysid_core::narx::SeriesParallel;
+    use sysid_core::optim::{LeastSquares, WeightDecay};
     let u = uniform(300, 1.0, 80);
     let (_, y) = known_system(&u, 81);
     let s = Structure::new(StructureKind::NarxSp, vec![0, 1, 2], vec![1, 2], 1, 1).unwrap();
@@ -327,12 +328,12 @@ fn bayesian_regularisation_follows_the_evidence_formulas_and_counts_effective_pa
     let ds = Dataset::siso("bayes", 1.0, u, y).unwrap();
     let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 8, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 60;
-    let plain = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let plain = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
     settings.bayesian = true;
-    let br = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let br = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
@@ -352,7 +353,7 @@ fn bayesian_regularisation_follows_the_evidence_formulas_and_counts_effective_pa
 
 #[test]
 fn a_diverged_trial_survives_a_json_round_trip() {
-    let record = train::EpochRecord {
+    let record = optim::EpochRecord {
         epoch: 3,
         mse: f64::INFINITY,
         mu: Some(1e-3),
@@ -361,7 +362,7 @@ fn a_diverged_trial_survives_a_json_round_trip() {
         time_s: 0.5,
     };
     let text = serde_json::to_string(&record).unwrap();
-    let back: train::EpochRecord = serde_json::from_str(&text).unwrap();
+    let back: optim::EpochRecord = serde_json::from_str(&text).unwrap();
     assert_eq!(back.mse, f64::INFINITY);
     assert_eq!(back.grad_norm, f64::INFINITY);
     assert_eq!(back.epoch, 3);

@@ -1,9 +1,9 @@
 //! The digital twin against the thesis's observations, its integrator's order, energy
 //! conservation, the noise, and the on/off switches.
 
-use sysid_core::plant::sim::dahl_rate;
-use sysid_core::plant::twin::MEASURED_DAMPING;
-use sysid_core::plant::{simulate, State, Twin, TwinParams};
+use sysid_core::gimbal::sim::dahl_rate;
+use sysid_core::gimbal::twin::MEASURED_DAMPING;
+use sysid_core::gimbal::{simulate, State, Twin, TwinParams};
 use sysid_core::signal::{SignalSpec, Step};
 use sysid_core::CoreError;
 
@@ -99,7 +99,7 @@ fn noise_has_the_chosen_std_and_seeds_repeat() {
 
 /// Maximum difference of the current and the gyro output over a run, each scaled by its
 /// own peak.
-fn distance(a: &sysid_core::plant::TwinRun, b: &sysid_core::plant::TwinRun) -> f64 {
+fn distance(a: &sysid_core::gimbal::TwinRun, b: &sysid_core::gimbal::TwinRun) -> f64 {
     let d = |x: &[f64], y: &[f64]| {
         let peak = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         x.iter()
@@ -143,7 +143,7 @@ fn rk4_converges_with_fourth_order() {
 fn exponential_step_matches_fine_rk4_on_every_thesis_set() {
     // Every nonlinearity on; the reference is RK4 everywhere at 16x the default sub-steps
     // (converged: at 64x the differences below agree to two digits).
-    use sysid_core::plant::datasets::thesis_sets;
+    use sysid_core::gimbal::datasets::thesis_sets;
     let p = TwinParams::default();
     let reference = TwinParams {
         substeps: 16 * p.substeps_for(FS),
@@ -276,7 +276,7 @@ fn default_substeps_resolve_the_electrical_pole() {
 
 #[test]
 fn thesis_sets_have_the_thesis_lengths_and_repeat_from_the_seed() {
-    use sysid_core::plant::datasets::{thesis_sets, NAMES};
+    use sysid_core::gimbal::datasets::{thesis_sets, NAMES};
     let p = TwinParams::default();
     let a = thesis_sets(&p, 9).unwrap();
     let lens: Vec<usize> = a.iter().map(|s| s.u.len()).collect();

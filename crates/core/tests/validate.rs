@@ -1,9 +1,10 @@
 //! Residual tests and k-step curves against sequences and fits whose answer is known.
 
 use rand::RngExt;
+use sysid_core::narx::StructureKind;
+use sysid_core::narx::{self, TrainSettings};
+use sysid_core::optim::Control;
 use sysid_core::rng::seeded;
-use sysid_core::structure::StructureKind;
-use sysid_core::train::{self, Control, TrainSettings};
 use sysid_core::validate::{chi_square_99, kstep_curve, residual_tests, residuals};
 use sysid_core::{CoreError, Dataset, Mode, Model};
 
@@ -27,7 +28,7 @@ fn arx_record(n: usize, seed: u64, noise: f64) -> Dataset {
 fn narx_sp(data: &Dataset, input_lags: Vec<usize>, output_lags: Vec<usize>) -> Model {
     let settings = TrainSettings::thesis(StructureKind::NarxSp, 3, input_lags, output_lags);
     let checked = settings.check(1, 1).unwrap();
-    let out = train::train(&checked, &[data], &mut |_| Control::Continue).unwrap();
+    let out = narx::train(&checked, &[data], &mut |_| Control::Continue).unwrap();
     out.model.into()
 }
 

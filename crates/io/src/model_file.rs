@@ -6,10 +6,12 @@
 use crate::{atomic_write, IoError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use sysid_core::plant::fit::FitSettings;
-use sysid_core::plant::GimbalParams;
-use sysid_core::ssm::{HybridSettings, NeuralSsSettings};
-use sysid_core::train::{EpochRecord, StopReason, TrainSettings, TrialReport};
+use sysid_core::gimbal::greybox::FitSettings;
+use sysid_core::gimbal::GimbalParams;
+use sysid_core::gimbal::HybridSettings;
+use sysid_core::narx::TrainSettings;
+use sysid_core::optim::{EpochRecord, StopReason, TrialReport};
+use sysid_core::ssm::NeuralSsSettings;
 use sysid_core::Model;
 
 /// The value of the `format` key, which tells a model file from any other JSON.

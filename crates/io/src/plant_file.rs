@@ -6,7 +6,7 @@
 use crate::error::IoError;
 use crate::units::convert;
 use std::path::Path;
-use sysid_core::plant::TwinParams;
+use sysid_core::gimbal::TwinParams;
 use toml::{Table, Value};
 
 /// What a key holds.

@@ -5,10 +5,10 @@
 //! `rad/s^1.5`). Radians are a dimension of their own, so an angle is never taken for a
 //! torque constant, and `Hz` is a cycle (2 pi rad) per second: `"100 Hz"` for a natural
 //! frequency means 628.3 rad/s. `lb` is the pound-force of the thesis's 1 in-lb =
-//! 0.112985 N m, so thesis numbers convert exactly as `sysid_core::plant::IN_LB` does.
+//! 0.112985 N m, so thesis numbers convert exactly as `sysid_core::gimbal::IN_LB` does.
 
 use std::f64::consts::PI;
-use sysid_core::plant::IN_LB;
+use sysid_core::gimbal::IN_LB;
 
 /// Exponents of metre, kilogram, second, ampere, radian.
 type Dims = [f64; 5];

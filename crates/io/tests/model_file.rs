@@ -1,7 +1,8 @@
 //! Model files: exact round trips and refusal of corrupt or future files.
 
-use sysid_core::plant::{GimbalParams, PhysicsModel};
-use sysid_core::train::{self, Control, TrainSettings};
+use sysid_core::gimbal::{GimbalParams, PhysicsModel};
+use sysid_core::narx::{self, TrainSettings};
+use sysid_core::optim::{self, Control};
 use sysid_core::{testsystem, Dataset, Mode, Model, StructureKind};
 use sysid_io::{IoError, ModelFile, Training};
 
@@ -15,7 +16,7 @@ fn trained() -> (ModelFile, Dataset) {
     let mut settings = TrainSettings::thesis(StructureKind::Narx, 3, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 15;
     settings.trials = 2;
-    let out = train::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
@@ -152,12 +153,13 @@ fn state_model_round_trip(model: Model, ds: &Dataset, modes: &[Mode]) {
 
 #[test]
 fn state_models_round_trip_and_corrupt_ones_are_refused() {
-    use sysid_core::ssm::{train_hybrid, train_neural_ss, HybridSettings, NeuralSsSettings};
+    use sysid_core::gimbal::{train_hybrid, HybridSettings};
+    use sysid_core::ssm::{train_neural_ss, NeuralSsSettings};
     let (_, ds) = trained();
-    let quick = train::StopRules {
+    let quick = optim::StopRules {
         epochs: 3,
         min_grad: 0.0,
-        ..train::StopRules::default()
+        ..optim::StopRules::default()
     };
     let nss = train_neural_ss(
         &[&ds],

@@ -2,7 +2,7 @@
 //! naming the key or field.
 
 use std::path::Path;
-use sysid_core::plant::{TwinParams, IN_LB};
+use sysid_core::gimbal::{TwinParams, IN_LB};
 use sysid_io::{parse_plant, plant_toml, IoError, KEYS};
 
 fn parse(text: &str) -> Result<TwinParams, IoError> {

@@ -18,8 +18,9 @@ use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
-use sysid_core::plant::datasets::{thesis_sets, FS, NAMES};
-use sysid_core::train::{self, Control, TrialReport};
+use sysid_core::gimbal::datasets::{thesis_sets, FS, NAMES};
+use sysid_core::narx;
+use sysid_core::optim::{Control, TrialReport};
 use sysid_core::{CoreError, Dataset, Metrics, Mode, Model};
 use sysid_io::{read_dataset, ReadOptions};
 
@@ -283,7 +284,7 @@ impl<'a> Lab<'a> {
             key.trial + 1,
             c.trials
         );
-        let mut outcome = train::train(&checked, &[ds], &mut |p| {
+        let mut outcome = narx::train(&checked, &[ds], &mut |p| {
             self.bar
                 .set_message(format!("{what}, epoch {}", p.epoch.epoch));
             Control::Continue

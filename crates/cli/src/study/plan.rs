@@ -2,7 +2,8 @@
 //! beside them, each trial a job of its own so that jobs run in parallel and every result
 //! depends only on its own seed.
 
-use sysid_core::train::{Damping, FreeRunStart, TrainMode, TrainSettings};
+use sysid_core::narx::{FreeRunStart, TrainMode, TrainSettings};
+use sysid_core::optim::Damping;
 use sysid_core::StructureKind;
 
 /// One network configuration of the study.
@@ -61,7 +62,7 @@ impl Spec {
         if self.mode == TrainMode::FreeRun {
             s.start = FreeRunStart::Auto;
             s.rest_start = rest_start;
-            if let sysid_core::train::Algorithm::Lm(lm) = &mut s.algorithm {
+            if let sysid_core::optim::Algorithm::Lm(lm) = &mut s.algorithm {
                 lm.damping = Damping::Diagonal;
             }
         }

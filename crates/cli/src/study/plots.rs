@@ -8,7 +8,7 @@ use crate::figures::{self, ModelResponse};
 use anyhow::{Context, Result};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
-use sysid_core::plant::datasets::NAMES;
+use sysid_core::gimbal::datasets::NAMES;
 use sysid_core::{Dataset, Mode, Model, Prediction};
 use sysid_report::Figure;
 

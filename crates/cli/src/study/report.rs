@@ -10,7 +10,7 @@ use anyhow::Result;
 use serde_json::json;
 use std::path::Path;
 use std::time::Instant;
-use sysid_core::plant::datasets::NAMES;
+use sysid_core::gimbal::datasets::NAMES;
 use sysid_io::{atomic_write, ModelFile};
 use sysid_report::Document;
 

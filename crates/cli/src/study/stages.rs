@@ -6,11 +6,11 @@ use super::tables::{mse_r2, trial_means, Kind, StudyTable, Value};
 use super::{set_index, Lab};
 use anyhow::Result;
 use std::time::Instant;
-use sysid_core::plant::datasets::NAMES;
-use sysid_core::plant::fit::{fit, FitSettings};
-use sysid_core::plant::{GimbalParams, PhysicsModel};
-use sysid_core::ssm::{train_hybrid, HybridSettings};
-use sysid_core::train::{Control, StopRules};
+use sysid_core::gimbal::datasets::NAMES;
+use sysid_core::gimbal::greybox::{fit, FitSettings};
+use sysid_core::gimbal::{train_hybrid, HybridSettings};
+use sysid_core::gimbal::{GimbalParams, PhysicsModel};
+use sysid_core::optim::{Control, StopRules};
 use sysid_core::{Mode, Model};
 
 /// Training set of the structure comparison (thesis section 4.2).
@@ -435,6 +435,6 @@ mod tests {
         assert!(STRUCTURES
             .iter()
             .all(|s| THESIS_STRUCTURES.iter().any(|(id, _)| *id == s.id)
-                || s.mode == sysid_core::train::TrainMode::FreeRun));
+                || s.mode == sysid_core::narx::TrainMode::FreeRun));
     }
 }

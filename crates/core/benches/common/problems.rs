@@ -3,10 +3,11 @@
 
 use rand::RngExt;
 use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
+use sysid_core::narx::{FreeRun, ScaledRecord, SeriesParallel};
+use sysid_core::narx::{Structure, StructureKind};
 use sysid_core::net::{Activation, Topology};
+use sysid_core::optim::LeastSquares;
 use sysid_core::rng::{seeded, Rng};
-use sysid_core::structure::{Structure, StructureKind};
-use sysid_core::train::{FreeRun, LeastSquares, ScaledRecord, SeriesParallel};
 
 /// One benchmark problem: one record (already in the network's units), structure, network
 /// and initial weights.

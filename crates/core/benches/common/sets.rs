@@ -1,6 +1,6 @@
 //! The inputs of the seven thesis sets, shared by `twin` and `perf`.
 
-use sysid_core::plant::datasets::{spec, FS, NAMES};
+use sysid_core::gimbal::datasets::{spec, FS, NAMES};
 
 /// Every set's input voltage at [`FS`], signal seed 1.
 pub fn thesis_inputs() -> Vec<Vec<f64>> {

@@ -7,20 +7,15 @@
 //! with the exact Jacobian by forward sensitivities `S = dx/dp`:
 //! `S(n+1) = F_x S(n) + F_p`, `dy/dp = h_x S + h_p`, `S(start) = dx0/dp`.
 
-mod hybrid;
 mod neural_ss;
 mod subspace;
-mod train;
+pub(crate) mod train;
 
-pub use hybrid::{Feature, Hybrid, HybridSpec};
 pub use neural_ss::{NeuralSs, NeuralSsSpec};
-pub use train::{
-    continue_hybrid, train_hybrid, train_neural_ss, HybridSettings, LinearStartKind,
-    NeuralSsSettings, SsOutcome,
-};
+pub use train::{train_neural_ss, LinearStartKind, NeuralSsSettings, SsOutcome};
 
 use crate::dataset::Dataset;
-use crate::train::LeastSquares;
+use crate::optim::LeastSquares;
 use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, MatMut, MatRef, Par};
 use rayon::prelude::*;
@@ -44,7 +39,7 @@ pub struct Scratch {
 
 impl Scratch {
     /// Four zeroed buffers of the given lengths.
-    fn take(&mut self, lens: [usize; 4]) -> [&mut [f64]; 4] {
+    pub(crate) fn take(&mut self, lens: [usize; 4]) -> [&mut [f64]; 4] {
         let [a, b, c, d] = &mut self.bufs;
         let get = |v: &mut Vec<f64>, n: usize| {
             v.clear();

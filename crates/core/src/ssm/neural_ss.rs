@@ -13,8 +13,9 @@ use super::subspace::LinearStart;
 use super::{Scratch, StateModel};
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
-use crate::model::{scale_all, Mode, Prediction};
 use crate::net::{self, Topology};
+use crate::prediction::{Mode, Prediction};
+use crate::scaling::scale_all;
 use crate::scaling::MinMax;
 use serde::{Deserialize, Serialize};
 

@@ -1,29 +1,24 @@
 //! Training the state models: Levenberg-Marquardt on the free-run simulation error
 //! ([`super::Simulation`]), through the same loop, stop rules, validation and weight decay
-//! as the networks ([`crate::train::run_validated`]).
+//! as the networks ([`crate::optim::run_validated`]).
 
-use super::{
-    Feature, Hybrid, HybridSpec, NeuralSs, NeuralSsSpec, SimRecord, Simulation, StateModel,
-};
+use super::{NeuralSs, NeuralSsSpec, SimRecord, Simulation, StateModel};
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
+use crate::narx::{self, StructureKind, TrainMode, TrainSettings};
 use crate::net::{Activation, Topology};
-use crate::plant::fit::{self, FitParam, FitSettings};
-use crate::plant::linear::{rest_state, Discrete};
-use crate::plant::GimbalParams;
-use crate::rng::seeded;
-use crate::scaling::{fit_channels, MinMax};
-use crate::structure::StructureKind;
-use crate::train::{
-    self, Algorithm, Control, Damping, EpochRecord, LeastSquares, LmSettings, Phase, Progress,
-    StopRules, TrainMode, TrainSettings, TrialReport, WeightDecay,
+use crate::optim::{
+    run_validated, Algorithm, Control, Damping, EpochRecord, LeastSquares, LmSettings, Phase,
+    Progress, StopRules, TrialReport, WeightDecay,
 };
+use crate::rng::seeded;
+use crate::scaling::fit_channels;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// The stop rules both families start with: 100 epochs a phase, no gradient floor (the
 /// simulation error's gradient is small in physical units without being converged).
-fn default_stop() -> StopRules {
+pub(crate) fn default_stop() -> StopRules {
     StopRules {
         epochs: 100,
         min_grad: 0.0,
@@ -33,54 +28,10 @@ fn default_stop() -> StopRules {
 
 /// Marquardt's scale-invariant damping: the sensitivities of a lightly damped simulation
 /// span many decades (see [`Damping::Diagonal`]).
-fn default_lm() -> LmSettings {
+pub(crate) fn default_lm() -> LmSettings {
     LmSettings {
         damping: Damping::Diagonal,
         ..LmSettings::default()
-    }
-}
-
-/// How to train a hybrid model.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct HybridSettings {
-    /// Hidden layer sizes of the torque network (tanh, linear output).
-    pub hidden: Vec<usize>,
-    /// What the torque network sees.
-    pub features: Vec<Feature>,
-    /// Physical parameters trained with the network (neither the spring nor the bias).
-    pub free: Vec<FitParam>,
-    /// Fit `free` by the grey-box fit of issue 3 first, then add the network.
-    pub greybox_first: bool,
-    pub lm: LmSettings,
-    pub stop: StopRules,
-    /// `SSE + lambda |p|^2`: a prior towards the starting physics and a zero network.
-    pub weight_decay: f64,
-    /// Lengths (samples) of the records' first parts trained in turn, from rest, before
-    /// the whole records: a growing horizon.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub horizons: Vec<usize>,
-    pub trials: usize,
-    pub seed: u64,
-}
-
-impl Default for HybridSettings {
-    fn default() -> Self {
-        HybridSettings {
-            hidden: vec![8],
-            features: Feature::MECHANICAL.to_vec(),
-            free: vec![
-                FitParam::Inertia,
-                FitParam::Damping,
-                FitParam::TorqueConstant,
-            ],
-            greybox_first: true,
-            lm: default_lm(),
-            stop: default_stop(),
-            weight_decay: 0.0,
-            horizons: Vec::new(),
-            trials: 1,
-            seed: 1,
-        }
     }
 }
 
@@ -159,7 +110,7 @@ pub struct SsOutcome<M> {
     pub best: usize,
 }
 
-fn check_records(data: &[&Dataset], n_inputs: usize, n_outputs: usize) -> Result<()> {
+pub(crate) fn check_records(data: &[&Dataset], n_inputs: usize, n_outputs: usize) -> Result<()> {
     if data.is_empty() {
         return Err(CoreError::InvalidData("no training data given".into()));
     }
@@ -176,18 +127,7 @@ fn check_records(data: &[&Dataset], n_inputs: usize, n_outputs: usize) -> Result
     Ok(())
 }
 
-/// Training records for the hybrid (at least one) and validation records (any number),
-/// each with one input and one output.
-fn check_gimbal_records(data: &[&Dataset], validation: &[&Dataset]) -> Result<()> {
-    check_records(data, 1, 1)?;
-    if validation.is_empty() {
-        Ok(())
-    } else {
-        check_records(validation, 1, 1)
-    }
-}
-
-fn check_horizons(horizons: &[usize]) -> Result<()> {
+pub(crate) fn check_horizons(horizons: &[usize]) -> Result<()> {
     match horizons.iter().find(|&&h| h == 0) {
         Some(h) => Err(CoreError::setting(
             "horizons",
@@ -197,7 +137,7 @@ fn check_horizons(horizons: &[usize]) -> Result<()> {
     }
 }
 
-fn check_trials(trials: usize) -> Result<()> {
+pub(crate) fn check_trials(trials: usize) -> Result<()> {
     if trials == 0 {
         return Err(CoreError::setting("trials", "at least one trial is needed"));
     }
@@ -205,7 +145,7 @@ fn check_trials(trials: usize) -> Result<()> {
 }
 
 /// A network with hidden weights by Nguyen-Widrow (seeded) and output layer zero.
-fn residual_network(topology: &Topology, seed: u64) -> Vec<f64> {
+pub(crate) fn residual_network(topology: &Topology, seed: u64) -> Vec<f64> {
     let mut w = topology.init_params(&mut seeded(seed));
     let sizes = topology.sizes();
     let last = (sizes[sizes.len() - 2] + 1) * sizes[sizes.len() - 1];
@@ -217,7 +157,7 @@ fn residual_network(topology: &Topology, seed: u64) -> Vec<f64> {
 /// Runs the phases of one trial in turn, each from the previous one's parameters, and
 /// returns the final parameters and the trial's report.
 #[allow(clippy::too_many_arguments)]
-fn run_phases<M: StateModel>(
+pub(crate) fn run_phases<M: StateModel>(
     phases: Vec<(String, Simulation<'_, M>)>,
     validation: Option<&Simulation<'_, M>>,
     mut params: Vec<f64>,
@@ -236,7 +176,7 @@ fn run_phases<M: StateModel>(
         let val = validation.map(|v| v as &dyn LeastSquares);
         // Validation judges the whole-record phase only: a window phase is a step on the way.
         let val = if k + 1 == n_phases { val } else { None };
-        let out = train::run_validated(&decayed, val, params, &Algorithm::Lm(*lm), stop, observe)?;
+        let out = run_validated(&decayed, val, params, &Algorithm::Lm(*lm), stop, observe)?;
         params = out.params;
         if k + 1 < n_phases {
             done.push(Phase {
@@ -266,146 +206,17 @@ fn run_phases<M: StateModel>(
 }
 
 /// Keeps the trial with the lowest validation MSE (or training MSE without validation).
-fn best_trial(trials: &[TrialReport]) -> usize {
+pub(crate) fn best_trial(trials: &[TrialReport]) -> usize {
     let score = |t: &TrialReport| t.val_mse.unwrap_or(t.mse);
     (0..trials.len())
         .min_by(|&a, &b| score(&trials[a]).total_cmp(&score(&trials[b])))
         .unwrap_or(0)
 }
 
-/// Trains a hybrid model on records that start at rest (one input in V, one rate output in
-/// rad/s). `start` holds the physical parameters (the thesis's or a plant file's); the
-/// free ones are fitted first when `greybox_first`.
-pub fn train_hybrid(
-    start: &GimbalParams,
-    data: &[&Dataset],
-    validation: &[&Dataset],
-    s: &HybridSettings,
-    observer: &mut dyn FnMut(&Progress) -> Control,
-) -> Result<SsOutcome<Hybrid>> {
-    check_gimbal_records(data, validation)?;
-    check_trials(s.trials)?;
-    let topology = Topology::new(
-        s.features.len(),
-        &s.hidden,
-        1,
-        &hidden_activations(&s.hidden),
-    )?;
-    let mut earlier = Vec::new();
-    let physics = if s.greybox_first && !s.free.is_empty() {
-        let fitted = fit::fit(
-            start,
-            data,
-            &FitSettings {
-                free: s.free.clone(),
-                lm: s.lm,
-                stop: s.stop,
-                init: 0,
-            },
-        )?;
-        earlier.push(Phase {
-            label: "grey-box".into(),
-            record: fitted.record,
-        });
-        fitted.params
-    } else {
-        *start
-    };
-    // Feature ranges and the torque unit from the physics model's own simulation.
-    let mut ranges = vec![Vec::new(); s.features.len()];
-    let mut torque_scale: f64 = 0.0;
-    for ds in data {
-        let u = &ds.inputs()[0].data;
-        let states = Discrete::new(&physics, ds.fs()).simulate(rest_state(&physics), u);
-        for (x, &un) in states.iter().zip(u) {
-            for (r, f) in ranges.iter_mut().zip(&s.features) {
-                r.push(f.value(x, un));
-            }
-            torque_scale = torque_scale.max((physics.torque_constant * x[0]).abs());
-        }
-    }
-    let feature_scaling: Vec<MinMax> = ranges.iter().map(MinMax::fit).collect();
-    let torque_scale = if torque_scale > 0.0 {
-        torque_scale
-    } else {
-        1.0
-    };
-    let starts = (0..s.trials)
-        .map(|trial| {
-            let seed = s.seed.wrapping_add(trial as u64);
-            let mut params = vec![0.0; s.free.len()];
-            params.extend(residual_network(&topology, seed));
-            let model = Hybrid::new(HybridSpec {
-                physics,
-                free: s.free.clone(),
-                features: s.features.clone(),
-                topology: topology.clone(),
-                feature_scaling: feature_scaling.clone(),
-                torque_scale,
-                params,
-            })?;
-            Ok((seed, model))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    run_hybrid(starts, earlier, data, validation, s, observer)
-}
-
-/// Trains `model` further on `data`, physics and network together: a model trained on
-/// small signals can so learn what large ones add (the stops) without a new start.
-pub fn continue_hybrid(
-    model: &Hybrid,
-    data: &[&Dataset],
-    validation: &[&Dataset],
-    s: &HybridSettings,
-    observer: &mut dyn FnMut(&Progress) -> Control,
-) -> Result<SsOutcome<Hybrid>> {
-    check_gimbal_records(data, validation)?;
-    run_hybrid(
-        vec![(s.seed, model.rebased()?)],
-        Vec::new(),
-        data,
-        validation,
-        s,
-        observer,
-    )
-}
-
-/// Trains each starting model on the whole records and keeps the best.
-fn run_hybrid(
-    starts: Vec<(u64, Hybrid)>,
-    earlier: Vec<Phase>,
-    data: &[&Dataset],
-    validation: &[&Dataset],
-    s: &HybridSettings,
-    observer: &mut dyn FnMut(&Progress) -> Control,
-) -> Result<SsOutcome<Hybrid>> {
-    check_horizons(&s.horizons)?;
-    let records: Vec<SimRecord> = data.iter().map(|d| SimRecord::of(d)).collect();
-    let val_records: Vec<SimRecord> = validation.iter().map(|d| SimRecord::of(d)).collect();
-    let schedule = Schedule {
-        horizons: &s.horizons,
-        label: "first {h} samples",
-        skip: 0,
-        lm: &s.lm,
-        stop: &s.stop,
-        weight_decay: s.weight_decay,
-    };
-    run_trials(starts, &schedule, &records, &val_records, earlier, observer)
-}
-
 /// A model whose parameters training replaces.
-trait Trainable: StateModel + Sized {
+pub(crate) trait Trainable: StateModel + Sized {
     fn params(&self) -> &[f64];
     fn with_params(&self, params: Vec<f64>) -> Result<Self>;
-}
-
-impl Trainable for Hybrid {
-    fn params(&self) -> &[f64] {
-        Hybrid::params(self)
-    }
-    fn with_params(&self, params: Vec<f64>) -> Result<Self> {
-        Hybrid::with_params(self, params)
-    }
 }
 
 impl Trainable for NeuralSs {
@@ -419,18 +230,18 @@ impl Trainable for NeuralSs {
 
 /// The phases every trial runs: one per horizon (`label` with `{h}` for it), then the
 /// whole records, each record's first `skip` samples unscored.
-struct Schedule<'s> {
-    horizons: &'s [usize],
-    label: &'static str,
-    skip: usize,
-    lm: &'s LmSettings,
-    stop: &'s StopRules,
-    weight_decay: f64,
+pub(crate) struct Schedule<'s> {
+    pub(crate) horizons: &'s [usize],
+    pub(crate) label: &'static str,
+    pub(crate) skip: usize,
+    pub(crate) lm: &'s LmSettings,
+    pub(crate) stop: &'s StopRules,
+    pub(crate) weight_decay: f64,
 }
 
 /// Trains each `(seed, starting model)` through the schedule and keeps the trial with the
 /// lowest validation (else training) MSE.
-fn run_trials<M: Trainable>(
+pub(crate) fn run_trials<M: Trainable>(
     starts: Vec<(u64, M)>,
     schedule: &Schedule<'_>,
     records: &[SimRecord],
@@ -486,7 +297,7 @@ fn run_trials<M: Trainable>(
     })
 }
 
-fn hidden_activations(hidden: &[usize]) -> Vec<Activation> {
+pub(crate) fn hidden_activations(hidden: &[usize]) -> Vec<Activation> {
     let mut a = vec![Activation::Tanh; hidden.len()];
     a.push(Activation::Linear);
     a
@@ -554,7 +365,7 @@ pub fn train_neural_ss(
             oe.algorithm = Algorithm::Lm(s.lm);
             oe.stop = s.stop;
             let checked = oe.check(nu, 1)?;
-            let fitted = train::train(&checked, data, &mut |p| observer(p))?;
+            let fitted = narx::train(&checked, data, &mut |p| observer(p))?;
             let w = fitted.model.params();
             let k = s.states;
             let coefficients = (

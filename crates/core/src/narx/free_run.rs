@@ -6,10 +6,11 @@
 //! measured outputs for the first `max_lag` samples (their sensitivities are zero) and is
 //! simulated to its end; no sequence crosses a record boundary.
 
-use super::problem::{LeastSquares, ScaledRecord};
+use super::structure::Structure;
+use super::ScaledRecord;
 use crate::error::{CoreError, Result};
 use crate::net::{self, Topology};
-use crate::structure::Structure;
+use crate::optim::LeastSquares;
 use rayon::prelude::*;
 
 /// A scaled simulated output beyond this bound means the simulation diverged; the error is

@@ -13,15 +13,15 @@
 //! as logarithms of their ratio to the starting values, so weight decay on the whole
 //! vector is a prior towards the starting physics and towards a zero network.
 
-use super::{Scratch, SimRecord, StateModel};
+use super::greybox::FitParam;
+use super::linear::{check_gimbal_record, rest_state, Discrete, N_STATES, OUTPUT};
+use super::GimbalParams;
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
-use crate::model::Prediction;
 use crate::net::{self, Topology};
-use crate::plant::fit::FitParam;
-use crate::plant::linear::{check_gimbal_record, rest_state, Discrete, N_STATES, OUTPUT};
-use crate::plant::GimbalParams;
+use crate::prediction::Prediction;
 use crate::scaling::MinMax;
+use crate::ssm::{self, Scratch, SimRecord, StateModel};
 use serde::{Deserialize, Serialize};
 
 /// A quantity the network torque may see. The gyro states are a sensor, not a cause of
@@ -271,7 +271,7 @@ impl Hybrid {
     /// scored, as for the physics model.
     pub fn predict(&self, ds: &Dataset, init: usize) -> Result<Prediction> {
         check_gimbal_record(ds, init)?;
-        let mut y = super::simulate(self, &self.spec.params, &SimRecord::of(ds), 0, ds.len())
+        let mut y = ssm::simulate(self, &self.spec.params, &SimRecord::of(ds), 0, ds.len())
             .ok_or_else(|| {
                 CoreError::Numerical(format!(
                     "the hybrid model's simulation of `{}` diverged",

@@ -8,7 +8,7 @@
 use super::GimbalParams;
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
-use crate::model::Prediction;
+use crate::prediction::Prediction;
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 

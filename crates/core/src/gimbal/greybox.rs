@@ -14,7 +14,7 @@ use super::linear::{rest_state, Discrete, N_STATES};
 use super::GimbalParams;
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
-use crate::train::{
+use crate::optim::{
     self, Algorithm, Control, EpochRecord, LeastSquares, LmSettings, StopReason, StopRules,
 };
 use serde::{Deserialize, Serialize};
@@ -355,7 +355,7 @@ pub fn fit(start: &GimbalParams, data: &[&Dataset], settings: &FitSettings) -> R
             }
         })
         .collect();
-    let outcome = train::run(
+    let outcome = optim::run(
         &problem,
         theta,
         &Algorithm::Lm(settings.lm),

@@ -1,0 +1,20 @@
+//! The gimbal: its physical parameters, the nonlinear digital twin and the thesis's data
+//! sets measured on it, the traditional linear model with its classical identification and
+//! grey-box fit, and the hybrid physics + network model.
+
+pub mod datasets;
+pub mod greybox;
+pub mod hybrid;
+mod hybrid_fit;
+pub mod identify;
+pub mod linear;
+pub mod params;
+pub mod sim;
+pub mod twin;
+
+pub use hybrid::{Feature, Hybrid, HybridSpec};
+pub use hybrid_fit::{continue_hybrid, train_hybrid, HybridSettings};
+pub use linear::PhysicsModel;
+pub use params::{GimbalParams, IN_LB};
+pub use sim::{simulate, torque_angle_test, State, Twin, TwinRun};
+pub use twin::{Adc, Cable, Dahl, Sensor, Stops, StructuralMode, Supply, TwinParams};

@@ -1,0 +1,290 @@
+//! A trained NARX-family network ([`NeuralModel`]): its structure, weights and scaling,
+//! and how it predicts one step, K steps or free run.
+
+use super::structure::{Structure, StructureKind};
+use crate::dataset::Dataset;
+use crate::error::{CoreError, Result};
+use crate::metrics::Metrics;
+use crate::net::{self, Topology};
+use crate::prediction::{Mode, Prediction};
+use crate::scaling::{scale_all, MinMax};
+use serde::{Deserialize, Serialize};
+
+/// Scaled outputs beyond this many times the training range mean the simulation has left
+/// any region the model knows: it is reported as diverged.
+const DIVERGENCE_LIMIT: f64 = 1e3;
+
+/// A neural model of a (MIMO) system. Deserialising re-checks every size, so a corrupt
+/// model file is refused instead of producing wrong numbers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "NeuralModelSpec", into = "NeuralModelSpec")]
+pub struct NeuralModel {
+    structure: Structure,
+    topology: Topology,
+    params: Vec<f64>,
+    input_scaling: Vec<MinMax>,
+    output_scaling: Vec<MinMax>,
+}
+
+/// The stored form of a [`NeuralModel`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct NeuralModelSpec {
+    pub structure: Structure,
+    pub topology: Topology,
+    pub params: Vec<f64>,
+    pub input_scaling: Vec<MinMax>,
+    pub output_scaling: Vec<MinMax>,
+}
+
+impl TryFrom<NeuralModelSpec> for NeuralModel {
+    type Error = CoreError;
+    fn try_from(s: NeuralModelSpec) -> Result<Self> {
+        NeuralModel::new(
+            s.structure,
+            s.topology,
+            s.params,
+            s.input_scaling,
+            s.output_scaling,
+        )
+    }
+}
+
+impl From<NeuralModel> for NeuralModelSpec {
+    fn from(m: NeuralModel) -> Self {
+        NeuralModelSpec {
+            structure: m.structure,
+            topology: m.topology,
+            params: m.params,
+            input_scaling: m.input_scaling,
+            output_scaling: m.output_scaling,
+        }
+    }
+}
+
+impl NeuralModel {
+    pub fn new(
+        structure: Structure,
+        topology: Topology,
+        params: Vec<f64>,
+        input_scaling: Vec<MinMax>,
+        output_scaling: Vec<MinMax>,
+    ) -> Result<Self> {
+        let bad = |f: &str, why: String| Err(CoreError::setting(f, why));
+        if topology.n_inputs() != structure.n_regressors() {
+            return bad(
+                "topology",
+                format!(
+                    "network has {} inputs but the structure gives {} regressors",
+                    topology.n_inputs(),
+                    structure.n_regressors()
+                ),
+            );
+        }
+        if topology.n_outputs() != structure.n_outputs() {
+            return bad(
+                "topology",
+                "network outputs differ from the structure's outputs".into(),
+            );
+        }
+        if params.len() != topology.n_params() {
+            return bad(
+                "params",
+                format!(
+                    "{} parameters for a network that has {}",
+                    params.len(),
+                    topology.n_params()
+                ),
+            );
+        }
+        if params.iter().any(|p| !p.is_finite()) {
+            return bad("params", "a weight is not finite".into());
+        }
+        if input_scaling.len() != structure.n_inputs()
+            || output_scaling.len() != structure.n_outputs()
+        {
+            return bad(
+                "scaling",
+                "one min-max scaling per input and output channel is needed".into(),
+            );
+        }
+        if !input_scaling
+            .iter()
+            .chain(&output_scaling)
+            .all(MinMax::is_finite)
+        {
+            return bad(
+                "scaling",
+                "a scaling range is not finite or has min > max".into(),
+            );
+        }
+        Ok(NeuralModel {
+            structure,
+            topology,
+            params,
+            input_scaling,
+            output_scaling,
+        })
+    }
+
+    pub fn structure(&self) -> &Structure {
+        &self.structure
+    }
+    pub fn topology(&self) -> &Topology {
+        &self.topology
+    }
+    pub fn params(&self) -> &[f64] {
+        &self.params
+    }
+    pub fn input_scaling(&self) -> &[MinMax] {
+        &self.input_scaling
+    }
+    pub fn output_scaling(&self) -> &[MinMax] {
+        &self.output_scaling
+    }
+
+    /// The same model with other weights (as training produces).
+    pub fn with_params(&self, params: Vec<f64>) -> Result<Self> {
+        NeuralModel::new(
+            self.structure.clone(),
+            self.topology.clone(),
+            params,
+            self.input_scaling.clone(),
+            self.output_scaling.clone(),
+        )
+    }
+
+    /// Free run for narx (a simulator), one-step prediction for the other structures.
+    pub fn default_mode(&self) -> Mode {
+        match self.structure.kind() {
+            StructureKind::Narx => Mode::FreeRun,
+            _ => Mode::OneStep,
+        }
+    }
+
+    /// Checks that `ds` fits this model: channel counts and enough samples for the lags.
+    pub fn check_data(&self, ds: &Dataset, start: usize) -> Result<()> {
+        if ds.n_inputs() != self.structure.n_inputs()
+            || ds.n_outputs() != self.structure.n_outputs()
+        {
+            return Err(CoreError::InvalidData(format!(
+                "`{}` has {} input(s) and {} output(s); the model expects {} and {}",
+                ds.name(),
+                ds.n_inputs(),
+                ds.n_outputs(),
+                self.structure.n_inputs(),
+                self.structure.n_outputs()
+            )));
+        }
+        if ds.len() <= start {
+            return Err(CoreError::InvalidData(format!(
+                "`{}` has {} samples; the model's delays and initialisation window need more than {start}",
+                ds.name(),
+                ds.len()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Runs the model over `ds` in `mode`. The first `max(init, max_lag)` samples take the
+    /// measured outputs: they are the initial state and are not predicted.
+    pub fn predict(&self, ds: &Dataset, mode: Mode, init: usize) -> Result<Prediction> {
+        let first = init.max(self.structure.max_lag());
+        self.check_data(ds, first)?;
+        let u: Vec<Vec<f64>> =
+            scale_all(ds.inputs().iter().map(|c| &c.data[..]), &self.input_scaling);
+        let y: Vec<Vec<f64>> = scale_all(
+            ds.outputs().iter().map(|c| &c.data[..]),
+            &self.output_scaling,
+        );
+        let scaled = match mode {
+            Mode::OneStep => self.run(&u, &y, first, 1)?,
+            Mode::KStep(k) => self.run(&u, &y, first, k)?,
+            Mode::FreeRun => self.run(&u, &y, first, usize::MAX)?,
+        };
+        let predicted = scaled.iter().map(|ch| &ch[first..]);
+        Ok(Prediction::unscaled(
+            ds,
+            first,
+            predicted,
+            &self.output_scaling,
+        ))
+    }
+
+    /// Predicts each sample `n >= first` from the measured outputs up to `n - horizon` and
+    /// the model's own outputs after that (horizon 1: one-step; unbounded: free run).
+    fn run(
+        &self,
+        u: &[Vec<f64>],
+        y: &[Vec<f64>],
+        first: usize,
+        horizon: usize,
+    ) -> Result<Vec<Vec<f64>>> {
+        let s = &self.structure;
+        let len = u[0].len();
+        let n_out = s.n_outputs();
+        let mut out: Vec<Vec<f64>> = y.to_vec();
+        let mut reg = vec![0.0; s.n_regressors()];
+        let mut acts = vec![0.0; self.topology.n_neurons()];
+        let out_at = self.topology.n_neurons() - n_out;
+        let has_feedback = s.kind().has_output_feedback() && !s.output_lags().is_empty();
+        if horizon == 1 || !has_feedback {
+            for n in first..len {
+                s.regressor(u, y, n, &mut reg);
+                net::forward(&self.topology, &self.params, &reg, &mut acts);
+                for (k, ch) in out.iter_mut().enumerate() {
+                    ch[n] = acts[out_at + k];
+                }
+            }
+            return Ok(out);
+        }
+        if horizon >= len {
+            // Free run: the record itself is the delay line.
+            for n in first..len {
+                s.regressor(u, &out, n, &mut reg);
+                net::forward(&self.topology, &self.params, &reg, &mut acts);
+                for (k, ch) in out.iter_mut().enumerate() {
+                    ch[n] = check_finite(acts[out_at + k], n)?;
+                }
+            }
+            return Ok(out);
+        }
+        // K steps: a local record holding measured history, then simulated values.
+        let lag = s.max_lag();
+        let mut local: Vec<Vec<f64>> = vec![vec![0.0; lag + horizon]; n_out];
+        for n in first..len {
+            let origin = (n + 1).saturating_sub(horizon).max(first);
+            let base = origin - lag;
+            for (loc, meas) in local.iter_mut().zip(y) {
+                loc[..lag].copy_from_slice(&meas[base..origin]);
+            }
+            let u_shift: Vec<&[f64]> = u.iter().map(|c| &c[base..]).collect();
+            for m in origin..=n {
+                let i = m - base;
+                s.regressor(&u_shift, &local, i, &mut reg);
+                net::forward(&self.topology, &self.params, &reg, &mut acts);
+                for (k, loc) in local.iter_mut().enumerate() {
+                    loc[i] = check_finite(acts[out_at + k], m)?;
+                }
+            }
+            for (k, ch) in out.iter_mut().enumerate() {
+                ch[n] = local[k][n - base];
+            }
+        }
+        Ok(out)
+    }
+
+    /// Metrics per output channel over the scored samples (from `max(init, max_lag)`).
+    pub fn evaluate(&self, ds: &Dataset, mode: Mode, init: usize) -> Result<Vec<Metrics>> {
+        Ok(self.predict(ds, mode, init)?.metrics(ds))
+    }
+}
+
+fn check_finite(v: f64, n: usize) -> Result<f64> {
+    if v.is_finite() && v.abs() < DIVERGENCE_LIMIT {
+        Ok(v)
+    } else {
+        Err(CoreError::Numerical(format!(
+            "the simulation diverged at sample {n}: the output left {DIVERGENCE_LIMIT} times the training range"
+        )))
+    }
+}
