@@ -4,6 +4,8 @@
 //! Errors name the file and, where a cell is at fault, its line and column counted from 1.
 //! No input makes these functions panic.
 
+#![deny(missing_docs)]
+
 mod atomic;
 mod delimited;
 mod error;

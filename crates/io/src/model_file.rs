@@ -20,19 +20,26 @@ pub const FORMAT_VERSION: u32 = 1;
 /// A training record's provenance: which file, which part, which content.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DataRef {
+    /// The data file's path, as it was given.
     pub file: String,
+    /// SHA-256 of the whole file's bytes, lower-case hex (see [`sha256_file`](crate::sha256_file)).
     pub sha256: String,
     /// The half-open sample range used, if not the whole file.
     pub range: Option<(usize, usize)>,
+    /// Samples used.
     pub samples: usize,
+    /// Sample rate in Hz.
     pub fs: f64,
 }
 
 /// How the model was trained.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Training {
+    /// Training settings shared by every trial.
     pub settings: TrainSettings,
+    /// The data trained on.
     pub data: Vec<DataRef>,
+    /// One report per trial, each from its own seed.
     pub trials: Vec<TrialReport>,
     /// Index of the trial whose weights the model holds.
     pub best: usize,
@@ -41,10 +48,15 @@ pub struct Training {
 /// How a physics model was fitted (`gimbal-sysid physics fit`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PhysicsFit {
+    /// The parameters the fit started from.
     pub start: GimbalParams,
+    /// The fit's settings.
     pub settings: FitSettings,
+    /// The data fitted.
     pub data: Vec<DataRef>,
+    /// Why the fit stopped.
     pub stop: StopReason,
+    /// The record of each iteration.
     pub record: Vec<EpochRecord>,
 }
 
@@ -52,19 +64,25 @@ pub struct PhysicsFit {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "family", rename_all = "kebab-case")]
 pub enum StateSettings {
+    /// The hybrid model: the physics model with a network torque.
     Hybrid {
         /// The physical parameters given as the start (before the grey-box fit).
         start: GimbalParams,
+        /// Training settings of the hybrid model.
         settings: HybridSettings,
     },
+    /// A neural state-space model.
     NeuralSs(NeuralSsSettings),
 }
 
 /// How a hybrid or neural state-space model was trained (`train --structure hybrid|neural-ss`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StateTraining {
+    /// The family and its settings.
     pub settings: StateSettings,
+    /// The data trained on.
     pub data: Vec<DataRef>,
+    /// One report per trial.
     pub trials: Vec<TrialReport>,
     /// Index of the trial whose parameters the model holds.
     pub best: usize,
@@ -73,14 +91,20 @@ pub struct StateTraining {
 /// Everything a model file holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelFile {
+    /// Always [`FORMAT`].
     pub format: String,
+    /// The layout version, at most [`FORMAT_VERSION`] for a readable file.
     pub format_version: u32,
     /// Version of gimbal-sysid that wrote the file.
     pub program_version: String,
+    /// The model itself.
     pub model: Model,
+    /// Training record of a network (`train`); `None` for other models.
     pub training: Option<Training>,
+    /// Fit record of a physics model, absent otherwise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub physics_fit: Option<PhysicsFit>,
+    /// Training record of a hybrid or neural state-space model, absent otherwise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub state_training: Option<StateTraining>,
 }

@@ -14,6 +14,7 @@ use toml::{Table, Value};
 pub enum Kind {
     /// A number in the SI unit given (empty: dimensionless), shown also in the second unit.
     Num(&'static str, &'static str),
+    /// A boolean switch (`true`/`false`).
     Bool,
     /// A non-negative integer.
     Count,
@@ -22,8 +23,11 @@ pub enum Kind {
 /// One key of a plant file: its dotted path, kind and meaning.
 #[derive(Debug, Clone, Copy)]
 pub struct Key {
+    /// Dotted TOML path, `section.key` (or a bare top-level key).
     pub path: &'static str,
+    /// What the value is.
     pub kind: Kind,
+    /// A short description, written as the key's comment in [`plant_toml`].
     pub doc: &'static str,
 }
 
@@ -293,6 +297,7 @@ fn set(tree: &mut Table, path: &str, v: Value) {
 /// One key's value: SI (with its unit) and, for numbers, in the key's second unit.
 #[derive(Debug, Clone)]
 pub struct Shown {
+    /// The key shown.
     pub key: Key,
     /// The value as TOML would write it in SI: a number, `true`/`false` or a count.
     pub si: String,

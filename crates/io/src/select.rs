@@ -13,7 +13,10 @@ pub const ASSUMED_FS: f64 = 2500.0;
 /// spreadsheet counts.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ColumnSel {
+    /// By header (or MATLAB variable) name, or the whole heading; exact first, then ignoring
+    /// ASCII case.
     Name(String),
+    /// By position, counted from 1.
     Number(usize),
 }
 
@@ -57,15 +60,20 @@ pub struct ReadOptions {
 /// Where the sample rate of a [`Loaded`] data set came from, so callers can warn about guesses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FsSource {
+    /// Computed from the time column's median step.
     TimeColumn,
+    /// Given by the caller ([`ReadOptions::fs`]).
     Given,
+    /// Neither: [`ASSUMED_FS`] was taken.
     Assumed,
 }
 
 /// A data set read from a file, with what was inferred along the way.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Loaded {
+    /// The data set, named after the file stem.
     pub dataset: Dataset,
+    /// Where its sample rate came from.
     pub fs_source: FsSource,
     /// Choices made without being asked (default columns, assumed rate), for the user to see.
     pub notes: Vec<String>,
@@ -74,12 +82,17 @@ pub struct Loaded {
 /// A column heading split into name and unit: `u [V]` and `u (V)` give `u` and `V`.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Heading {
+    /// The heading as written.
     pub raw: String,
+    /// The name, without the unit.
     pub name: String,
+    /// The unit, empty when none is given.
     pub unit: String,
 }
 
 impl Heading {
+    /// Splits a trailing `[unit]` or `(unit)` off the name; without one the whole heading is
+    /// the name.
     pub fn parse(raw: &str) -> Self {
         let raw = raw.trim();
         for (open, close) in [('[', ']'), ('(', ')')] {
@@ -121,9 +134,13 @@ impl Heading {
 /// Column indices (0-based) picked from a table.
 #[derive(Debug)]
 pub(crate) struct Chosen {
+    /// The time column, when there is one.
     pub time: Option<usize>,
+    /// The input columns.
     pub inputs: Vec<usize>,
+    /// The output columns.
     pub outputs: Vec<usize>,
+    /// Columns chosen by default, for the user to see.
     pub notes: Vec<String>,
 }
 
@@ -244,19 +261,27 @@ pub(crate) fn channel(
 
 /// The time samples of a table and where they came from, for messages.
 pub(crate) struct TimeData {
+    /// The time stamps, in seconds.
     pub values: Vec<f64>,
+    /// The column (counted from 1) they came from, when a table's.
     pub column: Option<usize>,
+    /// Their header or variable name, when known.
     pub header: Option<String>,
 }
 
 /// The columns read from a file, ready to become a [`Dataset`].
 pub(crate) struct Picked {
+    /// What a row is called in messages.
     pub kind: RowKind,
     /// The line (or row, or element) number of each sample, for messages.
     pub lines: Vec<usize>,
+    /// The time stamps, when a time column was read.
     pub time: Option<TimeData>,
+    /// The input channels.
     pub inputs: Vec<Channel>,
+    /// The output channels.
     pub outputs: Vec<Channel>,
+    /// Choices made by default, for the user to see.
     pub notes: Vec<String>,
 }
 

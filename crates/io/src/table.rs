@@ -10,13 +10,17 @@ use std::path::PathBuf;
 /// One cell as the source gives it.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum Cell {
+    /// A number as a spreadsheet stores it.
     Num(f64),
+    /// Text, read as a number where it parses as one.
     Text(String),
 }
 
 /// The non-empty rows of a source, each with its line (or row) number counted from 1.
 pub(crate) struct Grid {
+    /// The source, for messages.
     pub file: PathBuf,
+    /// Whether rows are lines (text) or rows (sheets), for messages.
     pub kind: RowKind,
     /// Read `1,5` as 1.5: set when the separator is not a comma.
     decimal_comma: bool,
@@ -31,6 +35,7 @@ pub(crate) struct Grid {
 }
 
 impl Grid {
+    /// An empty grid; `decimal_comma` reads `1,5` as 1.5.
     pub fn new(file: PathBuf, kind: RowKind, decimal_comma: bool) -> Self {
         Grid {
             file,
@@ -43,6 +48,7 @@ impl Grid {
         }
     }
 
+    /// Appends a row numbered `line`; text that is not a finite number is kept for messages.
     pub fn push_row(&mut self, line: usize, cells: impl IntoIterator<Item = Cell>) {
         self.lines.push(line);
         self.starts.push(self.values.len());
