@@ -7,13 +7,16 @@ use std::ops::Range;
 /// One signal: samples with a name and a unit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Channel {
+    /// Channel name, e.g. `u` or `y1`.
     pub name: String,
     /// Unit as text, e.g. "V" or "rad/s"; empty when unknown.
     pub unit: String,
+    /// The samples, one per sample instant.
     pub data: Vec<f64>,
 }
 
 impl Channel {
+    /// A channel from its name, unit and samples (not checked here: [`Dataset::new`] checks).
     pub fn new(name: impl Into<String>, unit: impl Into<String>, data: Vec<f64>) -> Self {
         Channel {
             name: name.into(),
@@ -90,6 +93,7 @@ impl Dataset {
         )
     }
 
+    /// The data set's name (for data read from a file, the file stem).
     pub fn name(&self) -> &str {
         &self.name
     }
@@ -97,6 +101,7 @@ impl Dataset {
     pub fn fs(&self) -> f64 {
         self.fs
     }
+    /// Number of samples, at least 1.
     pub fn len(&self) -> usize {
         self.inputs[0].data.len()
     }
@@ -104,15 +109,19 @@ impl Dataset {
     pub fn is_empty(&self) -> bool {
         false
     }
+    /// The input channels, at least one.
     pub fn inputs(&self) -> &[Channel] {
         &self.inputs
     }
+    /// The output channels, at least one.
     pub fn outputs(&self) -> &[Channel] {
         &self.outputs
     }
+    /// Number of input channels.
     pub fn n_inputs(&self) -> usize {
         self.inputs.len()
     }
+    /// Number of output channels.
     pub fn n_outputs(&self) -> usize {
         self.outputs.len()
     }

@@ -7,7 +7,12 @@ use thiserror::Error;
 pub enum CoreError {
     /// A setting is out of its domain; `field` names it as the user wrote it.
     #[error("invalid setting `{field}`: {reason}")]
-    InvalidSetting { field: String, reason: String },
+    InvalidSetting {
+        /// The setting's name, e.g. `fs` or `hidden`.
+        field: String,
+        /// Why the value is refused.
+        reason: String,
+    },
     /// The data cannot serve the request (too short, mismatched, non-finite).
     #[error("invalid data: {0}")]
     InvalidData(String),
@@ -26,6 +31,7 @@ impl CoreError {
     }
 }
 
+/// The result of every fallible function of the core.
 pub type Result<T> = std::result::Result<T, CoreError>;
 
 /// `v` if finite and above zero, else an error naming `field`.

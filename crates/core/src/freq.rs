@@ -17,9 +17,11 @@ use std::f64::consts::TAU;
 /// A frequency response: gain and phase of output over input at each frequency.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FrequencyResponse {
+    /// Frequency of each point (Hz).
     pub freq_hz: Vec<f64>,
     /// `20 log10 |H|`; `-inf` where the output has no energy.
     pub magnitude_db: Vec<f64>,
+    /// Phase of `H` (degrees), unwrapped along the frequencies.
     pub phase_deg: Vec<f64>,
     /// For an estimate from data, the magnitude-squared coherence `|Suy|^2 / (Suu Syy)` in
     /// [0, 1]: near 1 where the output is explained linearly by the input. `None` for an exact

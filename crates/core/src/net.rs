@@ -17,12 +17,16 @@ mod fastmath;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Activation {
+    /// Identity, `f(x) = x` (MATLAB `purelin`).
     Linear,
+    /// Logistic sigmoid, `f(x) = 1 / (1 + e^-x)` in (0, 1) (MATLAB `logsig`).
     Logsig,
+    /// Hyperbolic tangent, in (-1, 1) (MATLAB `tansig`).
     Tanh,
 }
 
 impl Activation {
+    /// The activation `f(x)`; `logsig` and `tanh` are branch-free and within a few ulp of exact.
     #[inline(always)]
     pub fn apply(self, x: f64) -> f64 {
         match self {
@@ -54,6 +58,7 @@ impl Activation {
         }
     }
 
+    /// The canonical name, as [`FromStr`] parses it back.
     pub fn name(self) -> &'static str {
         match self {
             Activation::Linear => "linear",
@@ -197,21 +202,26 @@ impl Topology {
         })
     }
 
+    /// Layer sizes `[inputs, hidden..., outputs]`.
     pub fn sizes(&self) -> &[usize] {
         &self.sizes
     }
+    /// The activation of each layer after the input, `sizes().len() - 1` of them.
     pub fn activations(&self) -> &[Activation] {
         &self.activations
     }
+    /// Number of network inputs (regressor length).
     pub fn n_inputs(&self) -> usize {
         self.sizes[0]
     }
+    /// Number of network outputs.
     pub fn n_outputs(&self) -> usize {
         *self
             .sizes
             .last()
             .expect("a topology has at least two sizes")
     }
+    /// Number of layers with weights: the hidden layers plus the output layer.
     pub fn n_layers(&self) -> usize {
         self.activations.len()
     }

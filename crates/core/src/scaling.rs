@@ -19,7 +19,9 @@ pub(crate) fn fit_channels(data: &[&Dataset]) -> (Vec<MinMax>, Vec<MinMax>) {
 /// is only shifted, to 0, as scaling it would divide by zero.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MinMax {
+    /// Smallest value of the fitted data, mapped to -1 (to 0 for a constant channel).
     pub min: f64,
+    /// Largest value of the fitted data, mapped to 1 (to 0 for a constant channel).
     pub max: f64,
 }
 
@@ -63,6 +65,7 @@ impl MinMax {
         1.0 / self.gain()
     }
 
+    /// Whether `min` and `max` are finite and ordered, as a scaling fitted to finite data is.
     pub fn is_finite(&self) -> bool {
         self.min.is_finite() && self.max.is_finite() && self.min <= self.max
     }

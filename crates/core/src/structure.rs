@@ -20,6 +20,7 @@ pub enum StructureKind {
 }
 
 impl StructureKind {
+    /// The short name (`ff`, `ftdnn`, `narx`, `narx-sp`), as [`FromStr`] parses it back.
     pub fn name(self) -> &'static str {
         match self {
             StructureKind::Ff => "ff",
@@ -124,10 +125,15 @@ pub struct Structure {
 /// The stored form of a [`Structure`], re-checked on load.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StructureSpec {
+    /// The structure kind.
     pub kind: StructureKind,
+    /// Input lags in samples.
     pub input_lags: Vec<usize>,
+    /// Output lags in samples.
     pub output_lags: Vec<usize>,
+    /// Number of input channels.
     pub n_inputs: usize,
+    /// Number of output channels.
     pub n_outputs: usize,
 }
 
@@ -227,18 +233,24 @@ impl Structure {
         })
     }
 
+    /// The structure kind.
     pub fn kind(&self) -> StructureKind {
         self.kind
     }
+    /// Input lags in samples, sorted and without repeats; `[0]` for `ff`.
     pub fn input_lags(&self) -> &[usize] {
         &self.input_lags
     }
+    /// Output lags in samples, sorted and without repeats, each at least 1; empty for `ff` and
+    /// `ftdnn`.
     pub fn output_lags(&self) -> &[usize] {
         &self.output_lags
     }
+    /// Number of input channels.
     pub fn n_inputs(&self) -> usize {
         self.n_inputs
     }
+    /// Number of output channels.
     pub fn n_outputs(&self) -> usize {
         self.n_outputs
     }

@@ -52,9 +52,11 @@ pub fn spec(name: &str) -> Option<SignalSpec> {
 /// One generated set.
 #[derive(Debug, Clone)]
 pub struct ThesisSet {
+    /// The set's file stem, one of [`NAMES`].
     pub name: &'static str,
     /// Input voltage (V).
     pub u: Vec<f64>,
+    /// The twin's response to `u`.
     pub run: TwinRun,
 }
 

@@ -12,6 +12,7 @@ use crate::model::Prediction;
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 
+/// Number of states of `x = [I, theta, omega, g, g']`.
 pub const N_STATES: usize = 5;
 /// The state the model outputs: the gyro rate `g`.
 pub const OUTPUT: usize = 3;
@@ -42,7 +43,10 @@ pub fn continuous(p: &GimbalParams) -> ([f64; 25], [f64; 10]) {
 /// The exact zero-order-hold discretisation at `fs`: `x(n+1) = Phi x(n) + Gamma [u(n), 1]`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Discrete {
+    /// `Phi = e^(A Ts)`, row-major `5 x 5`.
     pub phi: [f64; 25],
+    /// `Gamma`, row-major `5 x 2`: the responses over one sample to `VIN` and to the constant
+    /// input.
     pub gamma: [f64; 10],
 }
 
@@ -209,6 +213,7 @@ impl PhysicsModel {
         Ok(PhysicsModel { params })
     }
 
+    /// The physical parameters.
     pub fn params(&self) -> &GimbalParams {
         &self.params
     }

@@ -40,9 +40,11 @@ pub struct State {
     pub cable: f64,
     /// Mode deflection `q` (rad) and its rate (rad/s).
     pub mode: f64,
+    /// Mode deflection rate `q'` (rad/s).
     pub mode_rate: f64,
     /// Gyro filter output (rad/s) and its derivative (rad/s^2).
     pub gyro: f64,
+    /// Gyro filter output derivative (rad/s^2).
     pub gyro_rate: f64,
 }
 
@@ -153,6 +155,7 @@ impl Twin {
         self.rk4_steps as f64 / (samples * self.leaves).max(1) as f64
     }
 
+    /// The twin's continuous state after the samples stepped so far.
     pub fn state(&self) -> State {
         State::from_array(self.x)
     }

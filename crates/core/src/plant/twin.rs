@@ -50,6 +50,7 @@ pub struct TwinParams {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Supply {
+    /// Whether the amplifier output is clipped to the supply.
     pub enabled: bool,
     /// Supply voltage (V), positive.
     pub voltage: f64,
@@ -68,6 +69,7 @@ pub struct Supply {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Dahl {
+    /// Whether the friction torque acts.
     pub enabled: bool,
     /// Coulomb friction torque `Tc` (N m), positive.
     pub coulomb_torque: f64,
@@ -87,6 +89,7 @@ pub struct Dahl {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Cable {
+    /// Whether the hysteresis torque acts.
     pub enabled: bool,
     /// Hysteresis torque limit `H` (N m), positive.
     pub hysteresis_torque: f64,
@@ -104,6 +107,7 @@ pub struct Cable {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Stops {
+    /// Whether the stops act.
     pub enabled: bool,
     /// Stop angle (rad), positive; the rest angle must lie inside.
     pub angle: f64,
@@ -121,6 +125,7 @@ pub struct Stops {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StructuralMode {
+    /// Whether the mode is simulated (and seen by the gyro).
     pub enabled: bool,
     /// Modal natural frequency `wm` (rad/s), positive.
     pub frequency: f64,
@@ -151,6 +156,7 @@ pub struct Sensor {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Adc {
+    /// Whether the measured rate is quantised and clipped.
     pub enabled: bool,
     /// Quantisation step (rad/s), positive.
     pub lsb: f64,

@@ -44,14 +44,23 @@ pub const KINDS: [&str; 9] = [
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case")]
 pub enum SignalSpec {
+    /// Appended single sines.
     Sines(Sines),
+    /// Appended single sines, then a multi-frequency wave.
     SinesMulti(SinesMulti),
+    /// A sum of sines (the multi-frequency wave).
     Multisine(Multisine),
+    /// A linear swept-frequency cosine.
     Chirp(Chirp),
+    /// Random levels, each held a fixed time.
     RandomHold(RandomHold),
+    /// Random levels, each held a random time.
     RandomSteps(RandomSteps),
+    /// Segments of random levels held random times, each segment with its own limits (ARARI).
     RandomSegments(RandomSegments),
+    /// A step.
     Step(Step),
+    /// A maximum-length pseudo-random binary sequence.
     Prbs(Prbs),
 }
 
