@@ -6,7 +6,7 @@ use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use sysid_core::dataset::parse_range;
 use sysid_core::{Dataset, Model};
-use sysid_io::{read_dataset, sha256_file, ColumnSel, DataRef, ReadOptions};
+use sysid_io::{read_dataset, ColumnSel, ReadOptions};
 
 #[derive(Args, Debug, Clone)]
 pub struct DataArgs {
@@ -40,24 +40,11 @@ pub struct DataArgs {
     pub sheet: Option<String>,
 }
 
-/// One loaded record and where it came from.
+/// One loaded record and the file it came from (its part and hash are in the data set's
+/// source).
 pub struct Record {
     pub path: PathBuf,
     pub dataset: Dataset,
-    pub range: Option<(usize, usize)>,
-}
-
-impl Record {
-    /// Provenance for a model file: path, content hash, range, length and rate.
-    pub fn data_ref(&self) -> Result<DataRef> {
-        Ok(DataRef {
-            file: self.path.display().to_string(),
-            sha256: sha256_file(&self.path)?,
-            range: self.range,
-            samples: self.dataset.len(),
-            fs: self.dataset.fs(),
-        })
-    }
 }
 
 impl DataArgs {
@@ -98,18 +85,17 @@ impl DataArgs {
         for note in &loaded.notes {
             eprintln!("note: {}: {note}", path.display());
         }
-        let (dataset, range) = match range {
-            None => (loaded.dataset, None),
+        let dataset = match range {
+            None => loaded.dataset,
             Some(text) => {
                 let r = parse_range(text, loaded.dataset.len())
                     .with_context(|| format!("{}: {flag}", path.display()))?;
-                (loaded.dataset.slice(r.clone())?, Some((r.start, r.end)))
+                loaded.dataset.slice(r)?
             }
         };
         Ok(Record {
             path: path.to_path_buf(),
             dataset,
-            range,
         })
     }
 }

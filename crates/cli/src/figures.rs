@@ -137,39 +137,26 @@ pub fn spectra(path: &Path, ds: &Dataset) -> Result<()> {
     Ok(())
 }
 
-/// Training MSE (on scaled targets) vs epoch, log scale: per trial, its staged phases (the
-/// one-step fit, then each horizon of free-run training) and final phase as separate lines
-/// on one continued epoch axis, and its validation MSE where recorded.
-pub fn training(path: &Path, title: &str, trials: &[TrialReport]) -> Result<()> {
+/// Training MSE (in `mse_unit`) vs epoch, log scale: per trial, each phase (a linear or
+/// grey-box start, the one-step fit, each horizon of free-run training, the whole records)
+/// as its own line on one continued epoch axis, and its validation MSE where recorded.
+pub fn training(path: &Path, title: &str, trials: &[TrialReport], mse_unit: &str) -> Result<()> {
     let mut series = Vec::new();
     for (i, trial) in trials.iter().enumerate() {
         let name = format!("trial {} (seed {})", i + 1, trial.seed);
-        let phases = trial
-            .phases
-            .iter()
-            .map(|p| (p.label.as_str(), &p.record[..]))
-            .chain([("final", &trial.record[..])]);
         let mut offset = 0;
-        for (phase, record) in phases {
-            let label = if trial.phases.is_empty() {
+        for phase in &trial.phases {
+            let label = if trial.phases.len() == 1 {
                 name.clone()
             } else {
-                format!("{name} {phase}")
+                format!("{name} {}", phase.label)
             };
-            series.extend(curves(&label, record, offset));
-            offset += record.last().map_or(0, |r| r.epoch);
+            series.extend(curves(&label, &phase.record, offset));
+            offset += phase.record.last().map_or(0, |r| r.epoch);
         }
     }
     ensure!(!series.is_empty(), "no training epochs to plot");
-    sysid_report::training_curves(path, title, "training MSE (scaled targets)", &series)?;
-    Ok(())
-}
-
-/// A physics fit's record: the simulation MSE in (rad/s)^2 vs epoch, log scale.
-pub fn fit_record(path: &Path, title: &str, record: &[EpochRecord]) -> Result<()> {
-    let series = curves("grey-box fit", record, 0);
-    ensure!(!series.is_empty(), "no fit epochs to plot");
-    sysid_report::training_curves(path, title, "simulation MSE [(rad/s)^2]", &series)?;
+    sysid_report::training_curves(path, title, &format!("training MSE ({mse_unit})"), &series)?;
     Ok(())
 }
 

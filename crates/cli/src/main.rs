@@ -14,7 +14,7 @@ mod progress;
 mod signal;
 mod study;
 mod train;
-mod train_state;
+mod train_args;
 mod validate;
 
 use clap::{Parser, Subcommand};
@@ -35,7 +35,7 @@ enum Command {
     /// Generate an excitation signal and write it as CSV or .xlsx (columns t, u).
     Signal(Box<signal::SignalArgs>),
     /// Train a neural model on measured data and save it as a model file (JSON).
-    Train(Box<train::TrainArgs>),
+    Train(Box<train_args::TrainArgs>),
     /// Evaluate a saved model on data: one-step, k-step or free-run metrics.
     Eval(eval::EvalArgs),
     /// The traditional physics model: classical identification (thesis ch. 5) and grey-box fit.

@@ -1,14 +1,16 @@
 //! `gimbal-sysid physics fit`: the grey-box fit of the traditional model.
 
-use crate::data_args::{check_output_path, DataArgs, Record};
+use crate::data_args::{check_output_path, DataArgs};
 use crate::eval::print_metrics;
+use crate::train_args::start_params;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::path::PathBuf;
-use sysid_core::gimbal::greybox::{fit, FitParam, FitSettings};
-use sysid_core::gimbal::{GimbalParams, PhysicsModel, IN_LB};
+use sysid_core::gimbal::{FitParam, FitSettings, GimbalParams, PhysicsModel, IN_LB};
+use sysid_core::optim::Control;
+use sysid_core::train::{self, Settings};
 use sysid_core::{Mode, Model};
-use sysid_io::{ModelFile, PhysicsFit};
+use sysid_io::ModelFile;
 
 #[derive(Args, Debug)]
 pub struct FitArgs {
@@ -38,21 +40,6 @@ pub struct FitArgs {
     pub output: PathBuf,
 }
 
-/// A named parameter set or the physical parameters of a model file.
-pub(crate) fn start_params(text: &str) -> Result<GimbalParams> {
-    Ok(match text {
-        "thesis" | "computed" => GimbalParams::thesis_computed(),
-        "hand-tuned" | "tuned" => GimbalParams::thesis_hand_tuned(),
-        path => match ModelFile::load(path.as_ref())?.model {
-            Model::Physics(m) => *m.params(),
-            Model::Hybrid(m) => m.physics(),
-            Model::Neural(_) | Model::NeuralSs(_) => {
-                bail!("--start {path}: a neural model file has no physical parameters")
-            }
-        },
-    })
-}
-
 pub fn run(args: &FitArgs) -> Result<()> {
     check_output_path(&args.output)?;
     let mut start = start_params(&args.start)?;
@@ -75,25 +62,31 @@ pub fn run(args: &FitArgs) -> Result<()> {
     };
     let records = args.data.load()?;
     let data: Vec<_> = records.iter().map(|r| &r.dataset).collect();
-    let outcome = fit(&start, &data, &settings).context("grey-box fit")?;
-    let last = outcome.record.last().map_or(0, |r| r.epoch);
+    let first = &records[0].dataset;
+    let checked = Settings::GreyBox { start, settings }
+        .check(first.n_inputs(), first.n_outputs())
+        .context("grey-box fit")?;
+    let outcome =
+        train::fit(&checked, &data, &[], &mut |_| Control::Continue).context("grey-box fit")?;
+    let Model::Physics(fitted) = &outcome.model else {
+        bail!("the grey-box fit gave a model that is not a physics model");
+    };
+    let fitted_params = *fitted.params();
+    let (free, trial) = match (&outcome.provenance.settings, outcome.provenance.kept()) {
+        (Settings::GreyBox { settings, .. }, Some(t)) => (&settings.free, t),
+        _ => bail!("the grey-box fit kept no trial"),
+    };
     println!(
         "grey-box fit of {} on {} record(s): {} epochs, {}",
-        settings
-            .free
-            .iter()
-            .map(|f| f.name())
-            .collect::<Vec<_>>()
-            .join(", "),
+        free.iter().map(|f| f.name()).collect::<Vec<_>>().join(", "),
         records.len(),
-        last,
-        outcome.stop.describe()
+        trial.epochs(),
+        trial.stop().describe()
     );
-    print_params(&start, &outcome.params);
-    let fitted = Model::Physics(PhysicsModel::new(outcome.params)?);
+    print_params(&start, &fitted_params);
     let before = Model::Physics(PhysicsModel::new(start)?);
     for r in &records {
-        for (model, what) in [(&before, "start"), (&fitted, "fitted")] {
+        for (model, what) in [(&before, "start"), (&outcome.model, "fitted")] {
             let m = model.evaluate(&r.dataset, Mode::FreeRun, args.init)?;
             print_metrics(
                 &format!("{} ({what} parameters)", r.path.display()),
@@ -103,18 +96,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             );
         }
     }
-    let mut file = ModelFile::new(fitted, None);
-    file.physics_fit = Some(PhysicsFit {
-        start,
-        settings,
-        data: records
-            .iter()
-            .map(Record::data_ref)
-            .collect::<Result<Vec<_>>>()?,
-        stop: outcome.stop,
-        record: outcome.record,
-    });
-    file.save(&args.output)?;
+    ModelFile::new(outcome.model, Some(outcome.provenance)).save(&args.output)?;
     println!("physics model written to {}", args.output.display());
     Ok(())
 }

@@ -194,27 +194,16 @@ fn training(a: &TrainingArgs) -> Result<()> {
     let file = ModelFile::load(&a.model)?;
     let name = model_name(&a.model);
     let what = || a.model.display().to_string();
-    match (&file.training, &file.physics_fit) {
-        (Some(t), _) => figures::training(
-            path,
-            &format!("training of {name} (best: trial {})", t.best + 1),
-            &t.trials,
-        )
-        .with_context(what),
-        (None, Some(fit)) => {
-            figures::fit_record(path, &format!("grey-box fit of {name}"), &fit.record)
-                .with_context(what)
-        }
-        (None, None) => match &file.state_training {
-            Some(t) => figures::training(
-                path,
-                &format!("training of {name} (best: trial {})", t.best + 1),
-                &t.trials,
-            )
-            .with_context(what),
-            None => bail!("{}: the model file holds no training record", what()),
-        },
-    }
+    let Some(p) = &file.provenance else {
+        bail!("{}: the model file holds no training record", what());
+    };
+    figures::training(
+        path,
+        &format!("training of {name} (best: trial {})", p.best + 1),
+        &p.trials,
+        p.settings.mse_unit(),
+    )
+    .with_context(what)
 }
 
 /// Loads each model file.

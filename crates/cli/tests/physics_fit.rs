@@ -59,7 +59,7 @@ fn fit_writes_a_physics_model_that_eval_accepts() {
         "{text}"
     );
     let file = ModelFile::load(&model).unwrap();
-    let fit = file.physics_fit.as_ref().unwrap();
+    let fit = file.provenance.as_ref().unwrap();
     assert_eq!(fit.data[0].samples, u.len());
     let sysid_core::Model::Physics(m) = &file.model else {
         panic!("a physics model was written")

@@ -77,10 +77,7 @@ fn hybrid_trains_saves_and_runs_like_any_model() {
         panic!("a hybrid model was saved")
     };
     assert_eq!(h.params().len(), 3 + (2 + 1) * 4 + 5);
-    let t = file
-        .state_training
-        .as_ref()
-        .expect("the training is recorded");
+    let t = file.provenance.as_ref().expect("the training is recorded");
     assert!(t.trials[0].val_mse.is_some());
     // Saved and loaded, it predicts as the physics model's rival: far better than rest.
     let eval = ok(

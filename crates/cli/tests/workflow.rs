@@ -5,6 +5,7 @@ mod common;
 
 use common::*;
 use std::path::Path;
+use sysid_core::train::Settings;
 use sysid_core::Mode;
 use sysid_io::{read_dataset, ModelFile, ReadOptions};
 use tempfile::TempDir;
@@ -90,7 +91,7 @@ fn several_trials_keep_one() {
         );
     }
     let file = ModelFile::load(&d.path().join("m.json")).unwrap();
-    let t = file.training.unwrap();
+    let t = file.provenance.unwrap();
     assert_eq!(t.trials.len(), 3);
 }
 
@@ -137,7 +138,7 @@ fn thesis_layout_trains_as_is() {
     // The rate is assumed, and said so.
     assert!(r.stderr.contains("assuming 2500 Hz"), "{}", r.stderr);
     let file = ModelFile::load(&d.path().join("m.json")).unwrap();
-    let data = &file.training.unwrap().data[0];
+    let data = &file.provenance.unwrap().data[0];
     assert_eq!((data.samples, data.fs), (300, 2500.0));
     // Also comma and semicolon separated, and with --fs.
     let text = std::fs::read_to_string(d.path().join("run1.txt")).unwrap();
@@ -149,7 +150,7 @@ fn thesis_layout_trains_as_is() {
         ],
     );
     let file = ModelFile::load(&d.path().join("m.json")).unwrap();
-    assert_eq!(file.training.unwrap().data[0].fs, 1000.0);
+    assert_eq!(file.provenance.unwrap().data[0].fs, 1000.0);
     eval_json(d.path(), &["--model", "m.json", "--data", "run1.txt"]);
 }
 
@@ -183,7 +184,7 @@ fn columns_chosen_by_name_and_by_number() {
         // The unit from the header is reported.
         assert!(out.contains(" rad "), "{out}");
         let file = ModelFile::load(&d.path().join(&model)).unwrap();
-        assert_eq!(file.training.unwrap().data[0].fs, 500.0);
+        assert_eq!(file.provenance.unwrap().data[0].fs, 500.0);
     }
     // The same columns give the same model.
     assert_eq!(
@@ -212,7 +213,7 @@ fn range_selects_samples() {
     let out = quick_model(d.path(), "train.csv", "m.json", &["--range", "100:300"]);
     assert!(out.contains("200 samples"), "{out}");
     let file = ModelFile::load(&d.path().join("m.json")).unwrap();
-    let data = &file.training.unwrap().data[0];
+    let data = &file.provenance.unwrap().data[0];
     assert_eq!((data.range, data.samples), (Some((100, 300)), 200));
     let m = eval_json(
         d.path(),
@@ -250,10 +251,10 @@ fn several_data_files() {
         assert!(out.contains(&format!("on training data {f}")), "{out}");
     }
     let file = ModelFile::load(&d.path().join("m.json")).unwrap();
-    let data = file.training.unwrap().data;
+    let data = file.provenance.unwrap().data;
     assert_eq!(data.len(), 2);
     assert_eq!(data[1].samples, 250);
-    assert_eq!(data[0].sha256.len(), 64);
+    assert_eq!(data[0].sha256.as_ref().map(String::len), Some(64));
     // eval reports each file.
     let out = ok(
         d.path(),
@@ -454,8 +455,8 @@ fn validation_data_from_a_file_or_a_range_is_scored_every_epoch() {
         let out = ok(d.path(), &a);
         assert!(out.contains("validation MSE"), "{out}");
         let file = sysid_io::ModelFile::load(&d.path().join("m.json")).unwrap();
-        let t = &file.training.unwrap().trials[0];
-        assert!(t.val_mse.is_some() && t.record.iter().all(|r| r.val_mse.is_some()));
+        let t = &file.provenance.unwrap().trials[0];
+        assert!(t.val_mse.is_some() && t.record().iter().all(|r| r.val_mse.is_some()));
     }
     fails(
         d.path(),
@@ -513,7 +514,9 @@ fn output_error_model_trains_free_run_from_rest_and_evaluates_from_rest() {
         "a linear model has no hidden layer: {out}"
     );
     let file = ModelFile::load(&d.path().join("oe.json")).unwrap();
-    let settings = &file.training.as_ref().unwrap().settings;
+    let Some(Settings::Narx(settings)) = file.provenance.as_ref().map(|p| &p.settings) else {
+        panic!("a network's settings are recorded")
+    };
     assert!(settings.rest_start && settings.hidden.is_empty());
     let m = eval_json(
         d.path(),

@@ -449,9 +449,11 @@ fn inference_rows(t: &mut Table) {
     let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 2, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 50;
     let checked = settings.check(1, 1).unwrap();
-    let model = narx::train(&checked, &[&ds(&train_case)], &mut |_| Control::Continue)
-        .unwrap()
-        .model;
+    let model = narx::fit(&checked, &[&ds(&train_case)], &[], &mut |_| {
+        Control::Continue
+    })
+    .unwrap()
+    .model;
     // Another seed's record: data the model was not trained on.
     let long = free_run_case(&[2], 2, 1_000_000);
     let (u, y) = (&long.record.0[0], &long.record.1[0]);

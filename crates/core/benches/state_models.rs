@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 use sysid_core::gimbal::datasets::{thesis_sets, FS};
-use sysid_core::gimbal::{train_hybrid, HybridSettings};
+use sysid_core::gimbal::{fit_hybrid, HybridSettings, HybridStart};
 use sysid_core::gimbal::{GimbalParams, TwinParams};
 use sysid_core::optim::{Control, LeastSquares, StopRules};
 use sysid_core::ssm::{SimRecord, Simulation};
@@ -47,7 +47,8 @@ fn main() {
         ..defaults
     };
     let t = Instant::now();
-    let out = train_hybrid(&start, &[&ds], &[], &settings, &mut |_| Control::Continue).unwrap();
+    let checked = settings.check(HybridStart::Physics(start)).unwrap();
+    let out = fit_hybrid(&checked, &[&ds], &[], &mut |_| Control::Continue).unwrap();
     let whole = t.elapsed().as_secs_f64();
     let trained = &out.trials[0];
     println!(
@@ -59,7 +60,7 @@ fn main() {
     println!(
         "whole training (grey-box fit {} epochs + {} epochs): {:.2} s, final MSE {:.3e} (rad/s)^2",
         trained.phases[0].record.len() - 1,
-        trained.record.len() - 1,
+        trained.record().len() - 1,
         whole,
         trained.mse
     );

@@ -34,6 +34,54 @@ pub struct Dataset {
     fs: f64,
     inputs: Vec<Channel>,
     outputs: Vec<Channel>,
+    /// Where the samples were read from, when they were read from a file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    source: Option<Source>,
+}
+
+/// The file a data set was read from: its path, the SHA-256 of its bytes (hashed as they
+/// were read) and the part of it used.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Source {
+    /// The path as given.
+    pub file: String,
+    /// SHA-256 of the file's bytes, lower-case hex.
+    pub sha256: String,
+    /// The half-open sample range used, if not the whole file.
+    pub range: Option<(usize, usize)>,
+}
+
+/// A training or validation record as a model's provenance names it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DataRef {
+    /// The file it was read from (its path as given), or the record's name when it was not
+    /// read from a file (a twin simulation, arrays).
+    pub file: String,
+    /// SHA-256 of the file's bytes; absent when not read from a file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sha256: Option<String>,
+    /// The half-open sample range used, if not the whole file.
+    pub range: Option<(usize, usize)>,
+    /// Samples used.
+    pub samples: usize,
+    /// Sample rate, Hz.
+    pub fs: f64,
+}
+
+impl DataRef {
+    /// The reference of `ds`: its source file where it has one, else its name.
+    pub fn of(ds: &Dataset) -> Self {
+        DataRef {
+            file: ds
+                .source
+                .as_ref()
+                .map_or_else(|| ds.name.clone(), |s| s.file.clone()),
+            sha256: ds.source.as_ref().map(|s| s.sha256.clone()),
+            range: ds.source.as_ref().and_then(|s| s.range),
+            samples: ds.len(),
+            fs: ds.fs,
+        }
+    }
 }
 
 impl Dataset {
@@ -80,6 +128,7 @@ impl Dataset {
             fs,
             inputs,
             outputs,
+            source: None,
         })
     }
 
@@ -94,6 +143,22 @@ impl Dataset {
     }
 
     /// The data set's name (for data read from a file, the file stem).
+    /// The same data set, read from `source`.
+    pub fn with_source(mut self, source: Source) -> Self {
+        self.source = Some(source);
+        self
+    }
+
+    /// The file the samples were read from, if any.
+    pub fn source(&self) -> Option<&Source> {
+        self.source.as_ref()
+    }
+
+    /// What messages call the record: the file it was read from, else its name.
+    pub fn origin(&self) -> &str {
+        self.source.as_ref().map_or(&self.name, |s| &s.file)
+    }
+
     pub fn name(&self) -> &str {
         &self.name
     }
@@ -151,12 +216,21 @@ impl Dataset {
                 })
                 .collect()
         };
-        Dataset::new(
+        let mut part = Dataset::new(
             format!("{}[{}:{}]", self.name, range.start, range.end),
             self.fs,
             cut(&self.inputs),
             cut(&self.outputs),
-        )
+        )?;
+        // The range is kept in the file's samples, whatever was cut before.
+        part.source = self.source.clone().map(|s| {
+            let offset = s.range.map_or(0, |r| r.0);
+            Source {
+                range: Some((offset + range.start, offset + range.end)),
+                ..s
+            }
+        });
+        Ok(part)
     }
 
     /// The same data with the first `n` samples of every output replaced by their mean: the
@@ -199,6 +273,39 @@ pub fn parse_range(text: &str, len: usize) -> Result<Range<usize>> {
         return Err(bad(&format!("END is past the {len} samples of the data")));
     }
     Ok(start..end)
+}
+
+/// Checks the records of a training run: at least one training record, and every training
+/// and validation record with `n_inputs` inputs and `n_outputs` outputs.
+pub fn check_records(
+    data: &[&Dataset],
+    validation: &[&Dataset],
+    n_inputs: usize,
+    n_outputs: usize,
+) -> Result<()> {
+    if data.is_empty() {
+        return Err(CoreError::InvalidData("no training data given".into()));
+    }
+    let first = data[0];
+    match data
+        .iter()
+        .chain(validation)
+        .find(|d| d.n_inputs() != n_inputs || d.n_outputs() != n_outputs)
+    {
+        Some(d) => {
+            let (ni, no) = (d.n_inputs(), d.n_outputs());
+            let expected = if (first.n_inputs(), first.n_outputs()) == (n_inputs, n_outputs) {
+                first.origin()
+            } else {
+                "the model"
+            };
+            Err(CoreError::InvalidData(format!(
+                "`{}` has {ni} input(s) and {no} output(s), but {expected} has {n_inputs} and {n_outputs}",
+                d.origin()
+            )))
+        }
+        None => Ok(()),
+    }
 }
 
 #[cfg(test)]

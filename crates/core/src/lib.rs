@@ -26,9 +26,10 @@ pub mod scaling;
 pub mod signal;
 pub mod ssm;
 pub mod testsystem;
+pub mod train;
 pub mod validate;
 
-pub use dataset::{Channel, Dataset};
+pub use dataset::{Channel, DataRef, Dataset, Source};
 pub use error::{CoreError, Result};
 pub use freq::{empirical_tf, physics_response, FrequencyResponse};
 pub use metrics::Metrics;

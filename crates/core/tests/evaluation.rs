@@ -68,7 +68,7 @@ fn mimo_narx_sp_trains_and_evaluates_per_output() {
     s.stop.epochs = 100;
     let checked = s.check(2, 2).unwrap();
     assert_eq!(checked.topology().n_inputs(), 2 * 2 + 2);
-    let out = narx::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
+    let out = narx::fit(&checked, &[&ds], &[], &mut |_| Control::Continue).unwrap();
     let m = out.model.evaluate(&ds, Mode::OneStep, 0).unwrap();
     assert_eq!(m.len(), 2);
     assert!(m.iter().all(|m| m.r2 > 0.999), "{m:?}");
@@ -89,9 +89,11 @@ fn initialisation_window_is_not_scored_and_sets_the_state() {
     let ds = Dataset::siso("init", 1.0, u, y.clone()).unwrap();
     let mut s = TrainSettings::thesis(StructureKind::Narx, 3, vec![0, 1, 2], vec![1, 2]);
     s.stop.epochs = 10;
-    let model = narx::train(&s.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue)
-        .unwrap()
-        .model;
+    let model = narx::fit(&s.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
+        Control::Continue
+    })
+    .unwrap()
+    .model;
     let p = model.predict(&ds, Mode::FreeRun, 50).unwrap();
     assert_eq!(p.first, 50);
     assert_eq!(&p.outputs[0][..50], &y[..50]);

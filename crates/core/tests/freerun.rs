@@ -158,7 +158,7 @@ fn teacher_student_in_free_run_mode() {
     let mut settings = TrainSettings::thesis(StructureKind::Narx, 2, vec![0, 1, 2], vec![1, 2]);
     settings.mode = TrainMode::FreeRun;
     settings.stop = rules;
-    let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let out = narx::fit(&settings.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
         Control::Continue
     })
     .unwrap();
@@ -179,12 +179,12 @@ fn free_run_training_beats_one_step_training_in_simulation_with_output_noise() {
     let truth = Dataset::siso("clean", 1.0, u, clean).unwrap();
     let mut settings = TrainSettings::thesis(StructureKind::Narx, 4, vec![0, 1], vec![1, 2]);
     settings.stop.epochs = 100;
-    let one = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let one = narx::fit(&settings.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
         Control::Continue
     })
     .unwrap();
     settings.mode = TrainMode::FreeRun;
-    let free = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let free = narx::fit(&settings.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
         Control::Continue
     })
     .unwrap();
@@ -295,7 +295,10 @@ fn near_the_unit_circle_oe_needs_diagonal_damping_and_the_linear_start_only_impr
             damping,
             ..LmSettings::default()
         });
-        let out = narx::train(&s.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue).unwrap();
+        let out = narx::fit(&s.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
+            Control::Continue
+        })
+        .unwrap();
         out.model.evaluate(&ds, Mode::FreeRun, 0).unwrap()[0].r2
     };
     let (identity, diagonal) = (oe(Damping::Identity), oe(Damping::Diagonal));
@@ -312,12 +315,15 @@ fn near_the_unit_circle_oe_needs_diagonal_damping_and_the_linear_start_only_impr
         damping: Damping::Diagonal,
         ..LmSettings::default()
     });
-    let out = narx::train(&s.check(1, 1).unwrap(), &[&ds], &mut |_| Control::Continue).unwrap();
+    let out = narx::fit(&s.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
     let trial = &out.trials[0];
     let labels: Vec<&str> = trial.phases.iter().map(|p| p.label.as_str()).collect();
-    assert_eq!(labels, ["linear one-step", "linear free-run"]);
+    assert_eq!(labels, ["linear one-step", "linear free-run", "full"]);
     let linear_mse = trial.phases[1].record.last().unwrap().mse;
-    let start_mse = trial.record[0].mse;
+    let start_mse = trial.record()[0].mse;
     // The embedded network starts at the OE fit, and LM accepts only descents.
     assert!(
         (start_mse - linear_mse).abs() < 1e-3 * linear_mse,

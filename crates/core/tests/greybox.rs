@@ -1,11 +1,21 @@
 //! The grey-box fit recovers known physical parameters.
 
-use sysid_core::gimbal::greybox::{fit, FitParam, FitSettings};
+use sysid_core::gimbal::greybox::{self, FitParam, FitSettings};
 use sysid_core::gimbal::linear::{rest_state, Discrete};
 use sysid_core::gimbal::GimbalParams;
+use sysid_core::optim::{Control, TrialReport};
 use sysid_core::rng::{gaussian, seeded};
 use sysid_core::signal::{RandomSteps, SignalSpec};
 use sysid_core::Dataset;
+/// The grey-box fit through the core's door: the fitted parameters and the fit's trial.
+fn fit(
+    start: &GimbalParams,
+    data: &[&Dataset],
+    s: &FitSettings,
+) -> sysid_core::Result<(GimbalParams, TrialReport)> {
+    let out = greybox::fit(&s.check(start)?, data, &[], &mut |_| Control::Continue)?;
+    Ok((*out.model.params(), out.trials.into_iter().next().unwrap()))
+}
 
 /// Random steps held `min_hold..max_hold` s: long holds put energy at and below the 1.8 Hz
 /// resonance, short ones reach the gyro's 100 Hz.
@@ -42,13 +52,12 @@ fn recovers_inertia_damping_and_torque_constant_from_noisy_rate_data() {
         spring: truth.spring,
         ..GimbalParams::thesis_hand_tuned()
     };
-    let out = fit(&start, &[&ds], &FitSettings::default()).unwrap();
-    let p = out.params;
+    let (p, out) = fit(&start, &[&ds], &FitSettings::default()).unwrap();
     let rel = |a: f64, b: f64| ((a - b) / b).abs();
     eprintln!(
         "{:?} after {} epochs: {p:?}",
-        out.stop,
-        out.record.len() - 1
+        out.stop(),
+        out.record().len() - 1
     );
     assert!(rel(p.inertia, truth.inertia) < 0.005, "J {}", p.inertia);
     assert!(rel(p.damping, truth.damping) < 0.01, "c {}", p.damping);
@@ -58,7 +67,7 @@ fn recovers_inertia_damping_and_torque_constant_from_noisy_rate_data() {
         p.torque_constant
     );
     // The final simulation error sits at the noise floor (1e-6 (rad/s)^2).
-    let mse = out.record.last().unwrap().mse;
+    let mse = out.record().last().unwrap().mse;
     assert!(mse < 1.05e-6, "mse {mse:e}");
 }
 
@@ -82,13 +91,12 @@ fn with_fast_excitation_the_gyro_is_identified_too() {
             .to_vec(),
         ..FitSettings::default()
     };
-    let out = fit(&start, &[&ds], &settings).unwrap();
-    let p = out.params;
+    let (p, out) = fit(&start, &[&ds], &settings).unwrap();
     let rel = |a: f64, b: f64| ((a - b) / b).abs();
     eprintln!(
         "{:?} after {} epochs: {p:?}",
-        out.stop,
-        out.record.len() - 1
+        out.stop(),
+        out.record().len() - 1
     );
     assert!(rel(p.inertia, truth.inertia) < 0.01, "J {}", p.inertia);
     assert!(rel(p.damping, truth.damping) < 0.05, "c {}", p.damping);

@@ -1,12 +1,22 @@
 //! The twin against the traditional model and the identification methods run on it.
 
 use sysid_core::gimbal::datasets::{spec, FS};
-use sysid_core::gimbal::greybox::{fit, FitSettings};
+use sysid_core::gimbal::greybox::{self, FitSettings};
 use sysid_core::gimbal::identify::{identify_step, spring_from_torque_angle, Motion, StepOptions};
 use sysid_core::gimbal::linear::{rest_state, Discrete};
 use sysid_core::gimbal::{simulate, torque_angle_test, GimbalParams, TwinParams};
+use sysid_core::optim::{Control, TrialReport};
 use sysid_core::rng::{gaussian, seeded};
 use sysid_core::Dataset;
+/// The grey-box fit through the core's door: the fitted parameters and the fit's trial.
+fn fit(
+    start: &GimbalParams,
+    data: &[&Dataset],
+    s: &FitSettings,
+) -> sysid_core::Result<(GimbalParams, TrialReport)> {
+    let out = greybox::fit(&s.check(start)?, data, &[], &mut |_| Control::Continue)?;
+    Ok((*out.model.params(), out.trials.into_iter().next().unwrap()))
+}
 
 fn input(name: &str) -> Vec<f64> {
     spec(name).unwrap().generate(FS, 1).unwrap()
@@ -117,12 +127,14 @@ fn grey_box_fit_recovers_the_twin_on_the_random_set_with_nonlinearities_off() {
         spring: truth.spring,
         ..GimbalParams::thesis_computed()
     };
-    let out = fit(&start, &[&ds], &FitSettings::default()).unwrap();
-    let p = out.params;
+    let (p, out) = fit(&start, &[&ds], &FitSettings::default()).unwrap();
     let rel = |a: f64, b: f64| ((a - b) / b).abs();
     eprintln!(
         "{:?}: J {} c {} K {}",
-        out.stop, p.inertia, p.damping, p.torque_constant
+        out.stop(),
+        p.inertia,
+        p.damping,
+        p.torque_constant
     );
     assert!(rel(p.inertia, truth.inertia) < 0.02, "J {}", p.inertia);
     assert!(

@@ -5,7 +5,7 @@ mod common;
 
 use common::{normal_from_columns, rel_err};
 use sysid_core::gimbal::greybox::FitParam;
-use sysid_core::gimbal::{train_hybrid, Feature, Hybrid, HybridSettings, HybridSpec};
+use sysid_core::gimbal::{fit_hybrid, Feature, Hybrid, HybridSettings, HybridSpec, HybridStart};
 use sysid_core::gimbal::{GimbalParams, PhysicsModel};
 use sysid_core::net::{Activation, Topology};
 use sysid_core::optim::{Control, LeastSquares, StopRules};
@@ -14,8 +14,8 @@ use sysid_core::rng::{gaussian, seeded};
 use sysid_core::scaling::MinMax;
 use sysid_core::signal::{RandomSteps, SignalSpec};
 use sysid_core::ssm::{
-    self, train_neural_ss, LinearStartKind, NeuralSs, NeuralSsSettings, NeuralSsSpec, SimRecord,
-    Simulation, StateModel,
+    self, LinearStartKind, NeuralSs, NeuralSsSettings, NeuralSsSpec, SimRecord, Simulation,
+    StateModel,
 };
 use sysid_core::Dataset;
 
@@ -76,7 +76,7 @@ fn hybrid(ratios: [f64; 3], features: &[Feature], hidden: usize, seed: u64, gain
             FitParam::TorqueConstant,
         ],
         features: features.to_vec(),
-        topology,
+        topology: Some(topology),
         feature_scaling: features.iter().map(scaling).collect(),
         torque_scale: 0.05,
         params,
@@ -213,14 +213,10 @@ fn hybrid_student_recovers_teacher_physics_and_torque() {
         seed: 4,
         ..HybridSettings::default()
     };
-    let out = train_hybrid(
-        &GimbalParams::thesis_computed(),
-        &[&train],
-        &[],
-        &settings,
-        &mut |_| Control::Continue,
-    )
-    .unwrap();
+    let checked = settings
+        .check(HybridStart::Physics(GimbalParams::thesis_computed()))
+        .unwrap();
+    let out = fit_hybrid(&checked, &[&train], &[], &mut |_| Control::Continue).unwrap();
     let student = out.model.predict(&test, 0).unwrap().outputs.remove(0);
     let physics_only = PhysicsModel::new(GimbalParams::thesis_computed())
         .unwrap()
@@ -382,7 +378,8 @@ fn neural_ss_student_recovers_teacher() {
             },
             ..NeuralSsSettings::default()
         };
-        let out = train_neural_ss(&[&train], &[], &settings, &mut |_| Control::Continue).unwrap();
+        let checked = settings.check(1, 1).unwrap();
+        let out = ssm::fit(&checked, &[&train], &[], &mut |_| Control::Continue).unwrap();
         let pred = out.model.predict(&test, Mode::FreeRun, 4).unwrap();
         let m = &pred.metrics(&test)[0];
         assert!(
@@ -396,34 +393,25 @@ fn neural_ss_student_recovers_teacher() {
 #[test]
 fn bad_state_model_settings_are_refused() {
     let ds = Dataset::siso("short", FS, vec![0.0; 5], vec![0.0; 5]).unwrap();
-    let e = train_neural_ss(&[&ds], &[], &NeuralSsSettings::default(), &mut |_| {
-        Control::Continue
-    })
-    .unwrap_err()
-    .to_string();
+    let checked = NeuralSsSettings::default().check(1, 1).unwrap();
+    let e = ssm::fit(&checked, &[&ds], &[], &mut |_| Control::Continue)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("short"), "{e}");
     let zero = NeuralSsSettings {
         states: 0,
         ..NeuralSsSettings::default()
     };
-    let e = train_neural_ss(&[&ds], &[], &zero, &mut |_| Control::Continue)
-        .unwrap_err()
-        .to_string();
+    let e = zero.check(1, 1).unwrap_err().to_string();
     assert!(e.contains("states"), "{e}");
     let spring = HybridSettings {
         free: vec![FitParam::Spring],
         greybox_first: false,
         ..HybridSettings::default()
     };
-    let long = Dataset::siso("rest", FS, vec![0.0; 50], vec![0.0; 50]).unwrap();
-    let e = train_hybrid(
-        &GimbalParams::thesis_computed(),
-        &[&long],
-        &[],
-        &spring,
-        &mut |_| Control::Continue,
-    )
-    .unwrap_err()
-    .to_string();
+    let e = spring
+        .check(HybridStart::Physics(GimbalParams::thesis_computed()))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("spring"), "{e}");
 }

@@ -45,14 +45,18 @@ fn teacher_student_narx_sp_reaches_scaled_mse_below_1e_12() {
     for seed in [1, 2, 3] {
         settings.seed = seed;
         let checked = settings.check(1, 1).unwrap();
-        let out = narx::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
+        let out = narx::fit(&checked, &[&ds], &[], &mut |_| Control::Continue).unwrap();
         let t = &out.trials[0];
-        let best = t.record.iter().map(|r| r.mse).fold(f64::INFINITY, f64::min);
-        assert!(t.record.len() <= 201);
+        let best = t
+            .record()
+            .iter()
+            .map(|r| r.mse)
+            .fold(f64::INFINITY, f64::min);
+        assert!(t.record().len() <= 201);
         eprintln!(
             "seed {seed}: {} epochs, stop {:?}, mse {best:e}",
-            t.record.len() - 1,
-            t.stop
+            t.record().len() - 1,
+            t.stop()
         );
         if best < 1e-12 {
             reached += 1;
@@ -87,7 +91,7 @@ fn narx_sp_identifies_a_known_nonlinear_system_on_held_out_data() {
     let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 6, vec![0, 1, 2], vec![1, 2]);
     settings.trials = 2;
     let checked = settings.check(1, 1).unwrap();
-    let out = narx::train(&checked, &[&train_ds], &mut |_| Control::Continue).unwrap();
+    let out = narx::fit(&checked, &[&train_ds], &[], &mut |_| Control::Continue).unwrap();
     let m = out.model.evaluate(&test_ds, Mode::OneStep, 0).unwrap()[0];
     eprintln!("held-out one-step: R2 {} rmse {}", m.r2, m.rmse);
     assert!(m.r2 > 0.9999, "one-step R2 {}", m.r2);
@@ -123,11 +127,11 @@ fn first_order_trainers_lower_the_error() {
             TrainSettings::thesis(StructureKind::NarxSp, 4, vec![0, 1, 2], vec![1, 2]);
         settings.algorithm = algorithm;
         settings.stop.epochs = 60;
-        let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+        let out = narx::fit(&settings.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
             Control::Continue
         })
         .unwrap();
-        let rec = &out.trials[0].record;
+        let rec = &out.trials[0].record();
         let (first, last) = (rec[0].mse, rec.last().unwrap().mse);
         assert!(last < 0.5 * first, "{algorithm:?}: mse {first} -> {last}");
         assert!(rec.iter().all(|r| r.mu.is_none()));
@@ -141,40 +145,40 @@ fn lm_record_and_stop_rules_behave_like_trainlm() {
     let ds = Dataset::siso("rules", 1.0, u, y).unwrap();
     let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 3, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 7;
-    let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let out = narx::fit(&settings.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
         Control::Continue
     })
     .unwrap();
     let t = &out.trials[0];
-    assert_eq!(t.stop, StopReason::Epochs);
-    assert_eq!(t.record.len(), 8);
+    assert_eq!(t.stop(), StopReason::Epochs);
+    assert_eq!(t.record().len(), 8);
     // Accepted steps never raise the error; mu starts at 1e-3 and moves by factors of 10.
-    assert!(t.record.windows(2).all(|w| w[1].mse <= w[0].mse));
-    assert_eq!(t.record[0].mu, Some(1e-3));
-    for r in &t.record {
+    assert!(t.record().windows(2).all(|w| w[1].mse <= w[0].mse));
+    assert_eq!(t.record()[0].mu, Some(1e-3));
+    for r in t.record() {
         let l = r.mu.unwrap().log10();
         assert!((l - l.round()).abs() < 1e-9);
     }
     // A goal that the start already meets stops at epoch 0; cancelling stops at once.
     settings.stop.goal = 1e9;
-    let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let out = narx::fit(&settings.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
         Control::Continue
     })
     .unwrap();
-    assert_eq!(out.trials[0].stop, StopReason::Goal);
+    assert_eq!(out.trials[0].stop(), StopReason::Goal);
     settings.stop.goal = 0.0;
     settings.trials = 3;
-    let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let out = narx::fit(&settings.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
         Control::Cancel
     })
     .unwrap();
     assert_eq!(out.trials.len(), 1);
-    assert_eq!(out.trials[0].stop, StopReason::Cancelled);
+    assert_eq!(out.trials[0].stop(), StopReason::Cancelled);
     // Several trials: all reported, the best kept, seeds consecutive, results repeatable.
     settings.stop.epochs = 5;
     let checked = settings.check(1, 1).unwrap();
-    let a = narx::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
-    let b = narx::train(&checked, &[&ds], &mut |_| Control::Continue).unwrap();
+    let a = narx::fit(&checked, &[&ds], &[], &mut |_| Control::Continue).unwrap();
+    let b = narx::fit(&checked, &[&ds], &[], &mut |_| Control::Continue).unwrap();
     assert_eq!(a.trials.len(), 3);
     assert_eq!(a.model, b.model);
     let best = a.trials.iter().map(|t| t.mse).fold(f64::INFINITY, f64::min);
@@ -199,7 +203,7 @@ fn results_do_not_depend_on_the_thread_count() {
             .build()
             .unwrap();
         pool.install(|| {
-            narx::train(&checked, &[&ds], &mut |_| Control::Continue)
+            narx::fit(&checked, &[&ds], &[], &mut |_| Control::Continue)
                 .unwrap()
                 .model
         })
@@ -226,22 +230,22 @@ fn validation_stops_an_overfitting_run_and_keeps_the_best_validation_weights() {
     settings.stop.epochs = 300;
     settings.stop.min_grad = 0.0;
     let checked = settings.check(1, 1).unwrap();
-    let out = narx::train_validated(&checked, &[&train_ds], &[&val_ds], &mut |_| {
+    let out = narx::fit(&checked, &[&train_ds], &[&val_ds], &mut |_| {
         Control::Continue
     })
     .unwrap();
     let t = &out.trials[0];
-    assert_eq!(t.stop, StopReason::Validation, "{:?}", t.stop);
-    let vals: Vec<f64> = t.record.iter().map(|r| r.val_mse.unwrap()).collect();
+    assert_eq!(t.stop(), StopReason::Validation, "{:?}", t.stop());
+    let vals: Vec<f64> = t.record().iter().map(|r| r.val_mse.unwrap()).collect();
     let best = vals.iter().cloned().fold(f64::INFINITY, f64::min);
     // The run went max_fail epochs past its best, and the kept weights are the best's.
     let at = vals.iter().position(|&v| v == best).unwrap();
     assert_eq!(vals.len() - 1 - at, settings.stop.max_fail);
     assert!((t.val_mse.unwrap() - best).abs() <= 1e-12 * best);
     // Without validation the same run goes on to the epoch limit.
-    let plain = narx::train(&checked, &[&train_ds], &mut |_| Control::Continue).unwrap();
-    assert_ne!(plain.trials[0].stop, StopReason::Validation);
-    assert!(plain.trials[0].record.iter().all(|r| r.val_mse.is_none()));
+    let plain = narx::fit(&checked, &[&train_ds], &[], &mut |_| Control::Continue).unwrap();
+    assert_ne!(plain.trials[0].stop(), StopReason::Validation);
+    assert!(plain.trials[0].record().iter().all(|r| r.val_mse.is_none()));
 }
 
 #[test]
@@ -271,12 +275,12 @@ fn weight_decay_adds_its_prior_to_the_normal_equations_and_shrinks_the_weights()
     let ds = Dataset::siso("decay", 1.0, u, y).unwrap();
     let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 3, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 50;
-    let plain = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let plain = narx::fit(&settings.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
         Control::Continue
     })
     .unwrap();
     settings.weight_decay = 1.0;
-    let shrunk = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let shrunk = narx::fit(&settings.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
         Control::Continue
     })
     .unwrap();
@@ -328,12 +332,12 @@ fn bayesian_regularisation_follows_the_evidence_formulas_and_counts_effective_pa
     let ds = Dataset::siso("bayes", 1.0, u, y).unwrap();
     let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 8, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 60;
-    let plain = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let plain = narx::fit(&settings.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
         Control::Continue
     })
     .unwrap();
     settings.bayesian = true;
-    let br = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
+    let br = narx::fit(&settings.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
         Control::Continue
     })
     .unwrap();

@@ -28,7 +28,7 @@ fn arx_record(n: usize, seed: u64, noise: f64) -> Dataset {
 fn narx_sp(data: &Dataset, input_lags: Vec<usize>, output_lags: Vec<usize>) -> Model {
     let settings = TrainSettings::thesis(StructureKind::NarxSp, 3, input_lags, output_lags);
     let checked = settings.check(1, 1).unwrap();
-    let out = narx::train(&checked, &[data], &mut |_| Control::Continue).unwrap();
+    let out = narx::fit(&checked, &[data], &[], &mut |_| Control::Continue).unwrap();
     out.model.into()
 }
 

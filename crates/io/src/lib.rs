@@ -19,14 +19,12 @@ mod units;
 
 pub use atomic::{atomic_write, sha256_file};
 pub use error::{IoError, Place, RowKind};
-pub use model_file::{
-    DataRef, ModelFile, PhysicsFit, StateSettings, StateTraining, Training, FORMAT, FORMAT_VERSION,
-};
+pub use model_file::{ModelFile, FORMAT, FORMAT_VERSION};
 pub use plant_file::{parse_plant, plant_toml, read_plant_file, shown, Key, Kind, Shown, KEYS};
 pub use select::{ColumnSel, FsSource, Loaded, ReadOptions, ASSUMED_FS};
 
 use std::path::Path;
-use sysid_core::Dataset;
+use sysid_core::{Dataset, Source};
 
 /// The lower-case extension of `path`, for choosing a format.
 fn extension(path: &Path) -> String {
@@ -38,13 +36,22 @@ fn extension(path: &Path) -> String {
 /// Reads a data set, choosing the format by extension: spreadsheets (.xlsx, also .xlsm,
 /// .xlsb, .xls, .ods), MATLAB level-5 .mat, and delimited text for anything else.
 pub fn read_dataset(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> {
-    match extension(path).as_str() {
+    // Hashed as it is read, so that a model's provenance names the content it was trained
+    // on without reading the file again.
+    let sha256 = sha256_file(path)?;
+    let mut loaded = match extension(path).as_str() {
         "xlsx" | "xlsm" | "xlsb" | "xls" | "ods" => {
             excel::read_grid(path, opts.sheet.as_deref())?.into_loaded(opts)
         }
         "mat" => mat::read(path, opts),
         _ => delimited::read_grid(path)?.into_loaded(opts),
-    }
+    }?;
+    loaded.dataset = loaded.dataset.with_source(Source {
+        file: path.display().to_string(),
+        sha256,
+        range: None,
+    });
+    Ok(loaded)
 }
 
 /// Writes named columns of equal length with a header row: .xlsx by extension, else CSV.

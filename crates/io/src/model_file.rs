@@ -1,127 +1,158 @@
-//! Model files: versioned JSON holding a model, how it was trained and on what.
+//! Model files: versioned JSON holding a model and one provenance record (how it was
+//! trained, on what, every trial).
 //!
 //! Floats are written with serde_json's `float_roundtrip`, so a loaded model has the very
-//! weights that were saved and predicts bit for bit the same.
+//! weights that were saved and predicts bit for bit the same. Files of format version 1
+//! (three optional records, one per kind of training) are read and converted.
 
 use crate::{atomic_write, IoError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use sysid_core::gimbal::greybox::FitSettings;
-use sysid_core::gimbal::GimbalParams;
-use sysid_core::gimbal::HybridSettings;
+use sysid_core::gimbal::{GimbalParams, HybridSettings};
 use sysid_core::narx::TrainSettings;
-use sysid_core::optim::{EpochRecord, StopReason, TrialReport};
+use sysid_core::optim::{EpochRecord, Phase, StopReason, TrialReport};
 use sysid_core::ssm::NeuralSsSettings;
-use sysid_core::Model;
+use sysid_core::train::{Provenance, Settings};
+use sysid_core::{DataRef, Model};
 
 /// The value of the `format` key, which tells a model file from any other JSON.
 pub const FORMAT: &str = "gimbal-sysid-model";
 /// Current layout version; readers accept this and older ones.
-pub const FORMAT_VERSION: u32 = 1;
-
-/// A training record's provenance: which file, which part, which content.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct DataRef {
-    /// The data file's path, as it was given.
-    pub file: String,
-    /// SHA-256 of the whole file's bytes, lower-case hex (see [`sha256_file`](crate::sha256_file)).
-    pub sha256: String,
-    /// The half-open sample range used, if not the whole file.
-    pub range: Option<(usize, usize)>,
-    /// Samples used.
-    pub samples: usize,
-    /// Sample rate in Hz.
-    pub fs: f64,
-}
-
-/// How the model was trained.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Training {
-    /// Training settings shared by every trial.
-    pub settings: TrainSettings,
-    /// The data trained on.
-    pub data: Vec<DataRef>,
-    /// One report per trial, each from its own seed.
-    pub trials: Vec<TrialReport>,
-    /// Index of the trial whose weights the model holds.
-    pub best: usize,
-}
-
-/// How a physics model was fitted (`gimbal-sysid physics fit`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PhysicsFit {
-    /// The parameters the fit started from.
-    pub start: GimbalParams,
-    /// The fit's settings.
-    pub settings: FitSettings,
-    /// The data fitted.
-    pub data: Vec<DataRef>,
-    /// Why the fit stopped.
-    pub stop: StopReason,
-    /// The record of each iteration.
-    pub record: Vec<EpochRecord>,
-}
-
-/// Settings of a state model's training, by family.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "family", rename_all = "kebab-case")]
-pub enum StateSettings {
-    /// The hybrid model: the physics model with a network torque.
-    Hybrid {
-        /// The physical parameters given as the start (before the grey-box fit).
-        start: GimbalParams,
-        /// Training settings of the hybrid model.
-        settings: HybridSettings,
-    },
-    /// A neural state-space model.
-    NeuralSs(NeuralSsSettings),
-}
-
-/// How a hybrid or neural state-space model was trained (`train --structure hybrid|neural-ss`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StateTraining {
-    /// The family and its settings.
-    pub settings: StateSettings,
-    /// The data trained on.
-    pub data: Vec<DataRef>,
-    /// One report per trial.
-    pub trials: Vec<TrialReport>,
-    /// Index of the trial whose parameters the model holds.
-    pub best: usize,
-}
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Everything a model file holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelFile {
     /// Always [`FORMAT`].
     pub format: String,
-    /// The layout version, at most [`FORMAT_VERSION`] for a readable file.
+    /// The layout version the file was written in (see [`FORMAT_VERSION`]).
     pub format_version: u32,
     /// Version of gimbal-sysid that wrote the file.
     pub program_version: String,
     /// The model itself.
     pub model: Model,
-    /// Training record of a network (`train`); `None` for other models.
-    pub training: Option<Training>,
-    /// Fit record of a physics model, absent otherwise.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub physics_fit: Option<PhysicsFit>,
-    /// Training record of a hybrid or neural state-space model, absent otherwise.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub state_training: Option<StateTraining>,
+    /// How the model was made; absent for a model that was not trained (a parameter set).
+    pub provenance: Option<Provenance>,
+}
+
+/// The layout of format version 1: a record per kind of training.
+#[derive(Deserialize)]
+struct ModelFileV1 {
+    program_version: String,
+    model: Model,
+    training: Option<TrainingV1>,
+    #[serde(default)]
+    physics_fit: Option<PhysicsFitV1>,
+    #[serde(default)]
+    state_training: Option<StateTrainingV1>,
+}
+
+#[derive(Deserialize)]
+struct TrainingV1 {
+    settings: TrainSettings,
+    data: Vec<DataRef>,
+    trials: Vec<TrialReport>,
+    best: usize,
+}
+
+#[derive(Deserialize)]
+struct PhysicsFitV1 {
+    start: GimbalParams,
+    settings: FitSettings,
+    data: Vec<DataRef>,
+    stop: StopReason,
+    record: Vec<EpochRecord>,
+}
+
+#[derive(Deserialize)]
+#[serde(tag = "family", rename_all = "kebab-case")]
+enum StateSettingsV1 {
+    Hybrid {
+        start: GimbalParams,
+        settings: HybridSettings,
+    },
+    NeuralSs(NeuralSsSettings),
+}
+
+#[derive(Deserialize)]
+struct StateTrainingV1 {
+    settings: StateSettingsV1,
+    data: Vec<DataRef>,
+    trials: Vec<TrialReport>,
+    best: usize,
+}
+
+impl ModelFileV1 {
+    /// The same file in the current layout: its one training record as the provenance.
+    fn upgrade(self) -> ModelFile {
+        let provenance = |settings, data, trials, best| Provenance {
+            settings,
+            data,
+            validation: Vec::new(),
+            trials,
+            best,
+        };
+        let provenance = if let Some(t) = self.training {
+            Some(provenance(
+                Settings::Narx(t.settings),
+                t.data,
+                t.trials,
+                t.best,
+            ))
+        } else if let Some(f) = self.physics_fit {
+            // A fit was one run of LM: one trial of one phase, its MSE the last epoch's.
+            let last = f.record.last().copied();
+            let trial = TrialReport {
+                seed: 0,
+                mse: last.map_or(f64::INFINITY, |e| e.mse),
+                val_mse: None,
+                wall_time_s: last.map_or(0.0, |e| e.time_s),
+                effective_params: None,
+                phases: vec![Phase {
+                    label: "grey-box".into(),
+                    stop: f.stop,
+                    time_s: last.map_or(0.0, |e| e.time_s),
+                    record: f.record,
+                }],
+            };
+            let settings = Settings::GreyBox {
+                start: f.start,
+                settings: f.settings,
+            };
+            Some(provenance(settings, f.data, vec![trial], 0))
+        } else {
+            self.state_training.map(|t| {
+                let settings = match t.settings {
+                    StateSettingsV1::Hybrid { start, settings } => Settings::Hybrid {
+                        start,
+                        from: None,
+                        settings,
+                    },
+                    StateSettingsV1::NeuralSs(s) => Settings::NeuralSs(s),
+                };
+                provenance(settings, t.data, t.trials, t.best)
+            })
+        };
+        ModelFile {
+            format: FORMAT.into(),
+            format_version: 1,
+            program_version: self.program_version,
+            model: self.model,
+            provenance,
+        }
+    }
 }
 
 impl ModelFile {
     /// A file for `model` stamped with this program's version.
-    pub fn new(model: impl Into<Model>, training: Option<Training>) -> Self {
+    pub fn new(model: impl Into<Model>, provenance: Option<Provenance>) -> Self {
         ModelFile {
             format: FORMAT.into(),
             format_version: FORMAT_VERSION,
             program_version: env!("CARGO_PKG_VERSION").into(),
             model: model.into(),
-            training,
-            physics_fit: None,
-            state_training: None,
+            provenance,
         }
     }
 
@@ -166,6 +197,10 @@ impl ModelFile {
             });
         }
         // Parsed from the text, not the `Value`, to keep float_roundtrip's exact digits.
+        if version == 1 {
+            let v1: ModelFileV1 = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+            return Ok(v1.upgrade());
+        }
         serde_json::from_str(&text).map_err(|e| bad(e.to_string()))
     }
 }

@@ -1,10 +1,17 @@
 //! Model files: exact round trips and refusal of corrupt or future files.
 
 use sysid_core::gimbal::{GimbalParams, PhysicsModel};
-use sysid_core::narx::{self, TrainSettings};
+use sysid_core::narx::TrainSettings;
 use sysid_core::optim::{self, Control};
+use sysid_core::train::{self, Outcome, Settings};
 use sysid_core::{testsystem, Dataset, Mode, Model, StructureKind};
-use sysid_io::{IoError, ModelFile, Training};
+use sysid_io::{IoError, ModelFile, FORMAT_VERSION};
+
+/// Trains through the core's one door.
+fn fit(settings: Settings, ds: &Dataset) -> Outcome {
+    let checked = settings.check(ds.n_inputs(), ds.n_outputs()).unwrap();
+    train::fit(&checked, &[ds], &[], &mut |_| Control::Continue).unwrap()
+}
 
 fn trained() -> (ModelFile, Dataset) {
     let mut rng = sysid_core::rng::seeded(3);
@@ -16,19 +23,8 @@ fn trained() -> (ModelFile, Dataset) {
     let mut settings = TrainSettings::thesis(StructureKind::Narx, 3, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 15;
     settings.trials = 2;
-    let out = narx::train(&settings.check(1, 1).unwrap(), &[&ds], &mut |_| {
-        Control::Continue
-    })
-    .unwrap();
-    let file = ModelFile::new(
-        out.model,
-        Some(Training {
-            settings,
-            data: vec![],
-            trials: out.trials,
-            best: out.best,
-        }),
-    );
+    let out = fit(Settings::Narx(settings), &ds);
+    let file = ModelFile::new(out.model, Some(out.provenance));
     (file, ds)
 }
 
@@ -66,7 +62,8 @@ fn load_edited(edit: impl Fn(String) -> String) -> IoError {
 
 #[test]
 fn corrupt_and_future_files_are_refused_with_clear_messages() {
-    let future = load_edited(|t| t.replacen("\"format_version\": 1", "\"format_version\": 99", 1));
+    let current = format!("\"format_version\": {FORMAT_VERSION}");
+    let future = load_edited(|t| t.replacen(&current, "\"format_version\": 99", 1));
     assert!(
         matches!(future, IoError::FutureModel { found: 99, .. }),
         "{future}"
@@ -153,34 +150,27 @@ fn state_model_round_trip(model: Model, ds: &Dataset, modes: &[Mode]) {
 
 #[test]
 fn state_models_round_trip_and_corrupt_ones_are_refused() {
-    use sysid_core::gimbal::{train_hybrid, HybridSettings};
-    use sysid_core::ssm::{train_neural_ss, NeuralSsSettings};
+    use sysid_core::gimbal::HybridSettings;
+    use sysid_core::ssm::NeuralSsSettings;
     let (_, ds) = trained();
     let quick = optim::StopRules {
         epochs: 3,
         min_grad: 0.0,
         ..optim::StopRules::default()
     };
-    let nss = train_neural_ss(
-        &[&ds],
-        &[],
-        &NeuralSsSettings {
+    let nss = fit(
+        Settings::NeuralSs(NeuralSsSettings {
             states: 2,
             encoder_lags: 2,
             hidden: vec![3],
             horizons: vec![50],
             stop: quick,
             ..NeuralSsSettings::default()
-        },
-        &mut |_| Control::Continue,
-    )
-    .unwrap()
-    .model;
-    state_model_round_trip(
-        Model::NeuralSs(nss),
+        }),
         &ds,
-        &[Mode::OneStep, Mode::KStep(5), Mode::FreeRun],
-    );
+    )
+    .model;
+    state_model_round_trip(nss, &ds, &[Mode::OneStep, Mode::KStep(5), Mode::FreeRun]);
     // The hybrid on a gimbal record: the physics model's response to a short input.
     let u: Vec<f64> = (0..2500)
         .map(|n| if n % 500 < 250 { 0.2 } else { -0.2 })
@@ -189,17 +179,17 @@ fn state_models_round_trip_and_corrupt_ones_are_refused() {
     let rest = Dataset::siso("gimbal", 2500.0, u.clone(), vec![0.0; u.len()]).unwrap();
     let y = physics.predict(&rest, 0).unwrap().outputs.remove(0);
     let gimbal = Dataset::siso("gimbal", 2500.0, u, y.iter().map(|v| v * 1.05).collect()).unwrap();
-    let hybrid = train_hybrid(
-        &GimbalParams::thesis_computed(),
-        &[&gimbal],
-        &[],
-        &HybridSettings {
-            stop: quick,
-            ..HybridSettings::default()
+    let hybrid = fit(
+        Settings::Hybrid {
+            start: GimbalParams::thesis_computed(),
+            from: None,
+            settings: HybridSettings {
+                stop: quick,
+                ..HybridSettings::default()
+            },
         },
-        &mut |_| Control::Continue,
+        &gimbal,
     )
-    .unwrap()
     .model;
-    state_model_round_trip(Model::Hybrid(hybrid), &gimbal, &[Mode::FreeRun]);
+    state_model_round_trip(hybrid, &gimbal, &[Mode::FreeRun]);
 }

@@ -56,7 +56,15 @@ fn data_sets_round_trip_with_rate_names_and_units() {
         let path = dir.path().join(name);
         write_dataset(&path, &ds).unwrap();
         let l = read_dataset(&path, &ReadOptions::default()).unwrap();
-        assert_eq!(l.dataset, ds, "{name}");
+        // Read back, it also knows its file and the hash of its bytes.
+        let source = l
+            .dataset
+            .source()
+            .expect("a read data set has a source")
+            .clone();
+        assert_eq!(source.file, path.display().to_string());
+        assert_eq!(source.sha256, sysid_io::sha256_file(&path).unwrap());
+        assert_eq!(l.dataset, ds.clone().with_source(source), "{name}");
     }
     let text = std::fs::read_to_string(dir.path().join("run.csv")).unwrap();
     assert!(text.starts_with("t,u [V],u2,y [rad/s]\n0,"), "{text:.40}");

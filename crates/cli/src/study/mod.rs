@@ -19,8 +19,8 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 use sysid_core::gimbal::datasets::{thesis_sets, FS, NAMES};
-use sysid_core::narx;
 use sysid_core::optim::{Control, TrialReport};
+use sysid_core::train::{self, Settings};
 use sysid_core::{CoreError, Dataset, Metrics, Mode, Model};
 use sysid_io::{read_dataset, ReadOptions};
 
@@ -275,7 +275,7 @@ impl<'a> Lab<'a> {
     fn train_one(&self, spec: &Spec, key: JobKey) -> Result<Trained> {
         let c = self.config;
         let settings = spec.settings(c.epochs, c.seed, key.trial, c.rest_start);
-        let checked = settings.check(1, 1)?;
+        let checked = Settings::Narx(settings).check(1, 1)?;
         let ds = &self.sets[key.set];
         let what = format!(
             "{} on {}, trial {}/{}",
@@ -284,14 +284,14 @@ impl<'a> Lab<'a> {
             key.trial + 1,
             c.trials
         );
-        let mut outcome = narx::train(&checked, &[ds], &mut |p| {
+        let mut outcome = train::fit(&checked, &[ds], &[], &mut |p| {
             self.bar
                 .set_message(format!("{what}, epoch {}", p.epoch.epoch));
             Control::Continue
         })?;
         Ok(Trained {
-            model: Model::Neural(outcome.model),
-            report: outcome.trials.swap_remove(0),
+            model: outcome.model,
+            report: outcome.provenance.trials.swap_remove(0),
         })
     }
 

@@ -377,7 +377,7 @@ fn training<'a>(
                 .into_iter()
                 .map(|t| t.report.clone())
                 .collect();
-            figures::training(p, &title, &trials)
+            figures::training(p, &title, &trials, "scaled targets")
         }),
     }
 }

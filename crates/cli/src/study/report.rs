@@ -76,9 +76,9 @@ pub fn write(out: &Path, lab: &Lab, results: &Results, started: Instant) -> Resu
                 "set": lab.sets[key.set].name(),
                 "trial": key.trial,
                 "seed": t.report.seed,
-                "stop": t.report.stop,
+                "stop": t.report.stop(),
                 "mse_scaled": t.report.mse,
-                "epochs": t.report.record.last().map_or(0, |r| r.epoch),
+                "epochs": t.report.epochs(),
                 "wall_time_s": t.report.wall_time_s,
             })
         })

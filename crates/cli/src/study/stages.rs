@@ -7,10 +7,9 @@ use super::{set_index, Lab};
 use anyhow::Result;
 use std::time::Instant;
 use sysid_core::gimbal::datasets::NAMES;
-use sysid_core::gimbal::greybox::{fit, FitSettings};
-use sysid_core::gimbal::{train_hybrid, HybridSettings};
-use sysid_core::gimbal::{GimbalParams, PhysicsModel};
+use sysid_core::gimbal::{FitSettings, GimbalParams, HybridSettings, PhysicsModel};
 use sysid_core::optim::{Control, StopRules};
+use sysid_core::train::{self, Outcome, Settings};
 use sysid_core::{Mode, Model};
 
 /// Training set of the structure comparison (thesis section 4.2).
@@ -277,16 +276,28 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
     if lab.config.quick {
         settings.stop.epochs = lab.config.epochs;
     }
-    let fitted = fit(
-        &GimbalParams::thesis_computed(),
-        &[&lab.sets[train_set]],
-        &settings,
-    )?;
-    let greybox_fit = format!(
-        "{} epochs, {}",
-        fitted.record.last().map_or(0, |r| r.epoch),
-        fitted.stop.describe()
-    );
+    let fit = |settings: Settings| -> Result<Outcome> {
+        let checked = settings.check(1, 1)?;
+        Ok(train::fit(
+            &checked,
+            &[&lab.sets[train_set]],
+            &[],
+            &mut |_| Control::Continue,
+        )?)
+    };
+    let summary = |o: &Outcome| {
+        o.provenance.kept().map_or(String::new(), |t| {
+            format!("{} epochs, {}", t.epochs(), t.stop().describe())
+        })
+    };
+    let fitted = fit(Settings::GreyBox {
+        start: GimbalParams::thesis_computed(),
+        settings,
+    })?;
+    let greybox_fit = summary(&fitted);
+    let Model::Physics(greybox) = fitted.model else {
+        anyhow::bail!("the grey-box fit gave no physics model");
+    };
     // The hybrid: the grey-box model with a network torque in its torque balance, trained
     // on the same set's free-run error (issue 7).
     lab.bar.set_message("hybrid physics + network model");
@@ -300,18 +311,15 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
         seed: lab.config.seed,
         ..defaults
     };
-    let hybrid = train_hybrid(
-        &fitted.params,
-        &[&lab.sets[train_set]],
-        &[],
-        &hybrid_settings,
-        &mut |_| Control::Continue,
-    )?;
+    let hidden = hybrid_settings.hidden[0];
+    let hybrid = fit(Settings::Hybrid {
+        start: *greybox.params(),
+        from: None,
+        settings: hybrid_settings,
+    })?;
     let hybrid_fit = format!(
-        "{} tanh units on angle and rate, {} epochs, {}",
-        hybrid_settings.hidden[0],
-        hybrid.trials[0].record.last().map_or(0, |r| r.epoch),
-        hybrid.trials[0].stop.describe()
+        "{hidden} tanh units on angle and rate, {}",
+        summary(&hybrid)
     );
     let physics = vec![
         (
@@ -322,11 +330,8 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
             "hand-tuned",
             Model::Physics(PhysicsModel::new(GimbalParams::thesis_hand_tuned())?),
         ),
-        (
-            "grey-box",
-            Model::Physics(PhysicsModel::new(fitted.params)?),
-        ),
-        ("hybrid", Model::Hybrid(hybrid.model)),
+        ("grey-box", Model::Physics(greybox)),
+        ("hybrid", hybrid.model),
     ];
     let mut t = StudyTable::new(
         "traditional",

@@ -1,4 +1,6 @@
-//! Grey-box fit of the traditional model: Levenberg-Marquardt on the simulation error.
+//! Grey-box fit of the traditional model: Levenberg-Marquardt on the simulation error, the
+//! physics model run as a state model (a hybrid without a network) through the same
+//! simulation-error problem and trial runner as every other family.
 //!
 //! The thesis tuned J, Ks and c by trial and error; here any subset of the physical
 //! parameters is fitted to measured rate data. Positive parameters are fitted as logarithms,
@@ -10,13 +12,14 @@
 //! from a static test (the thesis's torque-angle fit gives Ks), and leave the bias to the
 //! torque-angle fit. [`FitSettings::default`] does that.
 
-use super::linear::{rest_state, Discrete, N_STATES};
-use super::GimbalParams;
-use crate::dataset::Dataset;
+use super::hybrid::{Hybrid, HybridSpec};
+use super::linear::N_STATES;
+use super::{GimbalParams, PhysicsModel};
+use crate::dataset::{check_records, Dataset};
 use crate::error::{CoreError, Result};
-use crate::optim::{
-    self, Algorithm, Control, EpochRecord, LeastSquares, LmSettings, StopReason, StopRules,
-};
+use crate::optim::{Algorithm, LmSettings, Observer, StopRules, Trained};
+use crate::ssm::train::{fit_state, Schedule};
+use crate::ssm::SimRecord;
 use serde::{Deserialize, Serialize};
 use std::str::FromStr;
 
@@ -181,198 +184,110 @@ impl Default for FitSettings {
     }
 }
 
-/// The fitted parameters and the fit's record (MSE in (rad/s)^2 of the simulation error).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FitOutcome {
-    pub params: GimbalParams,
-    pub record: Vec<EpochRecord>,
-    pub stop: StopReason,
-}
-
-/// The simulation-error least-squares problem over one or more records.
-struct GreyBox<'a> {
-    base: GimbalParams,
-    free: &'a [FitParam],
-    records: Vec<&'a Dataset>,
-    init: usize,
-}
-
-impl GreyBox<'_> {
-    fn params(&self, theta: &[f64]) -> GimbalParams {
-        let mut p = self.base;
-        for (&f, &t) in self.free.iter().zip(theta) {
-            *f.slot(&mut p) = if f.is_log() { t.exp() } else { t };
+impl FitSettings {
+    /// Checks the settings once for a fit from `start`; errors name the field.
+    pub fn check(&self, start: &GimbalParams) -> Result<CheckedGreyBox> {
+        start.validate()?;
+        if self.free.is_empty() {
+            return Err(CoreError::setting(
+                "free",
+                "name at least one parameter to fit",
+            ));
         }
-        p
-    }
-
-    /// Residuals `measured - simulated` of every record, or `None` for unphysical values.
-    fn residuals(&self, theta: &[f64]) -> Option<Vec<f64>> {
-        let p = self.params(theta);
-        p.validate().ok()?;
-        let mut e = Vec::with_capacity(self.n_residuals());
-        for ds in &self.records {
-            let sim = Discrete::new(&p, ds.fs()).simulate(rest_state(&p), &ds.inputs()[0].data);
-            let meas = &ds.outputs()[0].data;
-            e.extend(
-                sim[self.init..]
-                    .iter()
-                    .zip(&meas[self.init..])
-                    .map(|(x, m)| m - x[3]),
-            );
+        let mut free = self.free.clone();
+        free.sort_by_key(|f| FitParam::ALL.iter().position(|a| a == f));
+        free.dedup();
+        if let Some(f) = free.iter().find(|f| f.is_log() && f.get(start) <= 0.0) {
+            return Err(CoreError::setting(
+                f.name(),
+                "a fitted parameter other than the bias must start positive",
+            ));
         }
-        e.iter().all(|v| v.is_finite()).then_some(e)
-    }
-}
-
-impl LeastSquares for GreyBox<'_> {
-    fn n_params(&self) -> usize {
-        self.free.len()
-    }
-
-    fn n_residuals(&self) -> usize {
-        self.records.iter().map(|d| d.len() - self.init).sum()
-    }
-
-    fn sse(&self, theta: &[f64]) -> f64 {
-        self.residuals(theta)
-            .map_or(f64::INFINITY, |e| e.iter().map(|v| v * v).sum())
-    }
-
-    /// The exact Jacobian by forward sensitivities through the discrete simulation:
-    /// `s(n+1) = Phi s(n) + dPhi x(n) + dGamma [u(n), 1]`, with `dPhi` and `dGamma` exact
-    /// (Van Loan) and `s(0)` the rest state's derivative; chained through the logarithms.
-    fn normal_equations(&self, theta: &[f64], jtj: &mut [f64], jte: &mut [f64]) -> f64 {
-        let np = theta.len();
-        let p = self.params(theta);
-        if p.validate().is_err() {
-            return f64::INFINITY;
-        }
-        let derivs: Vec<_> = self.free.iter().map(|f| f.derivative(&p)).collect();
-        // d(param)/d(theta): the parameter itself for a logarithm.
-        let chain: Vec<f64> = self
-            .free
-            .iter()
-            .map(|&f| if f.is_log() { f.get(&p) } else { 1.0 })
-            .collect();
-        let d_ab: Vec<_> = derivs.iter().map(|(d, _)| *d).collect();
-        jtj.fill(0.0);
-        jte.fill(0.0);
-        let mut sse = 0.0;
-        let mut row = vec![0.0; np];
-        for ds in &self.records {
-            let (model, d_model) = Discrete::with_derivatives(&p, ds.fs(), &d_ab);
-            let mut x = rest_state(&p);
-            let mut sens: Vec<[f64; N_STATES]> = derivs.iter().map(|(_, dx0)| *dx0).collect();
-            let (u, meas) = (&ds.inputs()[0].data, &ds.outputs()[0].data);
-            for n in 0..u.len() {
-                if n >= self.init {
-                    let e = meas[n] - x[3];
-                    for (r, (s, c)) in row.iter_mut().zip(sens.iter().zip(&chain)) {
-                        *r = s[3] * c;
-                    }
-                    sse += e * e;
-                    for i in 0..np {
-                        jte[i] += row[i] * e;
-                        for k in 0..=i {
-                            jtj[i * np + k] += row[i] * row[k];
-                        }
-                    }
-                }
-                for (s, d) in sens.iter_mut().zip(&d_model) {
-                    let from_state = model.step(s, 0.0, 0.0);
-                    let from_params = d.step(&x, u[n], 1.0);
-                    *s = std::array::from_fn(|i| from_state[i] + from_params[i]);
-                }
-                x = model.step(&x, u[n], 1.0);
-            }
-        }
-        for i in 0..np {
-            for k in 0..i {
-                jtj[k * np + i] = jtj[i * np + k];
-            }
-        }
-        if sse.is_finite() {
-            sse
-        } else {
-            f64::INFINITY
-        }
-    }
-}
-
-/// Fits `settings.free` of `start` to the rate records `data` (one input in V, one output in
-/// rad/s, each starting at rest).
-pub fn fit(start: &GimbalParams, data: &[&Dataset], settings: &FitSettings) -> Result<FitOutcome> {
-    start.validate()?;
-    if settings.free.is_empty() {
-        return Err(CoreError::setting(
-            "free",
-            "name at least one parameter to fit",
-        ));
-    }
-    let mut free = settings.free.clone();
-    free.sort_by_key(|f| FitParam::ALL.iter().position(|a| a == f));
-    free.dedup();
-    if let Some(f) = free.iter().find(|f| f.is_log() && f.get(start) <= 0.0) {
-        return Err(CoreError::setting(
-            f.name(),
-            "a fitted parameter other than the bias must start positive",
-        ));
-    }
-    if data.is_empty() {
-        return Err(CoreError::InvalidData("no data to fit".into()));
-    }
-    for ds in data {
-        if ds.n_inputs() != 1 || ds.n_outputs() != 1 {
-            return Err(CoreError::InvalidData(format!(
-                "`{}`: the gimbal model has one input (V) and one output (rad/s)",
-                ds.name()
-            )));
-        }
-        if ds.len() <= settings.init + free.len() {
-            return Err(CoreError::InvalidData(format!(
-                "`{}` has {} samples: too few for the initialisation window and {} parameters",
-                ds.name(),
-                ds.len(),
-                free.len()
-            )));
-        }
-    }
-    Algorithm::Lm(settings.lm).check()?;
-    let problem = GreyBox {
-        base: *start,
-        free: &free,
-        records: data.to_vec(),
-        init: settings.init,
-    };
-    let theta: Vec<f64> = free
-        .iter()
-        .map(|f| {
-            if f.is_log() {
-                f.get(start).ln()
-            } else {
-                f.get(start)
-            }
+        Algorithm::Lm(self.lm).check()?;
+        let model = Hybrid::new(HybridSpec {
+            physics: *start,
+            params: vec![0.0; free.len()],
+            free,
+            features: Vec::new(),
+            topology: None,
+            feature_scaling: Vec::new(),
+            torque_scale: 1.0,
+        })?;
+        Ok(CheckedGreyBox {
+            settings: self.clone(),
+            model,
         })
-        .collect();
-    let outcome = optim::run(
-        &problem,
-        theta,
-        &Algorithm::Lm(settings.lm),
-        &settings.stop,
-        &mut |_| Control::Continue,
+    }
+}
+
+/// Settings that passed [`FitSettings::check`], with the physics model they start from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedGreyBox {
+    settings: FitSettings,
+    /// The physics as a hybrid model without a network, its free parameters at the start.
+    model: Hybrid,
+}
+
+impl CheckedGreyBox {
+    /// The settings as given.
+    pub fn settings(&self) -> &FitSettings {
+        &self.settings
+    }
+}
+
+/// Fits the free parameters to the rate records `data` (one input in V, one output in
+/// rad/s, each starting at rest) by Levenberg-Marquardt on the simulation error, with early
+/// stopping on `validation` (none for none). MSE in (rad/s)^2.
+pub fn fit(
+    checked: &CheckedGreyBox,
+    data: &[&Dataset],
+    validation: &[&Dataset],
+    observer: &mut Observer<'_>,
+) -> Result<Trained<PhysicsModel>> {
+    let s = &checked.settings;
+    let n_free = checked.model.params().len();
+    check_records(data, validation, 1, 1)?;
+    if let Some(ds) = data.iter().find(|d| d.len() <= s.init + n_free) {
+        return Err(CoreError::InvalidData(format!(
+            "`{}` has {} samples: too few for the initialisation window and {} parameters",
+            ds.origin(),
+            ds.len(),
+            n_free
+        )));
+    }
+    let records: Vec<SimRecord> = data.iter().map(|d| SimRecord::of(d)).collect();
+    let val_records: Vec<SimRecord> = validation.iter().map(|d| SimRecord::of(d)).collect();
+    let schedule = Schedule {
+        horizons: &[],
+        label: "",
+        whole: "grey-box",
+        skip: s.init,
+        lm: &s.lm,
+        stop: &s.stop,
+        weight_decay: 0.0,
+    };
+    let fitted = fit_state(
+        &checked.model,
+        vec![(0, vec![0.0; n_free])],
+        &schedule,
+        (&records, &val_records),
+        Vec::new(),
+        observer,
     )?;
-    Ok(FitOutcome {
-        params: problem.params(&outcome.params),
-        record: outcome.record,
-        stop: outcome.stop,
+    Ok(Trained {
+        model: PhysicsModel::new(fitted.model.physics())?,
+        trials: fitted.trials,
+        best: fitted.best,
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::gimbal::linear::{rest_state, Discrete};
+    use crate::optim::LeastSquares;
     use crate::signal::{RandomSteps, SignalSpec};
+    use crate::ssm::{simulate, Simulation};
 
     #[test]
     fn sensitivities_match_central_differences_for_every_parameter() {
@@ -406,22 +321,28 @@ mod tests {
             .into_iter()
             .filter(|&f| f != FitParam::Bias)
             .collect();
-        let problem = GreyBox {
-            base,
-            free: &free,
-            records: vec![&ds],
-            init: 10,
-        };
-        let theta: Vec<f64> = free
-            .iter()
-            .map(|f| {
-                if f.is_log() {
-                    f.get(&base).ln()
-                } else {
-                    f.get(&base)
-                }
+        let records = [SimRecord::of(&ds)];
+        let init = 10;
+        let physics = |free: &[FitParam]| {
+            Hybrid::new(HybridSpec {
+                physics: base,
+                free: free.to_vec(),
+                features: Vec::new(),
+                topology: None,
+                feature_scaling: Vec::new(),
+                torque_scale: 1.0,
+                params: vec![0.0; free.len()],
             })
-            .collect();
+            .unwrap()
+        };
+        let model = physics(&free);
+        let problem = Simulation::full(&model, &records, init);
+        let residuals = |theta: &[f64]| -> Vec<f64> {
+            let sim = simulate(&model, theta, &records[0], 0, ds.len()).unwrap();
+            let meas = &ds.outputs()[0].data;
+            (init..ds.len()).map(|n| meas[n] - sim[0][n]).collect()
+        };
+        let theta = vec![0.0; free.len()];
         let np = theta.len();
         let (mut jtj, mut jte) = (vec![0.0; np * np], vec![0.0; np]);
         let sse = problem.normal_equations(&theta, &mut jtj, &mut jte);
@@ -429,13 +350,13 @@ mod tests {
         // Output derivatives (output = m - e) by central differences with one Richardson
         // step: the simulation rounds too much for small steps and curves too much for
         // large ones, so plain differences cannot reach 1e-6 here.
-        let e = problem.residuals(&theta).unwrap();
+        let e = residuals(&theta);
         let central = |i: usize, h: f64| -> Vec<f64> {
             let mut t = theta.clone();
             t[i] += h;
-            let up = problem.residuals(&t).unwrap();
+            let up = residuals(&t);
             t[i] -= 2.0 * h;
-            let down = problem.residuals(&t).unwrap();
+            let down = residuals(&t);
             up.iter()
                 .zip(&down)
                 .map(|(a, b)| -(a - b) / (2.0 * h))
@@ -443,7 +364,7 @@ mod tests {
         };
         let cols: Vec<Vec<f64>> = (0..np)
             .map(|i| {
-                // Every parameter here is a logarithm: a step of 0.1 %.
+                // Every parameter here is a log ratio: a step of 0.1 %.
                 let h = 1e-3;
                 let (coarse, fine) = (central(i, h), central(i, h / 2.0));
                 fine.iter()
@@ -472,20 +393,9 @@ mod tests {
                 );
             }
         }
-        let all = GreyBox {
-            free: &FitParam::ALL,
-            ..problem
-        };
-        let theta: Vec<f64> = FitParam::ALL
-            .iter()
-            .map(|f| {
-                if f.is_log() {
-                    f.get(&base).ln()
-                } else {
-                    f.get(&base)
-                }
-            })
-            .collect();
+        let all_model = physics(&FitParam::ALL);
+        let all = Simulation::full(&all_model, &records, init);
+        let theta = vec![0.0; FitParam::ALL.len()];
         let np = theta.len();
         let (mut jtj, mut jte) = (vec![0.0; np * np], vec![0.0; np]);
         all.normal_equations(&theta, &mut jtj, &mut jte);

@@ -7,6 +7,9 @@
 //! where `gamma_T` is the zero-order-hold response to a unit torque. With the network's
 //! output weights at zero this is, bit for bit, the physics model's own simulation.
 //!
+//! Without a network it is the physics model with free parameters: the grey-box fit
+//! trains exactly that, through the same simulation-error problem.
+//!
 //! The network torque is anchored at rest: `T_nn = s (net(z) - net(z_rest))`, so the rest
 //! state (angle `bias / Ks`, all else zero, no input) stays an equilibrium and a record
 //! that starts at rest starts the model at rest. The free physical parameters are stored
@@ -105,20 +108,23 @@ pub struct Hybrid {
 /// The stored form of a [`Hybrid`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HybridSpec {
-    /// The physical parameters the training started from; the free ones move by
-    /// `exp(params[i])`.
+    /// The physical parameters the training started from; the free ones move by a factor
+    /// `exp(params[i])`, the bias (which may have either sign) by adding `params[i]` N m.
     pub physics: GimbalParams,
     /// The physical parameters trained, in the order of the first `params`.
     pub free: Vec<FitParam>,
     /// What the network sees, in order.
     pub features: Vec<Feature>,
-    /// Network from the scaled features to one (scaled) torque.
-    pub topology: Topology,
+    /// Network from the scaled features to one (scaled) torque; `None` for the physics
+    /// model alone (the grey-box fit).
+    #[serde(default)]
+    pub topology: Option<Topology>,
     /// Min-max scaling of each feature.
     pub feature_scaling: Vec<MinMax>,
     /// Torque of one unit of network output (N m).
     pub torque_scale: f64,
-    /// Log ratios of the free physical parameters, then the network's weights.
+    /// Log ratios of the free physical parameters (the bias: its offset), then the
+    /// network's weights.
     pub params: Vec<f64>,
 }
 
@@ -145,44 +151,60 @@ pub struct HybridSetup {
     d_model: Vec<Discrete>,
     d_torque: Vec<[f64; N_STATES]>,
     rest: [f64; N_STATES],
+    /// Per free physical parameter, the derivative of the rest state.
+    d_rest: Vec<[f64; N_STATES]>,
     /// `net(z_rest)` and its gradient with respect to the network's weights.
     anchor: f64,
     d_anchor: Vec<f64>,
 }
 
 impl Hybrid {
-    /// Checks the sizes and that the physics is physical; the spring and the bias set the
-    /// rest angle the network is anchored at, so they cannot be free.
+    /// Checks the sizes and that the physics is physical. With a network, the spring and
+    /// the bias set the rest angle the network is anchored at, so they cannot be free.
     pub fn new(spec: HybridSpec) -> Result<Self> {
         spec.physics.validate()?;
         let bad = |f: &str, why: String| Err(CoreError::setting(f, why));
-        if let Some(f) = spec
-            .free
-            .iter()
-            .find(|f| matches!(f, FitParam::Spring | FitParam::Bias))
-        {
-            return bad(
-                "free",
-                format!(
-                    "`{}` sets the rest angle the network torque is anchored at; fix it (the torque-angle test gives it)",
-                    f.name()
-                ),
-            );
+        let mut sorted = spec.free.clone();
+        sorted.sort_by_key(|f| FitParam::ALL.iter().position(|a| a == f));
+        sorted.dedup();
+        if sorted.len() != spec.free.len() {
+            return bad("free", "a parameter is named twice".into());
         }
-        if spec.features.is_empty() {
-            return bad(
-                "features",
-                "the network torque needs at least one feature".into(),
-            );
-        }
-        if spec.topology.n_inputs() != spec.features.len() || spec.topology.n_outputs() != 1 {
-            return bad(
-                "topology",
-                format!(
-                    "the network maps the {} features to one torque",
-                    spec.features.len()
-                ),
-            );
+        match &spec.topology {
+            Some(topology) => {
+                if let Some(f) = spec
+                    .free
+                    .iter()
+                    .find(|f| matches!(f, FitParam::Spring | FitParam::Bias))
+                {
+                    return bad(
+                        "free",
+                        format!(
+                            "`{}` sets the rest angle the network torque is anchored at; fix it (the torque-angle test gives it)",
+                            f.name()
+                        ),
+                    );
+                }
+                if spec.features.is_empty() {
+                    return bad(
+                        "features",
+                        "the network torque needs at least one feature".into(),
+                    );
+                }
+                if topology.n_inputs() != spec.features.len() || topology.n_outputs() != 1 {
+                    return bad(
+                        "topology",
+                        format!(
+                            "the network maps the {} features to one torque",
+                            spec.features.len()
+                        ),
+                    );
+                }
+            }
+            None if !spec.features.is_empty() => {
+                return bad("features", "features need a network to read them".into());
+            }
+            None => {}
         }
         if spec.feature_scaling.len() != spec.features.len()
             || !spec.feature_scaling.iter().all(MinMax::is_finite)
@@ -195,7 +217,7 @@ impl Hybrid {
         if !(spec.torque_scale.is_finite() && spec.torque_scale > 0.0) {
             return bad("torque_scale", "must be a positive number".into());
         }
-        let n = spec.free.len() + spec.topology.n_params();
+        let n = spec.free.len() + spec.topology.as_ref().map_or(0, Topology::n_params);
         if spec.params.len() != n {
             return bad(
                 "params",
@@ -247,7 +269,11 @@ impl Hybrid {
         let mut p = self.spec.physics;
         for (&f, &t) in self.spec.free.iter().zip(params) {
             let slot = f.slot(&mut p);
-            *slot *= t.exp();
+            if f.is_log() {
+                *slot *= t.exp();
+            } else {
+                *slot += t;
+            }
         }
         p
     }
@@ -264,6 +290,33 @@ impl Hybrid {
             .zip(&self.spec.feature_scaling)
         {
             *z = s.apply(f.value(x, u));
+        }
+    }
+
+    /// The free physical parameters' columns of `F_p` (`fp`, `N_STATES x np`, row-major):
+    /// `dPhi x + dGamma [u, 1] + d(gamma_T) T` for the network torque `torque` held over the
+    /// sample.
+    fn physics_rows(
+        &self,
+        setup: &HybridSetup,
+        x: &[f64; N_STATES],
+        u: f64,
+        torque: f64,
+        np: usize,
+        fp: &mut [f64],
+    ) {
+        for k in 0..N_STATES {
+            let row = &mut fp[k * np..(k + 1) * np];
+            for (i, dm) in setup.d_model.iter().enumerate() {
+                let lin = dm.phi[k * N_STATES..(k + 1) * N_STATES]
+                    .iter()
+                    .zip(x)
+                    .map(|(a, b)| a * b)
+                    .sum::<f64>()
+                    + dm.gamma[k * 2] * u
+                    + dm.gamma[k * 2 + 1];
+                row[i] = lin + setup.d_torque.get(i).map_or(0.0, |dg| dg[k] * torque);
+            }
         }
     }
 
@@ -309,70 +362,92 @@ impl StateModel for Hybrid {
     fn setup(&self, params: &[f64], fs: f64, sensitivities: bool) -> Option<HybridSetup> {
         let p = self.physics_at(params);
         p.validate().ok()?;
+        let free = &self.spec.free;
+        // d(value)/d(parameter): the value itself for a log ratio, 1 for the bias offset.
+        let chain = |i: usize| {
+            if free[i].is_log() {
+                free[i].get(&p)
+            } else {
+                1.0
+            }
+        };
+        let scaled = |i: usize, m: Discrete| Discrete {
+            phi: m.phi.map(|v| v * chain(i)),
+            gamma: m.gamma.map(|v| v * chain(i)),
+        };
+        let derivatives: Vec<_> = if sensitivities {
+            free.iter().map(|f| f.derivative(&p)).collect()
+        } else {
+            Vec::new()
+        };
+        let d_ab: Vec<_> = derivatives.iter().map(|(d, _)| *d).collect();
+        let (model, d_model) = if sensitivities {
+            let (model, d_model) = Discrete::with_derivatives(&p, fs, &d_ab);
+            let d_model = d_model
+                .into_iter()
+                .enumerate()
+                .map(|(i, m)| scaled(i, m))
+                .collect();
+            (model, d_model)
+        } else {
+            (Discrete::new(&p, fs), Vec::new())
+        };
+        let d_rest = derivatives
+            .iter()
+            .enumerate()
+            .map(|(i, (_, dx0))| dx0.map(|v| v * chain(i)))
+            .collect();
+        let rest = rest_state(&p);
+        let mut setup = HybridSetup {
+            model,
+            torque: [0.0; N_STATES],
+            d_model,
+            d_torque: Vec::new(),
+            rest,
+            d_rest,
+            anchor: 0.0,
+            d_anchor: Vec::new(),
+        };
+        let Some(topo) = &self.spec.topology else {
+            return Some(setup);
+        };
         // With a unit bias, the bias column of Gamma is the response to a unit torque.
         let unit = GimbalParams {
             bias_torque: 1.0,
             ..p
         };
-        let free = &self.spec.free;
-        let (model, unit_model, d_model, d_torque) = if sensitivities {
-            let d =
-                |q: &GimbalParams| -> Vec<_> { free.iter().map(|f| f.derivative(q).0).collect() };
-            let (model, d_model) = Discrete::with_derivatives(&p, fs, &d(&p));
-            let (unit_model, d_unit) = Discrete::with_derivatives(&unit, fs, &d(&unit));
-            // Chain to the log ratio: d/dt = value * d/dvalue.
-            let scale = |i: usize, v: f64| v * free[i].get(&p);
-            let d_model = d_model
+        let unit_model = if sensitivities {
+            // Derivatives at the unit bias: the bias enters B's derivatives.
+            let d_ab: Vec<_> = free.iter().map(|f| f.derivative(&unit).0).collect();
+            let (unit_model, d_unit) = Discrete::with_derivatives(&unit, fs, &d_ab);
+            setup.d_torque = d_unit
                 .into_iter()
                 .enumerate()
-                .map(|(i, m)| Discrete {
-                    phi: m.phi.map(|v| scale(i, v)),
-                    gamma: m.gamma.map(|v| scale(i, v)),
-                })
+                .map(|(i, m)| std::array::from_fn(|k| m.gamma[k * 2 + 1] * chain(i)))
                 .collect();
-            let d_torque = d_unit
-                .iter()
-                .enumerate()
-                .map(|(i, m)| std::array::from_fn(|k| scale(i, m.gamma[k * 2 + 1])))
-                .collect();
-            (model, unit_model, d_model, d_torque)
+            unit_model
         } else {
-            (
-                Discrete::new(&p, fs),
-                Discrete::new(&unit, fs),
-                Vec::new(),
-                Vec::new(),
-            )
+            Discrete::new(&unit, fs)
         };
-        let torque = std::array::from_fn(|k| unit_model.gamma[k * 2 + 1]);
-        let rest = rest_state(&p);
-        let topo = &self.spec.topology;
+        setup.torque = std::array::from_fn(|k| unit_model.gamma[k * 2 + 1]);
         let weights = &params[self.n_free()..];
         let mut z = vec![0.0; self.spec.features.len()];
         self.features(&rest, 0.0, &mut z);
         let mut acts = vec![0.0; topo.n_neurons()];
         net::forward(topo, weights, &z, &mut acts);
-        let anchor = acts[topo.n_neurons() - 1];
-        let mut d_anchor = vec![0.0; if sensitivities { topo.n_params() } else { 0 }];
+        setup.anchor = acts[topo.n_neurons() - 1];
         if sensitivities {
             let mut delta = vec![0.0; topo.n_neurons()];
-            net::output_gradient(topo, weights, &z, &acts, 0, &mut delta, &mut d_anchor);
+            setup.d_anchor = vec![0.0; topo.n_params()];
+            net::output_gradient(topo, weights, &z, &acts, 0, &mut delta, &mut setup.d_anchor);
         }
-        Some(HybridSetup {
-            model,
-            torque,
-            d_model,
-            d_torque,
-            rest,
-            anchor,
-            d_anchor,
-        })
+        Some(setup)
     }
 
     fn initial(
         &self,
         setup: &HybridSetup,
-        _params: &[f64],
+        params: &[f64],
         _u: &[Vec<f64>],
         _y: &[Vec<f64>],
         _start: usize,
@@ -380,9 +455,15 @@ impl StateModel for Hybrid {
         dx0: Option<&mut [f64]>,
     ) {
         x0.copy_from_slice(&setup.rest);
-        // The rest state depends only on the spring and the bias, which are never free.
+        // The rest angle moves with the spring and the bias (free only without a network).
         if let Some(d) = dx0 {
+            let np = params.len();
             d.fill(0.0);
+            for (i, dr) in setup.d_rest.iter().enumerate() {
+                for (k, v) in dr.iter().enumerate() {
+                    d[k * np + i] = *v;
+                }
+            }
         }
     }
 
@@ -396,7 +477,16 @@ impl StateModel for Hybrid {
         jac: Option<(&mut [f64], &mut [f64])>,
         scratch: &mut Scratch,
     ) {
-        let topo = &self.spec.topology;
+        let x: &[f64; N_STATES] = x.try_into().expect("five states");
+        let linear = setup.model.step(x, u[0], 1.0);
+        let Some(topo) = &self.spec.topology else {
+            next.copy_from_slice(&linear);
+            if let Some((fx, fp)) = jac {
+                fx.copy_from_slice(&setup.model.phi);
+                self.physics_rows(setup, x, u[0], 0.0, params.len(), fp);
+            }
+            return;
+        };
         let nf = self.n_free();
         let weights = &params[nf..];
         let scale = self.spec.torque_scale;
@@ -407,8 +497,6 @@ impl StateModel for Hybrid {
         let [acts, delta, d_net, _] = scratch.take([topo.n_neurons(), topo.n_neurons(), n_grad, 0]);
         net::forward(topo, weights, z, acts);
         let torque = scale * (acts[topo.n_neurons() - 1] - setup.anchor);
-        let x: &[f64; N_STATES] = x.try_into().expect("five states");
-        let linear = setup.model.step(x, u[0], 1.0);
         for k in 0..N_STATES {
             next[k] = linear[k] + setup.torque[k] * torque;
         }
@@ -432,18 +520,9 @@ impl StateModel for Hybrid {
                 fx[k * N_STATES + state] += setup.torque[k] * dt_dx;
             }
         }
+        self.physics_rows(setup, x, u[0], torque, np, fp);
         for k in 0..N_STATES {
             let row = &mut fp[k * np..(k + 1) * np];
-            for (i, (dm, dg)) in setup.d_model.iter().zip(&setup.d_torque).enumerate() {
-                let lin = dm.phi[k * N_STATES..(k + 1) * N_STATES]
-                    .iter()
-                    .zip(x)
-                    .map(|(a, b)| a * b)
-                    .sum::<f64>()
-                    + dm.gamma[k * 2] * u[0]
-                    + dm.gamma[k * 2 + 1];
-                row[i] = lin + dg[k] * torque;
-            }
             let g = setup.torque[k] * scale;
             for ((r, &dn), &da) in row[nf..].iter_mut().zip(d_net.iter()).zip(&setup.d_anchor) {
                 *r = g * (dn - da);

@@ -1,18 +1,18 @@
 //! Training the hybrid model: the grey-box fit first, then the network torque with the free
 //! physical parameters, on the free-run simulation error of records that start at rest.
 
-use super::greybox::{self as fit, FitParam, FitSettings};
+use super::greybox::{self, FitParam, FitSettings};
 use super::hybrid::{Feature, Hybrid, HybridSpec};
 use super::linear::{rest_state, Discrete};
 use super::GimbalParams;
-use crate::dataset::Dataset;
+use crate::dataset::{check_records, Dataset};
 use crate::error::Result;
 use crate::net::Topology;
-use crate::optim::{Control, LmSettings, Phase, Progress, StopRules};
+use crate::optim::{check_trials, Algorithm, LmSettings, Observer, StopRules, Trained};
 use crate::scaling::MinMax;
 use crate::ssm::train::{
-    check_horizons, check_records, check_trials, default_lm, default_stop, hidden_activations,
-    residual_network, run_trials, Schedule, SsOutcome, Trainable,
+    check_decay, check_horizons, default_lm, default_stop, fit_state, hidden_activations,
+    residual_network, Schedule, Trainable,
 };
 use crate::ssm::SimRecord;
 use serde::{Deserialize, Serialize};
@@ -61,56 +61,154 @@ impl Default for HybridSettings {
     }
 }
 
-/// Training records for the hybrid (at least one) and validation records (any number),
-/// each with one input and one output.
-fn check_gimbal_records(data: &[&Dataset], validation: &[&Dataset]) -> Result<()> {
-    check_records(data, 1, 1)?;
-    if validation.is_empty() {
-        Ok(())
-    } else {
-        check_records(validation, 1, 1)
+/// Where a hybrid's training starts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HybridStart {
+    /// Physical parameters (the thesis's, a plant file's or a fit's), the free ones fitted
+    /// first by the grey-box fit when the settings ask; the network starts at zero output.
+    Physics(GimbalParams),
+    /// A trained hybrid, trained further (physics and network together, its structure
+    /// kept): a model trained on small signals can so learn what large ones add.
+    Model(Hybrid),
+}
+
+impl HybridSettings {
+    /// Checks the settings once for training from `start`; errors name the field. From a
+    /// model, the model's own structure (features, network, free parameters) is kept.
+    pub fn check(&self, start: HybridStart) -> Result<CheckedHybrid> {
+        check_trials(self.trials)?;
+        check_horizons(&self.horizons)?;
+        check_decay(self.weight_decay)?;
+        Algorithm::Lm(self.lm).check()?;
+        let start = match start {
+            HybridStart::Model(model) => CheckedStart::Model(model.rebased()?),
+            HybridStart::Physics(physics) => {
+                physics.validate()?;
+                let topology = Topology::new(
+                    self.features.len(),
+                    &self.hidden,
+                    1,
+                    &hidden_activations(&self.hidden),
+                )?;
+                // The structure's own checks (features, free parameters), on a stand-in.
+                Hybrid::new(HybridSpec {
+                    physics,
+                    free: self.free.clone(),
+                    features: self.features.clone(),
+                    feature_scaling: vec![MinMax::fit(&[-1.0, 1.0]); self.features.len()],
+                    torque_scale: 1.0,
+                    params: vec![0.0; self.free.len() + topology.n_params()],
+                    topology: Some(topology.clone()),
+                })?;
+                CheckedStart::Physics { physics, topology }
+            }
+        };
+        Ok(CheckedHybrid {
+            settings: self.clone(),
+            start,
+        })
+    }
+}
+
+/// Settings that passed [`HybridSettings::check`], with their start.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedHybrid {
+    settings: HybridSettings,
+    start: CheckedStart,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum CheckedStart {
+    Physics {
+        physics: GimbalParams,
+        topology: Topology,
+    },
+    /// Rebased: its physics is the base, its log ratios zero.
+    Model(Hybrid),
+}
+
+impl CheckedHybrid {
+    /// The settings as given.
+    pub fn settings(&self) -> &HybridSettings {
+        &self.settings
     }
 }
 
 /// Trains a hybrid model on records that start at rest (one input in V, one rate output in
-/// rad/s). `start` holds the physical parameters (the thesis's or a plant file's); the
-/// free ones are fitted first when `greybox_first`.
-pub fn train_hybrid(
-    start: &GimbalParams,
+/// rad/s): from physics, the grey-box fit of the free parameters first (when
+/// `greybox_first`), then the network with them; from a model, both together. Early
+/// stopping on `validation` (none for none). MSE in (rad/s)^2.
+pub fn fit(
+    checked: &CheckedHybrid,
     data: &[&Dataset],
     validation: &[&Dataset],
-    s: &HybridSettings,
-    observer: &mut dyn FnMut(&Progress) -> Control,
-) -> Result<SsOutcome<Hybrid>> {
-    check_gimbal_records(data, validation)?;
-    check_trials(s.trials)?;
-    let topology = Topology::new(
-        s.features.len(),
-        &s.hidden,
-        1,
-        &hidden_activations(&s.hidden),
-    )?;
-    let mut earlier = Vec::new();
-    let physics = if s.greybox_first && !s.free.is_empty() {
-        let fitted = fit::fit(
-            start,
-            data,
-            &FitSettings {
-                free: s.free.clone(),
-                lm: s.lm,
-                stop: s.stop,
-                init: 0,
-            },
-        )?;
-        earlier.push(Phase {
-            label: "grey-box".into(),
-            record: fitted.record,
-        });
-        fitted.params
-    } else {
-        *start
+    observer: &mut Observer<'_>,
+) -> Result<Trained<Hybrid>> {
+    check_records(data, validation, 1, 1)?;
+    let s = &checked.settings;
+    let (template, starts, before) = match &checked.start {
+        CheckedStart::Model(model) => (
+            model.clone(),
+            vec![(s.seed, model.params().to_vec())],
+            Vec::new(),
+        ),
+        CheckedStart::Physics { physics, topology } => {
+            let (physics, before) = if s.greybox_first && !s.free.is_empty() {
+                let greybox = FitSettings {
+                    free: s.free.clone(),
+                    lm: s.lm,
+                    stop: s.stop,
+                    init: 0,
+                }
+                .check(physics)?;
+                let mut fitted = greybox::fit(&greybox, data, &[], observer)?;
+                let phases = fitted.trials.swap_remove(fitted.best).phases;
+                (*fitted.model.params(), phases)
+            } else {
+                (*physics, Vec::new())
+            };
+            let template = from_physics(physics, topology, s, data)?;
+            let starts = (0..s.trials as u64)
+                .map(|trial| {
+                    let seed = s.seed.wrapping_add(trial);
+                    let mut params = vec![0.0; s.free.len()];
+                    params.extend(residual_network(topology, seed));
+                    (seed, params)
+                })
+                .collect();
+            (template, starts, before)
+        }
     };
-    // Feature ranges and the torque unit from the physics model's own simulation.
+    let records: Vec<SimRecord> = data.iter().map(|d| SimRecord::of(d)).collect();
+    let val_records: Vec<SimRecord> = validation.iter().map(|d| SimRecord::of(d)).collect();
+    let schedule = Schedule {
+        horizons: &s.horizons,
+        label: "first {h} samples",
+        whole: "whole records",
+        skip: 0,
+        lm: &s.lm,
+        stop: &s.stop,
+        weight_decay: s.weight_decay,
+    };
+    fit_state(
+        &template,
+        starts,
+        &schedule,
+        (&records, &val_records),
+        before,
+        observer,
+    )
+}
+
+/// The hybrid of `physics` and a network of `topology` (its weights zero), with the feature
+/// ranges and the torque unit from the physics model's own simulation of `data`.
+fn from_physics(
+    physics: GimbalParams,
+    topology: &Topology,
+    s: &HybridSettings,
+    data: &[&Dataset],
+) -> Result<Hybrid> {
     let mut ranges = vec![Vec::new(); s.features.len()];
     let mut torque_scale: f64 = 0.0;
     for ds in data {
@@ -123,79 +221,22 @@ pub fn train_hybrid(
             torque_scale = torque_scale.max((physics.torque_constant * x[0]).abs());
         }
     }
-    let feature_scaling: Vec<MinMax> = ranges.iter().map(MinMax::fit).collect();
-    let torque_scale = if torque_scale > 0.0 {
-        torque_scale
-    } else {
-        1.0
-    };
-    let starts = (0..s.trials)
-        .map(|trial| {
-            let seed = s.seed.wrapping_add(trial as u64);
-            let mut params = vec![0.0; s.free.len()];
-            params.extend(residual_network(&topology, seed));
-            let model = Hybrid::new(HybridSpec {
-                physics,
-                free: s.free.clone(),
-                features: s.features.clone(),
-                topology: topology.clone(),
-                feature_scaling: feature_scaling.clone(),
-                torque_scale,
-                params,
-            })?;
-            Ok((seed, model))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    run_hybrid(starts, earlier, data, validation, s, observer)
-}
-
-/// Trains `model` further on `data`, physics and network together: a model trained on
-/// small signals can so learn what large ones add (the stops) without a new start.
-pub fn continue_hybrid(
-    model: &Hybrid,
-    data: &[&Dataset],
-    validation: &[&Dataset],
-    s: &HybridSettings,
-    observer: &mut dyn FnMut(&Progress) -> Control,
-) -> Result<SsOutcome<Hybrid>> {
-    check_gimbal_records(data, validation)?;
-    run_hybrid(
-        vec![(s.seed, model.rebased()?)],
-        Vec::new(),
-        data,
-        validation,
-        s,
-        observer,
-    )
-}
-
-/// Trains each starting model on the whole records and keeps the best.
-fn run_hybrid(
-    starts: Vec<(u64, Hybrid)>,
-    earlier: Vec<Phase>,
-    data: &[&Dataset],
-    validation: &[&Dataset],
-    s: &HybridSettings,
-    observer: &mut dyn FnMut(&Progress) -> Control,
-) -> Result<SsOutcome<Hybrid>> {
-    check_horizons(&s.horizons)?;
-    let records: Vec<SimRecord> = data.iter().map(|d| SimRecord::of(d)).collect();
-    let val_records: Vec<SimRecord> = validation.iter().map(|d| SimRecord::of(d)).collect();
-    let schedule = Schedule {
-        horizons: &s.horizons,
-        label: "first {h} samples",
-        skip: 0,
-        lm: &s.lm,
-        stop: &s.stop,
-        weight_decay: s.weight_decay,
-    };
-    run_trials(starts, &schedule, &records, &val_records, earlier, observer)
+    Hybrid::new(HybridSpec {
+        physics,
+        free: s.free.clone(),
+        features: s.features.clone(),
+        topology: Some(topology.clone()),
+        feature_scaling: ranges.iter().map(MinMax::fit).collect(),
+        torque_scale: if torque_scale > 0.0 {
+            torque_scale
+        } else {
+            1.0
+        },
+        params: vec![0.0; s.free.len() + topology.n_params()],
+    })
 }
 
 impl Trainable for Hybrid {
-    fn params(&self) -> &[f64] {
-        Hybrid::params(self)
-    }
     fn with_params(&self, params: Vec<f64>) -> Result<Self> {
         Hybrid::with_params(self, params)
     }

@@ -12,8 +12,9 @@ pub mod params;
 pub mod sim;
 pub mod twin;
 
+pub use greybox::{CheckedGreyBox, FitParam, FitSettings};
 pub use hybrid::{Feature, Hybrid, HybridSpec};
-pub use hybrid_fit::{continue_hybrid, train_hybrid, HybridSettings};
+pub use hybrid_fit::{fit as fit_hybrid, CheckedHybrid, HybridSettings, HybridStart};
 pub use linear::PhysicsModel;
 pub use params::{GimbalParams, IN_LB};
 pub use sim::{simulate, torque_angle_test, State, Twin, TwinRun};

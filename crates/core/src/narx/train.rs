@@ -6,17 +6,16 @@ use super::model::NeuralModel;
 use super::one_step::SeriesParallel;
 use super::structure::{Structure, StructureKind};
 use super::ScaledRecord;
-use crate::dataset::Dataset;
+use crate::dataset::{check_records, Dataset};
 use crate::error::{CoreError, Result};
 use crate::net::{Activation, Topology};
 use crate::optim::{
-    run, run_validated, Algorithm, Control, EpochRecord, LeastSquares, LmSettings, Phase, Progress,
-    RunOutcome, StopReason, StopRules, TrialReport, WeightDecay,
+    check_trials, run_trials, Algorithm, LeastSquares, LmSettings, Observer, Phase, PhasePlan,
+    Plan, Prior, StopRules, Trained,
 };
 use crate::rng::seeded;
 use crate::scaling::{fit_channels, scale_all};
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 /// Which error training minimises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -137,9 +136,7 @@ impl TrainSettings {
             &activations,
         )?;
         self.algorithm.check()?;
-        if self.trials == 0 || self.trials > 10_000 {
-            return Err(CoreError::setting("trials", "must be between 1 and 10000"));
-        }
+        check_trials(self.trials)?;
         if self.stop.epochs > 100_000_000 {
             return Err(CoreError::setting(
                 "epochs",
@@ -219,59 +216,37 @@ impl CheckedSettings {
     }
 }
 
-/// The result of training: the best model and every trial's report.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TrainOutcome {
-    pub model: NeuralModel,
-    pub trials: Vec<TrialReport>,
-    /// Index of the kept trial.
-    pub best: usize,
-}
-
-/// Trains on one or more records in the settings' mode. Min-max scaling is fitted on all
-/// records together; no regressor or simulation crosses a record boundary.
-pub fn train(
-    checked: &CheckedSettings,
-    data: &[&Dataset],
-    observer: &mut dyn FnMut(&Progress) -> Control,
-) -> Result<TrainOutcome> {
-    train_validated(checked, data, &[], observer)
-}
-
-/// [`train`] with early stopping on `validation` records (scaled like the training data):
-/// each phase stops after `max_fail` epochs without a new best validation error and keeps
-/// its best-validation weights, and the trial with the lowest validation error is kept.
-pub fn train_validated(
+/// Trains on one or more records in the settings' mode, with early stopping on
+/// `validation` records (scaled like the training data; none for none): each phase stops
+/// after `max_fail` epochs without a new best validation error and keeps its best weights,
+/// and the trial with the lowest validation error is kept. Min-max scaling is fitted on all
+/// training records together; no regressor or simulation crosses a record boundary.
+pub fn fit(
     checked: &CheckedSettings,
     data: &[&Dataset],
     validation: &[&Dataset],
-    observer: &mut dyn FnMut(&Progress) -> Control,
-) -> Result<TrainOutcome> {
+    observer: &mut Observer<'_>,
+) -> Result<Trained<NeuralModel>> {
     let s = &checked.settings;
     let structure = &checked.structure;
-    if data.is_empty() {
-        return Err(CoreError::InvalidData("no training data given".into()));
-    }
-    for ds in data.iter().chain(validation) {
-        if ds.n_inputs() != structure.n_inputs() || ds.n_outputs() != structure.n_outputs() {
-            return Err(CoreError::InvalidData(format!(
-                "`{}` has {} input(s) and {} output(s); the first record has {} and {}",
-                ds.name(),
-                ds.n_inputs(),
-                ds.n_outputs(),
-                structure.n_inputs(),
-                structure.n_outputs()
-            )));
-        }
-        if ds.len() <= structure.max_lag() {
-            return Err(CoreError::InvalidData(format!(
-                "`{}` has {} samples, but delays up to {} need at least {}",
-                ds.name(),
-                ds.len(),
-                structure.max_lag(),
-                structure.max_lag() + 1
-            )));
-        }
+    check_records(
+        data,
+        validation,
+        structure.n_inputs(),
+        structure.n_outputs(),
+    )?;
+    if let Some(ds) = data
+        .iter()
+        .chain(validation)
+        .find(|d| d.len() <= structure.max_lag())
+    {
+        return Err(CoreError::InvalidData(format!(
+            "`{}` has {} samples, but delays up to {} need at least {}",
+            ds.origin(),
+            ds.len(),
+            structure.max_lag(),
+            structure.max_lag() + 1
+        )));
     }
     let (input_scaling, output_scaling) = fit_channels(data);
     let scale = |sets: &[&Dataset]| -> Vec<ScaledRecord> {
@@ -299,195 +274,130 @@ pub fn train_validated(
             scale(sets)
         }
     };
+    let topology = &checked.topology;
     let val_one_step = (!validation.is_empty())
-        .then(|| SeriesParallel::new(structure, checked.topology.clone(), &val_records))
+        .then(|| SeriesParallel::new(structure, topology.clone(), &val_records))
         .transpose()?;
-    let val_free_run = (!validation.is_empty() && s.mode == TrainMode::FreeRun)
-        .then(|| {
-            FreeRun::new(
-                structure,
-                checked.topology.clone(),
-                simulate_from(validation),
-            )
-        })
+    let free_run = s.mode == TrainMode::FreeRun;
+    let val_free_run = (!validation.is_empty() && free_run)
+        .then(|| FreeRun::new(structure, topology.clone(), simulate_from(validation)))
         .transpose()?;
-    let simulated = (s.mode == TrainMode::FreeRun).then(|| simulate_from(data));
-    let free_run = match &simulated {
-        None => None,
-        Some(simulated) => {
-            let staged = s
-                .horizons
-                .iter()
-                .map(|&h| {
-                    Ok((
-                        format!("horizon {h}"),
-                        FreeRun::windows(structure, checked.topology.clone(), &records, h)?,
-                    ))
-                })
-                .collect::<Result<Vec<_>>>()?;
-            Some((
-                staged,
-                FreeRun::new(structure, checked.topology.clone(), simulated.clone())?,
-            ))
-        }
+    let staged = if free_run {
+        s.horizons
+            .iter()
+            .map(|&h| {
+                Ok((
+                    format!("horizon {h}"),
+                    FreeRun::windows(structure, topology.clone(), &records, h)?,
+                ))
+            })
+            .collect::<Result<Vec<_>>>()?
+    } else {
+        Vec::new()
     };
-    let linear_start = match (simulated, s.start) {
-        (Some(simulated), FreeRunStart::Linear) => Some(fit_linear_oe(
-            structure,
-            &checked.topology,
-            &records,
-            simulated,
-            s,
-            &mut |e| {
-                observer(&Progress {
-                    trial: 0,
-                    trials: s.trials,
-                    epochs: s.stop.epochs,
-                    epoch: e,
-                })
-            },
+    let simulated = free_run.then(|| simulate_from(data));
+    let full = simulated
+        .clone()
+        .map(|sim| FreeRun::new(structure, topology.clone(), sim))
+        .transpose()?;
+    let linear = match (simulated, s.start) {
+        (Some(sim), FreeRunStart::Linear) => Some(fit_linear_oe(
+            structure, topology, &records, sim, s, observer,
         )?),
         _ => None,
     };
-    let regularised = |inner| {
-        if s.bayesian {
-            WeightDecay::bayesian(inner)
-        } else {
-            WeightDecay::fixed(inner, s.weight_decay)
-        }
-    };
-    let mut trials = Vec::with_capacity(s.trials);
-    let mut best: Option<(usize, f64, Vec<f64>)> = None;
-    for trial in 0..s.trials {
-        let seed = s.seed.wrapping_add(trial as u64);
-        let mut init = checked.topology.init_params(&mut seeded(seed));
-        let started = Instant::now();
-        let mut observe = |e: &EpochRecord| {
-            observer(&Progress {
-                trial,
-                trials: s.trials,
-                epochs: s.stop.epochs,
-                epoch: e,
-            })
-        };
-        let val = val_one_step.as_ref().map(|v| v as &dyn LeastSquares);
-        let sp = regularised(&problem);
-        let (mut outcome, mut phases, mut label) = match &linear_start {
-            Some((linear, linear_phases)) => {
-                checked.topology.embed_linear(linear, &mut init);
-                let outcome = RunOutcome {
-                    params: init,
-                    record: Vec::new(),
-                    stop: StopReason::Epochs,
-                };
-                (outcome, linear_phases.clone(), None)
-            }
-            None => (
-                run_validated(&sp, val, init, &s.algorithm, &s.stop, &mut observe)?,
-                Vec::new(),
-                Some("one-step".to_string()),
-            ),
-        };
-        let mut effective_params = sp.effective_params();
-        if let Some((staged, full)) = &free_run {
-            for (next, fr) in staged
-                .iter()
-                .map(|(l, p)| (l.clone(), p))
-                .chain([("full".to_string(), full)])
-            {
-                if outcome.stop == StopReason::Cancelled {
-                    break;
-                }
-                let val = val_free_run.as_ref().map(|v| v as &dyn LeastSquares);
-                let phase_problem = regularised(fr);
-                let fitted = run_validated(
-                    &phase_problem,
-                    val,
-                    outcome.params.clone(),
-                    &s.algorithm,
-                    &s.stop,
-                    &mut observe,
-                )?;
-                effective_params = phase_problem.effective_params();
-                let done = std::mem::replace(&mut outcome, fitted);
-                if let Some(label) = label.replace(next) {
-                    phases.push(Phase {
-                        label,
-                        record: done.record,
-                    });
-                }
-            }
-        }
-        let problem: &dyn LeastSquares = free_run.as_ref().map_or(&problem, |(_, f)| f);
-        // The kept weights may be an earlier epoch's (validation), so score them afresh.
-        let mse = problem.sse(&outcome.params) / problem.n_residuals() as f64;
-        let val: Option<&dyn LeastSquares> = match (&val_free_run, &val_one_step) {
-            (Some(v), _) => Some(v),
-            (None, Some(v)) => Some(v),
-            _ => None,
-        };
-        let val_mse = val.map(|v| v.sse(&outcome.params) / v.n_residuals() as f64);
-        let rank = val_mse.unwrap_or(mse);
-        if rank.is_finite() && best.as_ref().is_none_or(|(_, b, _)| rank < *b) {
-            best = Some((trial, rank, outcome.params));
-        }
-        let cancelled = outcome.stop == StopReason::Cancelled;
-        trials.push(TrialReport {
-            seed,
-            stop: outcome.stop,
-            mse,
-            val_mse,
-            wall_time_s: started.elapsed().as_secs_f64(),
-            effective_params,
-            record: outcome.record,
-            phases,
+    let val_free_run: Option<&dyn LeastSquares> = val_free_run.as_ref().map(|v| v as _);
+    let mut phases = Vec::new();
+    if linear.is_none() {
+        phases.push(PhasePlan {
+            label: "one-step".into(),
+            problem: &problem,
+            validation: val_one_step.as_ref().map(|v| v as &dyn LeastSquares),
         });
-        if cancelled {
-            break;
-        }
     }
-    let (best, _, params) = best
-        .ok_or_else(|| CoreError::Numerical("every trial ended with a non-finite error".into()))?;
+    for (label, p) in &staged {
+        phases.push(PhasePlan {
+            label: label.clone(),
+            problem: p,
+            validation: val_free_run,
+        });
+    }
+    if let Some(full) = &full {
+        phases.push(PhasePlan {
+            label: "full".into(),
+            problem: full,
+            validation: val_free_run,
+        });
+    }
+    let (before, embedded) = match linear {
+        Some((params, phases)) => (phases, Some(params)),
+        None => (Vec::new(), None),
+    };
+    let plan = Plan {
+        before,
+        phases,
+        algorithm: s.algorithm,
+        stop: s.stop,
+        prior: if s.bayesian {
+            Prior::Bayesian
+        } else {
+            Prior::Decay(s.weight_decay)
+        },
+    };
+    let starts = (0..s.trials as u64)
+        .map(|trial| {
+            let seed = s.seed.wrapping_add(trial);
+            let mut init = topology.init_params(&mut seeded(seed));
+            if let Some(linear) = &embedded {
+                topology.embed_linear(linear, &mut init);
+            }
+            (seed, init)
+        })
+        .collect();
+    let out = run_trials(&plan, starts, observer)?;
     let model = NeuralModel::new(
         structure.clone(),
-        checked.topology.clone(),
-        params,
+        topology.clone(),
+        out.params,
         input_scaling,
         output_scaling,
     )?;
-    Ok(TrainOutcome {
+    Ok(Trained {
         model,
-        trials,
-        best,
+        trials: out.trials,
+        best: out.best,
     })
 }
 
 /// The linear output-error model behind [`FreeRunStart::Linear`]: an ARX fit (one-step) on
 /// `records`, then LM on its simulation error over `simulated` (the same records, from rest
-/// if asked). Returns its parameters and the two phases' records.
+/// if asked). Returns its parameters and the two phases.
 fn fit_linear_oe(
     structure: &Structure,
     network: &Topology,
     records: &[ScaledRecord],
     simulated: Vec<ScaledRecord>,
     s: &TrainSettings,
-    observe: &mut dyn FnMut(&EpochRecord) -> Control,
+    observer: &mut Observer<'_>,
 ) -> Result<(Vec<f64>, Vec<Phase>)> {
     let linear = network.linear_counterpart();
     let arx = SeriesParallel::new(structure, linear.clone(), records)?;
     let oe = FreeRun::new(structure, linear.clone(), simulated)?;
-    let start = vec![0.0; linear.n_params()];
-    let one_step = run(&arx, start, &s.algorithm, &s.stop, observe)?;
-    let free = run(&oe, one_step.params, &s.algorithm, &s.stop, observe)?;
-    let phases = vec![
-        Phase {
-            label: "linear one-step".into(),
-            record: one_step.record,
-        },
-        Phase {
-            label: "linear free-run".into(),
-            record: free.record,
-        },
-    ];
-    Ok((free.params, phases))
+    let phase = |label: &str, problem| PhasePlan {
+        label: label.into(),
+        problem,
+        validation: None,
+    };
+    let plan = Plan {
+        before: Vec::new(),
+        phases: vec![
+            phase("linear one-step", &arx),
+            phase("linear free-run", &oe),
+        ],
+        algorithm: s.algorithm,
+        stop: s.stop,
+        prior: Prior::Decay(0.0),
+    };
+    let mut out = run_trials(&plan, vec![(0, vec![0.0; linear.n_params()])], observer)?;
+    Ok((out.params, out.trials.remove(0).phases))
 }

@@ -9,7 +9,10 @@ mod trials;
 
 pub use algorithm::{Algorithm, Damping, GdmSettings, LmSettings, RpropSettings};
 pub use problem::{LeastSquares, SampleVisitor, WeightDecay};
-pub use trials::{Phase, Progress, TrialReport};
+pub use trials::{
+    check_trials, run_trials, Observer, Phase, PhasePlan, Plan, Prior, Progress, Trained,
+    TrialReport, Trials,
+};
 
 use crate::error::Result;
 use serde::{Deserialize, Serialize};

@@ -12,7 +12,7 @@ mod subspace;
 pub(crate) mod train;
 
 pub use neural_ss::{NeuralSs, NeuralSsSpec};
-pub use train::{train_neural_ss, LinearStartKind, NeuralSsSettings, SsOutcome};
+pub use train::{fit, CheckedNeuralSs, LinearStartKind, NeuralSsSettings};
 
 use crate::dataset::Dataset;
 use crate::optim::LeastSquares;
@@ -127,11 +127,13 @@ impl SimRecord {
     }
 }
 
-/// A stretch `[start, end)` of record `record` that is simulated from its own initial state.
+/// A stretch `[start, end)` of record `record` that is simulated from its own initial
+/// state and scored from `score` on.
 #[derive(Debug, Clone, Copy)]
 struct Window {
     record: usize,
     start: usize,
+    score: usize,
     end: usize,
 }
 
@@ -202,17 +204,20 @@ pub struct Simulation<'a, M> {
 }
 
 impl<'a, M: StateModel> Simulation<'a, M> {
-    /// Every record simulated whole, from its first sample after the model's history (or
-    /// from sample `skip` when that is later: a record's initialisation window).
+    /// Every record simulated whole and scored from sample `skip` on (a record's
+    /// initialisation window). A model with a history starts after it (or at `skip` when
+    /// that is later); a model that starts from rest starts at the record's first sample.
     pub fn full(model: &'a M, records: &'a [SimRecord], skip: usize) -> Self {
         let first = model.history().unwrap_or(0).max(skip);
+        let start = model.history().map_or(0, |_| first);
         let windows = records
             .iter()
             .enumerate()
             .filter(|(_, r)| r.len() > first)
             .map(|(record, r)| Window {
                 record,
-                start: first,
+                start,
+                score: first,
                 end: r.len(),
             })
             .collect();
@@ -232,7 +237,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
         let Some(history) = model.history() else {
             let mut prefixes = Self::full(model, records, skip);
             for w in &mut prefixes.windows {
-                w.end = w.end.min(w.start + horizon);
+                w.end = w.end.min(w.score + horizon);
             }
             return prefixes;
         };
@@ -242,7 +247,12 @@ impl<'a, M: StateModel> Simulation<'a, M> {
             let mut start = first;
             while start < r.len() {
                 let end = (start + horizon).min(r.len());
-                windows.push(Window { record, start, end });
+                windows.push(Window {
+                    record,
+                    start,
+                    score: start,
+                    end,
+                });
                 start = end;
             }
         }
@@ -261,9 +271,11 @@ impl<'a, M: StateModel> Simulation<'a, M> {
         if !normal {
             let mut sse = 0.0;
             run(m, params, record, w.start, w.end, |n, y| {
-                for (k, v) in y.iter().enumerate() {
-                    let e = record.y[k][n] - v;
-                    sse += e * e;
+                if n >= w.score {
+                    for (k, v) in y.iter().enumerate() {
+                        let e = record.y[k][n] - v;
+                        sse += e * e;
+                    }
                 }
             })?;
             return sse.is_finite().then_some((sse, Vec::new(), Vec::new()));
@@ -282,7 +294,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
         let mut jtj = vec![0.0; np * np];
         let mut jte = vec![0.0; np];
         // Jacobian rows (`dy/dp` per scored output), column-major `np x block`.
-        let block = BLOCK.min((w.end - w.start) * ny);
+        let block = BLOCK.min((w.end - w.score) * ny);
         let mut rows = vec![0.0; np * block];
         let mut filled = 0;
         m.initial(
@@ -296,7 +308,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
         );
         for n in w.start..w.end {
             m.output(params, &x, &mut y, Some((&mut hx, &mut hp)), &mut scratch);
-            for k in 0..ny {
+            for k in (0..ny).filter(|_| n >= w.score) {
                 let e = record.y[k][n] - y[k];
                 sse += e * e;
                 let row = &mut rows[filled * np..(filled + 1) * np];
@@ -395,7 +407,7 @@ impl<M: StateModel> LeastSquares for Simulation<'_, M> {
     }
 
     fn n_residuals(&self) -> usize {
-        self.windows.iter().map(|w| w.end - w.start).sum::<usize>() * self.model.n_outputs()
+        self.windows.iter().map(|w| w.end - w.score).sum::<usize>() * self.model.n_outputs()
     }
 
     fn sse(&self, params: &[f64]) -> f64 {

@@ -3,18 +3,17 @@
 //! as the networks ([`crate::optim::run_validated`]).
 
 use super::{NeuralSs, NeuralSsSpec, SimRecord, Simulation, StateModel};
-use crate::dataset::Dataset;
+use crate::dataset::{check_records, Dataset};
 use crate::error::{CoreError, Result};
 use crate::narx::{self, StructureKind, TrainMode, TrainSettings};
 use crate::net::{Activation, Topology};
 use crate::optim::{
-    run_validated, Algorithm, Control, Damping, EpochRecord, LeastSquares, LmSettings, Phase,
-    Progress, StopRules, TrialReport, WeightDecay,
+    check_trials, run_trials, Algorithm, Damping, LeastSquares, LmSettings, Observer, Phase,
+    PhasePlan, Plan, Prior, StopRules, Trained,
 };
 use crate::rng::seeded;
 use crate::scaling::fit_channels;
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 /// The stop rules both families start with: 100 epochs a phase, no gradient floor (the
 /// simulation error's gradient is small in physical units without being converged).
@@ -101,30 +100,16 @@ const REALISATION: super::subspace::RealisationSettings = super::subspace::Reali
     hankel: 300,
 };
 
-/// A trained state model and every trial's account (MSE in the model's units: (rad/s)^2
-/// for the hybrid, scaled outputs for the neural model).
-#[derive(Debug, Clone, PartialEq)]
-pub struct SsOutcome<M> {
-    pub model: M,
-    pub trials: Vec<TrialReport>,
-    pub best: usize,
-}
-
-pub(crate) fn check_records(data: &[&Dataset], n_inputs: usize, n_outputs: usize) -> Result<()> {
-    if data.is_empty() {
-        return Err(CoreError::InvalidData("no training data given".into()));
+/// Checks a weight decay: a non-negative number.
+pub(crate) fn check_decay(lambda: f64) -> Result<()> {
+    if lambda >= 0.0 && lambda.is_finite() {
+        Ok(())
+    } else {
+        Err(CoreError::setting(
+            "regularization",
+            "weight decay must be a non-negative number",
+        ))
     }
-    for ds in data {
-        if ds.n_inputs() != n_inputs || ds.n_outputs() != n_outputs {
-            return Err(CoreError::InvalidData(format!(
-                "`{}` has {} input(s) and {} output(s); the model has {n_inputs} and {n_outputs}",
-                ds.name(),
-                ds.n_inputs(),
-                ds.n_outputs()
-            )));
-        }
-    }
-    Ok(())
 }
 
 pub(crate) fn check_horizons(horizons: &[usize]) -> Result<()> {
@@ -137,13 +122,6 @@ pub(crate) fn check_horizons(horizons: &[usize]) -> Result<()> {
     }
 }
 
-pub(crate) fn check_trials(trials: usize) -> Result<()> {
-    if trials == 0 {
-        return Err(CoreError::setting("trials", "at least one trial is needed"));
-    }
-    Ok(())
-}
-
 /// A network with hidden weights by Nguyen-Widrow (seeded) and output layer zero.
 pub(crate) fn residual_network(topology: &Topology, seed: u64) -> Vec<f64> {
     let mut w = topology.init_params(&mut seeded(seed));
@@ -154,146 +132,80 @@ pub(crate) fn residual_network(topology: &Topology, seed: u64) -> Vec<f64> {
     w
 }
 
-/// Runs the phases of one trial in turn, each from the previous one's parameters, and
-/// returns the final parameters and the trial's report.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn run_phases<M: StateModel>(
-    phases: Vec<(String, Simulation<'_, M>)>,
-    validation: Option<&Simulation<'_, M>>,
-    mut params: Vec<f64>,
-    settings: (&LmSettings, &StopRules, f64),
-    earlier: Vec<Phase>,
-    seed: u64,
-    observe: &mut dyn FnMut(&EpochRecord) -> Control,
-) -> Result<(Vec<f64>, TrialReport)> {
-    let (lm, stop, lambda) = settings;
-    let started = Instant::now();
-    let mut done = earlier;
-    let mut last = None;
-    let n_phases = phases.len();
-    for (k, (label, problem)) in phases.into_iter().enumerate() {
-        let decayed = WeightDecay::fixed(&problem, lambda);
-        let val = validation.map(|v| v as &dyn LeastSquares);
-        // Validation judges the whole-record phase only: a window phase is a step on the way.
-        let val = if k + 1 == n_phases { val } else { None };
-        let out = run_validated(&decayed, val, params, &Algorithm::Lm(*lm), stop, observe)?;
-        params = out.params;
-        if k + 1 < n_phases {
-            done.push(Phase {
-                label,
-                record: out.record,
-            });
-        } else {
-            last = Some((
-                out.record,
-                out.stop,
-                problem.sse(&params) / problem.n_residuals() as f64,
-            ));
-        }
-    }
-    let (record, stop_reason, mse) = last.expect("the whole-record phase always runs");
-    let report = TrialReport {
-        seed,
-        stop: stop_reason,
-        mse,
-        val_mse: validation.map(|v| v.sse(&params) / v.n_residuals() as f64),
-        wall_time_s: started.elapsed().as_secs_f64(),
-        effective_params: None,
-        record,
-        phases: done,
-    };
-    Ok((params, report))
-}
-
-/// Keeps the trial with the lowest validation MSE (or training MSE without validation).
-pub(crate) fn best_trial(trials: &[TrialReport]) -> usize {
-    let score = |t: &TrialReport| t.val_mse.unwrap_or(t.mse);
-    (0..trials.len())
-        .min_by(|&a, &b| score(&trials[a]).total_cmp(&score(&trials[b])))
-        .unwrap_or(0)
-}
-
 /// A model whose parameters training replaces.
 pub(crate) trait Trainable: StateModel + Sized {
-    fn params(&self) -> &[f64];
     fn with_params(&self, params: Vec<f64>) -> Result<Self>;
 }
 
 impl Trainable for NeuralSs {
-    fn params(&self) -> &[f64] {
-        NeuralSs::params(self)
-    }
     fn with_params(&self, params: Vec<f64>) -> Result<Self> {
         NeuralSs::with_params(self, params)
     }
 }
 
-/// The phases every trial runs: one per horizon (`label` with `{h}` for it), then the
-/// whole records, each record's first `skip` samples unscored.
+/// The phases every trial of a state model runs: one per horizon (`label` with `{h}` for
+/// it), then the whole records (`whole`), each record's first `skip` samples unscored.
 pub(crate) struct Schedule<'s> {
     pub(crate) horizons: &'s [usize],
     pub(crate) label: &'static str,
+    pub(crate) whole: &'static str,
     pub(crate) skip: usize,
     pub(crate) lm: &'s LmSettings,
     pub(crate) stop: &'s StopRules,
     pub(crate) weight_decay: f64,
 }
 
-/// Trains each `(seed, starting model)` through the schedule and keeps the trial with the
-/// lowest validation (else training) MSE.
-pub(crate) fn run_trials<M: Trainable>(
-    starts: Vec<(u64, M)>,
+/// Trains each `(seed, parameters)` start of `template`'s structure through the schedule
+/// (after the phases `before`, run once for all) and keeps the best trial.
+pub(crate) fn fit_state<M: Trainable>(
+    template: &M,
+    starts: Vec<(u64, Vec<f64>)>,
     schedule: &Schedule<'_>,
-    records: &[SimRecord],
-    val_records: &[SimRecord],
-    earlier: Vec<Phase>,
-    observer: &mut dyn FnMut(&Progress) -> Control,
-) -> Result<SsOutcome<M>> {
-    let n = starts.len();
-    let mut trials = Vec::with_capacity(n);
-    let mut kept = Vec::with_capacity(n);
-    for (trial, (seed, model)) in starts.into_iter().enumerate() {
-        let mut phases: Vec<(String, Simulation<'_, M>)> = schedule
-            .horizons
-            .iter()
-            .map(|&h| {
-                (
-                    schedule.label.replace("{h}", &h.to_string()),
-                    Simulation::windows(&model, records, schedule.skip, h),
-                )
-            })
-            .collect();
-        phases.push((
-            "whole records".into(),
-            Simulation::full(&model, records, schedule.skip),
-        ));
-        let val =
-            (!val_records.is_empty()).then(|| Simulation::full(&model, val_records, schedule.skip));
-        let mut observe = |e: &EpochRecord| {
-            observer(&Progress {
-                trial,
-                trials: n,
-                epochs: schedule.stop.epochs,
-                epoch: e,
-            })
-        };
-        let (params, report) = run_phases(
-            phases,
-            val.as_ref(),
-            model.params().to_vec(),
-            (schedule.lm, schedule.stop, schedule.weight_decay),
-            earlier.clone(),
-            seed,
-            &mut observe,
-        )?;
-        kept.push(model.with_params(params)?);
-        trials.push(report);
-    }
-    let best = best_trial(&trials);
-    Ok(SsOutcome {
-        model: kept.swap_remove(best),
-        trials,
-        best,
+    data: (&[SimRecord], &[SimRecord]),
+    before: Vec<Phase>,
+    observer: &mut Observer<'_>,
+) -> Result<Trained<M>> {
+    let (records, val_records) = data;
+    let windows: Vec<(String, Simulation<'_, M>)> = schedule
+        .horizons
+        .iter()
+        .map(|&h| {
+            (
+                schedule.label.replace("{h}", &h.to_string()),
+                Simulation::windows(template, records, schedule.skip, h),
+            )
+        })
+        .collect();
+    let full = Simulation::full(template, records, schedule.skip);
+    let val =
+        (!val_records.is_empty()).then(|| Simulation::full(template, val_records, schedule.skip));
+    let mut phases: Vec<PhasePlan<'_>> = windows
+        .iter()
+        .map(|(label, problem)| PhasePlan {
+            label: label.clone(),
+            problem,
+            // Validation judges the whole-record phase only: a window phase is a step on
+            // the way.
+            validation: None,
+        })
+        .collect();
+    phases.push(PhasePlan {
+        label: schedule.whole.into(),
+        problem: &full,
+        validation: val.as_ref().map(|v| v as &dyn LeastSquares),
+    });
+    let plan = Plan {
+        before,
+        phases,
+        algorithm: Algorithm::Lm(*schedule.lm),
+        stop: *schedule.stop,
+        prior: Prior::Decay(schedule.weight_decay),
+    };
+    let out = run_trials(&plan, starts, observer)?;
+    Ok(Trained {
+        model: template.with_params(out.params)?,
+        trials: out.trials,
+        best: out.best,
     })
 }
 
@@ -303,53 +215,97 @@ pub(crate) fn hidden_activations(hidden: &[usize]) -> Vec<Activation> {
     a
 }
 
+impl NeuralSsSettings {
+    /// Checks every setting once, for `n_inputs` inputs and `n_outputs` outputs (one: the
+    /// model is trained on one output); errors name the field.
+    pub fn check(&self, n_inputs: usize, n_outputs: usize) -> Result<CheckedNeuralSs> {
+        if n_outputs != 1 {
+            return Err(CoreError::setting(
+                "structure",
+                format!(
+                    "the data have {n_outputs} outputs; the neural state-space model is trained on one output (train one per output)"
+                ),
+            ));
+        }
+        check_trials(self.trials)?;
+        if self.states == 0 {
+            return Err(CoreError::setting(
+                "states",
+                "the model needs at least one state",
+            ));
+        }
+        if self.encoder_lags < self.states {
+            return Err(CoreError::setting(
+                "encoder-lags",
+                format!(
+                    "need at least one lag per state ({}), got {}",
+                    self.states, self.encoder_lags
+                ),
+            ));
+        }
+        check_horizons(&self.horizons)?;
+        check_decay(self.weight_decay)?;
+        Algorithm::Lm(self.lm).check()?;
+        let topology = Topology::new(
+            self.states + n_inputs,
+            &self.hidden,
+            self.states,
+            &hidden_activations(&self.hidden),
+        )?;
+        let output_topology = (!self.output_hidden.is_empty())
+            .then(|| {
+                Topology::new(
+                    self.states,
+                    &self.output_hidden,
+                    1,
+                    &hidden_activations(&self.output_hidden),
+                )
+            })
+            .transpose()?;
+        Ok(CheckedNeuralSs {
+            settings: self.clone(),
+            n_inputs,
+            topology,
+            output_topology,
+        })
+    }
+}
+
+/// Settings that passed [`NeuralSsSettings::check`]; [`fit`] takes only this.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedNeuralSs {
+    settings: NeuralSsSettings,
+    n_inputs: usize,
+    topology: Topology,
+    output_topology: Option<Topology>,
+}
+
+impl CheckedNeuralSs {
+    /// The settings as given.
+    pub fn settings(&self) -> &NeuralSsSettings {
+        &self.settings
+    }
+}
+
 /// Trains a neural state-space model (one output; any number of inputs): its linear part
-/// and encoder start as `s.linear_start` says (a balanced realisation, or an output-error
+/// and encoder start as `linear_start` says (a balanced realisation, or an output-error
 /// model in observer canonical form), the networks at zero output; then everything trains
-/// on windows of each horizon, then on the whole records.
-pub fn train_neural_ss(
+/// on windows of each horizon, then on the whole records, with early stopping on
+/// `validation` (none for none).
+pub fn fit(
+    checked: &CheckedNeuralSs,
     data: &[&Dataset],
     validation: &[&Dataset],
-    s: &NeuralSsSettings,
-    observer: &mut dyn FnMut(&Progress) -> Control,
-) -> Result<SsOutcome<NeuralSs>> {
-    let nu = data.first().map_or(1, |d| d.n_inputs());
-    check_records(data, nu, 1).map_err(|e| match data.first() {
-        Some(d) if d.n_outputs() != 1 => CoreError::setting(
-            "structure",
-            format!(
-                "`{}` has {} outputs; the neural state-space model is trained on one output (train one per output)",
-                d.name(),
-                d.n_outputs()
-            ),
-        ),
-        _ => e,
-    })?;
-    if !validation.is_empty() {
-        check_records(validation, nu, 1)?;
-    }
-    check_trials(s.trials)?;
-    if s.states == 0 {
-        return Err(CoreError::setting(
-            "states",
-            "the model needs at least one state",
-        ));
-    }
-    if s.encoder_lags < s.states {
-        return Err(CoreError::setting(
-            "encoder-lags",
-            format!(
-                "need at least one lag per state ({}), got {}",
-                s.states, s.encoder_lags
-            ),
-        ));
-    }
-    check_horizons(&s.horizons)?;
+    observer: &mut Observer<'_>,
+) -> Result<Trained<NeuralSs>> {
+    let s = &checked.settings;
+    let nu = checked.n_inputs;
+    check_records(data, validation, nu, 1)?;
     let first = s.encoder_lags.max(s.skip);
     if let Some(d) = data.iter().find(|d| d.len() <= first + s.states) {
         return Err(CoreError::InvalidData(format!(
             "`{}` has {} samples; the encoder's {} lags and the initialisation window need more",
-            d.name(),
+            d.origin(),
             d.len(),
             first
         )));
@@ -364,8 +320,7 @@ pub fn train_neural_ss(
             oe.mode = TrainMode::FreeRun;
             oe.algorithm = Algorithm::Lm(s.lm);
             oe.stop = s.stop;
-            let checked = oe.check(nu, 1)?;
-            let fitted = narx::train(&checked, data, &mut |p| observer(p))?;
+            let mut fitted = narx::fit(&oe.check(nu, 1)?, data, &[], observer)?;
             let w = fitted.model.params();
             let k = s.states;
             let coefficients = (
@@ -375,12 +330,7 @@ pub fn train_neural_ss(
                     .collect::<Vec<_>>(),
                 w[(nu + 1) * k],
             );
-            let t = &fitted.trials[fitted.best];
-            let mut phases = t.phases.clone();
-            phases.push(Phase {
-                label: "linear free-run".into(),
-                record: t.record.clone(),
-            });
+            let mut phases = fitted.trials.swap_remove(fitted.best).phases;
             phases
                 .iter_mut()
                 .for_each(|ph| ph.label = format!("linear OE: {}", ph.label));
@@ -392,22 +342,7 @@ pub fn train_neural_ss(
         }
         LinearStartKind::Subspace => (fit_channels(data), None, Vec::new()),
     };
-    let topology = Topology::new(
-        s.states + nu,
-        &s.hidden,
-        s.states,
-        &hidden_activations(&s.hidden),
-    )?;
-    let output_topology = (!s.output_hidden.is_empty())
-        .then(|| {
-            Topology::new(
-                s.states,
-                &s.output_hidden,
-                1,
-                &hidden_activations(&s.output_hidden),
-            )
-        })
-        .transpose()?;
+    let (topology, output_topology) = (&checked.topology, &checked.output_topology);
     let shell = |params: Vec<f64>| {
         NeuralSs::new(NeuralSsSpec {
             n_states: s.states,
@@ -432,21 +367,29 @@ pub fn train_neural_ss(
         .map(|trial| {
             let seed = s.seed.wrapping_add(trial as u64);
             let mut params = vec![0.0; n_linear];
-            params.extend(residual_network(&topology, seed));
-            if let Some(t) = &output_topology {
+            params.extend(residual_network(topology, seed));
+            if let Some(t) = output_topology {
                 params.extend(residual_network(t, seed.wrapping_add(1 << 32)));
             }
             template.write_linear(&linear, &mut params)?;
-            Ok((seed, template.with_params(params)?))
+            Ok((seed, params))
         })
         .collect::<Result<Vec<_>>>()?;
     let schedule = Schedule {
         horizons: &s.horizons,
         label: "horizon {h}",
+        whole: "whole records",
         skip: s.skip,
         lm: &s.lm,
         stop: &s.stop,
         weight_decay: s.weight_decay,
     };
-    run_trials(starts, &schedule, &records, &val_records, earlier, observer)
+    fit_state(
+        &template,
+        starts,
+        &schedule,
+        (&records, &val_records),
+        earlier,
+        observer,
+    )
 }
