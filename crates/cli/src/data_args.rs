@@ -138,7 +138,7 @@ impl StartArgs {
     /// `ds` as `model` should start on it: with its state samples at rest if asked.
     pub fn prepare<'a>(&self, model: &Model, ds: &'a Dataset) -> Cow<'a, Dataset> {
         if self.rest_start {
-            Cow::Owned(ds.rest_start(model.state_samples(self.init)))
+            Cow::Owned(model.at_rest(ds, self.init))
         } else {
             Cow::Borrowed(ds)
         }

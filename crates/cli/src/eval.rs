@@ -1,7 +1,6 @@
 //! `gimbal-sysid eval`.
 
 use crate::data_args::{check_output_path, DataArgs, StartArgs};
-use crate::figures;
 use crate::plot::model_name;
 use anyhow::Result;
 use clap::Args;
@@ -9,6 +8,7 @@ use serde_json::json;
 use std::path::PathBuf;
 use sysid_core::{Dataset, Metrics, Mode, Prediction};
 use sysid_io::ModelFile;
+use sysid_study::figures;
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {

@@ -5,7 +5,6 @@
 mod data_args;
 mod datasets;
 mod eval;
-mod figures;
 mod physics;
 mod physics_fit;
 mod plant;

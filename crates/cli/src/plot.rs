@@ -1,13 +1,13 @@
 //! `gimbal-sysid plot`: figures of a record, of models on it and of training runs.
 
 use crate::data_args::{check_output_path, DataArgs, Record, StartArgs};
-use crate::figures::{self, ModelResponse};
 use crate::validate::residual_mode;
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
 use sysid_core::{Mode, Model, Prediction};
 use sysid_io::ModelFile;
+use sysid_study::figures::{self, ModelResponse};
 
 #[derive(Args, Debug)]
 pub struct PlotArgs {

@@ -83,7 +83,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         // Scored as training simulated it: from rest when asked.
         let rested;
         let ds = if args.rest_start && !state_model && mode == Mode::FreeRun {
-            rested = ds.rest_start(model.state_samples(0));
+            rested = model.at_rest(ds, 0);
             &rested
         } else {
             ds

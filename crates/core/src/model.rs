@@ -51,6 +51,13 @@ impl Model {
         }
     }
 
+    /// `ds` as the model starts on a record at rest: the outputs of its state samples
+    /// (`state_samples(init)`, at least one) replaced by their mean, so that a free run does
+    /// not start from noisy samples, which a lightly damped model rings with.
+    pub fn at_rest(&self, ds: &Dataset, init: usize) -> Dataset {
+        ds.rest_start(self.state_samples(init))
+    }
+
     /// Whether the model starts from rest and simulates at every horizon (an output-error
     /// model: the physics and hybrid models).
     pub fn starts_at_rest(&self) -> bool {

@@ -1,5 +1,5 @@
 //! The study's report: results.json (every number), report.md and a self-contained
-//! report.html (the same document), the kept models, and a summary on stdout.
+//! report.html (the same document) and the kept models.
 
 use super::plan::{NARX_FINAL_FREE_RUN, NARX_SP_FINAL};
 use super::plots::{self, Section};
@@ -8,17 +8,21 @@ use super::tables::{StudyTable, Value};
 use super::{set_index, Lab};
 use anyhow::Result;
 use serde_json::json;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 use sysid_core::gimbal::datasets::NAMES;
 use sysid_io::{atomic_write, ModelFile};
 use sysid_report::Document;
 
 /// results.json's format name and version.
+/// The value of results.json's `format` key.
 pub const FORMAT: &str = "gimbal-sysid-study";
+/// The layout version of results.json.
 pub const FORMAT_VERSION: u32 = 1;
 
-pub fn write(out: &Path, lab: &Lab, results: &Results, started: Instant) -> Result<()> {
+/// Draws the figures, saves the kept models and writes report.md, report.html and
+/// results.json into `out`; returns the three report files.
+pub fn write(out: &Path, lab: &Lab, results: &Results, started: Instant) -> Result<Vec<PathBuf>> {
     let figures_started = Instant::now();
     let figures = plots::draw_all(out, lab, results)?;
     let add_figures = |doc: &mut Document, section: Section| {
@@ -101,20 +105,13 @@ pub fn write(out: &Path, lab: &Lab, results: &Results, started: Instant) -> Resu
     atomic_write(&out.join("report.md"), |w| w.write_all(md.as_bytes()))?;
     let html = doc.to_html(out)?;
     atomic_write(&out.join("report.html"), |w| w.write_all(html.as_bytes()))?;
-    for table in &results.tables {
-        println!("\n{}\n", table.title);
-        print!("{}", table.formatted(first_column(table)).to_markdown());
-    }
-    println!(
-        "\nstudy done in {wall:.1} s: {}, {}, {}",
-        out.join("report.md").display(),
-        out.join("report.html").display(),
-        out.join("results.json").display()
-    );
-    Ok(())
+    Ok(["report.md", "report.html", "results.json"]
+        .map(|f| out.join(f))
+        .to_vec())
 }
 
-fn first_column(t: &StudyTable) -> &'static str {
+/// The heading of a table's first column.
+pub(crate) fn first_column(t: &StudyTable) -> &'static str {
     if t.id == "structure" {
         "network"
     } else {

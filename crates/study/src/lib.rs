@@ -1,24 +1,28 @@
-//! `gimbal-sysid study`: the thesis's four studies in one command, on the digital twin or on
-//! a folder of the seven data sets, with one-step and free-run figures side by side, the
-//! thesis's numbers beside ours, figures, and a report (Markdown, HTML, results.json).
+//! The thesis's four studies as a library: on the digital twin or on a folder of the seven
+//! data sets, with one-step and free-run figures side by side, the thesis's numbers beside
+//! ours, figures, and a report (Markdown, HTML, results.json). The CLI's `study` and any
+//! other front end call [`run`] and watch it through a [`StudyProgress`].
+//!
+//! [`figures`] draws data and models on data (time series, overlays, Bode, training
+//! curves); the CLI's `plot` uses it too.
 
+pub mod figures;
 mod plan;
 mod plots;
 mod report;
 mod stages;
 mod tables;
 
-use crate::data_args::StartArgs;
-use crate::plant::PlantSel;
+pub use report::{FORMAT, FORMAT_VERSION};
+pub use tables::{Column, Kind, StudyTable, Value};
+
 use anyhow::{Context, Result};
-use clap::Args;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 use sysid_core::gimbal::datasets::{thesis_sets, FS, NAMES};
+use sysid_core::gimbal::TwinParams;
 use sysid_core::optim::{Control, TrialReport};
 use sysid_core::train::{self, Settings};
 use sysid_core::{CoreError, Dataset, Metrics, Mode, Model};
@@ -26,107 +30,162 @@ use sysid_io::{read_dataset, ReadOptions};
 
 use plan::Spec;
 
-#[derive(Args, Debug)]
-pub struct StudyArgs {
-    /// Folder holding the seven data sets as sine5.csv, sine35.csv, multifreq.csv,
-    /// sines_multi.csv, chirp.csv, random.csv and step.csv (columns u and y, or input then
-    /// output; the layout `datasets` writes). Default: measure them on the digital twin.
-    #[arg(long, value_name = "DIR")]
-    pub data: Option<PathBuf>,
-    #[command(flatten)]
-    pub plant: PlantSel,
+/// Where the seven data sets come from.
+#[derive(Debug, Clone)]
+pub enum StudyData {
+    /// Measured on a plant (the digital twin or a plant file's), named in the report.
+    Plant {
+        /// The plant's parameters.
+        params: Box<TwinParams>,
+        /// How the report names it.
+        label: String,
+    },
+    /// Read from a folder holding `sine5.csv` ... `step.csv` (the layout `datasets` writes).
+    Folder(PathBuf),
+}
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct StudyOptions {
+    /// The seven data sets.
+    pub data: StudyData,
     /// Trials per network, each from fresh Nguyen-Widrow weights (the thesis ran 3).
-    #[arg(long, default_value_t = 3)]
     pub trials: usize,
     /// Seed of the twin's data sets and of the initial weights (trial i uses seed + i).
-    #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Epochs per training (per phase in free-run training); the thesis ran 200.
-    #[arg(long, default_value_t = 200)]
     pub epochs: usize,
-    /// A reduced study for a quick look and the tests: 1 trial, 10 epochs.
-    #[arg(long)]
+    /// A reduced study (1 trial, 10 epochs) for a quick look and the tests.
     pub quick: bool,
-    /// With --data: the records start at rest, so free runs start from the mean of the
-    /// first samples rather than from each noisy one (always on for the twin's sets).
-    #[arg(long)]
+    /// With a folder: the records start at rest (always so for a plant's sets).
     pub rest_start: bool,
     /// Folder (created if missing) for report.md, report.html, results.json, figures/ and
     /// models/.
-    #[arg(long, default_value = "report", value_name = "DIR")]
     pub out: PathBuf,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
+}
+
+/// How a front end watches a study. Trainings run in parallel, so it is `Sync`.
+pub trait StudyProgress: Sync {
+    /// The study will run `jobs` trainings in all.
+    fn planned(&self, jobs: usize);
+    /// Stage `number` of 4, `name`, begins with `jobs` trainings.
+    fn stage(&self, number: usize, name: &str, jobs: usize);
+    /// What runs now, e.g. a training and its epoch.
+    fn message(&self, text: &str);
+    /// One training finished.
+    fn job_done(&self);
+}
+
+/// A front end that watches nothing.
+pub struct Silent;
+
+impl StudyProgress for Silent {
+    fn planned(&self, _: usize) {}
+    fn stage(&self, _: usize, _: &str, _: usize) {}
+    fn message(&self, _: &str) {}
+    fn job_done(&self) {}
 }
 
 /// The settings a study ran with, as results.json records them.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Config {
+    /// The data sets, in words.
     pub data: String,
+    /// The seed.
     pub seed: u64,
+    /// Trials per network.
     pub trials: usize,
+    /// Epochs per training.
     pub epochs: usize,
+    /// Whether this was the quick study.
     pub quick: bool,
+    /// Whether the records start at rest.
     pub rest_start: bool,
+    /// Threads of the training pool.
     pub threads: usize,
 }
 
-pub fn run(args: &StudyArgs) -> Result<()> {
+/// What a finished study gives back: its tables (every number is also in results.json)
+/// and where it wrote the report.
+#[derive(Debug, Clone)]
+pub struct Study {
+    /// The tables, in the report's order.
+    pub tables: Vec<StudyTable>,
+    /// Wall-clock seconds of the whole study.
+    pub wall_time_s: f64,
+    /// The report files written: report.md, report.html, results.json.
+    pub files: Vec<PathBuf>,
+}
+
+impl Study {
+    /// The tables as Markdown, each under its title, as a terminal shows them.
+    pub fn tables_markdown(&self) -> String {
+        self.tables
+            .iter()
+            .map(|t| {
+                format!(
+                    "\n{}\n\n{}",
+                    t.title,
+                    t.formatted(report::first_column(t)).to_markdown()
+                )
+            })
+            .collect()
+    }
+}
+
+/// Runs the four studies and writes the report into `options.out`.
+pub fn run(options: &StudyOptions, progress: &dyn StudyProgress) -> Result<Study> {
     let started = Instant::now();
     anyhow::ensure!(
-        (1..=100).contains(&args.trials),
+        (1..=100).contains(&options.trials),
         "--trials must be between 1 and 100, got {}",
-        args.trials
+        options.trials
     );
-    anyhow::ensure!(args.epochs >= 1, "--epochs must be at least 1");
-    let (trials, epochs) = if args.quick {
+    anyhow::ensure!(options.epochs >= 1, "--epochs must be at least 1");
+    let (trials, epochs) = if options.quick {
         (1, 10)
     } else {
-        (args.trials, args.epochs)
+        (options.trials, options.epochs)
     };
-    std::fs::create_dir_all(args.out.join("figures"))
-        .and_then(|()| std::fs::create_dir_all(args.out.join("models")))
-        .with_context(|| format!("--out {}: cannot create the folder", args.out.display()))?;
-    let (sets, source) = match &args.data {
-        Some(dir) => (
+    let out = &options.out;
+    std::fs::create_dir_all(out.join("figures"))
+        .and_then(|()| std::fs::create_dir_all(out.join("models")))
+        .with_context(|| format!("--out {}: cannot create the folder", out.display()))?;
+    let (sets, source) = match &options.data {
+        StudyData::Folder(dir) => (
             read_sets(dir)?,
             format!("the data sets in {}", dir.display()),
         ),
-        None => {
-            let params = args.plant.params()?;
-            let sets = thesis_sets(&params, args.seed)?
+        StudyData::Plant { params, label } => {
+            let sets = thesis_sets(params, options.seed)?
                 .into_iter()
                 .map(|s| Dataset::siso(s.name, FS, s.u, s.run.y))
                 .collect::<sysid_core::Result<Vec<_>>>()?;
-            let plant = match args.plant.plant.as_str() {
-                "twin" => "the digital twin (docs/plant.toml)".to_string(),
-                other => format!("the plant `{other}`"),
-            };
-            (sets, format!("{plant}, data seed {}", args.seed))
+            (sets, format!("{label}, data seed {}", options.seed))
         }
     };
     let config = Config {
         data: source,
-        seed: args.seed,
+        seed: options.seed,
         trials,
         epochs,
-        quick: args.quick,
-        rest_start: args.data.is_none() || args.rest_start,
+        quick: options.quick,
+        rest_start: matches!(options.data, StudyData::Plant { .. }) || options.rest_start,
         threads: rayon::current_num_threads(),
     };
-    eprintln!(
-        "study on {}: {} trials, {} epochs, report in {}",
-        config.data,
-        trials,
-        epochs,
-        args.out.display()
-    );
-    let mut lab = Lab::new(&sets, &config, args.quiet);
+    let mut lab = Lab {
+        sets: &sets,
+        config: &config,
+        trained: BTreeMap::new(),
+        progress,
+    };
     let results = stages::run_all(&mut lab)?;
-    lab.bar.finish_and_clear();
-    report::write(&args.out, &lab, &results, started)?;
-    Ok(())
+    let files = report::write(out, &lab, &results, started)?;
+    Ok(Study {
+        tables: results.tables,
+        wall_time_s: started.elapsed().as_secs_f64(),
+        files,
+    })
 }
 
 /// The seven sets from `dir`, in the thesis's order; every missing file is named.
@@ -167,69 +226,33 @@ fn read_sets(dir: &std::path::Path) -> Result<Vec<Dataset>> {
 }
 
 /// Index of set `name` in [`NAMES`].
-pub fn set_index(name: &str) -> usize {
+pub(crate) fn set_index(name: &str) -> usize {
     NAMES.iter().position(|n| *n == name).unwrap_or(0)
 }
 
 /// One trained trial.
-pub struct Trained {
+pub(crate) struct Trained {
     pub model: Model,
     pub report: TrialReport,
 }
 
 /// Which network, on which set, which trial.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub struct JobKey {
+pub(crate) struct JobKey {
     pub spec: &'static str,
     pub set: usize,
     pub trial: usize,
 }
 
-/// The study's workshop: the data, every trained trial, the progress bar.
-pub struct Lab<'a> {
+/// The study's workshop: the data, every trained trial, the front end watching.
+pub(crate) struct Lab<'a> {
     pub sets: &'a [Dataset],
     pub config: &'a Config,
     pub trained: BTreeMap<JobKey, Trained>,
-    pub bar: ProgressBar,
-    terminal: bool,
+    pub progress: &'a dyn StudyProgress,
 }
 
 impl<'a> Lab<'a> {
-    fn new(sets: &'a [Dataset], config: &'a Config, quiet: bool) -> Self {
-        let terminal = !quiet && std::io::stderr().is_terminal();
-        let target = if terminal {
-            ProgressDrawTarget::stderr()
-        } else {
-            ProgressDrawTarget::hidden()
-        };
-        let bar = ProgressBar::with_draw_target(Some(0), target);
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{prefix} [{bar:20}] {pos}/{len} trainings ({elapsed}) {wide_msg}",
-            )
-            .expect("the template is valid")
-            .progress_chars("=> "),
-        );
-        Lab {
-            sets,
-            config,
-            trained: BTreeMap::new(),
-            bar,
-            terminal,
-        }
-    }
-
-    /// Announces a stage: on the bar in a terminal, else as a line on stderr.
-    fn stage(&self, number: usize, name: &str, jobs: usize) {
-        let prefix = format!("stage {number}/4 {name}");
-        if !self.terminal {
-            eprintln!("{prefix}: {jobs} trainings");
-        }
-        self.bar.set_prefix(prefix);
-        self.bar
-            .set_length(self.bar.length().unwrap_or(0) + jobs as u64);
-    }
-
     /// Trains every trial of every (spec, set) pair not trained yet, in parallel. Each trial
     /// has its own seed, so the results do not depend on the order or the thread count.
     fn train(&mut self, number: usize, name: &str, jobs: &[(&Spec, usize)]) -> Result<()> {
@@ -249,12 +272,12 @@ impl<'a> Lab<'a> {
             })
             .filter(|(_, key)| !self.trained.contains_key(key))
             .collect();
-        self.stage(number, name, todo.len());
+        self.progress.stage(number, name, todo.len());
         let done: Vec<(JobKey, Result<Trained>)> = todo
             .par_iter()
             .map(|&(spec, key)| {
                 let trained = self.train_one(spec, key);
-                self.bar.inc(1);
+                self.progress.job_done();
                 (key, trained)
             })
             .collect();
@@ -285,8 +308,8 @@ impl<'a> Lab<'a> {
             c.trials
         );
         let mut outcome = train::fit(&checked, &[ds], &[], &mut |p| {
-            self.bar
-                .set_message(format!("{what}, epoch {}", p.epoch.epoch));
+            self.progress
+                .message(&format!("{what}, epoch {}", p.epoch.epoch));
             Control::Continue
         })?;
         Ok(Trained {
@@ -319,11 +342,12 @@ impl<'a> Lab<'a> {
     /// The record as `model` starts on it in `mode`: free runs of rest-start records begin
     /// from the mean of the first samples, as `eval --rest-start` does.
     pub fn prepared(&self, model: &Model, set: usize, mode: Mode) -> std::borrow::Cow<'a, Dataset> {
-        let start = StartArgs {
-            init: 0,
-            rest_start: mode == Mode::FreeRun && self.config.rest_start,
-        };
-        start.prepare(model, &self.sets[set])
+        let ds = &self.sets[set];
+        if mode == Mode::FreeRun && self.config.rest_start {
+            std::borrow::Cow::Owned(model.at_rest(ds, 0))
+        } else {
+            std::borrow::Cow::Borrowed(ds)
+        }
     }
 
     /// The model's metrics on `set` in `mode`, or `None` where its simulation diverged.

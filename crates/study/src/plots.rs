@@ -43,8 +43,8 @@ const RESIDUAL_LAGS: usize = 50;
 pub fn draw_all(out: &Path, lab: &Lab, results: &Results) -> Result<Vec<(Section, Figure)>> {
     let plots = plan(lab, results);
     let dir = out.join("figures");
-    lab.bar
-        .set_message(format!("drawing {} figures", plots.len()));
+    lab.progress
+        .message(&format!("drawing {} figures", plots.len()));
     plots
         .par_iter()
         .map(|p| {

@@ -41,8 +41,7 @@ pub fn run_all(lab: &mut Lab) -> Result<Results> {
         .collect();
     planned.sort_unstable();
     planned.dedup();
-    lab.bar
-        .set_length((planned.len() * lab.config.trials) as u64);
+    lab.progress.planned(planned.len() * lab.config.trials);
     let mut tables = Vec::new();
     tables.extend(structure(lab)?);
     tables.push(per_set(lab)?);
@@ -270,8 +269,8 @@ fn generalisation(lab: &mut Lab) -> Result<StudyTable> {
 fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
     let started = Instant::now();
     let train_set = set_index(GENERALISATION_SET);
-    lab.stage(4, "traditional vs neural", 0);
-    lab.bar.set_message("grey-box fit of the physics model");
+    lab.progress.stage(4, "traditional vs neural", 0);
+    lab.progress.message("grey-box fit of the physics model");
     let mut settings = FitSettings::default();
     if lab.config.quick {
         settings.stop.epochs = lab.config.epochs;
@@ -300,7 +299,7 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
     };
     // The hybrid: the grey-box model with a network torque in its torque balance, trained
     // on the same set's free-run error (issue 7).
-    lab.bar.set_message("hybrid physics + network model");
+    lab.progress.message("hybrid physics + network model");
     let defaults = HybridSettings::default();
     let hybrid_settings = HybridSettings {
         greybox_first: false,
