@@ -142,7 +142,6 @@ impl Dataset {
         )
     }
 
-    /// The data set's name (for data read from a file, the file stem).
     /// The same data set, read from `source`.
     pub fn with_source(mut self, source: Source) -> Self {
         self.source = Some(source);
@@ -159,6 +158,7 @@ impl Dataset {
         self.source.as_ref().map_or(&self.name, |s| &s.file)
     }
 
+    /// The data set's name (for data read from a file, the file stem).
     pub fn name(&self) -> &str {
         &self.name
     }

@@ -11,6 +11,8 @@
 //!   is fixed by the seed on every platform.
 //! - **No I/O** and no printing here; the `sysid-io` crate and the CLI do that.
 
+#![deny(missing_docs)]
+
 pub mod dataset;
 pub mod error;
 pub mod freq;

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "family", rename_all = "kebab-case")]
 pub enum Model {
+    /// A NARX-family network (ff, ftdnn, narx, narx-sp).
     Neural(NeuralModel),
     /// The gimbal's traditional (physics) model.
     Physics(PhysicsModel),

@@ -60,7 +60,9 @@ impl FromStr for Mode {
 /// the measured values that set the model's initial state).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Prediction {
+    /// One channel per model output, in physical units, as long as the record.
     pub outputs: Vec<Vec<f64>>,
+    /// First predicted sample; metrics and residuals are scored from here on.
     pub first: usize,
 }
 

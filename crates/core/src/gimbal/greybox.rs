@@ -27,16 +27,24 @@ use std::str::FromStr;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum FitParam {
+    /// Inertia J (kg m^2), fitted as a logarithm.
     Inertia,
+    /// Flex-pivot spring constant Ks (N m/rad), fitted as a logarithm.
     Spring,
+    /// Viscous damping c (N m s/rad), fitted as a logarithm.
     Damping,
+    /// Torque constant K (N m/A), fitted as a logarithm.
     TorqueConstant,
+    /// Bias torque (N m), fitted as is: it may have either sign.
     Bias,
+    /// Gyro natural frequency wn (rad/s), fitted as a logarithm.
     GyroWn,
+    /// Gyro quality factor Q, fitted as a logarithm.
     GyroQ,
 }
 
 impl FitParam {
+    /// Every parameter, in the order the fit keeps its free ones.
     pub const ALL: [FitParam; 7] = [
         FitParam::Inertia,
         FitParam::Spring,
@@ -47,6 +55,8 @@ impl FitParam {
         FitParam::GyroQ,
     ];
 
+    /// The kebab-case name used in settings, files and messages; parsing also accepts the
+    /// symbols `j`, `ks`, `c`, `k`, `wn` and `q`.
     pub fn name(self) -> &'static str {
         match self {
             FitParam::Inertia => "inertia",
@@ -155,8 +165,11 @@ impl FromStr for FitParam {
 /// What to fit and when to stop.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FitSettings {
+    /// Parameters to fit, at least one; [`FitSettings::check`] sorts them and drops repeats.
     pub free: Vec<FitParam>,
+    /// Levenberg-Marquardt settings.
     pub lm: LmSettings,
+    /// When to stop; the goal is an MSE in (rad/s)^2.
     pub stop: StopRules,
     /// Samples at the start of each record that are simulated but not scored.
     pub init: usize,

@@ -43,6 +43,7 @@ pub enum Feature {
 }
 
 impl Feature {
+    /// Every feature, in state order with the input last.
     pub const ALL: [Feature; 4] = [
         Feature::Current,
         Feature::Angle,
@@ -55,6 +56,7 @@ impl Feature {
     /// `K I`, and the torque constant is no longer identified.
     pub const MECHANICAL: [Feature; 2] = [Feature::Angle, Feature::Rate];
 
+    /// The kebab-case name used in settings, files and messages.
     pub fn name(self) -> &'static str {
         match self {
             Feature::Current => "current",
@@ -232,10 +234,13 @@ impl Hybrid {
         Ok(h)
     }
 
+    /// The stored form: starting physics, free parameters, features, network and parameters.
     pub fn spec(&self) -> &HybridSpec {
         &self.spec
     }
 
+    /// The trained vector: log ratios of the free physical parameters (the bias: its offset in
+    /// N m), then the network's weights.
     pub fn params(&self) -> &[f64] {
         &self.spec.params
     }

@@ -28,7 +28,9 @@ pub struct HybridSettings {
     pub free: Vec<FitParam>,
     /// Fit `free` by the grey-box fit of issue 3 first, then add the network.
     pub greybox_first: bool,
+    /// Levenberg-Marquardt settings, for the grey-box fit and the network training alike.
     pub lm: LmSettings,
+    /// When to stop each phase; the goal is an MSE in (rad/s)^2.
     pub stop: StopRules,
     /// `SSE + lambda |p|^2`: a prior towards the starting physics and a zero network.
     pub weight_decay: f64,
@@ -36,7 +38,9 @@ pub struct HybridSettings {
     /// the whole records: a growing horizon.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub horizons: Vec<usize>,
+    /// Number of trials, each from its own network initialisation (1 to 10000); the best is kept.
     pub trials: usize,
+    /// Seed of the first trial's network initialisation; trial `i` uses `seed + i`.
     pub seed: u64,
 }
 

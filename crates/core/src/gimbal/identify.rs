@@ -330,7 +330,7 @@ fn extremum(t: &[f64], x: &[f64], a: usize, b: usize, sign: f64) -> (f64, f64) {
 /// sample times `t` (s, increasing).
 ///
 /// The signal is detrended against the mean of its last quarter, zero crossings with a
-/// hysteresis of five noise stds bracket each extremum, and [`extremum`]'s parabola places
+/// hysteresis of five noise stds bracket each extremum, and `extremum`'s parabola places
 /// it. The final value is then refined from each three successive extrema `e0, e1, e2`: a
 /// damped sinusoid has `(e0 - f)(e2 - f) = (e1 - f)^2`, so `f = (e0 e2 - e1^2) / (e0 + e2 -
 /// 2 e1)` (median over all triples), which is unbiased however slowly the ringing decays,

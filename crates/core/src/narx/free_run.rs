@@ -17,6 +17,8 @@ use rayon::prelude::*;
 /// then infinite, so Levenberg-Marquardt rejects the step.
 const DIVERGED: f64 = 1e3;
 
+/// Free-run (parallel) training problem: the simulation error of a NARX network over scaled
+/// records, each started from its first `max_lag` measured outputs.
 pub struct FreeRun {
     structure: Structure,
     topology: Topology,
@@ -27,6 +29,8 @@ pub struct FreeRun {
 type Normal = (f64, Vec<f64>, Vec<f64>);
 
 impl FreeRun {
+    /// The problem over whole `records`. Errors if the structure has no output feedback (only
+    /// NARX and NARX-SP simulate) or if no record is longer than the longest lag.
     pub fn new(
         structure: &Structure,
         topology: Topology,

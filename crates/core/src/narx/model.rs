@@ -29,10 +29,15 @@ pub struct NeuralModel {
 /// The stored form of a [`NeuralModel`].
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct NeuralModelSpec {
+    /// Kind, lags and channel counts that build the regressor.
     pub structure: Structure,
+    /// Network from the regressor (scaled) to the scaled outputs.
     pub topology: Topology,
+    /// Network weights, in the layout of [`crate::net`].
     pub params: Vec<f64>,
+    /// Min-max scaling of each input channel to [-1, 1], fitted on the training data.
     pub input_scaling: Vec<MinMax>,
+    /// Min-max scaling of each output channel to [-1, 1], fitted on the training data.
     pub output_scaling: Vec<MinMax>,
 }
 
@@ -62,6 +67,8 @@ impl From<NeuralModel> for NeuralModelSpec {
 }
 
 impl NeuralModel {
+    /// Checks that the network fits the structure's regressors and outputs, that there is one
+    /// finite weight per parameter and one finite scaling per channel; errors name the field.
     pub fn new(
         structure: Structure,
         topology: Topology,
@@ -126,18 +133,23 @@ impl NeuralModel {
         })
     }
 
+    /// Kind, lags and channel counts.
     pub fn structure(&self) -> &Structure {
         &self.structure
     }
+    /// The network's layer sizes and activations.
     pub fn topology(&self) -> &Topology {
         &self.topology
     }
+    /// The network weights.
     pub fn params(&self) -> &[f64] {
         &self.params
     }
+    /// Min-max scaling of each input channel.
     pub fn input_scaling(&self) -> &[MinMax] {
         &self.input_scaling
     }
+    /// Min-max scaling of each output channel.
     pub fn output_scaling(&self) -> &[MinMax] {
         &self.output_scaling
     }

@@ -218,6 +218,7 @@ impl SeriesParallel {
         })
     }
 
+    /// Number of regressor rows: samples from each record's `max_lag` on, over all records.
     pub fn rows(&self) -> usize {
         self.rows
     }

@@ -32,19 +32,26 @@ pub enum TrainMode {
 /// Everything needed to train a neural model, as the user gave it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainSettings {
+    /// Which of the thesis's four structures.
     pub structure: StructureKind,
+    /// Input lags in samples (0 is `u(n)`); sorted and deduplicated when checked.
     pub input_lags: Vec<usize>,
+    /// Output lags in samples, from 1; empty for `ff` and `ftdnn`.
     pub output_lags: Vec<usize>,
+    /// Hidden layer sizes; empty for a linear network.
     pub hidden: Vec<usize>,
     /// One per layer (hidden layers and the output layer); empty means tanh hidden layers
     /// and a linear output, as the thesis.
     pub activations: Vec<Activation>,
+    /// The training algorithm and its settings.
     pub algorithm: Algorithm,
+    /// When to stop each trial (each phase in free-run mode); the goal is a scaled MSE.
     pub stop: StopRules,
     /// Independent starts from fresh initial weights; the best (lowest training MSE) is kept.
     pub trials: usize,
     /// Trial `i` draws its initial weights from seed `seed + i`.
     pub seed: u64,
+    /// Which error training minimises; one-step when absent from a file.
     #[serde(default)]
     pub mode: TrainMode,
     /// Free-run mode: simulation horizons (samples) trained in turn, each on windows that
@@ -205,12 +212,15 @@ pub struct CheckedSettings {
 }
 
 impl CheckedSettings {
+    /// The settings as given.
     pub fn settings(&self) -> &TrainSettings {
         &self.settings
     }
+    /// The checked structure (lags sorted and deduplicated, channel counts).
     pub fn structure(&self) -> &Structure {
         &self.structure
     }
+    /// The network shape: the regressor in, one output per output channel.
     pub fn topology(&self) -> &Topology {
         &self.topology
     }

@@ -10,10 +10,15 @@ use serde::{Deserialize, Serialize};
 /// Levenberg-Marquardt settings, with MATLAB `trainlm` defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LmSettings {
+    /// Initial damping mu.
     pub mu: f64,
+    /// Factor on mu after an accepted step, in (0, 1).
     pub mu_dec: f64,
+    /// Factor on mu after a rejected step, above 1.
     pub mu_inc: f64,
+    /// The run stops ([`StopReason::MuMax`]) once mu exceeds this.
     pub mu_max: f64,
+    /// The matrix mu multiplies; [`Damping::Identity`] when absent from a file.
     #[serde(default)]
     pub damping: Damping,
 }
@@ -69,9 +74,13 @@ impl Default for GdmSettings {
 /// Resilient backpropagation, with MATLAB `trainrp` defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RpropSettings {
+    /// Initial step size of every parameter.
     pub delta0: f64,
+    /// Factor on a step size while the gradient keeps its sign, above 1.
     pub inc: f64,
+    /// Factor on a step size when the gradient changes sign, in (0, 1).
     pub dec: f64,
+    /// Upper limit of every step size.
     pub delta_max: f64,
 }
 
@@ -90,8 +99,11 @@ impl Default for RpropSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "name", rename_all = "kebab-case")]
 pub enum Algorithm {
+    /// Levenberg-Marquardt (MATLAB `trainlm`).
     Lm(LmSettings),
+    /// Gradient descent with momentum (MATLAB `traingdm`, `learngdm`).
     Gdm(GdmSettings),
+    /// Resilient backpropagation (MATLAB `trainrp`).
     Rprop(RpropSettings),
 }
 

@@ -41,6 +41,7 @@ pub enum StopReason {
 }
 
 impl StopReason {
+    /// The MATLAB-style message for the reason, for training reports.
     pub fn describe(self) -> &'static str {
         match self {
             StopReason::Epochs => "maximum epoch reached",
@@ -58,6 +59,7 @@ impl StopReason {
 /// When to stop (MATLAB names: `epochs`, `time`, `goal`, `min_grad`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StopRules {
+    /// Maximum number of epochs (parameter updates) per run, i.e. per phase of a trial.
     pub epochs: usize,
     /// Wall-clock limit per trial, seconds; `None` for none.
     pub time_limit_s: Option<f64>,
@@ -90,19 +92,23 @@ impl Default for StopRules {
 /// What the observer tells the loop after each epoch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Control {
+    /// Go on with the next epoch.
     Continue,
+    /// Stop now ([`StopReason::Cancelled`]).
     Cancel,
 }
 
 /// One line of the training record.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EpochRecord {
+    /// Epoch number; 0 is the initial point, before any step.
     pub epoch: usize,
     /// Training MSE on scaled targets.
     #[serde(deserialize_with = "null_as_infinity")]
     pub mse: f64,
     /// Levenberg-Marquardt's mu after the epoch; absent for other algorithms.
     pub mu: Option<f64>,
+    /// Norm of the gradient of the training sum of squared errors, `2 |J^T e|`.
     #[serde(deserialize_with = "null_as_infinity")]
     pub grad_norm: f64,
     /// Validation MSE on scaled targets, when validation data were given.
@@ -123,8 +129,12 @@ pub(crate) fn null_as_infinity<'de, D: serde::Deserializer<'de>>(
 /// The loop's result for one set of initial weights.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunOutcome {
+    /// Final parameters: the best-validation ones when validation data were given, else the
+    /// last ones (the last finite ones if the error diverged).
     pub params: Vec<f64>,
+    /// One entry per epoch, starting with epoch 0.
     pub record: Vec<EpochRecord>,
+    /// The rule that ended the run.
     pub stop: StopReason,
 }
 

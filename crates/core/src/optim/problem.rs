@@ -8,6 +8,7 @@ pub type SampleVisitor<'a> = dyn FnMut(&mut [f64], &[f64], f64) + 'a;
 
 /// A sum-of-squares objective `sum e^2` with `e = target - output(params)`.
 pub trait LeastSquares: Sync {
+    /// Number of parameters the optimiser moves.
     fn n_params(&self) -> usize;
     /// Number of residuals (samples times outputs); the MSE divides by it.
     fn n_residuals(&self) -> usize;
@@ -75,6 +76,7 @@ impl<'a> WeightDecay<'a> {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
+    /// The current decay lambda (for Bayesian regularisation, the latest estimate).
     pub fn lambda(&self) -> f64 {
         self.prior().lambda
     }

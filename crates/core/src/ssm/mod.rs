@@ -1,5 +1,5 @@
 //! Models with an internal state that simulate: the hybrid physics + network model
-//! ([`Hybrid`]) and the neural state-space model ([`NeuralSs`]).
+//! ([`Hybrid`](crate::gimbal::Hybrid)) and the neural state-space model ([`NeuralSs`]).
 //!
 //! Both are `x(n+1) = F(x(n), u(n); p)`, `y(n) = h(x(n); p)`, started from a state
 //! `x0(p)` (rest for the hybrid, an encoder of past data for the neural model). One
@@ -57,9 +57,13 @@ impl Scratch {
 pub trait StateModel: Sync {
     /// What depends on the parameters and the sample rate only (a discretisation).
     type Setup: Sync;
+    /// Length of the state `x`.
     fn n_states(&self) -> usize;
+    /// Number of input channels `u`.
     fn n_inputs(&self) -> usize;
+    /// Number of output channels `y`.
     fn n_outputs(&self) -> usize;
+    /// Length of the parameter vector `p` training moves.
     fn n_params(&self) -> usize;
     /// Samples before a window's start that its initial state is computed from; a model
     /// that only starts from rest returns `None` and is simulated over whole records.
@@ -106,8 +110,11 @@ pub trait StateModel: Sync {
 /// One record in the model's units: channels of inputs and outputs, and its sample rate.
 #[derive(Debug, Clone)]
 pub struct SimRecord {
+    /// Input channels, each a full record.
     pub u: Vec<Vec<f64>>,
+    /// Measured output channels, as long as the inputs.
     pub y: Vec<Vec<f64>>,
+    /// Sample rate in Hz.
     pub fs: f64,
 }
 

@@ -30,6 +30,7 @@ pub struct NeuralSs {
 /// The stored form of a [`NeuralSs`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NeuralSsSpec {
+    /// Number of states `x`, at least 1.
     pub n_states: usize,
     /// Past samples of each output and input the encoder reads.
     pub encoder_lags: usize,
@@ -39,7 +40,9 @@ pub struct NeuralSsSpec {
     /// linear output map.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub output_topology: Option<Topology>,
+    /// Min-max scaling of each input channel to [-1, 1].
     pub input_scaling: Vec<MinMax>,
+    /// Min-max scaling of each output channel to [-1, 1].
     pub output_scaling: Vec<MinMax>,
     /// `A, B, b, C, E, e` (row-major), then the state network's weights, then the output
     /// network's.
@@ -110,6 +113,8 @@ impl From<NeuralSs> for NeuralSsSpec {
 }
 
 impl NeuralSs {
+    /// Checks every size against `n_states`, the scalings and the networks, and that the
+    /// parameters are finite; errors name the field.
     pub fn new(spec: NeuralSsSpec) -> Result<Self> {
         let bad = |f: &str, why: String| Err(CoreError::setting(f, why));
         let (nx, nu, ny) = (
@@ -191,14 +196,17 @@ impl NeuralSs {
         Layout::new(nx, nu, ny, lags, [0, 0]).len
     }
 
+    /// The stored form: sizes, networks, scalings and parameters.
     pub fn spec(&self) -> &NeuralSsSpec {
         &self.spec
     }
 
+    /// The trained vector, laid out as [`NeuralSsSpec::params`].
     pub fn params(&self) -> &[f64] {
         &self.spec.params
     }
 
+    /// The same model with other parameters (as training produces); errors as [`NeuralSs::new`].
     pub fn with_params(&self, params: Vec<f64>) -> Result<Self> {
         NeuralSs::new(NeuralSsSpec {
             params,
@@ -256,7 +264,7 @@ impl NeuralSs {
         Ok(start)
     }
 
-    /// Writes the [`NeuralSs::canonical`] start into `A, B, b, C, E, e` of `params`; the
+    /// Writes the `NeuralSs::canonical` start into `A, B, b, C, E, e` of `params`; the
     /// networks' weights are left as they are.
     pub fn write_canonical(
         &self,

@@ -37,9 +37,11 @@ pub(crate) fn default_lm() -> LmSettings {
 /// How to train a neural state-space model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NeuralSsSettings {
+    /// Number of states, at least 1.
     pub states: usize,
     /// Past samples the encoder reads; at least `states`.
     pub encoder_lags: usize,
+    /// Hidden layer sizes of the state network `f(x, u)` (tanh, linear output).
     pub hidden: Vec<usize>,
     /// Hidden layer sizes of the output network `g(x)`; empty for a linear output map.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -53,10 +55,15 @@ pub struct NeuralSsSettings {
     /// Where the linear part starts.
     #[serde(default)]
     pub linear_start: LinearStartKind,
+    /// Levenberg-Marquardt settings (by default with Marquardt's diagonal damping).
     pub lm: LmSettings,
+    /// When to stop each phase; the goal is an MSE of scaled outputs.
     pub stop: StopRules,
+    /// `SSE + lambda |p|^2` on every parameter; non-negative, 0 for none.
     pub weight_decay: f64,
+    /// Number of trials, each from its own network initialisation (1 to 10000); the best is kept.
     pub trials: usize,
+    /// Seed of the first trial's network initialisation; trial `i` uses `seed + i`.
     pub seed: u64,
 }
 
