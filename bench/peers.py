@@ -77,7 +77,7 @@ class Net:
 
 
 def trainlm(normal, sse, w0, epochs, diagonal):
-    """Our LM loop (optim.rs lm_step inside train::run): solve (J^T J + mu D) dx = J^T e,
+    """Our LM loop (optim/algorithm.rs lm_step inside optim::run): solve (J^T J + mu D) dx = J^T e,
     accept the first step that lowers the SSE and divide mu by 10, else multiply it by 10
     up to mu_max; a failed Cholesky is a rejected step. Returns the SSE of every epoch."""
     w, mu = w0.copy(), MU
