@@ -1,21 +1,14 @@
 //! The grey-box fit recovers known physical parameters.
 
-use sysid_core::gimbal::greybox::{self, FitParam, FitSettings};
+mod common;
+
+use common::fit_greybox as fit;
+use sysid_core::gimbal::greybox::{FitParam, FitSettings};
 use sysid_core::gimbal::linear::{rest_state, Discrete};
 use sysid_core::gimbal::GimbalParams;
-use sysid_core::optim::{Control, TrialReport};
 use sysid_core::rng::{gaussian, seeded};
 use sysid_core::signal::{RandomSteps, SignalSpec};
 use sysid_core::Dataset;
-/// The grey-box fit through the core's door: the fitted parameters and the fit's trial.
-fn fit(
-    start: &GimbalParams,
-    data: &[&Dataset],
-    s: &FitSettings,
-) -> sysid_core::Result<(GimbalParams, TrialReport)> {
-    let out = greybox::fit(&s.check(start)?, data, &[], &mut |_| Control::Continue)?;
-    Ok((*out.model.params(), out.trials.into_iter().next().unwrap()))
-}
 
 /// Random steps held `min_hold..max_hold` s: long holds put energy at and below the 1.8 Hz
 /// resonance, short ones reach the gyro's 100 Hz.

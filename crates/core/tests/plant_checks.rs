@@ -1,22 +1,15 @@
 //! The twin against the traditional model and the identification methods run on it.
 
+mod common;
+
+use common::fit_greybox as fit;
 use sysid_core::gimbal::datasets::{spec, FS};
-use sysid_core::gimbal::greybox::{self, FitSettings};
+use sysid_core::gimbal::greybox::FitSettings;
 use sysid_core::gimbal::identify::{identify_step, spring_from_torque_angle, Motion, StepOptions};
 use sysid_core::gimbal::linear::{rest_state, Discrete};
 use sysid_core::gimbal::{simulate, torque_angle_test, GimbalParams, TwinParams};
-use sysid_core::optim::{Control, TrialReport};
 use sysid_core::rng::{gaussian, seeded};
 use sysid_core::Dataset;
-/// The grey-box fit through the core's door: the fitted parameters and the fit's trial.
-fn fit(
-    start: &GimbalParams,
-    data: &[&Dataset],
-    s: &FitSettings,
-) -> sysid_core::Result<(GimbalParams, TrialReport)> {
-    let out = greybox::fit(&s.check(start)?, data, &[], &mut |_| Control::Continue)?;
-    Ok((*out.model.params(), out.trials.into_iter().next().unwrap()))
-}
 
 fn input(name: &str) -> Vec<f64> {
     spec(name).unwrap().generate(FS, 1).unwrap()

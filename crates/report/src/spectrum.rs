@@ -21,7 +21,7 @@ pub fn amplitude_spectrum(signal: &[f64], fs: f64) -> (Vec<f64>, Vec<f64>) {
         .iter()
         .enumerate()
         .map(|(k, c)| {
-            let unmirrored = k == 0 || (n % 2 == 0 && k == n / 2);
+            let unmirrored = k == 0 || (n.is_multiple_of(2) && k == n / 2);
             c.norm() * if unmirrored { scale / 2.0 } else { scale }
         })
         .collect();

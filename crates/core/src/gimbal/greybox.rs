@@ -12,7 +12,7 @@
 //! from a static test (the thesis's torque-angle fit gives Ks), and leave the bias to the
 //! torque-angle fit. [`FitSettings::default`] does that.
 
-use super::hybrid::{Hybrid, HybridSpec};
+use super::hybrid::Hybrid;
 use super::linear::N_STATES;
 use super::{GimbalParams, PhysicsModel};
 use crate::dataset::{check_records, Dataset};
@@ -217,15 +217,7 @@ impl FitSettings {
             ));
         }
         Algorithm::Lm(self.lm).check()?;
-        let model = Hybrid::new(HybridSpec {
-            physics: *start,
-            params: vec![0.0; free.len()],
-            free,
-            features: Vec::new(),
-            topology: None,
-            feature_scaling: Vec::new(),
-            torque_scale: 1.0,
-        })?;
+        let model = Hybrid::physics_only(*start, free)?;
         Ok(CheckedGreyBox {
             settings: self.clone(),
             model,
@@ -336,18 +328,7 @@ mod tests {
             .collect();
         let records = [SimRecord::of(&ds)];
         let init = 10;
-        let physics = |free: &[FitParam]| {
-            Hybrid::new(HybridSpec {
-                physics: base,
-                free: free.to_vec(),
-                features: Vec::new(),
-                topology: None,
-                feature_scaling: Vec::new(),
-                torque_scale: 1.0,
-                params: vec![0.0; free.len()],
-            })
-            .unwrap()
-        };
+        let physics = |free: &[FitParam]| Hybrid::physics_only(base, free.to_vec()).unwrap();
         let model = physics(&free);
         let problem = Simulation::full(&model, &records, init);
         let residuals = |theta: &[f64]| -> Vec<f64> {

@@ -234,6 +234,20 @@ impl Hybrid {
         Ok(h)
     }
 
+    /// The physics model alone, its `free` parameters (in [`FitParam::ALL`] order) at
+    /// `physics`: the state model the grey-box fit trains.
+    pub fn physics_only(physics: GimbalParams, free: Vec<FitParam>) -> Result<Self> {
+        Hybrid::new(HybridSpec {
+            physics,
+            params: vec![0.0; free.len()],
+            free,
+            features: Vec::new(),
+            topology: None,
+            feature_scaling: Vec::new(),
+            torque_scale: 1.0,
+        })
+    }
+
     /// The stored form: starting physics, free parameters, features, network and parameters.
     pub fn spec(&self) -> &HybridSpec {
         &self.spec
