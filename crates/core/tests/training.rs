@@ -172,8 +172,13 @@ fn lm_record_and_stop_rules_behave_like_trainlm() {
         Control::Cancel
     })
     .unwrap();
-    assert_eq!(out.trials.len(), 1);
-    assert_eq!(out.trials[0].stop(), StopReason::Cancelled);
+    // The trials run in parallel: a cancel stops every one of them at its next epoch, here
+    // their first.
+    assert_eq!(out.trials.len(), 3);
+    assert!(out
+        .trials
+        .iter()
+        .all(|t| t.stop() == StopReason::Cancelled && t.epochs() == 0));
     // Several trials: all reported, the best kept, seeds consecutive, results repeatable.
     settings.stop.epochs = 5;
     let checked = settings.check(1, 1).unwrap();

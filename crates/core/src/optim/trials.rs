@@ -7,7 +7,10 @@ use super::{
     StopRules, WeightDecay,
 };
 use crate::error::{CoreError, Result};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// One phase of a trial: what it trained on, every epoch, why it stopped, how long it took.
@@ -152,7 +155,8 @@ pub struct Progress<'a> {
 }
 
 /// What training reports to and asks of its caller: it sees every epoch and may cancel.
-pub type Observer<'a> = dyn FnMut(&Progress) -> Control + 'a;
+/// Trials run in parallel, so it is called from several threads in turn (never at once).
+pub type Observer<'a> = dyn FnMut(&Progress) -> Control + Send + 'a;
 
 /// The regularisation every phase trains with.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -227,9 +231,11 @@ pub fn check_trials(trials: usize) -> Result<()> {
     Ok(())
 }
 
-/// Runs `plan` from each `(seed, parameters)` start and keeps the trial with the lowest
-/// finite validation MSE (training MSE without validation). A cancel ends the trial and the
-/// run; what finished is kept.
+/// Runs `plan` from each `(seed, parameters)` start, the trials in parallel, and keeps the
+/// trial with the lowest finite validation MSE (training MSE without validation), the
+/// first of equals. Each trial's numbers do not depend on the others or on the threads, so
+/// the result is that of running them one after another. A cancel ends every trial at its
+/// next epoch; what they reached is kept.
 pub fn run_trials(
     plan: &Plan<'_>,
     starts: Vec<(u64, Vec<f64>)>,
@@ -242,71 +248,97 @@ pub fn run_trials(
         ));
     };
     let n = starts.len();
-    let mut trials = Vec::with_capacity(n);
-    let mut best: Option<(usize, f64, Vec<f64>)> = None;
-    for (trial, (seed, mut params)) in starts.into_iter().enumerate() {
-        let started = Instant::now();
-        let mut phases = plan.before.clone();
-        let mut effective_params = None;
-        let mut cancelled = false;
-        for phase in &plan.phases {
-            let problem = plan.prior.on(phase.problem);
-            let phase_start = Instant::now();
-            let out = run_validated(
-                &problem,
-                phase.validation,
-                params,
-                &plan.algorithm,
-                &plan.stop,
-                &mut |e| {
-                    observer(&Progress {
-                        trial,
-                        trials: n,
-                        epochs: plan.stop.epochs,
-                        phase: &phase.label,
-                        epoch: e,
-                    })
-                },
-            )?;
-            effective_params = problem.effective_params();
-            params = out.params;
-            phases.push(Phase {
-                label: phase.label.clone(),
-                record: out.record,
-                stop: out.stop,
-                time_s: phase_start.elapsed().as_secs_f64(),
-            });
-            if out.stop == StopReason::Cancelled {
-                cancelled = true;
-                break;
-            }
+    let observer = Mutex::new(observer);
+    let cancelled = AtomicBool::new(false);
+    let observe = |p: &Progress| {
+        if cancelled.load(Ordering::Relaxed) {
+            return Control::Cancel;
         }
-        // The kept parameters may be an earlier epoch's (validation): score them afresh.
-        let mse = last.problem.sse(&params) / last.problem.n_residuals() as f64;
-        let val_mse = last
-            .validation
-            .map(|v| v.sse(&params) / v.n_residuals() as f64);
-        let rank = val_mse.unwrap_or(mse);
-        if rank.is_finite() && best.as_ref().is_none_or(|(_, b, _)| rank < *b) {
-            best = Some((trial, rank, params));
+        let mut observer = observer.lock().unwrap_or_else(|e| e.into_inner());
+        let control = observer(p);
+        if control == Control::Cancel {
+            cancelled.store(true, Ordering::Relaxed);
         }
-        trials.push(TrialReport {
-            seed,
-            phases,
-            mse,
-            val_mse,
-            wall_time_s: started.elapsed().as_secs_f64(),
-            effective_params,
-        });
-        if cancelled {
-            break;
+        control
+    };
+    let done: Vec<(Vec<f64>, TrialReport)> = starts
+        .into_par_iter()
+        .enumerate()
+        .map(|(trial, (seed, params))| run_trial(plan, last, trial, n, seed, params, &observe))
+        .collect::<Result<_>>()?;
+    let mut best: Option<(usize, f64)> = None;
+    for (trial, (_, report)) in done.iter().enumerate() {
+        let rank = report.val_mse.unwrap_or(report.mse);
+        if rank.is_finite() && best.is_none_or(|(_, b)| rank < b) {
+            best = Some((trial, rank));
         }
     }
-    let (best, _, params) = best
+    let (best, _) = best
         .ok_or_else(|| CoreError::Numerical("every trial ended with a non-finite error".into()))?;
+    let (mut kept, trials): (Vec<_>, Vec<_>) = done.into_iter().unzip();
     Ok(Trials {
-        params,
+        params: kept.swap_remove(best),
         trials,
         best,
     })
+}
+
+/// One trial: the plan's phases in turn from `params`, scored on the last phase.
+fn run_trial(
+    plan: &Plan<'_>,
+    last: &PhasePlan<'_>,
+    trial: usize,
+    trials: usize,
+    seed: u64,
+    mut params: Vec<f64>,
+    observe: &(dyn Fn(&Progress) -> Control + Sync),
+) -> Result<(Vec<f64>, TrialReport)> {
+    let started = Instant::now();
+    let mut phases = plan.before.clone();
+    let mut effective_params = None;
+    for phase in &plan.phases {
+        let problem = plan.prior.on(phase.problem);
+        let phase_start = Instant::now();
+        let out = run_validated(
+            &problem,
+            phase.validation,
+            params,
+            &plan.algorithm,
+            &plan.stop,
+            &mut |e| {
+                observe(&Progress {
+                    trial,
+                    trials,
+                    epochs: plan.stop.epochs,
+                    phase: &phase.label,
+                    epoch: e,
+                })
+            },
+        )?;
+        effective_params = problem.effective_params();
+        params = out.params;
+        phases.push(Phase {
+            label: phase.label.clone(),
+            record: out.record,
+            stop: out.stop,
+            time_s: phase_start.elapsed().as_secs_f64(),
+        });
+        if out.stop == StopReason::Cancelled {
+            break;
+        }
+    }
+    // The kept parameters may be an earlier epoch's (validation): score them afresh.
+    let mse = last.problem.sse(&params) / last.problem.n_residuals() as f64;
+    let val_mse = last
+        .validation
+        .map(|v| v.sse(&params) / v.n_residuals() as f64);
+    let report = TrialReport {
+        seed,
+        phases,
+        mse,
+        val_mse,
+        wall_time_s: started.elapsed().as_secs_f64(),
+        effective_params,
+    };
+    Ok((params, report))
 }
