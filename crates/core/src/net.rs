@@ -444,6 +444,7 @@ pub fn output_gradient(
 /// Derivatives of the output whose deltas [`output_gradient`] just left in `delta` with
 /// respect to the network inputs: `dx_i = sum_j W1[j][i] delta1[j]`. Free-run training needs
 /// them to carry sensitivities through the fed-back outputs.
+#[inline]
 pub fn input_gradient(topo: &Topology, params: &[f64], delta: &[f64], dx: &mut [f64]) {
     let (n_in, n_first) = (topo.sizes[0], topo.sizes[1]);
     dx.iter_mut().for_each(|d| *d = 0.0);
