@@ -6,6 +6,8 @@
 //! [`figures`] draws data and models on data (time series, overlays, Bode, training
 //! curves); the CLI's `plot` uses it too.
 
+#![deny(missing_docs)]
+
 pub mod figures;
 mod plan;
 mod plots;

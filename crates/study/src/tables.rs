@@ -10,18 +10,24 @@ use sysid_report::Table;
 pub struct StudyTable {
     /// Short name: structure, structure-sets, per-set, generalisation, traditional.
     pub id: &'static str,
+    /// The title, with the thesis's table number.
     pub title: String,
     /// What the numbers are: data, mode, averaging.
     pub note: String,
     /// Wall time of the stage that trained and scored this table's models (s).
     pub wall_time_s: f64,
+    /// The columns after the row labels.
     pub columns: Vec<Column>,
+    /// The rows, one value per column each.
     pub rows: Vec<Row>,
 }
 
+/// A column: its heading and how its numbers are shown.
 #[derive(Debug, Clone, Serialize)]
 pub struct Column {
+    /// The heading, with the mode it measures (one-step or free-run).
     pub label: String,
+    /// What the numbers are.
     pub kind: Kind,
 }
 
@@ -39,9 +45,12 @@ pub enum Kind {
     Seconds,
 }
 
+/// A row: its label (a network, a data set, a model) and one value per column.
 #[derive(Debug, Clone, Serialize)]
 pub struct Row {
+    /// What the row is about.
     pub label: String,
+    /// One value per column.
     pub values: Vec<Value>,
 }
 
@@ -49,7 +58,9 @@ pub struct Row {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum Value {
+    /// A figure.
     Number(f64),
+    /// Why there is none: `diverged`, or `-` where the thesis gives no figure.
     Text(&'static str),
 }
 
@@ -59,6 +70,7 @@ pub const DIVERGED: Value = Value::Text("diverged");
 pub const NO_THESIS_FIGURE: Value = Value::Text("-");
 
 impl Value {
+    /// The thesis's figure, or `-` where it gives none.
     pub fn or_missing(v: Option<f64>) -> Value {
         v.map_or(NO_THESIS_FIGURE, Value::Number)
     }
@@ -99,6 +111,7 @@ pub fn mse_r2(score: Option<Metrics>) -> [Value; 2] {
 }
 
 impl StudyTable {
+    /// An empty table.
     pub fn new(id: &'static str, title: impl Into<String>, note: impl Into<String>) -> Self {
         StudyTable {
             id,
@@ -110,6 +123,7 @@ impl StudyTable {
         }
     }
 
+    /// Adds a column.
     pub fn column(&mut self, label: impl Into<String>, kind: Kind) {
         self.columns.push(Column {
             label: label.into(),

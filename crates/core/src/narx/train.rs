@@ -368,7 +368,7 @@ pub fn fit(
     let model = NeuralModel::new(
         structure.clone(),
         topology.clone(),
-        out.params,
+        out.model,
         input_scaling,
         output_scaling,
     )?;
@@ -409,5 +409,5 @@ fn fit_linear_oe(
         prior: Prior::Decay(0.0),
     };
     let mut out = run_trials(&plan, vec![(0, vec![0.0; linear.n_params()])], observer)?;
-    Ok((out.params, out.trials.remove(0).phases))
+    Ok((out.model, out.trials.remove(0).phases))
 }

@@ -11,7 +11,7 @@ pub use algorithm::{Algorithm, Damping, GdmSettings, LmSettings, RpropSettings};
 pub use problem::{LeastSquares, SampleVisitor, WeightDecay};
 pub use trials::{
     check_trials, run_trials, Observer, Phase, PhasePlan, Plan, Prior, Progress, Trained,
-    TrialReport, Trials,
+    TrialReport,
 };
 
 use crate::error::Result;

@@ -201,18 +201,8 @@ pub struct Plan<'a> {
     pub prior: Prior,
 }
 
-/// The result of the trials: the kept parameters and every trial's account.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Trials {
-    /// Parameters of the kept trial.
-    pub params: Vec<f64>,
-    /// Every trial run (fewer than the starts when cancelled).
-    pub trials: Vec<TrialReport>,
-    /// Index of the kept trial: the lowest validation MSE, else the lowest training MSE.
-    pub best: usize,
-}
-
-/// A trained model and every trial's account: what each family's `fit` returns.
+/// A trained model and every trial's account: what each family's `fit` returns, and what
+/// [`run_trials`] returns with the kept parameters as the model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trained<M> {
     /// The model of the kept trial.
@@ -240,7 +230,7 @@ pub fn run_trials(
     plan: &Plan<'_>,
     starts: Vec<(u64, Vec<f64>)>,
     observer: &mut Observer<'_>,
-) -> Result<Trials> {
+) -> Result<Trained<Vec<f64>>> {
     let Some(last) = plan.phases.last() else {
         return Err(CoreError::setting(
             "phases",
@@ -276,8 +266,8 @@ pub fn run_trials(
     let (best, _) = best
         .ok_or_else(|| CoreError::Numerical("every trial ended with a non-finite error".into()))?;
     let (mut kept, trials): (Vec<_>, Vec<_>) = done.into_iter().unzip();
-    Ok(Trials {
-        params: kept.swap_remove(best),
+    Ok(Trained {
+        model: kept.swap_remove(best),
         trials,
         best,
     })

@@ -210,7 +210,7 @@ pub(crate) fn fit_state<M: Trainable>(
     };
     let out = run_trials(&plan, starts, observer)?;
     Ok(Trained {
-        model: template.with_params(out.params)?,
+        model: template.with_params(out.model)?,
         trials: out.trials,
         best: out.best,
     })
