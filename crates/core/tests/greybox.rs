@@ -3,9 +3,9 @@
 mod common;
 
 use common::fit_greybox as fit;
-use sysid_core::gimbal::greybox::{FitParam, FitSettings};
 use sysid_core::gimbal::linear::{rest_state, Discrete};
 use sysid_core::gimbal::GimbalParams;
+use sysid_core::gimbal::{FitParam, FitSettings};
 use sysid_core::rng::{gaussian, seeded};
 use sysid_core::signal::{RandomSteps, SignalSpec};
 use sysid_core::Dataset;

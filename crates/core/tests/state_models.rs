@@ -4,7 +4,7 @@
 mod common;
 
 use common::{normal_from_columns, rel_err};
-use sysid_core::gimbal::greybox::FitParam;
+use sysid_core::gimbal::FitParam;
 use sysid_core::gimbal::{fit_hybrid, Feature, Hybrid, HybridSettings, HybridSpec, HybridStart};
 use sysid_core::gimbal::{GimbalParams, PhysicsModel};
 use sysid_core::net::{Activation, Topology};

@@ -16,7 +16,7 @@
 //! as logarithms of their ratio to the starting values, so weight decay on the whole
 //! vector is a prior towards the starting physics and towards a zero network.
 
-use super::greybox::FitParam;
+use super::fit_param::FitParam;
 use super::linear::{check_gimbal_record, rest_state, Discrete, N_STATES, OUTPUT};
 use super::GimbalParams;
 use crate::dataset::Dataset;

@@ -1,7 +1,8 @@
 //! Training the hybrid model: the grey-box fit first, then the network torque with the free
 //! physical parameters, on the free-run simulation error of records that start at rest.
 
-use super::greybox::{self, FitParam, FitSettings};
+use super::fit_param::FitParam;
+use super::greybox::{self, FitSettings};
 use super::hybrid::{Feature, Hybrid, HybridSpec};
 use super::linear::{rest_state, Discrete};
 use super::GimbalParams;

@@ -3,6 +3,7 @@
 //! grey-box fit, and the hybrid physics + network model.
 
 pub mod datasets;
+mod fit_param;
 pub mod greybox;
 pub mod hybrid;
 mod hybrid_fit;
@@ -12,7 +13,8 @@ pub mod params;
 pub mod sim;
 pub mod twin;
 
-pub use greybox::{CheckedGreyBox, FitParam, FitSettings};
+pub use fit_param::FitParam;
+pub use greybox::{CheckedGreyBox, FitSettings};
 pub use hybrid::{Feature, Hybrid, HybridSpec};
 pub use hybrid_fit::{fit as fit_hybrid, CheckedHybrid, HybridSettings, HybridStart};
 pub use linear::PhysicsModel;
