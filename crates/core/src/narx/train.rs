@@ -14,7 +14,7 @@ use crate::optim::{
     Plan, Prior, StopRules, Trained,
 };
 use crate::rng::seeded;
-use crate::scaling::{fit_channels, scale_all};
+use crate::scaling::{fit_channels, scale_all, MinMax};
 use serde::{Deserialize, Serialize};
 
 /// Which error training minimises.
@@ -259,86 +259,20 @@ pub fn fit(
         )));
     }
     let (input_scaling, output_scaling) = fit_channels(data);
-    let scale = |sets: &[&Dataset]| -> Vec<ScaledRecord> {
-        sets.iter()
-            .map(|ds| {
-                (
-                    scale_all(ds.inputs().iter().map(|c| &c.data[..]), &input_scaling),
-                    scale_all(ds.outputs().iter().map(|c| &c.data[..]), &output_scaling),
-                )
-            })
-            .collect()
-    };
-    let records = scale(data);
-    let problem = SeriesParallel::new(structure, checked.topology.clone(), &records)?;
-    let val_records = scale(validation);
-    // The full-record simulations, from rest if asked.
-    let simulate_from = |sets: &[&Dataset]| -> Vec<ScaledRecord> {
-        if s.rest_start {
-            let rested: Vec<Dataset> = sets
-                .iter()
-                .map(|d| d.rest_start(structure.max_lag()))
-                .collect();
-            scale(&rested.iter().collect::<Vec<_>>())
-        } else {
-            scale(sets)
-        }
-    };
     let topology = &checked.topology;
-    let val_one_step = (!validation.is_empty())
-        .then(|| SeriesParallel::new(structure, topology.clone(), &val_records))
-        .transpose()?;
-    let free_run = s.mode == TrainMode::FreeRun;
-    let val_free_run = (!validation.is_empty() && free_run)
-        .then(|| FreeRun::new(structure, topology.clone(), simulate_from(validation)))
-        .transpose()?;
-    let staged = if free_run {
-        s.horizons
-            .iter()
-            .map(|&h| {
-                Ok((
-                    format!("horizon {h}"),
-                    FreeRun::windows(structure, topology.clone(), &records, h)?,
-                ))
-            })
-            .collect::<Result<Vec<_>>>()?
-    } else {
-        Vec::new()
-    };
-    let simulated = free_run.then(|| simulate_from(data));
-    let full = simulated
-        .clone()
-        .map(|sim| FreeRun::new(structure, topology.clone(), sim))
-        .transpose()?;
-    let linear = match (simulated, s.start) {
-        (Some(sim), FreeRunStart::Linear) => Some(fit_linear_oe(
-            structure, topology, &records, sim, s, observer,
+    let problems = Problems::new(checked, data, validation, (&input_scaling, &output_scaling))?;
+    let linear = match (&problems.full, s.start) {
+        (Some((_, simulated)), FreeRunStart::Linear) => Some(fit_linear_oe(
+            structure,
+            topology,
+            &problems.records,
+            simulated.clone(),
+            s,
+            observer,
         )?),
         _ => None,
     };
-    let val_free_run: Option<&dyn LeastSquares> = val_free_run.as_ref().map(|v| v as _);
-    let mut phases = Vec::new();
-    if linear.is_none() {
-        phases.push(PhasePlan {
-            label: "one-step".into(),
-            problem: &problem,
-            validation: val_one_step.as_ref().map(|v| v as &dyn LeastSquares),
-        });
-    }
-    for (label, p) in &staged {
-        phases.push(PhasePlan {
-            label: label.clone(),
-            problem: p,
-            validation: val_free_run,
-        });
-    }
-    if let Some(full) = &full {
-        phases.push(PhasePlan {
-            label: "full".into(),
-            problem: full,
-            validation: val_free_run,
-        });
-    }
+    let phases = problems.phases(linear.is_none());
     let (before, embedded) = match linear {
         Some((params, phases)) => (phases, Some(params)),
         None => (Vec::new(), None),
@@ -377,6 +311,108 @@ pub fn fit(
         trials: out.trials,
         best: out.best,
     })
+}
+
+/// Every least-squares problem of a NARX training, built once for all trials.
+struct Problems {
+    /// The training records, scaled.
+    records: Vec<ScaledRecord>,
+    one_step: SeriesParallel,
+    val_one_step: Option<SeriesParallel>,
+    /// Free-run mode: the windows of each horizon, labelled.
+    staged: Vec<(String, FreeRun)>,
+    /// Free-run mode: the whole records, and those records as the simulation starts them
+    /// (from rest if asked).
+    full: Option<(FreeRun, Vec<ScaledRecord>)>,
+    val_free_run: Option<FreeRun>,
+}
+
+impl Problems {
+    fn new(
+        checked: &CheckedSettings,
+        data: &[&Dataset],
+        validation: &[&Dataset],
+        (inputs, outputs): (&[MinMax], &[MinMax]),
+    ) -> Result<Self> {
+        let (s, structure, topology) = (&checked.settings, &checked.structure, &checked.topology);
+        let scale = |sets: &[&Dataset]| -> Vec<ScaledRecord> {
+            sets.iter()
+                .map(|ds| {
+                    (
+                        scale_all(ds.inputs().iter().map(|c| &c.data[..]), inputs),
+                        scale_all(ds.outputs().iter().map(|c| &c.data[..]), outputs),
+                    )
+                })
+                .collect()
+        };
+        // The full-record simulations, from rest if asked.
+        let simulate_from = |sets: &[&Dataset]| -> Vec<ScaledRecord> {
+            if s.rest_start {
+                let rested: Vec<Dataset> = sets
+                    .iter()
+                    .map(|d| d.rest_start(structure.max_lag()))
+                    .collect();
+                scale(&rested.iter().collect::<Vec<_>>())
+            } else {
+                scale(sets)
+            }
+        };
+        let records = scale(data);
+        let free_run = s.mode == TrainMode::FreeRun;
+        let validated = !validation.is_empty();
+        let staged = if free_run {
+            s.horizons
+                .iter()
+                .map(|&h| {
+                    let windows = FreeRun::windows(structure, topology.clone(), &records, h)?;
+                    Ok((format!("horizon {h}"), windows))
+                })
+                .collect::<Result<Vec<_>>>()?
+        } else {
+            Vec::new()
+        };
+        let full = free_run
+            .then(|| {
+                let simulated = simulate_from(data);
+                FreeRun::new(structure, topology.clone(), simulated.clone()).map(|p| (p, simulated))
+            })
+            .transpose()?;
+        Ok(Problems {
+            one_step: SeriesParallel::new(structure, topology.clone(), &records)?,
+            val_one_step: validated
+                .then(|| SeriesParallel::new(structure, topology.clone(), &scale(validation)))
+                .transpose()?,
+            val_free_run: (validated && free_run)
+                .then(|| FreeRun::new(structure, topology.clone(), simulate_from(validation)))
+                .transpose()?,
+            records,
+            staged,
+            full,
+        })
+    }
+
+    /// A trial's phases: the one-step fit (unless a linear start replaces it), then in
+    /// free-run mode each horizon and the whole records.
+    fn phases(&self, one_step: bool) -> Vec<PhasePlan<'_>> {
+        let val_free_run = self.val_free_run.as_ref().map(|v| v as &dyn LeastSquares);
+        let phase = |label: &str, problem, validation| PhasePlan {
+            label: label.into(),
+            problem,
+            validation,
+        };
+        let mut phases = Vec::new();
+        if one_step {
+            let val = self.val_one_step.as_ref().map(|v| v as &dyn LeastSquares);
+            phases.push(phase("one-step", &self.one_step, val));
+        }
+        for (label, p) in &self.staged {
+            phases.push(phase(label, p, val_free_run));
+        }
+        if let Some((full, _)) = &self.full {
+            phases.push(phase("full", full, val_free_run));
+        }
+        phases
+    }
 }
 
 /// The linear output-error model behind [`FreeRunStart::Linear`]: an ARX fit (one-step) on
