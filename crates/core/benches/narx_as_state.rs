@@ -10,16 +10,19 @@
 //!
 //! `cargo bench -p sysid-core --bench narx_as_state`. Prints medians over repeats.
 
+#[path = "common/timing.rs"]
+mod timing;
+
 // Shared with the other benches; this one needs only the free-run case.
 #[allow(dead_code)]
 #[path = "common/problems.rs"]
 mod problems;
 
 use problems::free_run_case;
-use std::time::Instant;
 use sysid_core::net::{self, Topology};
 use sysid_core::optim::LeastSquares;
 use sysid_core::ssm::{Scratch, SimRecord, Simulation, StateModel};
+use timing::time;
 
 /// A NARX network with input lags `0..=d` and output lags `1..=d` as a state model. State:
 /// `[y(n), u(n), u(n-1), ..., u(n-d), y(n-1), ..., y(n-d)]`; the inputs at sample `n` are
@@ -175,23 +178,6 @@ impl StateModel for NarxState {
             hp.fill(0.0);
         }
     }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
-fn time(n: usize, mut f: impl FnMut()) -> f64 {
-    median(
-        (0..n)
-            .map(|_| {
-                let t = Instant::now();
-                f();
-                t.elapsed().as_secs_f64()
-            })
-            .collect(),
-    )
 }
 
 fn main() {

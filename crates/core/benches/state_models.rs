@@ -4,6 +4,9 @@
 //!
 //! `cargo bench -p sysid-core --bench state_models`. Prints medians over repeats.
 
+#[path = "common/timing.rs"]
+mod timing;
+
 use std::time::Instant;
 use sysid_core::gimbal::datasets::{thesis_sets, FS};
 use sysid_core::gimbal::{fit_hybrid, HybridSettings, HybridStart};
@@ -11,24 +14,7 @@ use sysid_core::gimbal::{GimbalParams, TwinParams};
 use sysid_core::optim::{Control, LeastSquares, StopRules};
 use sysid_core::ssm::{SimRecord, Simulation};
 use sysid_core::Dataset;
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
-/// Median seconds of `f` over `n` runs.
-fn time(n: usize, mut f: impl FnMut()) -> f64 {
-    median(
-        (0..n)
-            .map(|_| {
-                let t = Instant::now();
-                f();
-                t.elapsed().as_secs_f64()
-            })
-            .collect(),
-    )
-}
+use timing::time;
 
 fn main() {
     let sets = thesis_sets(&TwinParams::default(), 1).expect("the twin runs");
