@@ -100,8 +100,21 @@ impl DataArgs {
     }
 }
 
-/// Fails early, before any work, when `path` could not be written: its directory is missing.
-pub fn check_output_path(path: &Path) -> Result<()> {
+/// Fails early, before any work, when `path` could not be written (its directory is
+/// missing) or is one of the command's `inputs`: writing it would destroy the data.
+pub fn check_output_path(path: &Path, inputs: &[&Path]) -> Result<()> {
+    if let Ok(out) = path.canonicalize() {
+        if let Some(input) = inputs
+            .iter()
+            .find(|i| i.canonicalize().is_ok_and(|i| i == out))
+        {
+            anyhow::bail!(
+                "cannot write {}: it is the input {}, which writing would destroy; choose another output",
+                path.display(),
+                input.display()
+            );
+        }
+    }
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => return Ok(()),

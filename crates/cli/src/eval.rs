@@ -52,7 +52,10 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 args.data.data.len() == 1,
                 "{flag} takes a single --data file"
             );
-            check_output_path(path)?;
+            let mut inputs: Vec<&std::path::Path> =
+                args.data.data.iter().map(|p| p.as_path()).collect();
+            inputs.push(&args.model);
+            check_output_path(path, &inputs)?;
         }
     }
     for record in args.data.load()? {

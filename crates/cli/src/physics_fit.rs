@@ -41,7 +41,8 @@ pub struct FitArgs {
 }
 
 pub fn run(args: &FitArgs) -> Result<()> {
-    check_output_path(&args.output)?;
+    let inputs: Vec<&std::path::Path> = args.data.data.iter().map(|p| p.as_path()).collect();
+    check_output_path(&args.output, &inputs)?;
     let mut start = start_params(&args.start)?;
     if let Some(ks) = args.spring {
         start.spring = ks;

@@ -80,7 +80,7 @@ pub fn run(args: &PlantArgs) -> Result<()> {
 }
 
 fn run_simulate(a: &SimulateArgs) -> Result<()> {
-    check_output_path(&a.output)?;
+    check_output_path(&a.output, &[&a.input])?;
     let params = a.plant.params()?;
     let fs = a.fs.unwrap_or(params.sample_rate);
     let col = ColumnSel::parse(&a.column);

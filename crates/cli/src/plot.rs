@@ -157,7 +157,7 @@ pub fn run(args: &PlotArgs) -> Result<()> {
 
 /// The figure's path, checked before any work.
 fn output(out: &Output) -> Result<&Path> {
-    check_output_path(&out.output)?;
+    check_output_path(&out.output, &[])?;
     Ok(&out.output)
 }
 

@@ -288,7 +288,7 @@ pub fn run(args: &SignalArgs) -> Result<()> {
             KINDS.join(", ")
         );
     }
-    check_output_path(&args.output)?;
+    check_output_path(&args.output, &[])?;
     let spec = args.spec()?;
     let u = spec.generate(args.fs, args.seed)?;
     let t: Vec<f64> = (0..u.len()).map(|n| n as f64 / args.fs).collect();

@@ -6,6 +6,7 @@ use crate::eval::print_metrics;
 use crate::progress::TrainBar;
 use crate::train_args::{Structure, TrainArgs};
 use anyhow::Result;
+use std::path::{Path, PathBuf};
 use sysid_core::narx::TrainMode;
 use sysid_core::optim::TrialReport;
 use sysid_core::train::{self, Settings};
@@ -13,7 +14,10 @@ use sysid_core::{CoreError, Dataset, Mode, Model};
 use sysid_io::ModelFile;
 
 pub fn run(args: &TrainArgs) -> Result<()> {
-    check_output_path(&args.output)?;
+    let mut inputs: Vec<&Path> = args.data.data.iter().map(PathBuf::as_path).collect();
+    inputs.extend(args.validation.as_deref().map(Path::new));
+    inputs.extend(args.state.from.as_deref());
+    check_output_path(&args.output, &inputs)?;
     let settings = args.settings()?;
     let records = args.data.load()?;
     let validation = args.load_validation()?;

@@ -925,3 +925,93 @@ fn missing_required_flags() {
     fails(d.path(), &["signal", "chirp"], &["--output"]);
     fails(d.path(), &["fly"], &["fly"]);
 }
+
+// ---- inputs that training or writing would spoil ----
+
+#[test]
+fn an_output_onto_an_input_is_refused_before_anything_is_written() {
+    let d = setup();
+    let before = std::fs::read(d.path().join("good.csv")).unwrap();
+    // The model file onto the training data.
+    fails(
+        d.path(),
+        &[
+            "train", "--data", "good.csv", "-o", "good.csv", "--epochs", "2", "--quiet",
+        ],
+        &["cannot write good.csv", "is the input good.csv"],
+    );
+    // The simulated data onto the plant's input.
+    fails(
+        d.path(),
+        &[
+            "plant", "simulate", "--input", "good.csv", "--column", "u", "--fs", "1000", "-o",
+            "good.csv",
+        ],
+        &["cannot write good.csv", "is the input"],
+    );
+    // The predictions onto the data they are made on.
+    ok(
+        d.path(),
+        &[
+            "train", "--data", "good.csv", "-o", "m.json", "--epochs", "2", "--quiet",
+        ],
+    );
+    fails(
+        d.path(),
+        &[
+            "eval",
+            "--model",
+            "m.json",
+            "--data",
+            "good.csv",
+            "--predictions",
+            "./good.csv",
+        ],
+        &["is the input"],
+    );
+    assert_eq!(std::fs::read(d.path().join("good.csv")).unwrap(), before);
+}
+
+#[test]
+fn records_at_different_sample_rates_are_refused() {
+    let d = setup();
+    let mut text = String::from("t,u,y\n");
+    for i in 0..300 {
+        text.push_str(&format!("{},{},{}\n", i as f64 / 2500.0, i % 3, i % 5));
+    }
+    write(d.path(), "fast.csv", &text);
+    train_fails(
+        d.path(),
+        &["good.csv", "fast.csv"],
+        &[],
+        &[
+            "fast.csv",
+            "2500 Hz",
+            "good.csv",
+            "1000 Hz",
+            "one sample rate",
+        ],
+    );
+}
+
+#[test]
+fn validation_samples_that_are_also_training_samples_are_refused() {
+    let d = setup();
+    // Without --range the whole file trains, the validation range included.
+    train_fails(
+        d.path(),
+        &["good.csv"],
+        &["--validation", "200:300"],
+        &[
+            "validation samples 200:300",
+            "also training samples (0:300)",
+        ],
+    );
+    // Overlapping ranges.
+    train_fails(
+        d.path(),
+        &["good.csv"],
+        &["--range", "0:250", "--validation", "200:300"],
+        &["validation samples 200:300", "(0:250)"],
+    );
+}

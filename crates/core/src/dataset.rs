@@ -153,6 +153,13 @@ impl Dataset {
         self.source.as_ref()
     }
 
+    /// The samples of its file it holds, half-open, where it was read from a file.
+    fn file_samples(&self) -> Option<(usize, usize)> {
+        self.source
+            .as_ref()
+            .map(|s| s.range.unwrap_or((0, self.len())))
+    }
+
     /// What messages call the record: the file it was read from, else its name.
     pub fn origin(&self) -> &str {
         self.source.as_ref().map_or(&self.name, |s| &s.file)
@@ -305,7 +312,35 @@ pub fn check_records(
             )))
         }
         None => Ok(()),
+    }?;
+    if let Some(d) = data.iter().chain(validation).find(|d| d.fs != first.fs) {
+        return Err(CoreError::InvalidData(format!(
+            "`{}` is sampled at {} Hz, but `{}` at {} Hz: the records of one training share one sample rate",
+            d.origin(),
+            d.fs,
+            first.origin(),
+            first.fs
+        )));
     }
+    // A validation error is a test only on samples training did not see.
+    for (v, d) in validation
+        .iter()
+        .flat_map(|v| data.iter().map(move |d| (v, d)))
+    {
+        if let (Some((a, b)), Some((c, e))) = (v.file_samples(), d.file_samples()) {
+            let same_file = match (&v.source, &d.source) {
+                (Some(x), Some(y)) => x.file == y.file && x.sha256 == y.sha256,
+                _ => false,
+            };
+            if same_file && a < e && c < b {
+                return Err(CoreError::InvalidData(format!(
+                    "the validation samples {a}:{b} of `{}` are also training samples ({c}:{e}): train on another part of the file",
+                    v.origin()
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
