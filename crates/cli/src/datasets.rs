@@ -25,7 +25,7 @@ pub fn run(args: &DatasetsArgs) -> Result<()> {
     for set in thesis_sets(&params, args.seed)? {
         let path = args.out.join(format!("{}.csv", set.name));
         write_run(&path, &set.u, &set.run, FS)?;
-        println!(
+        outln!(
             "{:<12} {:>6} samples  {}",
             set.name,
             set.u.len(),

@@ -78,7 +78,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             )?;
         }
         if args.json {
-            println!(
+            outln!(
                 "{}",
                 to_json(mode, ds, &metrics, &record.path.display().to_string())
             );
@@ -155,7 +155,7 @@ pub fn print_metrics(what: &str, mode: Mode, ds: &Dataset, metrics: &[Metrics]) 
             "" => (String::new(), String::new()),
             u => (format!(" {u}"), format!(" ({u})^2")),
         };
-        println!(
+        outln!(
             "{mode} on {what}, output {} ({} scored samples): MSE {:.6e}{unit2}  RMSE {:.6e}{unit}  \
              error {:.4}%  R2 (thesis, squared correlation) {:.6}  R2 (1-SSE/SST) {:.6}  fit {:.3}%",
             ch.name, m.samples, m.mse, m.rmse, m.error_pct, m.r2, m.r2_det, m.fit_pct

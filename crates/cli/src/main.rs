@@ -2,6 +2,23 @@
 //!
 //! A thin layer: parse the command line, call the libraries, print.
 
+/// `print!` to stdout that never panics: when stdout is closed (`| head -1`) the text is
+/// dropped and the command still finishes its work (every file it writes).
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($arg)*);
+    }};
+}
+
+/// `println!` as [`out!`].
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 mod data_args;
 mod datasets;
 mod eval;

@@ -167,7 +167,7 @@ fn identify(args: &IdentifyArgs) -> Result<()> {
             "identification": id,
             "thesis": thesis_values(&thesis),
         });
-        println!("{}", serde_json::to_string_pretty(&object)?);
+        outln!("{}", serde_json::to_string_pretty(&object)?);
     } else {
         print_table(&id, fit.as_ref(), &spring_source, &angle_source, &thesis);
     }
@@ -207,29 +207,32 @@ fn print_table(
     angle_source: &str,
     thesis: &GimbalParams,
 ) {
-    println!(
+    outln!(
         "step: {} V at t = {} s (from the first sample); current {} A with Kc = {} V/A",
         sig(id.step.volts),
         sig(id.step.time),
         sig(id.current),
         sig(id.step.volts / id.current)
     );
-    println!("angle: {angle_source}");
-    println!("Ks: {spring_source}");
-    println!(
+    outln!("angle: {angle_source}");
+    outln!("Ks: {spring_source}");
+    outln!(
         "ringing: {} peaks, {} troughs, final angle {} rad",
         id.ringing.peaks.len(),
         id.ringing.troughs.len(),
         sig(id.final_angle)
     );
-    println!(
+    outln!(
         "{:<28} {:>24} {:>24} {:>22}",
-        "parameter", "SI", "thesis units", "thesis"
+        "parameter",
+        "SI",
+        "thesis units",
+        "thesis"
     );
     let row = |name: &str, si: f64, unit: &str, per_thesis: Option<(f64, &str)>, th: &str| {
         let thesis_units =
             per_thesis.map_or(String::new(), |(s, u)| format!("{} {u}", sig(si / s)));
-        println!(
+        outln!(
             "{name:<28} {:>24} {thesis_units:>24} {th:>22}",
             format!("{} {unit}", sig(si))
         );

@@ -77,7 +77,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
         (Settings::GreyBox { settings, .. }, Some(t)) => (&settings.free, t),
         _ => bail!("the grey-box fit kept no trial"),
     };
-    println!(
+    outln!(
         "grey-box fit of {} on {} record(s): {} epochs, {}",
         free.iter().map(|f| f.name()).collect::<Vec<_>>().join(", "),
         records.len(),
@@ -98,7 +98,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
         }
     }
     ModelFile::new(outcome.model, Some(outcome.provenance)).save(&args.output)?;
-    println!("physics model written to {}", args.output.display());
+    outln!("physics model written to {}", args.output.display());
     Ok(())
 }
 
@@ -155,12 +155,17 @@ fn print_params(start: &GimbalParams, fitted: &GimbalParams) {
         ),
         ("gyro Q", start.gyro_q, fitted.gyro_q, "", "", 1.0),
     ];
-    println!(
+    outln!(
         "{:<8} {:>14} {:>14} {:<10} {:>12} {:<12}",
-        "param", "start (SI)", "fitted (SI)", "SI unit", "fitted", "thesis unit"
+        "param",
+        "start (SI)",
+        "fitted (SI)",
+        "SI unit",
+        "fitted",
+        "thesis unit"
     );
     for (name, s, f, si, thesis, per) in rows {
-        println!(
+        outln!(
             "{name:<8} {s:>14.6e} {f:>14.6e} {si:<10} {:>12.6} {thesis:<12}",
             f / per
         );

@@ -106,7 +106,7 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
     let u = &loaded.dataset.inputs()[0].data;
     let run = simulate(&params, u, fs, a.seed)?;
     write_run(&a.output, u, &run, fs)?;
-    println!(
+    outln!(
         "{} samples at {fs} Hz ({:.1}% by RK4 at {} sub-steps a sample), seed {}, written to {}",
         u.len(),
         100.0 * run.rk4_share,
@@ -136,10 +136,10 @@ pub fn write_run(path: &Path, u: &[f64], run: &TwinRun, fs: f64) -> Result<()> {
 fn run_show(a: &ShowArgs) -> Result<()> {
     let p = a.plant.params()?;
     if a.toml {
-        print!("{}", sysid_io::plant_toml(&p));
+        out!("{}", sysid_io::plant_toml(&p));
         return Ok(());
     }
-    println!("plant: {}", a.plant.plant);
+    outln!("plant: {}", a.plant.plant);
     for s in sysid_io::shown(&p) {
         let unit = match s.key.kind {
             sysid_io::Kind::Num(u, _) => u,
@@ -149,33 +149,33 @@ fn run_show(a: &ShowArgs) -> Result<()> {
             .other
             .map_or(String::new(), |(v, u)| format!("  = {v:.6} {u}"));
         let line = format!("  {:<26} {} {unit}{other}", s.key.path, s.si);
-        println!("{}", line.trim_end());
+        outln!("{}", line.trim_end());
     }
     let g = &p.gimbal;
     let wn = g.natural_frequency();
-    println!("derived (linear core):");
-    println!(
+    outln!("derived (linear core):");
+    outln!(
         "  natural frequency        {wn:.4} rad/s = {:.4} Hz (period {:.4} s)",
         wn / std::f64::consts::TAU,
         std::f64::consts::TAU / wn
     );
-    println!(
+    outln!(
         "  damping ratio            {:.5} (viscous {:.5} + back-EMF {:.5} N m s/rad)",
         g.damping_ratio(),
         g.damping,
         g.back_emf_damping()
     );
-    println!(
+    outln!(
         "  static gain              {:.5} rad/V ({:.5} A/V current gain); 0.5 V step: {:.5} rad",
         g.static_angle_gain(),
         g.current_gain(),
         0.5 * g.static_angle_gain()
     );
-    println!(
+    outln!(
         "  rest angle               {:.6} rad (bias/Ks)",
         g.rest_angle()
     );
-    println!(
+    outln!(
         "  RK4 sub-steps            {} per sample at {} Hz, where used",
         Twin::new(&p, p.sample_rate)?.substeps(),
         p.sample_rate

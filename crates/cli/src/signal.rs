@@ -293,7 +293,7 @@ pub fn run(args: &SignalArgs) -> Result<()> {
     let u = spec.generate(args.fs, args.seed)?;
     let t: Vec<f64> = (0..u.len()).map(|n| n as f64 / args.fs).collect();
     sysid_io::write_table(&args.output, &[("t", &t), ("u", &u)])?;
-    println!(
+    outln!(
         "{} signal, {} samples at {} Hz ({} s), seed {}, written to {}",
         spec.kind_name(),
         u.len(),

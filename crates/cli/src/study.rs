@@ -121,13 +121,13 @@ pub fn run(args: &StudyArgs) -> Result<()> {
     let study = sysid_study::run(&options, &bar);
     bar.bar.finish_and_clear();
     let study = study?;
-    print!("{}", study.tables_markdown());
+    out!("{}", study.tables_markdown());
     let files: Vec<String> = study
         .files
         .iter()
         .map(|f| f.display().to_string())
         .collect();
-    println!(
+    outln!(
         "\nstudy done in {:.1} s: {}",
         study.wall_time_s,
         files.join(", ")

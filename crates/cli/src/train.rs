@@ -48,7 +48,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     match checked.narx() {
         Some(c) => {
             let s = c.structure();
-            println!(
+            outln!(
                 "{} {}, input lags {:?}, output lags {:?}, {n_params} parameters; {} on {} record(s), {samples} samples",
                 s.kind(),
                 c.topology()
@@ -63,7 +63,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
                 records.len(),
             );
         }
-        None => println!(
+        None => outln!(
             "{}, {n_params} parameters, trained on the free-run error of {} record(s), {samples} samples",
             args.structure,
             records.len(),
@@ -95,18 +95,20 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         let what = format!("training data {}", r.path.display());
         match model.evaluate(ds, mode, init) {
             Ok(m) => print_metrics(&what, mode, ds, &m),
-            Err(e) => println!("{mode} on {what}: {e}"),
+            Err(e) => outln!("{mode} on {what}: {e}"),
         }
     }
     if let Model::Hybrid(h) = model {
         let p = h.physics();
-        println!(
+        outln!(
             "physical parameters: J {:.6e} kg m^2, c {:.6e} N m s/rad, K {:.6e} N m/A",
-            p.inertia, p.damping, p.torque_constant
+            p.inertia,
+            p.damping,
+            p.torque_constant
         );
     }
     ModelFile::new(outcome.model, Some(outcome.provenance)).save(&args.output)?;
-    println!("model written to {}", args.output.display());
+    outln!("model written to {}", args.output.display());
     Ok(())
 }
 
@@ -135,11 +137,11 @@ fn n_params(model: &Model) -> usize {
 /// One line per trial: seed, epochs, stop reason, training MSE (in `mse_unit`), time, and
 /// the validation MSE and effective parameters where there are any.
 pub(crate) fn print_trials(mse_unit: &str, trials: &[TrialReport], best: usize, n_params: usize) {
-    println!(
+    outln!(
         "trial  seed  epochs  stop                       training MSE ({mse_unit:<18})  time (s)"
     );
     for (i, t) in trials.iter().enumerate() {
-        println!(
+        outln!(
             "{:>5} {:>5} {:>7}  {:<26} {:>31.6e} {:>9.3}{}",
             i + 1,
             t.seed,

@@ -82,7 +82,7 @@ pub fn run(args: &ValidateArgs) -> Result<()> {
         let curve =
             validate::kstep_curve(model, &started, &args.horizons, args.start.init).map_err(at)?;
         if args.json {
-            println!("{}", to_json(&what, mode, ds, &tests, &curve));
+            outln!("{}", to_json(&what, mode, ds, &tests, &curve));
         } else {
             print_tests(&what, mode, &tests);
             print_curve(&what, model, ds, &curve);
@@ -121,17 +121,19 @@ fn lag_list<T: ToString>(lags: &[T]) -> String {
 /// is printed once per output.
 fn print_tests(what: &str, mode: Mode, tests: &[Test]) {
     let t0 = &tests[0].result;
-    println!(
+    outln!(
         "residual tests of the {mode} residuals on {what} ({} residuals, lags up to {}, \
          99% band +-{:.4}):",
-        t0.samples, t0.max_lag, t0.band
+        t0.samples,
+        t0.max_lag,
+        t0.band
     );
     let mut last_output = None;
     for t in tests {
         let r = &t.result;
         if last_output != Some(t.output) {
             last_output = Some(t.output);
-            println!(
+            outln!(
                 "  output {}: whiteness {} (Ljung-Box Q {:.2}, 99% limit {:.2}, {} dof); \
                  autocorrelation outside the band at lags: {}",
                 t.output,
@@ -142,7 +144,7 @@ fn print_tests(what: &str, mode: Mode, tests: &[Test]) {
                 lag_list(&r.autocorr_outside)
             );
         }
-        println!(
+        outln!(
             "  output {} vs input {}: independence {} (S {:.2}, 99% limit {:.2}, {} dof); \
              cross-correlation outside the band at lags: {}",
             t.output,
@@ -168,7 +170,7 @@ fn horizon(mode: Mode) -> String {
 /// The k-step table per output.
 fn print_curve(what: &str, model: &Model, ds: &Dataset, curve: &[(Mode, Vec<Metrics>)]) {
     for (i, ch) in ds.outputs().iter().enumerate() {
-        println!(
+        outln!(
             "k-step-ahead prediction on {what}, output {} ({} scored samples){}:",
             ch.name,
             curve[0].1[i].samples,
@@ -178,13 +180,17 @@ fn print_curve(what: &str, model: &Model, ds: &Dataset, curve: &[(Mode, Vec<Metr
                 ""
             }
         );
-        println!(
+        outln!(
             "  {:>9} {:>14} {:>14} {:>12} {:>9}",
-            "k", "MSE", "RMSE", "R2 (thesis)", "fit %"
+            "k",
+            "MSE",
+            "RMSE",
+            "R2 (thesis)",
+            "fit %"
         );
         for (mode, metrics) in curve {
             let m = &metrics[i];
-            println!(
+            outln!(
                 "  {:>9} {:>14.6e} {:>14.6e} {:>12.6} {:>9.3}",
                 horizon(*mode),
                 m.mse,

@@ -1015,3 +1015,33 @@ fn validation_samples_that_are_also_training_samples_are_refused() {
         &["validation samples 200:300", "(0:250)"],
     );
 }
+
+#[test]
+fn a_closed_stdout_is_no_error_and_every_file_is_still_written() {
+    let d = setup();
+    let closed = || {
+        // A pipe whose reading end is gone: every write to it fails (`| head -1`).
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        writer
+    };
+    for args in [
+        &["plant", "show"][..],
+        &["datasets", "--out", "sets", "--seed", "1"][..],
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_gimbal-sysid"))
+            .args(args)
+            .current_dir(d.path())
+            .stdout(closed())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+            .wait_with_output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+    let written = std::fs::read_dir(d.path().join("sets")).unwrap().count();
+    assert_eq!(written, 7, "every data set is written");
+}
