@@ -19,10 +19,12 @@ pub struct DatasetsArgs {
 }
 
 pub fn run(args: &DatasetsArgs) -> Result<()> {
+    // Everything that can be refused is, before the folder is made: a refused run leaves
+    // nothing behind.
+    let sets = thesis_sets(&args.plant.params()?, args.seed)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("--out {}: cannot create the folder", args.out.display()))?;
-    let params = args.plant.params()?;
-    for set in thesis_sets(&params, args.seed)? {
+    for set in sets {
         let path = args.out.join(format!("{}.csv", set.name));
         write_run(&path, &set.u, &set.run, FS)?;
         outln!(

@@ -21,8 +21,9 @@ pub struct FitArgs {
     #[arg(long, default_value = "thesis", value_name = "SET|FILE")]
     pub start: String,
     /// Parameters to fit, comma-separated: inertia (j), spring (ks), damping (c),
-    /// torque-constant (k), bias, gyro-wn (wn), gyro-q (q). From rate data only K/J, Ks/J and
-    /// c/J are identifiable, so fit at most three of j, ks, c, k.
+    /// torque-constant (k), gyro-wn (wn), gyro-q (q). From rate data only K/J, Ks/J and c/J
+    /// are identifiable, so at most three of j, ks, c, k are taken; the bias moves the angle
+    /// only and is refused (the torque-angle test gives it).
     #[arg(long, value_delimiter = ',', default_value = "j,c,k")]
     pub free: Vec<String>,
     /// Spring constant Ks (N m/rad) to hold, e.g. from `physics identify`; default: the

@@ -1045,3 +1045,29 @@ fn a_closed_stdout_is_no_error_and_every_file_is_still_written() {
     let written = std::fs::read_dir(d.path().join("sets")).unwrap().count();
     assert_eq!(written, 7, "every data set is written");
 }
+
+#[test]
+fn what_the_help_calls_unidentifiable_is_refused_and_sheets_of_csv_files_too() {
+    let d = setup();
+    fails(
+        d.path(),
+        &[
+            "physics",
+            "fit",
+            "--data",
+            "good.csv",
+            "--free",
+            "j,ks,c,k,bias,wn,q",
+            "-o",
+            "p.json",
+        ],
+        &["free", "not identifiable"],
+    );
+    assert!(!d.path().join("p.json").exists());
+    train_fails(
+        d.path(),
+        &["good.csv"],
+        &["--sheet", "Sheet1"],
+        &["good.csv", "`sheet` does not apply", "not a spreadsheet"],
+    );
+}

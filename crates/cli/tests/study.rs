@@ -213,6 +213,8 @@ fn study_on_a_data_folder_reads_the_seven_sets_and_names_what_is_missing() {
         ],
         &["chirp.csv", "missing"],
     );
+    // A refused study leaves no report folder behind.
+    assert!(!d.path().join("rep").exists());
     std::fs::rename(d.path().join("chirp.csv"), d.path().join("sets/chirp.csv")).unwrap();
     ok(
         d.path(),
@@ -233,4 +235,11 @@ fn study_on_a_data_folder_reads_the_seven_sets_and_names_what_is_missing() {
         &["study", "--quick", "--trials", "0", "--out", "rep2"],
         &["trials"],
     );
+    assert!(!d.path().join("rep2").exists());
+    fails(
+        d.path(),
+        &["datasets", "--out", "sets2", "--plant", "nothere.toml"],
+        &["nothere.toml"],
+    );
+    assert!(!d.path().join("sets2").exists());
 }

@@ -119,6 +119,20 @@ fn bad_fit_settings_are_refused() {
         .to_string()
         .contains("inertia"));
     assert_eq!("ks".parse::<FitParam>().unwrap(), FitParam::Spring);
+    // What rate data cannot tell apart is refused, not fitted.
+    for free in ["j,ks,c,k", "bias", "j,ks,c,k,bias,wn,q"] {
+        let settings = FitSettings {
+            free: free.split(',').map(|p| p.parse().unwrap()).collect(),
+            ..FitSettings::default()
+        };
+        let e = fit(&GimbalParams::default(), &[&ds], &settings)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("free") && e.contains("identifiable"),
+            "{free}: {e}"
+        );
+    }
     let negative = GimbalParams {
         inertia: -2.0,
         ..GimbalParams::default()

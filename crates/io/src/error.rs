@@ -243,6 +243,17 @@ pub enum IoError {
         /// What is wrong.
         reason: String,
     },
+    /// A reading option that does not apply to the file (a sheet of a CSV file): refused
+    /// rather than ignored.
+    #[error("{}: `{option}` does not apply: {reason}", file.display())]
+    NotApplicable {
+        /// The file at fault.
+        file: PathBuf,
+        /// The option, as [`ReadOptions`](crate::ReadOptions) names it.
+        option: &'static str,
+        /// Why it does not apply.
+        reason: &'static str,
+    },
     /// Not a model file this program reads (bad JSON, wrong `format` tag, no version, bad
     /// content), or a model that could not be encoded for saving.
     #[error("{}: not a gimbal-sysid model file: {reason}", file.display())]

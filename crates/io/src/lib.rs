@@ -39,10 +39,19 @@ pub fn read_dataset(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> 
     // Hashed as it is read, so that a model's provenance names the content it was trained
     // on without reading the file again.
     let sha256 = sha256_file(path)?;
+    let spreadsheet = matches!(
+        extension(path).as_str(),
+        "xlsx" | "xlsm" | "xlsb" | "xls" | "ods"
+    );
+    if opts.sheet.is_some() && !spreadsheet {
+        return Err(IoError::NotApplicable {
+            file: path.to_path_buf(),
+            option: "sheet",
+            reason: "the file is not a spreadsheet (.xlsx, .xlsm, .xlsb, .xls, .ods)",
+        });
+    }
     let mut loaded = match extension(path).as_str() {
-        "xlsx" | "xlsm" | "xlsb" | "xls" | "ods" => {
-            excel::read_grid(path, opts.sheet.as_deref())?.into_loaded(opts)
-        }
+        _ if spreadsheet => excel::read_grid(path, opts.sheet.as_deref())?.into_loaded(opts),
         "mat" => mat::read(path, opts),
         _ => delimited::read_grid(path)?.into_loaded(opts),
     }?;

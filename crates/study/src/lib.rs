@@ -149,10 +149,6 @@ pub fn run(options: &StudyOptions, progress: &dyn StudyProgress) -> Result<Study
     } else {
         (options.trials, options.epochs)
     };
-    let out = &options.out;
-    std::fs::create_dir_all(out.join("figures"))
-        .and_then(|()| std::fs::create_dir_all(out.join("models")))
-        .with_context(|| format!("--out {}: cannot create the folder", out.display()))?;
     let (sets, source) = match &options.data {
         StudyData::Folder(dir) => (
             read_sets(dir)?,
@@ -166,6 +162,12 @@ pub fn run(options: &StudyOptions, progress: &dyn StudyProgress) -> Result<Study
             (sets, format!("{label}, data seed {}", options.seed))
         }
     };
+    // The data are read (or measured) before the report folder is made: a refused study
+    // leaves nothing behind.
+    let out = &options.out;
+    std::fs::create_dir_all(out.join("figures"))
+        .and_then(|()| std::fs::create_dir_all(out.join("models")))
+        .with_context(|| format!("--out {}: cannot create the folder", out.display()))?;
     let config = Config {
         data: source,
         seed: options.seed,

@@ -70,6 +70,26 @@ impl FitSettings {
         let mut free = self.free.clone();
         free.sort_by_key(|f| FitParam::ALL.iter().position(|a| a == f));
         free.dedup();
+        // From the rate, only K/J, Ks/J and c/J are identifiable, and the bias moves the
+        // angle only (see the module notes): such sets have no unique fit.
+        let scale_free = [
+            FitParam::Inertia,
+            FitParam::Spring,
+            FitParam::Damping,
+            FitParam::TorqueConstant,
+        ];
+        if scale_free.iter().all(|p| free.contains(p)) {
+            return Err(CoreError::setting(
+                "free",
+                "J, Ks, c and K together are not identifiable from rate data (only K/J, Ks/J and c/J are): hold one of them, e.g. Ks from a torque-angle test",
+            ));
+        }
+        if free.contains(&FitParam::Bias) {
+            return Err(CoreError::setting(
+                "free",
+                "the bias torque moves the angle, not the rate: it is not identifiable from rate data; take it from a torque-angle test",
+            ));
+        }
         if let Some(f) = free.iter().find(|f| f.is_log() && f.get(start) <= 0.0) {
             return Err(CoreError::setting(
                 f.name(),
