@@ -8,7 +8,7 @@ use crate::train_args::{Structure, TrainArgs};
 use anyhow::Result;
 use std::path::{Path, PathBuf};
 use sysid_core::narx::TrainMode;
-use sysid_core::optim::TrialReport;
+use sysid_core::optim::{Phase, StopReason, TrialReport};
 use sysid_core::train::{self, Settings};
 use sysid_core::{CoreError, Dataset, Mode, Model};
 use sysid_io::ModelFile;
@@ -159,5 +159,44 @@ pub(crate) fn print_trials(mse_unit: &str, trials: &[TrialReport], best: usize, 
             .flatten()
             .collect::<String>()
         );
+        if t.phases.len() > 1 {
+            for phase in &t.phases {
+                print_phase(phase);
+            }
+        }
     }
+}
+
+/// One phase under its trial: epochs, stop, the MSE from its start to its end, and in words
+/// what a reader should not miss: a phase cut off while still improving, or one that barely
+/// moved.
+fn print_phase(phase: &Phase) {
+    let (Some(first), Some(last)) = (phase.record.first(), phase.record.last()) else {
+        return;
+    };
+    let improving = phase.stop == StopReason::Epochs
+        && phase.record.len() > 1
+        && last.mse < phase.record[phase.record.len() - 2].mse * (1.0 - 1e-3);
+    let moved = (first.mse - last.mse).abs() / first.mse.abs().max(f64::MIN_POSITIVE);
+    let notes = [
+        improving.then_some("still improving at its epoch limit"),
+        (moved < 0.01).then_some("its MSE moved less than 1 %"),
+    ]
+    .into_iter()
+    .flatten()
+    .collect::<Vec<_>>()
+    .join("; ");
+    outln!(
+        "      phase {:<22} {:>6} epochs  {:<26} MSE {:.4e} -> {:.4e}{}",
+        phase.label,
+        last.epoch,
+        phase.stop.describe(),
+        first.mse,
+        last.mse,
+        if notes.is_empty() {
+            String::new()
+        } else {
+            format!("  ({notes})")
+        }
+    );
 }

@@ -1071,3 +1071,19 @@ fn what_the_help_calls_unidentifiable_is_refused_and_sheets_of_csv_files_too() {
         &["good.csv", "`sheet` does not apply", "not a spreadsheet"],
     );
 }
+
+#[test]
+fn a_constant_output_is_refused() {
+    let d = setup();
+    let mut text = String::from("t,u,y\n");
+    for i in 0..300 {
+        text.push_str(&format!("{},{},0.5\n", i as f64 / 1000.0, i % 7));
+    }
+    write(d.path(), "flat.csv", &text);
+    train_fails(
+        d.path(),
+        &["flat.csv"],
+        &[],
+        &["output `y`", "flat.csv", "constant (0.5)", "nothing to fit"],
+    );
+}

@@ -525,3 +525,37 @@ fn output_error_model_trains_free_run_from_rest_and_evaluates_from_rest() {
     assert_eq!(m["mode"], "free-run");
     assert!(m["rmse"].as_f64().unwrap().is_finite(), "{m}");
 }
+
+#[test]
+fn the_training_table_shows_every_phase_and_says_what_not_to_miss() {
+    let d = records();
+    let out = quick_model(
+        d.path(),
+        "train.csv",
+        "fr.json",
+        &[
+            "--structure",
+            "narx",
+            "--mode",
+            "free-run",
+            "--horizons",
+            "50",
+        ],
+    );
+    for phase in [
+        "phase linear one-step",
+        "phase linear free-run",
+        "phase horizon 50",
+        "phase full",
+    ] {
+        assert!(out.contains(phase), "{phase}:\n{out}");
+    }
+    // Five epochs a phase cut LM off while it still descends.
+    assert!(out.contains("still improving at its epoch limit"), "{out}");
+    // The trial line itself still leads with its number and seed.
+    assert!(
+        out.lines()
+            .any(|l| l.split_whitespace().take(2).eq(["1", "1"])),
+        "{out}"
+    );
+}

@@ -322,6 +322,18 @@ pub fn check_records(
             first.fs
         )));
     }
+    // An output that never changes carries nothing to fit (and no scale to fit it in).
+    for k in 0..n_outputs {
+        let mut values = data.iter().flat_map(|d| d.outputs[k].data.iter());
+        let first_value = values.next().copied().unwrap_or(0.0);
+        if values.all(|&v| v == first_value) {
+            return Err(CoreError::InvalidData(format!(
+                "output `{}` of `{}` is constant ({first_value}) over all the training data: it carries nothing to fit",
+                data[0].outputs[k].name,
+                data[0].origin()
+            )));
+        }
+    }
     // A validation error is a test only on samples training did not see.
     for (v, d) in validation
         .iter()
