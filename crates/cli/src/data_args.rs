@@ -82,6 +82,18 @@ impl DataArgs {
 
     fn load_part(&self, path: &Path, range: Option<&str>, flag: &str) -> Result<Record> {
         let loaded = read_dataset(path, &self.options())?;
+        if let Some(ch) = loaded
+            .dataset
+            .inputs()
+            .iter()
+            .find(|i| loaded.dataset.outputs().iter().any(|o| o.name == i.name))
+        {
+            anyhow::bail!(
+                "{}: column `{}` is chosen as an input and as an output; a column serves one role",
+                path.display(),
+                ch.name
+            );
+        }
         for note in &loaded.notes {
             eprintln!("note: {}: {note}", path.display());
         }

@@ -1087,3 +1087,31 @@ fn a_constant_output_is_refused() {
         &["output `y`", "flat.csv", "constant (0.5)", "nothing to fit"],
     );
 }
+
+#[test]
+fn a_column_in_two_roles_or_two_columns_of_one_name_are_refused() {
+    let d = setup();
+    train_fails(
+        d.path(),
+        &["good.csv"],
+        &["--inputs", "u", "--outputs", "u"],
+        &["good.csv", "column `u`", "an input and as an output"],
+    );
+    let mut text = String::from("t,u,u,y\n");
+    for i in 0..300 {
+        text.push_str(&format!(
+            "{},{},{},{}\n",
+            i as f64 / 1000.0,
+            i % 3,
+            i % 5,
+            i % 7
+        ));
+    }
+    write(d.path(), "twice.csv", &text);
+    train_fails(
+        d.path(),
+        &["twice.csv"],
+        &[],
+        &["twice.csv", "columns 2 and 3 are both named `u`"],
+    );
+}

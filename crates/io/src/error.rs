@@ -243,6 +243,14 @@ pub enum IoError {
         /// What is wrong.
         reason: String,
     },
+    /// Two columns with one name, so that a choice by name would take both.
+    #[error("{}: {reason}", file.display())]
+    ColumnClash {
+        /// The file at fault.
+        file: PathBuf,
+        /// Which columns clash, and how.
+        reason: String,
+    },
     /// A reading option that does not apply to the file (a sheet of a CSV file): refused
     /// rather than ignored.
     #[error("{}: `{option}` does not apply: {reason}", file.display())]

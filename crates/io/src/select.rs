@@ -152,6 +152,23 @@ pub(crate) fn choose(
     count: usize,
     opts: &ReadOptions,
 ) -> Result<Chosen, IoError> {
+    let clash = |reason: String| IoError::ColumnClash {
+        file: file.to_path_buf(),
+        reason,
+    };
+    if let Some(h) = headings {
+        for (j, b) in h.iter().enumerate() {
+            let same = |a: &Heading| !b.name.is_empty() && a.name == b.name;
+            if let Some(i) = h[..j].iter().position(same) {
+                return Err(clash(format!(
+                    "columns {} and {} are both named `{}`; rename one",
+                    i + 1,
+                    j + 1,
+                    b.name
+                )));
+            }
+        }
+    }
     let resolve = |sel: &ColumnSel| resolve(file, headings, count, sel);
     let time = match &opts.time {
         Some(sel) => Some(resolve(sel)?),
