@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::Args;
 use serde_json::json;
 use std::path::PathBuf;
-use sysid_core::{Dataset, Metrics, Mode, Prediction};
+use sysid_core::{CoreError, Dataset, Metrics, Mode, Prediction};
 use sysid_io::ModelFile;
 use sysid_study::figures;
 
@@ -40,6 +40,44 @@ pub struct EvalArgs {
 }
 
 pub fn run(args: &EvalArgs) -> Result<()> {
+    let result = evaluate(args);
+    if let (true, Err(e)) = (args.json, &result) {
+        // Scripts read stdout: the failure as JSON there too (the message also goes to
+        // stderr, and the exit status is non-zero).
+        outln!("{}", json!({ "error": error_json(e) }));
+    }
+    result
+}
+
+/// What kind of failure `e` is, its whole message, and for a diverged simulation the sample.
+fn error_json(e: &anyhow::Error) -> serde_json::Value {
+    let kind = e
+        .chain()
+        .find_map(|c| {
+            if let Some(core) = c.downcast_ref::<CoreError>() {
+                Some(match core {
+                    CoreError::Numerical(_) => "numerical",
+                    CoreError::InvalidSetting { .. } => "setting",
+                    CoreError::InvalidData(_) => "data",
+                })
+            } else {
+                c.downcast_ref::<sysid_io::IoError>().map(|_| "file")
+            }
+        })
+        .unwrap_or("error");
+    let message = crate::message(e);
+    let sample = message
+        .split_once("diverged at sample ")
+        .and_then(|(_, rest)| rest.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse::<usize>().ok());
+    let mut error = json!({ "kind": kind, "message": message });
+    if let Some(n) = sample {
+        error["sample"] = json!(n);
+    }
+    error
+}
+
+fn evaluate(args: &EvalArgs) -> Result<()> {
     let file = ModelFile::load(&args.model)?;
     let model = &file.model;
     let mode = match &args.mode {
@@ -62,7 +100,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         let ds = &record.dataset;
         let pred = model
             .predict(&args.start.prepare(model, ds), mode, args.start.init)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", record.path.display()))?;
+            .map_err(|e| anyhow::Error::new(e).context(record.path.display().to_string()))?;
         let metrics = pred.metrics(ds);
         if let Some(path) = &args.predictions {
             write_predictions(path, ds, &pred)?;

@@ -91,7 +91,7 @@ fn main() -> ExitCode {
 /// The error and its causes joined by `: ` as `{:#}` does, but a cause is left out when the
 /// message so far already ends with it: the io and core errors print their source in their
 /// own message, and `{:#}` would say it twice.
-fn message(e: &anyhow::Error) -> String {
+pub(crate) fn message(e: &anyhow::Error) -> String {
     let mut msg = String::new();
     for cause in e.chain() {
         let text = cause.to_string();

@@ -1115,3 +1115,31 @@ fn a_column_in_two_roles_or_two_columns_of_one_name_are_refused() {
         &["twice.csv", "columns 2 and 3 are both named `u`"],
     );
 }
+
+#[test]
+fn eval_json_reports_a_failure_as_json_on_stdout() {
+    let d = with_model();
+    write(d.path(), "two.csv", "t,u,y\n0,1,2\n0.001,1,3\n");
+    let r = run(
+        d.path(),
+        &[
+            "eval",
+            "--model",
+            "model.json",
+            "--data",
+            "two.csv",
+            "--json",
+        ],
+    );
+    assert!(!r.ok(), "{}", r.stdout);
+    assert!(r.stdout.ends_with('\n'), "{:?}", r.stdout);
+    let v: serde_json::Value = serde_json::from_str(&r.stdout).unwrap();
+    assert_eq!(v["error"]["kind"], "data", "{v}");
+    let message = v["error"]["message"].as_str().unwrap();
+    assert!(
+        message.contains("two.csv") && message.contains("2 samples"),
+        "{v}"
+    );
+    // The same message on stderr, for a person.
+    assert!(r.stderr.contains(message), "{}", r.stderr);
+}
