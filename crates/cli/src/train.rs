@@ -45,6 +45,11 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let outcome = outcome?;
     let n_params = n_params(&outcome.model);
     let samples = data.iter().map(Dataset::len).sum::<usize>();
+    if samples < 10 * n_params {
+        eprintln!(
+            "note: {samples} samples for {n_params} parameters, fewer than 10 a parameter: the model may fit the noise; check it on other data"
+        );
+    }
     match checked.narx() {
         Some(c) => {
             let s = c.structure();

@@ -1143,3 +1143,50 @@ fn eval_json_reports_a_failure_as_json_on_stdout() {
     // The same message on stderr, for a person.
     assert!(r.stderr.contains(message), "{}", r.stderr);
 }
+
+#[test]
+fn fewer_samples_than_parameters_are_refused_and_few_are_noted() {
+    let d = setup();
+    let rows = |n: usize| {
+        let mut text = String::from("t,u,y\n");
+        for i in 0..n {
+            text.push_str(&format!(
+                "{},{},{}\n",
+                i as f64 / 1000.0,
+                i % 3,
+                (i * 7) % 5
+            ));
+        }
+        text
+    };
+    // narx-sp 5 hidden, 2+2 delays: 36 parameters, 10 regressor rows.
+    write(d.path(), "twelve.csv", &rows(12));
+    train_fails(
+        d.path(),
+        &["twelve.csv"],
+        &["--hidden", "5"],
+        &["10 scored samples for 36 parameters", "more data"],
+    );
+    write(d.path(), "sixty.csv", &rows(60));
+    let r = run(
+        d.path(),
+        &[
+            "train",
+            "--data",
+            "sixty.csv",
+            "--hidden",
+            "5",
+            "--epochs",
+            "2",
+            "--quiet",
+            "-o",
+            "m.json",
+        ],
+    );
+    assert!(r.ok(), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("fewer than 10 a parameter"),
+        "{}",
+        r.stderr
+    );
+}

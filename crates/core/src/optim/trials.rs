@@ -237,6 +237,18 @@ pub fn run_trials(
             "a plan needs at least one phase",
         ));
     };
+    if let Some(p) = plan
+        .phases
+        .iter()
+        .find(|p| p.problem.n_residuals() < p.problem.n_params())
+    {
+        return Err(CoreError::InvalidData(format!(
+            "{}: {} scored samples for {} parameters do not determine a fit; give more data or fewer parameters",
+            p.label,
+            p.problem.n_residuals(),
+            p.problem.n_params()
+        )));
+    }
     let n = starts.len();
     let observer = Mutex::new(observer);
     let cancelled = AtomicBool::new(false);
