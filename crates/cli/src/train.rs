@@ -6,6 +6,7 @@ use crate::eval::print_metrics;
 use crate::progress::TrainBar;
 use crate::train_args::{Structure, TrainArgs};
 use anyhow::Result;
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use sysid_core::narx::TrainMode;
 use sysid_core::optim::{Phase, StopReason, TrialReport};
@@ -29,22 +30,29 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     // when asked (the networks' trainer applies --rest-start itself, to its simulations).
     let state_model = !matches!(args.structure, Structure::Network(_));
     let init = if state_model { args.state.init } else { 0 };
-    let prepare = |r: &Record| -> Dataset {
-        if args.rest_start && state_model {
-            r.dataset.rest_start(init.max(1))
+    let at_rest = args.rest_start && state_model;
+    fn prepare(r: &Record, at_rest: bool, init: usize) -> Cow<'_, Dataset> {
+        if at_rest {
+            Cow::Owned(r.dataset.rest_start(init.max(1)))
         } else {
-            r.dataset.clone()
+            Cow::Borrowed(&r.dataset)
         }
-    };
-    let data: Vec<Dataset> = records.iter().map(prepare).collect();
-    let val: Vec<Dataset> = validation.iter().map(prepare).collect();
-    let (data_refs, val_refs): (Vec<_>, Vec<_>) = (data.iter().collect(), val.iter().collect());
+    }
+    let data: Vec<Cow<Dataset>> = records.iter().map(|r| prepare(r, at_rest, init)).collect();
+    let val: Vec<Cow<Dataset>> = validation
+        .iter()
+        .map(|r| prepare(r, at_rest, init))
+        .collect();
+    let (data_refs, val_refs): (Vec<&Dataset>, Vec<&Dataset>) = (
+        data.iter().map(|d| d.as_ref()).collect(),
+        val.iter().map(|d| d.as_ref()).collect(),
+    );
     let mut bar = TrainBar::new(args.quiet);
     let outcome = train::fit(&checked, &data_refs, &val_refs, &mut |p| bar.observe(p));
     bar.finish();
     let outcome = outcome?;
     let n_params = n_params(&outcome.model);
-    let samples = data.iter().map(Dataset::len).sum::<usize>();
+    let samples = data_refs.iter().map(|d| d.len()).sum::<usize>();
     if samples < 10 * n_params {
         eprintln!(
             "note: {samples} samples for {n_params} parameters, fewer than 10 a parameter: the model may fit the noise; check it on other data"

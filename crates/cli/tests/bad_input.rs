@@ -332,17 +332,9 @@ fn second_data_file_bad() {
 #[test]
 fn records_with_different_channel_counts() {
     let d = setup();
-    let mut text = String::from("t,u1,u2,y\n");
-    for i in 0..50 {
-        text.push_str(&format!(
-            "{},{},{},{}\n",
-            i as f64 / 1000.0,
-            i % 3,
-            i % 5,
-            i % 7
-        ));
-    }
-    write(d.path(), "two_inputs.csv", &text);
+    write_rows(d.path(), "two_inputs.csv", "t,u1,u2,y", 50, |i| {
+        format!("{},{},{},{}", i as f64 / 1000.0, i % 3, i % 5, i % 7)
+    });
     train_fails(
         d.path(),
         &["good.csv", "two_inputs.csv"],
@@ -751,17 +743,9 @@ fn model_file_with_inconsistent_sizes() {
 #[test]
 fn eval_on_data_with_the_wrong_number_of_columns() {
     let d = with_model();
-    let mut text = String::from("t,u1,u2,y\n");
-    for i in 0..50 {
-        text.push_str(&format!(
-            "{},{},{},{}\n",
-            i as f64 / 1000.0,
-            i % 3,
-            i % 5,
-            i % 7
-        ));
-    }
-    write(d.path(), "two_inputs.csv", &text);
+    write_rows(d.path(), "two_inputs.csv", "t,u1,u2,y", 50, |i| {
+        format!("{},{},{},{}", i as f64 / 1000.0, i % 3, i % 5, i % 7)
+    });
     fails(
         d.path(),
         &["eval", "--model", "model.json", "--data", "two_inputs.csv"],
@@ -975,11 +959,9 @@ fn an_output_onto_an_input_is_refused_before_anything_is_written() {
 #[test]
 fn records_at_different_sample_rates_are_refused() {
     let d = setup();
-    let mut text = String::from("t,u,y\n");
-    for i in 0..300 {
-        text.push_str(&format!("{},{},{}\n", i as f64 / 2500.0, i % 3, i % 5));
-    }
-    write(d.path(), "fast.csv", &text);
+    write_rows(d.path(), "fast.csv", "t,u,y", 300, |i| {
+        format!("{},{},{}", i as f64 / 2500.0, i % 3, i % 5)
+    });
     train_fails(
         d.path(),
         &["good.csv", "fast.csv"],
@@ -1075,11 +1057,9 @@ fn what_the_help_calls_unidentifiable_is_refused_and_sheets_of_csv_files_too() {
 #[test]
 fn a_constant_output_is_refused() {
     let d = setup();
-    let mut text = String::from("t,u,y\n");
-    for i in 0..300 {
-        text.push_str(&format!("{},{},0.5\n", i as f64 / 1000.0, i % 7));
-    }
-    write(d.path(), "flat.csv", &text);
+    write_rows(d.path(), "flat.csv", "t,u,y", 300, |i| {
+        format!("{},{},0.5", i as f64 / 1000.0, i % 7)
+    });
     train_fails(
         d.path(),
         &["flat.csv"],
@@ -1097,17 +1077,9 @@ fn a_column_in_two_roles_or_two_columns_of_one_name_are_refused() {
         &["--inputs", "u", "--outputs", "u"],
         &["good.csv", "column `u`", "an input and as an output"],
     );
-    let mut text = String::from("t,u,u,y\n");
-    for i in 0..300 {
-        text.push_str(&format!(
-            "{},{},{},{}\n",
-            i as f64 / 1000.0,
-            i % 3,
-            i % 5,
-            i % 7
-        ));
-    }
-    write(d.path(), "twice.csv", &text);
+    write_rows(d.path(), "twice.csv", "t,u,u,y", 300, |i| {
+        format!("{},{},{},{}", i as f64 / 1000.0, i % 3, i % 5, i % 7)
+    });
     train_fails(
         d.path(),
         &["twice.csv"],
@@ -1147,27 +1119,20 @@ fn eval_json_reports_a_failure_as_json_on_stdout() {
 #[test]
 fn fewer_samples_than_parameters_are_refused_and_few_are_noted() {
     let d = setup();
-    let rows = |n: usize| {
-        let mut text = String::from("t,u,y\n");
-        for i in 0..n {
-            text.push_str(&format!(
-                "{},{},{}\n",
-                i as f64 / 1000.0,
-                i % 3,
-                (i * 7) % 5
-            ));
-        }
-        text
+    let rows = |name: &str, n: usize| {
+        write_rows(d.path(), name, "t,u,y", n, |i| {
+            format!("{},{},{}", i as f64 / 1000.0, i % 3, (i * 7) % 5)
+        })
     };
     // narx-sp 5 hidden, 2+2 delays: 36 parameters, 10 regressor rows.
-    write(d.path(), "twelve.csv", &rows(12));
+    rows("twelve.csv", 12);
     train_fails(
         d.path(),
         &["twelve.csv"],
         &["--hidden", "5"],
         &["10 scored samples for 36 parameters", "more data"],
     );
-    write(d.path(), "sixty.csv", &rows(60));
+    rows("sixty.csv", 60);
     let r = run(
         d.path(),
         &[

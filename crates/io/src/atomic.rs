@@ -60,21 +60,54 @@ fn keep_permissions(path: &Path, tmp: &std::fs::File) -> std::io::Result<()> {
     }
 }
 
-/// The SHA-256 of a file's bytes as lower-case hex, to record which data a model came from.
-pub fn sha256_file(path: &Path) -> Result<String, IoError> {
-    let mut file = std::fs::File::open(path).map_err(|e| IoError::open(path, e))?;
-    let mut hasher = Sha256::new();
-    let mut buf = vec![0u8; 1 << 16];
-    loop {
-        let n = file.read(&mut buf).map_err(|e| IoError::open(path, e))?;
-        if n == 0 {
-            break;
+/// A reader that hashes what passes through it (SHA-256), so that a file is read once for
+/// both its content and its hash.
+pub(crate) struct Hashing<R> {
+    inner: R,
+    hasher: Sha256,
+}
+
+impl<R> Hashing<R> {
+    pub(crate) fn new(inner: R) -> Self {
+        Hashing {
+            inner,
+            hasher: Sha256::new(),
         }
-        hasher.update(&buf[..n]);
     }
-    Ok(hasher
+
+    /// The hash of everything read so far, lower-case hex.
+    pub(crate) fn hex(self) -> String {
+        hex(self.hasher)
+    }
+}
+
+impl<R: Read> Read for Hashing<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.hasher.update(&buf[..n]);
+        Ok(n)
+    }
+}
+
+fn hex(hasher: Sha256) -> String {
+    hasher
         .finalize()
         .iter()
         .map(|b| format!("{b:02x}"))
-        .collect())
+        .collect()
+}
+
+/// The SHA-256 of bytes already read, lower-case hex.
+pub(crate) fn sha256_hex(bytes: &[u8]) -> String {
+    let mut hasher = Sha256::new();
+    hasher.update(bytes);
+    hex(hasher)
+}
+
+/// The SHA-256 of a file's bytes as lower-case hex, to record which data a model came from.
+pub fn sha256_file(path: &Path) -> Result<String, IoError> {
+    let file = std::fs::File::open(path).map_err(|e| IoError::open(path, e))?;
+    let mut reader = Hashing::new(file);
+    std::io::copy(&mut reader, &mut std::io::sink()).map_err(|e| IoError::open(path, e))?;
+    Ok(reader.hex())
 }

@@ -1,6 +1,7 @@
 //! Delimited text: comma, semicolon, tab or whitespace separated, as lab tools and
 //! spreadsheets export it, read leniently; CSV written so that floats read back bit for bit.
 
+use crate::atomic::Hashing;
 use crate::error::{IoError, RowKind};
 use crate::table::{Cell, Grid};
 use std::io::{BufRead, BufReader, Write};
@@ -18,10 +19,11 @@ const SAMPLE_LINES: usize = 20;
 
 /// Reads the non-empty, non-comment lines of a text file as a grid, streaming: only the
 /// cells are kept, not the text. Lines starting with `#` or `%` (MATLAB) are comments; a
-/// UTF-8 BOM and CRLF line ends are tolerated.
-pub(crate) fn read_grid(path: &Path) -> Result<Grid, IoError> {
+/// UTF-8 BOM and CRLF line ends are tolerated. Returns the grid and the SHA-256 of the
+/// file's bytes, hashed as they are read.
+pub(crate) fn read_grid(path: &Path) -> Result<(Grid, String), IoError> {
     let file = std::fs::File::open(path).map_err(|e| IoError::open(path, e))?;
-    let mut reader = BufReader::new(file);
+    let mut reader = BufReader::new(Hashing::new(file));
     let mut bytes = Vec::new();
     let mut number = 0;
     // The next data line with its number, or None at the end of the file.
@@ -66,7 +68,7 @@ pub(crate) fn read_grid(path: &Path) -> Result<Grid, IoError> {
     while let Some(line) = next_line()? {
         push(line);
     }
-    Ok(grid)
+    Ok((grid, reader.into_inner().hex()))
 }
 
 /// The separator that splits every sampled line into the same number (> 1) of fields,

@@ -36,9 +36,6 @@ fn extension(path: &Path) -> String {
 /// Reads a data set, choosing the format by extension: spreadsheets (.xlsx, also .xlsm,
 /// .xlsb, .xls, .ods), MATLAB level-5 .mat, and delimited text for anything else.
 pub fn read_dataset(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> {
-    // Hashed as it is read, so that a model's provenance names the content it was trained
-    // on without reading the file again.
-    let sha256 = sha256_file(path)?;
     let spreadsheet = matches!(
         extension(path).as_str(),
         "xlsx" | "xlsm" | "xlsb" | "xls" | "ods"
@@ -50,11 +47,18 @@ pub fn read_dataset(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> 
             reason: "the file is not a spreadsheet (.xlsx, .xlsm, .xlsb, .xls, .ods)",
         });
     }
-    let mut loaded = match extension(path).as_str() {
-        _ if spreadsheet => excel::read_grid(path, opts.sheet.as_deref())?.into_loaded(opts),
-        "mat" => mat::read(path, opts),
-        _ => delimited::read_grid(path)?.into_loaded(opts),
-    }?;
+    // Hashed as it is read (a spreadsheet's reader opens the file itself, so it alone is
+    // read a second time for its hash), so that a model's provenance names the content it
+    // was trained on without reading the file after training.
+    let (mut loaded, sha256) = if spreadsheet {
+        let loaded = excel::read_grid(path, opts.sheet.as_deref())?.into_loaded(opts)?;
+        (loaded, sha256_file(path)?)
+    } else if extension(path) == "mat" {
+        mat::read(path, opts)?
+    } else {
+        let (grid, sha256) = delimited::read_grid(path)?;
+        (grid.into_loaded(opts)?, sha256)
+    };
     loaded.dataset = loaded.dataset.with_source(Source {
         file: path.display().to_string(),
         sha256,

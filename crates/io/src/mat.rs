@@ -1,13 +1,15 @@
 //! MATLAB level-5 .mat files (`save -v7` and older), read with the matfile crate. Variables
 //! play the part of columns: each is a real numeric vector, chosen by name like a header.
 
+use crate::atomic::sha256_hex;
 use crate::error::{IoError, Place, RowKind};
 use crate::select::{channel, choose, finish, Heading, Loaded, Picked, ReadOptions, TimeData};
 use matfile::{Array, MatFile, NumericData};
 use std::path::Path;
 
-/// Reads the variables chosen by `opts` (by default `u*` inputs, `y*` outputs, time `t`).
-pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> {
+/// Reads the variables chosen by `opts` (by default `u*` inputs, `y*` outputs, time `t`);
+/// returns them and the SHA-256 of the file's bytes.
+pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<(Loaded, String), IoError> {
     let mat_err = |reason: String| IoError::Mat {
         file: path.to_path_buf(),
         reason,
@@ -70,7 +72,7 @@ pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> {
         outputs,
         notes: chosen.notes,
     };
-    finish(path, picked, opts)
+    Ok((finish(path, picked, opts)?, sha256_hex(&bytes)))
 }
 
 /// Walks the top-level elements, because the parser silently drops a truncated last one and

@@ -154,3 +154,13 @@ pub fn temp_files(dir: &Path) -> Vec<String> {
         .filter(|n| n.starts_with('.') && n.ends_with(".tmp"))
         .collect()
 }
+
+/// Writes `header` then `n` rows, row `i` from `row(i)` (its fields, comma-separated).
+pub fn write_rows(dir: &Path, name: &str, header: &str, n: usize, row: impl Fn(usize) -> String) {
+    let mut text = format!("{header}\n");
+    for i in 0..n {
+        text.push_str(&row(i));
+        text.push('\n');
+    }
+    std::fs::write(dir.join(name), text).unwrap();
+}

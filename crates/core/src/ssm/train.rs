@@ -271,7 +271,6 @@ impl NeuralSsSettings {
             .transpose()?;
         Ok(CheckedNeuralSs {
             settings: self.clone(),
-            n_inputs,
             topology,
             output_topology,
         })
@@ -282,7 +281,7 @@ impl NeuralSsSettings {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CheckedNeuralSs {
     settings: NeuralSsSettings,
-    n_inputs: usize,
+    /// `f(x, u)`: the states and inputs in, the states out.
     topology: Topology,
     output_topology: Option<Topology>,
 }
@@ -306,7 +305,7 @@ pub fn fit(
     observer: &mut Observer<'_>,
 ) -> Result<Trained<NeuralSs>> {
     let s = &checked.settings;
-    let nu = checked.n_inputs;
+    let nu = checked.topology.n_inputs() - s.states;
     check_records(data, validation, nu, 1)?;
     let first = s.encoder_lags.max(s.skip);
     if let Some(d) = data.iter().find(|d| d.len() <= first + s.states) {
