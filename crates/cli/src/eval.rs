@@ -51,28 +51,18 @@ pub fn run(args: &EvalArgs) -> Result<()> {
 
 /// What kind of failure `e` is, its whole message, and for a diverged simulation the sample.
 fn error_json(e: &anyhow::Error) -> serde_json::Value {
-    let kind = e
-        .chain()
-        .find_map(|c| {
-            if let Some(core) = c.downcast_ref::<CoreError>() {
-                Some(match core {
-                    CoreError::Numerical(_) => "numerical",
-                    CoreError::InvalidSetting { .. } => "setting",
-                    CoreError::InvalidData(_) => "data",
-                })
-            } else {
-                c.downcast_ref::<sysid_io::IoError>().map(|_| "file")
-            }
-        })
-        .unwrap_or("error");
-    let message = crate::message(e);
-    let sample = message
-        .split_once("diverged at sample ")
-        .and_then(|(_, rest)| rest.split(|c: char| !c.is_ascii_digit()).next())
-        .and_then(|n| n.parse::<usize>().ok());
-    let mut error = json!({ "kind": kind, "message": message });
-    if let Some(n) = sample {
-        error["sample"] = json!(n);
+    let core = e.chain().find_map(|c| c.downcast_ref::<CoreError>());
+    let kind = match core {
+        Some(CoreError::Diverged { .. }) => "diverged",
+        Some(CoreError::Numerical(_)) => "numerical",
+        Some(CoreError::InvalidSetting { .. }) => "setting",
+        Some(CoreError::InvalidData(_)) => "data",
+        None if e.chain().any(|c| c.is::<sysid_io::IoError>()) => "file",
+        None => "error",
+    };
+    let mut error = json!({ "kind": kind, "message": crate::message(e) });
+    if let Some(CoreError::Diverged { sample, .. }) = core {
+        error["sample"] = json!(sample);
     }
     error
 }
@@ -98,9 +88,22 @@ fn evaluate(args: &EvalArgs) -> Result<()> {
     }
     for record in args.data.load()? {
         let ds = &record.dataset;
-        let pred = model
-            .predict(&args.start.prepare(model, ds), mode, args.start.init)
-            .map_err(|e| anyhow::Error::new(e).context(record.path.display().to_string()))?;
+        let pred = match model.predict(&args.start.prepare(model, ds), mode, args.start.init) {
+            Ok(pred) => pred,
+            Err(e) => {
+                if let (CoreError::Diverged { sample, partial }, Some(path)) =
+                    (&e, &args.predictions)
+                {
+                    // What the model did before it left the bounds is the clue to why.
+                    write_predictions(path, ds, partial)?;
+                    eprintln!(
+                        "note: the predictions up to the divergence (samples 0..{sample}) are in {}",
+                        path.display()
+                    );
+                }
+                return Err(anyhow::Error::new(e).context(record.path.display().to_string()));
+            }
+        };
         let metrics = pred.metrics(ds);
         if let Some(path) = &args.predictions {
             write_predictions(path, ds, &pred)?;
@@ -127,8 +130,11 @@ fn evaluate(args: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
+/// Writes the record's columns beside the prediction's, over the samples the prediction has
+/// (all of them, or those before a divergence).
 fn write_predictions(path: &std::path::Path, ds: &Dataset, pred: &Prediction) -> Result<()> {
-    let t: Vec<f64> = (0..ds.len()).map(|n| n as f64 / ds.fs()).collect();
+    let rows = pred.outputs[0].len();
+    let t: Vec<f64> = (0..rows).map(|n| n as f64 / ds.fs()).collect();
     let hats: Vec<String> = ds
         .outputs()
         .iter()
@@ -139,7 +145,7 @@ fn write_predictions(path: &std::path::Path, ds: &Dataset, pred: &Prediction) ->
         ds.inputs()
             .iter()
             .chain(ds.outputs())
-            .map(|c| (c.name.as_str(), &c.data[..])),
+            .map(|c| (c.name.as_str(), &c.data[..rows])),
     );
     cols.extend(
         hats.iter()

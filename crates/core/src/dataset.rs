@@ -255,6 +255,21 @@ impl Dataset {
         }
         out
     }
+
+    /// The same data with the first `n` samples of every output moved by `sigmas` times that
+    /// output's standard deviation: a perturbed initial window.
+    pub(crate) fn offset_start(&self, n: usize, sigmas: f64) -> Dataset {
+        let mut out = self.clone();
+        let n = n.min(self.len());
+        for c in &mut out.outputs {
+            let len = c.data.len() as f64;
+            let mean = c.data.iter().sum::<f64>() / len;
+            let var = c.data.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / len;
+            let offset = sigmas * var.sqrt();
+            c.data[..n].iter_mut().for_each(|v| *v += offset);
+        }
+        out
+    }
 }
 
 /// Parses a half-open index range `START:END` (either side may be empty: `:END`, `START:`).

@@ -1,5 +1,6 @@
 //! The error type of the numerical core.
 
+use crate::prediction::Prediction;
 use thiserror::Error;
 
 /// Everything that can go wrong in the core: bad settings, bad data, numerical failure.
@@ -19,6 +20,16 @@ pub enum CoreError {
     /// A computation produced a non-finite value or failed to converge.
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// A simulation left the bounds of any region the model knows (non-finite, or far
+    /// outside the training range) at `sample`. `partial` holds the prediction up to that
+    /// sample (every channel `sample` long), so a caller can still show how it got there.
+    #[error("the simulation diverged at sample {sample}: its output or state left the bounds of the training range")]
+    Diverged {
+        /// The first sample that could not be predicted (an index into the record).
+        sample: usize,
+        /// The prediction over samples `0..sample`.
+        partial: Box<Prediction>,
+    },
 }
 
 impl CoreError {

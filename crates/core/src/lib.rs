@@ -27,6 +27,7 @@ pub mod rng;
 pub mod scaling;
 pub mod signal;
 pub mod ssm;
+pub mod stability;
 pub mod testsystem;
 pub mod train;
 pub mod validate;

@@ -59,6 +59,26 @@ impl Model {
         ds.rest_start(self.state_samples(init))
     }
 
+    /// The spectral radius of the model's linearised recursion along its free run over `ds`
+    /// (as [`Model::predict`] starts it), at every `stride`-th sample: `(sample, radius)`;
+    /// `None` for a network without output feedback, which has no recursion. See
+    /// [`crate::stability`].
+    pub(crate) fn recursion_moduli(
+        &self,
+        ds: &Dataset,
+        init: usize,
+        stride: usize,
+    ) -> Result<Option<Vec<(usize, f64)>>> {
+        Ok(Some(match self {
+            Model::Neural(m) => return m.recursion_moduli(ds, init, stride),
+            Model::Physics(m) => {
+                Hybrid::physics_only(*m.params(), Vec::new())?.recursion_moduli(ds, stride)
+            }
+            Model::Hybrid(m) => m.recursion_moduli(ds, stride),
+            Model::NeuralSs(m) => m.recursion_moduli(ds, init, stride),
+        }))
+    }
+
     /// Whether the model starts from rest and simulates at every horizon (an output-error
     /// model: the physics and hybrid models).
     pub fn starts_at_rest(&self) -> bool {

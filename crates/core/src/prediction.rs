@@ -88,6 +88,17 @@ impl Prediction {
         Prediction { outputs, first }
     }
 
+    /// The error of a simulation that could not predict `sample`: this prediction, cut there.
+    pub(crate) fn diverged_at(mut self, sample: usize) -> CoreError {
+        for ch in &mut self.outputs {
+            ch.truncate(sample);
+        }
+        CoreError::Diverged {
+            sample,
+            partial: Box::new(self),
+        }
+    }
+
     /// Metrics per output channel against the record `ds` it was made on, over the scored
     /// samples.
     pub fn metrics(&self, ds: &Dataset) -> Vec<Metrics> {

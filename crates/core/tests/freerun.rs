@@ -9,7 +9,7 @@ use sysid_core::narx::{Structure, StructureKind};
 use sysid_core::net::{forward, Activation, Topology};
 use sysid_core::optim::{self, Algorithm, Control, Damping, LeastSquares, LmSettings, StopRules};
 use sysid_core::rng::seeded;
-use sysid_core::{Dataset, Mode};
+use sysid_core::{CoreError, Dataset, Mode};
 
 fn structure() -> Structure {
     Structure::new(StructureKind::Narx, vec![0, 1], vec![1, 2], 1, 1).unwrap()
@@ -218,11 +218,22 @@ fn an_unstable_model_is_reported_as_diverged_never_as_nan() {
     )
     .unwrap();
     let ds = Dataset::siso("unstable", 1.0, vec![0.0; 100], vec![0.5; 100]).unwrap();
-    let e = model
-        .predict(&ds, Mode::FreeRun, 0)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("diverged"), "{e}");
+    let e = model.predict(&ds, Mode::FreeRun, 0).unwrap_err();
+    assert!(e.to_string().contains("diverged at sample 11"), "{e}");
+    // y(n) = 0.5 2^n leaves 1e3 times the training range at n = 11; what came before is kept.
+    let CoreError::Diverged { sample, partial } = e else {
+        panic!("not a divergence: {e}");
+    };
+    assert_eq!(sample, 11);
+    assert_eq!(partial.first, 1);
+    let expected: Vec<f64> = (0..11).map(|n| 0.5 * 2f64.powi(n)).collect();
+    assert_eq!(partial.outputs[0].len(), 11);
+    for (n, (got, want)) in partial.outputs[0].iter().zip(&expected).enumerate().skip(1) {
+        assert!(
+            (got - want).abs() < 1e-9 * want,
+            "sample {n}: {got} vs {want}"
+        );
+    }
     assert!(model.predict(&ds, Mode::OneStep, 0).is_ok());
     // In training, a diverging simulation is an infinite error, which LM rejects.
     let problem =

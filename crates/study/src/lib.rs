@@ -359,7 +359,7 @@ impl<'a> Lab<'a> {
         let ds = self.prepared(model, set, mode);
         match model.evaluate(&ds, mode, 0) {
             Ok(m) => Ok(Some(m[0]).filter(|m| m.mse.is_finite())),
-            Err(CoreError::Numerical(_)) => Ok(None),
+            Err(CoreError::Numerical(_) | CoreError::Diverged { .. }) => Ok(None),
             Err(e) => Err(e.into()),
         }
     }

@@ -343,19 +343,29 @@ impl Hybrid {
     /// scored, as for the physics model.
     pub fn predict(&self, ds: &Dataset, init: usize) -> Result<Prediction> {
         check_gimbal_record(ds, init)?;
-        let mut y = ssm::simulate(self, &self.spec.params, &SimRecord::of(ds), 0, ds.len())
-            .ok_or_else(|| {
-                CoreError::Numerical(format!(
-                    "the hybrid model's simulation of `{}` diverged",
-                    ds.name()
-                ))
-            })?
-            .remove(0);
-        y[..init].copy_from_slice(&ds.outputs()[0].data[..init]);
-        Ok(Prediction {
-            outputs: vec![y],
+        let simulated = ssm::simulate(self, &self.spec.params, &SimRecord::of(ds), 0, ds.len());
+        let (mut outputs, diverged) = match simulated {
+            Ok(y) => (y, None),
+            Err(d) => (d.outputs, Some(d.sample)),
+        };
+        let y = &mut outputs[0];
+        let measured = init.min(y.len());
+        y[..measured].copy_from_slice(&ds.outputs()[0].data[..measured]);
+        let prediction = Prediction {
+            outputs,
             first: init,
-        })
+        };
+        match diverged {
+            Some(sample) => Err(prediction.diverged_at(sample)),
+            None => Ok(prediction),
+        }
+    }
+
+    /// The spectral radius of the state Jacobian along the simulation from rest over `ds`,
+    /// at every `stride`-th sample. See [`crate::stability`].
+    pub(crate) fn recursion_moduli(&self, ds: &Dataset, stride: usize) -> Vec<(usize, f64)> {
+        let record = SimRecord::of(ds);
+        ssm::recursion_moduli(self, &self.spec.params, &record, (0, ds.len()), stride)
     }
 }
 

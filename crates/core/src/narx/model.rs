@@ -208,29 +208,32 @@ impl NeuralModel {
             ds.outputs().iter().map(|c| &c.data[..]),
             &self.output_scaling,
         );
-        let scaled = match mode {
-            Mode::OneStep => self.run(&u, &y, first, 1)?,
-            Mode::KStep(k) => self.run(&u, &y, first, k)?,
-            Mode::FreeRun => self.run(&u, &y, first, usize::MAX)?,
+        let horizon = match mode {
+            Mode::OneStep => 1,
+            Mode::KStep(k) => k,
+            Mode::FreeRun => usize::MAX,
         };
-        let predicted = scaled.iter().map(|ch| &ch[first..]);
-        Ok(Prediction::unscaled(
-            ds,
-            first,
-            predicted,
-            &self.output_scaling,
-        ))
+        let (scaled, diverged) = self.run(&u, &y, first, horizon);
+        let end = diverged.unwrap_or(ds.len());
+        let predicted = scaled.iter().map(|ch| &ch[first..end]);
+        let prediction = Prediction::unscaled(ds, first, predicted, &self.output_scaling);
+        match diverged {
+            Some(sample) => Err(prediction.diverged_at(sample)),
+            None => Ok(prediction),
+        }
     }
 
     /// Predicts each sample `n >= first` from the measured outputs up to `n - horizon` and
-    /// the model's own outputs after that (horizon 1: one-step; unbounded: free run).
+    /// the model's own outputs after that (horizon 1: one-step; unbounded: free run). Also
+    /// returns the first sample a simulation could not predict (it left [`DIVERGENCE_LIMIT`]);
+    /// the channels hold predictions up to it.
     fn run(
         &self,
         u: &[Vec<f64>],
         y: &[Vec<f64>],
         first: usize,
         horizon: usize,
-    ) -> Result<Vec<Vec<f64>>> {
+    ) -> (Vec<Vec<f64>>, Option<usize>) {
         let s = &self.structure;
         let len = u[0].len();
         let n_out = s.n_outputs();
@@ -247,7 +250,7 @@ impl NeuralModel {
                     ch[n] = acts[out_at + k];
                 }
             }
-            return Ok(out);
+            return (out, None);
         }
         if horizon >= len {
             // Free run: the record itself is the delay line.
@@ -255,10 +258,13 @@ impl NeuralModel {
                 s.regressor(u, &out, n, &mut reg);
                 net::forward(&self.topology, &self.params, &reg, &mut acts);
                 for (k, ch) in out.iter_mut().enumerate() {
-                    ch[n] = check_finite(acts[out_at + k], n)?;
+                    if !known(acts[out_at + k]) {
+                        return (out, Some(n));
+                    }
+                    ch[n] = acts[out_at + k];
                 }
             }
-            return Ok(out);
+            return (out, None);
         }
         // K steps: a local record holding measured history, then simulated values.
         let lag = s.max_lag();
@@ -275,14 +281,82 @@ impl NeuralModel {
                 s.regressor(&u_shift, &local, i, &mut reg);
                 net::forward(&self.topology, &self.params, &reg, &mut acts);
                 for (k, loc) in local.iter_mut().enumerate() {
-                    loc[i] = check_finite(acts[out_at + k], m)?;
+                    if !known(acts[out_at + k]) {
+                        return (out, Some(n));
+                    }
+                    loc[i] = acts[out_at + k];
                 }
             }
             for (k, ch) in out.iter_mut().enumerate() {
                 ch[n] = local[k][n - base];
             }
         }
-        Ok(out)
+        (out, None)
+    }
+
+    /// The spectral radius of the Jacobian of the free-run recursion (the delay line of the
+    /// fed-back outputs) along the free run over `ds` from `max(init, max_lag)`, at every
+    /// `stride`-th sample up to any divergence; `None` for a structure without output
+    /// feedback, which has no recursion. See [`crate::stability`].
+    pub(crate) fn recursion_moduli(
+        &self,
+        ds: &Dataset,
+        init: usize,
+        stride: usize,
+    ) -> Result<Option<Vec<(usize, f64)>>> {
+        let s = &self.structure;
+        let lags = s.output_lags();
+        let Some(&depth) = lags.last().filter(|_| s.kind().has_output_feedback()) else {
+            return Ok(None);
+        };
+        let first = init.max(s.max_lag());
+        self.check_data(ds, first)?;
+        let u = scale_all(ds.inputs().iter().map(|c| &c.data[..]), &self.input_scaling);
+        let y = scale_all(
+            ds.outputs().iter().map(|c| &c.data[..]),
+            &self.output_scaling,
+        );
+        let (out, diverged) = self.run(&u, &y, first, usize::MAX);
+        // The state z(n) = [y_c(n-1) .. y_c(n-depth)] per channel c; z(n+1) takes the new
+        // outputs on top and shifts the rest down.
+        let ny = s.n_outputs();
+        let dim = ny * depth;
+        let inputs_part = s.input_lags().len() * s.n_inputs();
+        let mut reg = vec![0.0; s.n_regressors()];
+        let mut acts = vec![0.0; self.topology.n_neurons()];
+        let mut delta = vec![0.0; self.topology.n_neurons()];
+        let mut row = vec![0.0; self.params.len()];
+        let mut dx = vec![0.0; s.n_regressors()];
+        let mut jac = vec![0.0; dim * dim];
+        let mut moduli = Vec::new();
+        for n in (first..diverged.unwrap_or(ds.len())).step_by(stride) {
+            s.regressor(&u, &out, n, &mut reg);
+            net::forward(&self.topology, &self.params, &reg, &mut acts);
+            jac.fill(0.0);
+            for k in 0..ny {
+                net::output_gradient(
+                    &self.topology,
+                    &self.params,
+                    &reg,
+                    &acts,
+                    k,
+                    &mut delta,
+                    &mut row,
+                );
+                net::input_gradient(&self.topology, &self.params, &delta, &mut dx);
+                let new_row = &mut jac[k * depth * dim..(k * depth + 1) * dim];
+                for c in 0..ny {
+                    for (j, &lag) in lags.iter().enumerate() {
+                        new_row[c * depth + lag - 1] = dx[inputs_part + c * lags.len() + j];
+                    }
+                }
+                for l in 1..depth {
+                    jac[(k * depth + l) * dim + k * depth + l - 1] = 1.0;
+                }
+            }
+            moduli.push((n, crate::stability::spectral_radius(dim, &jac)));
+        }
+        Ok(Some(moduli))
     }
 
     /// Metrics per output channel over the scored samples (from `max(init, max_lag)`).
@@ -291,12 +365,7 @@ impl NeuralModel {
     }
 }
 
-fn check_finite(v: f64, n: usize) -> Result<f64> {
-    if v.is_finite() && v.abs() < DIVERGENCE_LIMIT {
-        Ok(v)
-    } else {
-        Err(CoreError::Numerical(format!(
-            "the simulation diverged at sample {n}: the output left {DIVERGENCE_LIMIT} times the training range"
-        )))
-    }
+/// Whether a simulated (scaled) output is still inside the region the model knows.
+fn known(v: f64) -> bool {
+    v.is_finite() && v.abs() < DIVERGENCE_LIMIT
 }

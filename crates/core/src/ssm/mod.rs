@@ -144,26 +144,42 @@ struct Window {
     end: usize,
 }
 
+/// A simulation that left [`DIVERGED`]: the first sample it could not predict, and the
+/// outputs before it (one vector per channel, from the simulation's start).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diverged {
+    /// The first sample (an index into the record) whose output could not be computed.
+    pub sample: usize,
+    /// The outputs at samples `start..sample`.
+    pub outputs: Vec<Vec<f64>>,
+}
+
 /// Simulates `model` over `u` from the state it takes at `start`, returning the outputs at
-/// samples `start..end` (one vector per channel), or `None` where the simulation diverges.
+/// samples `start..end` (one vector per channel), or where the simulation diverged.
 pub fn simulate<M: StateModel>(
     model: &M,
     params: &[f64],
     record: &SimRecord,
     start: usize,
     end: usize,
-) -> Option<Vec<Vec<f64>>> {
+) -> std::result::Result<Vec<Vec<f64>>, Diverged> {
     let mut out = vec![Vec::with_capacity(end - start); model.n_outputs()];
-    run(model, params, record, start, end, |_, y| {
+    match run(model, params, record, start, end, |_, y| {
         for (ch, v) in out.iter_mut().zip(y) {
             ch.push(*v);
         }
-    })?;
-    Some(out)
+    }) {
+        Ok(()) => Ok(out),
+        Err(sample) => Err(Diverged {
+            sample,
+            outputs: out,
+        }),
+    }
 }
 
 /// Simulates `model` over samples `start..end` of `record` without sensitivities, showing
-/// each sample's index and outputs to `visit`; `None` where the simulation diverges.
+/// each sample's index and outputs to `visit`; on divergence, the first sample it could not
+/// reach (`start` where the parameters are unphysical).
 fn run<M: StateModel>(
     model: &M,
     params: &[f64],
@@ -171,8 +187,8 @@ fn run<M: StateModel>(
     start: usize,
     end: usize,
     mut visit: impl FnMut(usize, &[f64]),
-) -> Option<()> {
-    let setup = model.setup(params, record.fs, false)?;
+) -> std::result::Result<(), usize> {
+    let setup = model.setup(params, record.fs, false).ok_or(start)?;
     let mut x = vec![0.0; model.n_states()];
     let mut next = vec![0.0; model.n_states()];
     let mut u = vec![0.0; model.n_inputs()];
@@ -185,11 +201,51 @@ fn run<M: StateModel>(
         gather(&record.u, n, &mut u);
         model.step(&setup, params, &x, &u, &mut next, None, &mut scratch);
         if !bounded(&next) {
-            return None;
+            return Err(n + 1);
         }
         std::mem::swap(&mut x, &mut next);
     }
-    Some(())
+    Ok(())
+}
+
+/// The spectral radius of the state Jacobian `F_x` along the free run of `model` from
+/// `start`, at every `stride`-th sample: `(sample, radius)` pairs, the evidence of
+/// [`crate::stability`]; up to the divergence where the simulation diverges, none where the
+/// parameters are unphysical.
+pub(crate) fn recursion_moduli<M: StateModel>(
+    model: &M,
+    params: &[f64],
+    record: &SimRecord,
+    (start, end): (usize, usize),
+    stride: usize,
+) -> Vec<(usize, f64)> {
+    let Some(setup) = model.setup(params, record.fs, true) else {
+        return Vec::new();
+    };
+    let nx = model.n_states();
+    let mut x = vec![0.0; nx];
+    let mut next = vec![0.0; nx];
+    let mut u = vec![0.0; model.n_inputs()];
+    let mut y = vec![0.0; model.n_outputs()];
+    let (mut fx, mut fp) = (vec![0.0; nx * nx], vec![0.0; nx * model.n_params()]);
+    let mut scratch = Scratch::default();
+    let mut moduli = Vec::with_capacity((end - start) / stride + 1);
+    model.initial(&setup, params, &record.u, &record.y, start, &mut x, None);
+    for n in start..end {
+        model.output(params, &x, &mut y, None, &mut scratch);
+        gather(&record.u, n, &mut u);
+        let linearise = (n - start) % stride == 0;
+        let jac = linearise.then_some((&mut fx[..], &mut fp[..]));
+        model.step(&setup, params, &x, &u, &mut next, jac, &mut scratch);
+        if linearise {
+            moduli.push((n, crate::stability::spectral_radius(nx, &fx)));
+        }
+        if !bounded(&next) {
+            break;
+        }
+        std::mem::swap(&mut x, &mut next);
+    }
+    moduli
 }
 
 /// Whether a simulated state is still finite and inside [`DIVERGED`].
@@ -284,7 +340,8 @@ impl<'a, M: StateModel> Simulation<'a, M> {
                         sse += e * e;
                     }
                 }
-            })?;
+            })
+            .ok()?;
             return sse.is_finite().then_some((sse, Vec::new(), Vec::new()));
         }
         let setup = m.setup(params, record.fs, true)?;

@@ -353,36 +353,50 @@ impl NeuralSs {
             )));
         }
         let record = self.scaled(ds);
-        let diverged = || {
-            CoreError::Numerical(format!(
-                "the neural state-space simulation of `{}` diverged",
-                ds.name()
-            ))
-        };
-        let scaled = match mode {
-            Mode::FreeRun => super::simulate(self, &self.spec.params, &record, first, ds.len())
-                .ok_or_else(diverged)?,
+        let (scaled, diverged) = match mode {
+            Mode::FreeRun => {
+                match super::simulate(self, &self.spec.params, &record, first, ds.len()) {
+                    Ok(out) => (out, None),
+                    Err(d) => (d.outputs, Some(d.sample)),
+                }
+            }
             Mode::OneStep | Mode::KStep(_) => {
                 let k = if let Mode::KStep(k) = mode { k } else { 1 };
                 let mut out = vec![Vec::with_capacity(ds.len() - first); l.ny];
+                let mut diverged = None;
                 for n in first..ds.len() {
                     let origin = (n + 1).saturating_sub(k).max(first);
-                    let sim = super::simulate(self, &self.spec.params, &record, origin, n + 1)
-                        .ok_or_else(diverged)?;
+                    let Ok(sim) = super::simulate(self, &self.spec.params, &record, origin, n + 1)
+                    else {
+                        diverged = Some(n);
+                        break;
+                    };
                     for (o, s) in out.iter_mut().zip(sim) {
                         o.push(s[n - origin]);
                     }
                 }
-                out
+                (out, diverged)
             }
         };
         let predicted = scaled.iter().map(|ch| &ch[..]);
-        Ok(Prediction::unscaled(
-            ds,
-            first,
-            predicted,
-            &self.spec.output_scaling,
-        ))
+        let prediction = Prediction::unscaled(ds, first, predicted, &self.spec.output_scaling);
+        match diverged {
+            Some(sample) => Err(prediction.diverged_at(sample)),
+            None => Ok(prediction),
+        }
+    }
+
+    /// The spectral radius of the state Jacobian along the free run over `ds` from
+    /// `max(init, lags)`, at every `stride`-th sample. See [`crate::stability`].
+    pub(crate) fn recursion_moduli(
+        &self,
+        ds: &Dataset,
+        init: usize,
+        stride: usize,
+    ) -> Vec<(usize, f64)> {
+        let first = init.max(self.layout.lags).min(ds.len());
+        let record = self.scaled(ds);
+        super::recursion_moduli(self, &self.spec.params, &record, (first, ds.len()), stride)
     }
 }
 
