@@ -1,17 +1,19 @@
 //! `gimbal-sysid train`: one flow for every structure, through the core's one door
 //! ([`sysid_core::train::fit`]).
 
-use crate::data_args::{check_output_path, Record};
+use crate::data_args::{check_output_path, Record, StartArgs};
 use crate::eval::print_metrics;
 use crate::progress::TrainBar;
 use crate::train_args::{Structure, TrainArgs};
+use crate::validate::print_stability;
 use anyhow::Result;
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use sysid_core::narx::TrainMode;
 use sysid_core::optim::{Phase, StopReason, TrialReport};
+use sysid_core::stability;
 use sysid_core::train::{self, Settings};
-use sysid_core::{CoreError, Dataset, Mode, Model};
+use sysid_core::{CoreError, Dataset, Model};
 use sysid_io::ModelFile;
 
 pub fn run(args: &TrainArgs) -> Result<()> {
@@ -29,7 +31,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     // State models see their records as eval will: at rest over the initialisation window
     // when asked (the networks' trainer applies --rest-start itself, to its simulations).
     let state_model = !matches!(args.structure, Structure::Network(_));
-    let init = if state_model { args.state.init } else { 0 };
+    let init = args.init;
     let at_rest = args.rest_start && state_model;
     fn prepare(r: &Record, at_rest: bool, init: usize) -> Cow<'_, Dataset> {
         if at_rest {
@@ -96,20 +98,20 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     );
     let model = &outcome.model;
     let mode = model.default_mode();
-    for (r, ds) in records.iter().zip(&data) {
-        // Scored as training simulated it: from rest when asked.
-        let rested;
-        let ds = if args.rest_start && !state_model && mode == Mode::FreeRun {
-            rested = model.at_rest(ds, 0);
-            &rested
-        } else {
-            ds
-        };
+    // Scored as eval scores it, with the same initial window and rest rule.
+    let start = StartArgs {
+        init,
+        rest_start: args.rest_start,
+    };
+    for r in &records {
+        let ds = start.prepare(model, &r.dataset);
         let what = format!("training data {}", r.path.display());
-        match model.evaluate(ds, mode, init) {
-            Ok(m) => print_metrics(&what, mode, ds, &m),
+        match model.evaluate(&ds, mode, init) {
+            Ok(m) => print_metrics(&what, mode, &ds, &m),
             Err(e) => outln!("{mode} on {what}: {e}"),
         }
+        let stability = stability::assess(model, &r.dataset, init, args.rest_start)?;
+        print_stability(&what, &stability, false);
     }
     if let Model::Hybrid(h) = model {
         let p = h.physics();

@@ -269,10 +269,6 @@ pub struct StateArgs {
     /// canonical form).
     #[arg(long, value_enum, default_value = "subspace")]
     pub linear_start: LinearStartArg,
-    /// neural-ss: samples at each record's start that are not scored (the initialisation
-    /// window); the encoder reads them.
-    #[arg(long, default_value_t = 0, value_name = "SAMPLES")]
-    pub init: usize,
 }
 
 /// A physical parameter of `--free`, or `none`.
@@ -347,6 +343,12 @@ pub struct TrainArgs {
     /// a lightly damped model would ring with. Use the same flag in eval.
     #[arg(long)]
     pub rest_start: bool,
+    /// Initialisation window (samples) at each record's start: its measured outputs set the
+    /// model's state and it is not scored, in the closing figures and the stability verdict
+    /// as in `eval --init` (the model's longest lag is always used this way); neural-ss also
+    /// trains with it (its encoder reads the window).
+    #[arg(long, default_value_t = 0, value_name = "SAMPLES")]
+    pub init: usize,
     #[command(flatten)]
     pub stop: StopArgs,
     /// Validation data for early stopping: a file (read with the same column flags) or a
@@ -514,7 +516,7 @@ impl TrainArgs {
                 hidden,
                 output_hidden: state.output_hidden.clone(),
                 horizons: self.horizons.clone(),
-                skip: state.init,
+                skip: self.init,
                 linear_start: match state.linear_start {
                     LinearStartArg::Subspace => LinearStartKind::Subspace,
                     LinearStartArg::Oe => LinearStartKind::OutputError,

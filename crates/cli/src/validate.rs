@@ -5,8 +5,9 @@ use anyhow::{anyhow, Result};
 use clap::Args;
 use serde_json::{json, Value};
 use std::path::PathBuf;
-use sysid_core::validate::{self, ResidualTests};
-use sysid_core::{CoreError, Dataset, Metrics, Mode, Model};
+use sysid_core::stability::{self, Stability};
+use sysid_core::validate::{self, HorizonScores, ResidualTests};
+use sysid_core::{CoreError, Dataset, Mode, Model};
 use sysid_io::ModelFile;
 
 #[derive(Args, Debug)]
@@ -42,7 +43,7 @@ pub struct ValidateArgs {
     #[command(flatten)]
     pub start: StartArgs,
     /// Print one JSON object per data file (keys data, mode, whiteness_pass,
-    /// independence_pass, residual_tests, kstep).
+    /// independence_pass, residual_tests, kstep, stability).
     #[arg(long)]
     pub json: bool,
 }
@@ -66,26 +67,45 @@ pub fn run(args: &ValidateArgs) -> Result<()> {
         let what = record.path.display().to_string();
         let at = |e: CoreError| anyhow!("{what}: {e}");
         let started = args.start.prepare(model, ds);
-        let (first, residuals) =
-            validate::residuals(model, &started, mode, args.start.init).map_err(at)?;
-        let mut tests = Vec::new();
-        for (output, e) in ds.outputs().iter().zip(&residuals) {
-            for input in ds.inputs() {
-                tests.push(Test {
-                    output: &output.name,
-                    input: &input.name,
-                    result: validate::residual_tests(e, &input.data[first..], args.lags)
-                        .map_err(at)?,
-                });
+        // A run that diverges leaves no residuals to test; the rest still reports.
+        let (tests, diverged) = match validate::residuals(model, &started, mode, args.start.init) {
+            Ok((first, residuals)) => {
+                let mut tests = Vec::new();
+                for (output, e) in ds.outputs().iter().zip(&residuals) {
+                    for input in ds.inputs() {
+                        tests.push(Test {
+                            output: &output.name,
+                            input: &input.name,
+                            result: validate::residual_tests(e, &input.data[first..], args.lags)
+                                .map_err(at)?,
+                        });
+                    }
+                }
+                (tests, None)
             }
-        }
+            Err(CoreError::Diverged { sample, .. }) => (Vec::new(), Some(sample)),
+            Err(e) => return Err(at(e)),
+        };
         let curve =
             validate::kstep_curve(model, &started, &args.horizons, args.start.init).map_err(at)?;
+        let stability =
+            stability::assess(model, ds, args.start.init, args.start.rest_start).map_err(at)?;
         if args.json {
-            outln!("{}", to_json(&what, mode, ds, &tests, &curve));
+            let mut v = to_json(&what, mode, ds, &tests, &curve);
+            if let Some(n) = diverged {
+                v["residuals_diverged_at"] = json!(n);
+            }
+            v["stability"] = json!(stability);
+            outln!("{v}");
         } else {
-            print_tests(&what, mode, &tests);
+            match diverged {
+                Some(n) => outln!(
+                    "residual tests of the {mode} residuals on {what}: none, the run diverged at sample {n}"
+                ),
+                None => print_tests(&what, mode, &tests),
+            }
             print_curve(&what, model, ds, &curve);
+            print_stability(&what, &stability, true);
         }
     }
     Ok(())
@@ -167,13 +187,16 @@ fn horizon(mode: Mode) -> String {
     }
 }
 
-/// The k-step table per output.
-fn print_curve(what: &str, model: &Model, ds: &Dataset, curve: &[(Mode, Vec<Metrics>)]) {
+/// The k-step table per output; a horizon whose simulation diverged says where.
+fn print_curve(what: &str, model: &Model, ds: &Dataset, curve: &[(Mode, HorizonScores)]) {
     for (i, ch) in ds.outputs().iter().enumerate() {
+        let scored = curve
+            .iter()
+            .find_map(|(_, m)| m.as_ref().ok())
+            .map_or("no".into(), |m| m[i].samples.to_string());
         outln!(
-            "k-step-ahead prediction on {what}, output {} ({} scored samples){}:",
+            "k-step-ahead prediction on {what}, output {} ({scored} scored samples){}:",
             ch.name,
-            curve[0].1[i].samples,
             if model.starts_at_rest() {
                 " (a model that starts from rest simulates at every horizon)"
             } else {
@@ -188,16 +211,21 @@ fn print_curve(what: &str, model: &Model, ds: &Dataset, curve: &[(Mode, Vec<Metr
             "R2 (thesis)",
             "fit %"
         );
-        for (mode, metrics) in curve {
-            let m = &metrics[i];
-            outln!(
-                "  {:>9} {:>14.6e} {:>14.6e} {:>12.6} {:>9.3}",
-                horizon(*mode),
-                m.mse,
-                m.rmse,
-                m.r2,
-                m.fit_pct
-            );
+        for (mode, scores) in curve {
+            match scores {
+                Ok(metrics) => {
+                    let m = &metrics[i];
+                    outln!(
+                        "  {:>9} {:>14.6e} {:>14.6e} {:>12.6} {:>9.3}",
+                        horizon(*mode),
+                        m.mse,
+                        m.rmse,
+                        m.r2,
+                        m.fit_pct
+                    );
+                }
+                Err(n) => outln!("  {:>9} diverged at sample {n}", horizon(*mode)),
+            }
         }
     }
 }
@@ -207,7 +235,7 @@ fn to_json(
     mode: Mode,
     ds: &Dataset,
     tests: &[Test],
-    curve: &[(Mode, Vec<Metrics>)],
+    curve: &[(Mode, HorizonScores)],
 ) -> Value {
     let residual_tests: Vec<Value> = tests
         .iter()
@@ -220,9 +248,12 @@ fn to_json(
         .collect();
     let kstep: Vec<Value> = curve
         .iter()
-        .flat_map(|(m, metrics)| {
-            ds.outputs().iter().zip(metrics).map(move |(ch, met)| {
-                let mut v = json!(met);
+        .flat_map(|(m, scores)| {
+            ds.outputs().iter().enumerate().map(move |(i, ch)| {
+                let mut v = match scores {
+                    Ok(metrics) => json!(metrics[i]),
+                    Err(n) => json!({ "diverged_at": n }),
+                };
                 v["mode"] = json!(m.to_string());
                 v["k"] = match m {
                     Mode::OneStep => json!(1),
@@ -237,9 +268,68 @@ fn to_json(
     json!({
         "data": what,
         "mode": mode.to_string(),
-        "whiteness_pass": tests.iter().all(|t| t.result.whiteness_pass),
-        "independence_pass": tests.iter().all(|t| t.result.independence_pass),
+        // No residuals (a diverged run) pass no test.
+        "whiteness_pass": !tests.is_empty() && tests.iter().all(|t| t.result.whiteness_pass),
+        "independence_pass": !tests.is_empty() && tests.iter().all(|t| t.result.independence_pass),
         "residual_tests": residual_tests,
         "kstep": kstep,
     })
+}
+
+/// The stability verdict of the free run on `what`, with the reasons in words; `evidence`
+/// adds the numbers behind it (each start, the linearised recursion, each test response).
+pub(crate) fn print_stability(what: &str, s: &Stability, evidence: bool) {
+    outln!(
+        "stability of the free run on {what}: {} ({})",
+        s.verdict,
+        s.reasons.join("; ")
+    );
+    if !evidence {
+        return;
+    }
+    match &s.starts {
+        Some(starts) => {
+            outln!(
+                "  free runs from nearby starts, scored from sample {}:",
+                starts.scored_from
+            );
+            for r in &starts.runs {
+                let how = if r.perturbation == 0.0 {
+                    format!("window shifted by {} samples", r.shift)
+                } else {
+                    format!("initial outputs {:+.0} % of a std", 100.0 * r.perturbation)
+                };
+                let result = match (r.fit_pct, r.diverged_at) {
+                    (Some(fit), _) => format!("fit {fit:.3} %"),
+                    (None, Some(n)) => format!("diverged at sample {n}"),
+                    (None, None) => "no figure".into(),
+                };
+                outln!("    {how:<34} {result}");
+            }
+        }
+        None => outln!("  it starts from rest: no initial outputs to shift or perturb"),
+    }
+    match &s.linearised {
+        Some(l) => outln!(
+            "  linearised recursion, every {} samples ({} points): largest modulus {:.6} at sample {}, median {:.6}, above 1 on {:.1} %",
+            l.stride,
+            l.evaluated,
+            l.max_modulus,
+            l.at_sample,
+            l.median_modulus,
+            100.0 * l.share_above_one
+        ),
+        None => outln!("  no output feedback: no recursion to linearise"),
+    }
+    for r in &s.responses {
+        let result = match r.diverged_at {
+            Some(n) => format!("diverged at sample {n}"),
+            None => format!(
+                "peak {:.3} half-spans of the measured output{}",
+                r.peak,
+                if r.bounded { "" } else { " (unbounded)" }
+            ),
+        };
+        outln!("  response to {:<20} {result}", r.input);
+    }
 }

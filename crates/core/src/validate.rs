@@ -188,16 +188,21 @@ pub fn residuals(
     Ok((pred.first, pred.residuals(ds)))
 }
 
+/// One horizon of [`kstep_curve`]: metrics per output, or the sample where the prediction's
+/// simulation diverged.
+pub type HorizonScores = std::result::Result<Vec<Metrics>, usize>;
+
 /// Metrics per output for each horizon in `ks`, from one step up to the free-run limit: the
 /// entries are k = 1 (added when absent) and every other k in increasing order, as
 /// [`Mode::OneStep`] and [`Mode::KStep`], then [`Mode::FreeRun`]. A horizon at least as long
-/// as the record equals free run.
+/// as the record equals free run. A horizon whose simulation diverges is reported as such,
+/// so the shorter ones still tell how far the model can be trusted.
 pub fn kstep_curve(
     model: &Model,
     ds: &Dataset,
     ks: &[usize],
     init: usize,
-) -> Result<Vec<(Mode, Vec<Metrics>)>> {
+) -> Result<Vec<(Mode, HorizonScores)>> {
     if ks.contains(&0) {
         return Err(CoreError::setting(
             "horizons",
@@ -217,7 +222,11 @@ pub fn kstep_curve(
             }
         })
         .chain([Mode::FreeRun])
-        .map(|mode| Ok((mode, model.evaluate(ds, mode, init)?)))
+        .map(|mode| match model.evaluate(ds, mode, init) {
+            Ok(m) => Ok((mode, Ok(m))),
+            Err(CoreError::Diverged { sample, .. }) => Ok((mode, Err(sample))),
+            Err(e) => Err(e),
+        })
         .collect()
 }
 

@@ -138,13 +138,15 @@ fn kstep_curve_runs_from_one_step_to_free_run() {
             Mode::FreeRun
         ]
     );
-    assert_eq!(curve[0].1, model.evaluate(&ds, Mode::OneStep, 3).unwrap());
-    assert_eq!(curve[2].1, model.evaluate(&ds, Mode::KStep(5), 3).unwrap());
+    let scores = |i: usize| curve[i].1.clone().unwrap();
+    assert_eq!(scores(0), model.evaluate(&ds, Mode::OneStep, 3).unwrap());
+    assert_eq!(scores(2), model.evaluate(&ds, Mode::KStep(5), 3).unwrap());
     assert_eq!(
-        curve[3].1, curve[4].1,
+        scores(3),
+        scores(4),
         "a horizon past the record is free run"
     );
-    assert!(curve[0].1[0].mse <= curve[4].1[0].mse);
+    assert!(scores(0)[0].mse <= scores(4)[0].mse);
     assert_eq!(
         kstep_curve(&model, &ds, &[], 0).unwrap().len(),
         2,
