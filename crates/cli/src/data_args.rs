@@ -29,7 +29,7 @@ pub struct DataArgs {
     pub time: Option<String>,
     /// Sample rate (Hz) when the file has no time column (default 2500 Hz, the thesis's rate,
     /// with a note); checked against the time column when both exist.
-    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true, value_parser = hertz)]
     pub fs: Option<f64>,
     /// Samples to use, 0-based half-open START:END (either side may be empty), e.g.
     /// 40650:105712.
@@ -138,6 +138,14 @@ pub fn check_output_path(path: &Path, inputs: &[&Path]) -> Result<()> {
         dir.display()
     );
     Ok(())
+}
+
+/// A rate or frequency flag (`--fs`, `--max-freq`): a positive, finite number of Hz.
+pub fn hertz(text: &str) -> std::result::Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(fs) if fs.is_finite() && fs > 0.0 => Ok(fs),
+        _ => Err("must be a positive, finite number of Hz".into()),
+    }
 }
 
 /// How a saved model starts on a record, for `eval` and `validate`.

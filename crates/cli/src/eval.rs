@@ -86,6 +86,9 @@ fn evaluate(args: &EvalArgs) -> Result<()> {
             check_output_path(path, &inputs)?;
         }
     }
+    if let Some(path) = &args.predictions {
+        sysid_io::check_table_path(path)?;
+    }
     for record in args.data.load()? {
         let ds = &record.dataset;
         let pred = match model.predict(&args.start.prepare(model, ds), mode, args.start.init) {

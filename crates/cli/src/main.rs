@@ -33,7 +33,7 @@ mod train;
 mod train_args;
 mod validate;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -82,7 +82,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", message(&e));
+            eprintln!("error: {}", message(&with_flag(e)));
             ExitCode::FAILURE
         }
     }
@@ -104,4 +104,45 @@ pub(crate) fn message(e: &anyhow::Error) -> String {
         msg.push_str(&text);
     }
     msg
+}
+
+/// A refused setting that is a flag of the command run, led by the flag and the value the
+/// user gave (`--goal -1: invalid setting `goal`: ...`), so the message points at what to
+/// change. Left as it is when the message already names the flag.
+fn with_flag(e: anyhow::Error) -> anyhow::Error {
+    let setting = e.chain().find_map(|c| match c.downcast_ref() {
+        Some(sysid_core::CoreError::InvalidSetting { field, .. }) => Some(field.clone()),
+        _ => None,
+    });
+    let Some(field) = setting else { return e };
+    let flag = format!("--{field}");
+    if message(&e).starts_with(&flag) {
+        return e;
+    }
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    // The subcommand run: follow the arguments that name one.
+    let mut command = Cli::command();
+    for a in &args {
+        match command.find_subcommand(a) {
+            Some(sub) => command = sub.clone(),
+            None => break,
+        }
+    }
+    if !command
+        .get_arguments()
+        .any(|a| a.get_long() == Some(&field))
+    {
+        return e;
+    }
+    let given = args.iter().enumerate().find_map(|(i, a)| {
+        if *a == flag {
+            args.get(i + 1).cloned()
+        } else {
+            a.strip_prefix(&format!("{flag}=")).map(str::to_string)
+        }
+    });
+    match given {
+        Some(value) => e.context(format!("{flag} {value}")),
+        None => e.context(flag),
+    }
 }

@@ -44,7 +44,7 @@ pub struct FitArgs {
 pub fn run(args: &FitArgs) -> Result<()> {
     let inputs: Vec<&std::path::Path> = args.data.data.iter().map(|p| p.as_path()).collect();
     check_output_path(&args.output, &inputs)?;
-    let mut start = start_params(&args.start)?;
+    let mut start = start_params("--start", &args.start)?;
     if let Some(ks) = args.spring {
         start.spring = ks;
     }

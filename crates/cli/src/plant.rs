@@ -38,7 +38,7 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Sample rate (Hz) the input must have; default: the plant file's sample_rate.
-    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true, value_parser = crate::data_args::hertz)]
     pub fs: Option<f64>,
     /// Output file: .csv or .xlsx.
     #[arg(short, long, value_name = "FILE")]
@@ -81,6 +81,7 @@ pub fn run(args: &PlantArgs) -> Result<()> {
 
 fn run_simulate(a: &SimulateArgs) -> Result<()> {
     check_output_path(&a.output, &[&a.input])?;
+    sysid_io::check_table_path(&a.output)?;
     let params = a.plant.params()?;
     let fs = a.fs.unwrap_or(params.sample_rate);
     let col = ColumnSel::parse(&a.column);

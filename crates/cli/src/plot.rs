@@ -104,7 +104,7 @@ pub struct BodeArgs {
     pub segment: Option<usize>,
     /// Highest frequency drawn (Hz), e.g. the top of the band the input excites; default the
     /// Nyquist rate.
-    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true, value_parser = crate::data_args::hertz)]
     pub max_freq: Option<f64>,
     #[command(flatten)]
     pub start: StartArgs,

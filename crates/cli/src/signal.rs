@@ -14,7 +14,7 @@ pub struct SignalArgs {
     /// step or prbs.
     pub kind: String,
     /// Sample rate (Hz).
-    #[arg(long, default_value_t = 2500.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 2500.0, allow_negative_numbers = true, value_parser = crate::data_args::hertz)]
     pub fs: f64,
     /// Seed of the random kinds (and random multisine phases).
     #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
@@ -139,6 +139,16 @@ impl SignalArgs {
         put("periods", self.periods.map(|v| json!(v)));
         put("low", self.low.map(|v| json!(v)));
         put("high", self.high.map(|v| json!(v)));
+        // JSON has no NaN or infinity (they would become null): refuse them here, by flag.
+        for (k, v) in &o {
+            let numbers = v.as_array().map_or(std::slice::from_ref(v), Vec::as_slice);
+            if numbers.iter().any(Value::is_null) {
+                bail!(
+                    "--{}: not a finite number (NaN and infinity are refused)",
+                    k.replace('_', "-")
+                );
+            }
+        }
         if let Some(text) = &self.segments {
             o.push(("segments", parse_segments(text)?));
         }
@@ -269,11 +279,11 @@ fn parse_segments(text: &str) -> Result<Value> {
             let parts: Vec<&str> = s.split(':').collect();
             let nums = parts
                 .iter()
-                .map(|p| p.trim().parse::<f64>())
-                .collect::<Result<Vec<_>, _>>();
+                .map(|p| p.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
+                .collect::<Option<Vec<_>>>();
             match (parts.len(), nums) {
-                (3, Ok(n)) => Ok(json!({"duration": n[0], "min": n[1], "max": n[2]})),
-                _ => bail!("--segments: `{s}` is not DURATION:MIN:MAX"),
+                (3, Some(n)) => Ok(json!({"duration": n[0], "min": n[1], "max": n[2]})),
+                _ => bail!("--segments: `{s}` is not DURATION:MIN:MAX (three finite numbers)"),
             }
         })
         .collect::<Result<Vec<_>>>()?;
@@ -289,6 +299,7 @@ pub fn run(args: &SignalArgs) -> Result<()> {
         );
     }
     check_output_path(&args.output, &[])?;
+    sysid_io::check_table_path(&args.output)?;
     let spec = args.spec()?;
     let u = spec.generate(args.fs, args.seed)?;
     let t: Vec<f64> = (0..u.len()).map(|n| n as f64 / args.fs).collect();

@@ -108,11 +108,7 @@ pub fn run(args: &StudyArgs) -> Result<()> {
         rest_start: args.rest_start,
         out: args.out.clone(),
     };
-    let (trials, epochs) = if args.quick {
-        (1, 10)
-    } else {
-        (args.trials, args.epochs)
-    };
+    let (trials, epochs) = options.effort()?;
     eprintln!(
         "study: {trials} trials, {epochs} epochs, report in {}",
         args.out.display()

@@ -13,7 +13,7 @@ use sysid_core::narx::TrainMode;
 use sysid_core::optim::{Phase, StopReason, TrialReport};
 use sysid_core::stability;
 use sysid_core::train::{self, Settings};
-use sysid_core::{CoreError, Dataset, Model};
+use sysid_core::{Dataset, Model};
 use sysid_io::ModelFile;
 
 pub fn run(args: &TrainArgs) -> Result<()> {
@@ -25,9 +25,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let records = args.data.load()?;
     let validation = args.load_validation()?;
     let first = &records[0].dataset;
-    let checked = settings
-        .check(first.n_inputs(), first.n_outputs())
-        .map_err(name_the_flag)?;
+    let checked = settings.check(first.n_inputs(), first.n_outputs())?;
     // State models see their records as eval will: at rest over the initialisation window
     // when asked (the networks' trainer applies --rest-start itself, to its simulations).
     let state_model = !matches!(args.structure, Structure::Network(_));
@@ -125,18 +123,6 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     ModelFile::new(outcome.model, Some(outcome.provenance)).save(&args.output)?;
     outln!("model written to {}", args.output.display());
     Ok(())
-}
-
-/// A refused setting that is one of `train`'s flags, with the flag named first.
-fn name_the_flag(e: CoreError) -> anyhow::Error {
-    if let CoreError::InvalidSetting { field, .. } = &e {
-        let train = <TrainArgs as clap::Args>::augment_args(clap::Command::new("train"));
-        if train.get_arguments().any(|a| a.get_long() == Some(field)) {
-            let flag = format!("--{field}");
-            return anyhow::Error::new(e).context(flag);
-        }
-    }
-    e.into()
 }
 
 /// Trained parameters of a model.

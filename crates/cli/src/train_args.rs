@@ -383,8 +383,8 @@ pub struct TrainArgs {
     pub quiet: bool,
 }
 
-/// A named parameter set or the physical parameters of a model file.
-pub fn start_params(text: &str) -> Result<GimbalParams> {
+/// A named parameter set or the physical parameters of a model file, given with `flag`.
+pub fn start_params(flag: &str, text: &str) -> Result<GimbalParams> {
     Ok(match text {
         "thesis" | "computed" => GimbalParams::thesis_computed(),
         "hand-tuned" | "tuned" => GimbalParams::thesis_hand_tuned(),
@@ -392,7 +392,7 @@ pub fn start_params(text: &str) -> Result<GimbalParams> {
             Model::Physics(m) => *m.params(),
             Model::Hybrid(m) => m.physics(),
             Model::Neural(_) | Model::NeuralSs(_) => {
-                bail!("--start {path}: a neural model file has no physical parameters")
+                bail!("{flag} {path}: a neural model file has no physical parameters")
             }
         },
     })
@@ -496,7 +496,7 @@ impl TrainArgs {
                 };
                 match &state.from {
                     None => Settings::Hybrid {
-                        start: start_params(&state.physics)?,
+                        start: start_params("--physics", &state.physics)?,
                         from: None,
                         settings,
                     },

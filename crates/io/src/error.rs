@@ -34,6 +34,16 @@ pub struct Place {
     pub header: Option<String>,
 }
 
+/// A column as a message names it: `column 2 (`u`)`, or a variable's name.
+fn column_name(column: Option<usize>, header: Option<&str>) -> String {
+    match (column, header) {
+        (Some(c), Some(h)) => format!("column {c} (`{h}`)"),
+        (Some(c), None) => format!("column {c}"),
+        (None, Some(h)) => format!("variable `{h}`"),
+        (None, None) => "the time data".into(),
+    }
+}
+
 impl fmt::Display for Place {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let word = match self.kind {
@@ -100,6 +110,23 @@ pub enum IoError {
         expected: usize,
         /// Fields in this row.
         found: usize,
+    },
+    /// The column taken as time does not increase: most of its steps are zero or negative.
+    #[error(
+        "{}: {}: not a time column: its values do not increase (median step {median}); \
+         name the time column with --time, or give --fs for a file without one",
+        file.display(),
+        column_name(*column, header.as_deref())
+    )]
+    NotTime {
+        /// The file at fault.
+        file: PathBuf,
+        /// The column taken as time (1-based), when a table's.
+        column: Option<usize>,
+        /// Its header, where the file has one.
+        header: Option<String>,
+        /// Its median step.
+        median: f64,
     },
     /// A time step is not positive or is off the median step by more than 1e-3 (relative).
     #[error(
@@ -250,6 +277,19 @@ pub enum IoError {
         file: PathBuf,
         /// Which columns clash, and how.
         reason: String,
+    },
+    /// A table to write whose extension names a format the writer does not write (`.xls`,
+    /// `.png`): refused before anything is written, rather than text under a wrong name.
+    #[error(
+        "cannot write {}: `.{extension}` is not a table format written here; use .csv (also \
+         .txt or .dat, comma-separated) or .xlsx",
+        file.display()
+    )]
+    UnknownTableFormat {
+        /// The file asked for.
+        file: PathBuf,
+        /// Its extension, lower case.
+        extension: String,
     },
     /// A reading option that does not apply to the file (a sheet of a CSV file): refused
     /// rather than ignored.

@@ -67,8 +67,22 @@ pub fn read_dataset(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> 
     Ok(loaded)
 }
 
-/// Writes named columns of equal length with a header row: .xlsx by extension, else CSV.
+/// Refuses a path [`write_table`] would not write: any extension but .xlsx and the
+/// delimited-text ones (.csv, .txt, .dat, or none). Callers check it before their work.
+pub fn check_table_path(path: &Path) -> Result<(), IoError> {
+    match extension(path).as_str() {
+        "xlsx" | "csv" | "txt" | "dat" | "" => Ok(()),
+        other => Err(IoError::UnknownTableFormat {
+            file: path.to_path_buf(),
+            extension: other.to_string(),
+        }),
+    }
+}
+
+/// Writes named columns of equal length with a header row: .xlsx by extension, else CSV
+/// (see [`check_table_path`]).
 pub fn write_table(path: &Path, columns: &[(&str, &[f64])]) -> Result<(), IoError> {
+    check_table_path(path)?;
     if let Some((first, data)) = columns.first() {
         if let Some((name, c)) = columns.iter().find(|(_, c)| c.len() != data.len()) {
             return Err(IoError::UnequalColumns {

@@ -374,6 +374,14 @@ fn time_rate(
     let mut sorted = steps.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
+    if !(median > 0.0) {
+        return Err(IoError::NotTime {
+            file: file.to_path_buf(),
+            column: time.column,
+            header: time.header.clone(),
+            median,
+        });
+    }
     if let Some(i) = steps
         .iter()
         .position(|&d| !(d > 0.0 && (d - median).abs() <= 1e-3 * median.abs()))

@@ -98,7 +98,15 @@ fn non_uniform_time_names_the_odd_step() {
     );
     assert_has(&msg, &["line 4", "step 0 found", "increasing"]);
     let msg = message("t,u,y\n2,1,1\n1,1,1\n0,1,1\n", &ReadOptions::default());
-    assert_has(&msg, &["line 3", "step -1 found where 1 was expected"]);
+    // Mostly decreasing or constant: not a time column at all, whatever the odd step.
+    assert_has(
+        &msg,
+        &[
+            "column 1 (`t`)",
+            "not a time column",
+            "do not increase (median step -1)",
+        ],
+    );
 }
 
 #[test]

@@ -135,20 +135,32 @@ impl Study {
     }
 }
 
+impl StudyOptions {
+    /// The trials per network and epochs per training the study will run: the quick run's,
+    /// or the options' once checked (1 to 100 trials, at least one epoch).
+    pub fn effort(&self) -> Result<(usize, usize)> {
+        anyhow::ensure!(
+            (1..=100).contains(&self.trials),
+            "--trials {}: must be between 1 and 100",
+            self.trials
+        );
+        anyhow::ensure!(
+            self.epochs >= 1,
+            "--epochs {}: must be at least 1",
+            self.epochs
+        );
+        Ok(if self.quick {
+            (1, 10)
+        } else {
+            (self.trials, self.epochs)
+        })
+    }
+}
+
 /// Runs the four studies and writes the report into `options.out`.
 pub fn run(options: &StudyOptions, progress: &dyn StudyProgress) -> Result<Study> {
     let started = Instant::now();
-    anyhow::ensure!(
-        (1..=100).contains(&options.trials),
-        "--trials must be between 1 and 100, got {}",
-        options.trials
-    );
-    anyhow::ensure!(options.epochs >= 1, "--epochs must be at least 1");
-    let (trials, epochs) = if options.quick {
-        (1, 10)
-    } else {
-        (options.trials, options.epochs)
-    };
+    let (trials, epochs) = options.effort()?;
     let (sets, source) = match &options.data {
         StudyData::Folder(dir) => (
             read_sets(dir)?,

@@ -61,6 +61,7 @@ impl FitSettings {
     /// Checks the settings once for a fit from `start`; errors name the field.
     pub fn check(&self, start: &GimbalParams) -> Result<CheckedGreyBox> {
         start.validate()?;
+        self.stop.check()?;
         if self.free.is_empty() {
             return Err(CoreError::setting(
                 "free",
@@ -134,9 +135,10 @@ pub fn fit(
     check_records(data, validation, 1, 1)?;
     if let Some(ds) = data.iter().find(|d| d.len() <= s.init + n_free) {
         return Err(CoreError::InvalidData(format!(
-            "`{}` has {} samples: too few for the initialisation window and {} parameters",
+            "`{}` has {} samples: too few for the initialisation window of {} samples and {} parameters",
             ds.origin(),
             ds.len(),
+            s.init,
             n_free
         )));
     }

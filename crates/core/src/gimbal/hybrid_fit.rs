@@ -83,6 +83,7 @@ impl HybridSettings {
     /// model, the model's own structure (features, network, free parameters) is kept.
     pub fn check(&self, start: HybridStart) -> Result<CheckedHybrid> {
         check_trials(self.trials)?;
+        self.stop.check()?;
         check_horizons(&self.horizons)?;
         check_decay(self.weight_decay)?;
         Algorithm::Lm(self.lm).check()?;

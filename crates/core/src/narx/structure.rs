@@ -65,8 +65,16 @@ pub const MAX_LAG: usize = 25_000;
 /// `0:d`) and `1..=d` for outputs; a list is comma-separated lags or inclusive ranges
 /// `a:b`, e.g. `1,3,5` or `0:4`. `field` names the setting in errors.
 pub fn parse_lags(text: &str, field: &str, is_output: bool) -> Result<Vec<usize>> {
-    let bad = |why: String| CoreError::setting(field, format!("`{text}`: {why}"));
     let text_t = text.trim();
+    // A list names the whole text before the part at fault; a single value names itself.
+    let bad = |why: String| {
+        let reason = if text_t.contains([',', ':']) {
+            format!("`{text}`: {why}")
+        } else {
+            why
+        };
+        CoreError::setting(field, reason)
+    };
     let parse_one = |s: &str| -> Result<usize> {
         let s = s.trim();
         if s.starts_with('-') {

@@ -144,20 +144,7 @@ impl TrainSettings {
         )?;
         self.algorithm.check()?;
         check_trials(self.trials)?;
-        if self.stop.epochs > 100_000_000 {
-            return Err(CoreError::setting(
-                "epochs",
-                "more than 1e8 epochs is not a sensible limit",
-            ));
-        }
-        if let Some(t) = self.stop.time_limit_s {
-            if !(t.is_finite() && t > 0.0) {
-                return Err(CoreError::setting(
-                    "time-limit",
-                    "must be a positive number of seconds",
-                ));
-            }
-        }
+        self.stop.check()?;
         if !(self.weight_decay >= 0.0 && self.weight_decay.is_finite()) {
             return Err(CoreError::setting(
                 "regularization",
@@ -176,12 +163,6 @@ impl TrainSettings {
                 "regularization",
                 "sequential gradient descent (gdm-seq) sees one sample at a time and cannot weigh a prior; use lm, gdm or rprop",
             ));
-        }
-        if !(self.stop.goal >= 0.0 && self.stop.goal.is_finite()) {
-            return Err(CoreError::setting("goal", "must be a non-negative MSE"));
-        }
-        if !(self.stop.min_grad >= 0.0 && self.stop.min_grad.is_finite()) {
-            return Err(CoreError::setting("min-grad", "must be non-negative"));
         }
         let mut settings = self.clone();
         settings.start = match self.start {

@@ -14,7 +14,7 @@ pub use trials::{
     TrialReport,
 };
 
-use crate::error::Result;
+use crate::error::{CoreError, Result};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
@@ -86,6 +86,47 @@ impl Default for StopRules {
             min_grad: 1e-7,
             max_fail: default_max_fail(),
         }
+    }
+}
+
+impl StopRules {
+    /// Refuses rules that cannot stop a sensible run: no epoch at all, more than 1e8, a
+    /// non-positive time limit, a negative or non-finite goal or gradient floor, or a
+    /// `max_fail` of 0 (validation would stop before its first epoch). Every family checks
+    /// its rules with this.
+    pub fn check(&self) -> Result<()> {
+        let refuse = |field: &str, reason: String| Err(CoreError::setting(field, reason));
+        if !(1..=100_000_000).contains(&self.epochs) {
+            return refuse(
+                "epochs",
+                format!("must be between 1 and 1e8, got {}", self.epochs),
+            );
+        }
+        if let Some(t) = self.time_limit_s.filter(|t| !(t.is_finite() && *t > 0.0)) {
+            return refuse(
+                "time-limit",
+                format!("must be a positive number of seconds, got {t}"),
+            );
+        }
+        if !(self.goal >= 0.0 && self.goal.is_finite()) {
+            return refuse(
+                "goal",
+                format!("must be a non-negative MSE, got {}", self.goal),
+            );
+        }
+        if !(self.min_grad >= 0.0 && self.min_grad.is_finite()) {
+            return refuse(
+                "min-grad",
+                format!("must be non-negative, got {}", self.min_grad),
+            );
+        }
+        if self.max_fail == 0 {
+            return refuse(
+                "max-fail",
+                "must be at least 1 (epochs without a new best validation error)".into(),
+            );
+        }
+        Ok(())
     }
 }
 

@@ -235,6 +235,7 @@ impl NeuralSsSettings {
             ));
         }
         check_trials(self.trials)?;
+        self.stop.check()?;
         if self.states == 0 {
             return Err(CoreError::setting(
                 "states",
