@@ -2,7 +2,7 @@
 //! its parameters.
 
 use crate::data_args::check_output_path;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
 use sysid_core::gimbal::{simulate, Twin, TwinParams, TwinRun};
@@ -91,15 +91,17 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
         fs: Some(fs),
         ..ReadOptions::default()
     };
-    let loaded = read_dataset(&a.input, &opts).with_context(|| {
-        format!(
-            "the plant expects input sampled at {fs} Hz ({}); give --fs to change it",
-            if a.fs.is_some() {
-                "--fs"
-            } else {
-                "its sample_rate"
-            }
-        )
+    let loaded = read_dataset(&a.input, &opts).map_err(|e| {
+        // Only a rate mismatch needs the hint; any other fault leads with its own cause.
+        let mismatch = matches!(e, sysid_io::IoError::FsMismatch { .. }) && a.fs.is_none();
+        let e = anyhow::Error::new(e);
+        if mismatch {
+            e.context(format!(
+                "the plant simulates at {fs} Hz (its sample_rate); give --fs to simulate at the file's rate"
+            ))
+        } else {
+            e
+        }
     })?;
     for note in &loaded.notes {
         eprintln!("note: {}: {note}", a.input.display());

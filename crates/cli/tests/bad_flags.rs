@@ -242,7 +242,7 @@ const CASES: &[(&str, &[&str])] = &[
     ),
     (
         "plant simulate --input d.csv --column nope -o out.csv",
-        &["nope", "d.csv"],
+        &["error: d.csv: no column named `nope`", "available"],
     ),
     (
         "plant simulate --input d.csv --plant nothere.toml -o out.csv",

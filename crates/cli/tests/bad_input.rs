@@ -235,10 +235,11 @@ fn bad_sample_rate_without_time_column() {
             d.path(),
             &["thesis.txt"],
             &["--fs", fs],
-            &["thesis.txt", "fs"],
+            // Refused as a flag, before the file is read.
+            &[&format!("'{fs}' for '--fs"), "positive"],
         );
         assert_eq!(
-            err.matches("sample rate must be").count(),
+            err.matches("positive, finite number of Hz").count(),
             1,
             "the reason is said once: {err}"
         );

@@ -57,7 +57,12 @@ fn the_wrong_sample_rate_is_refused() {
     fails(
         d.path(),
         &["plant", "simulate", "--input", &u, "-o", "y.csv"],
-        &["1000 Hz", "2500 Hz", "the plant expects"],
+        &[
+            "1000 Hz",
+            "2500 Hz",
+            "the plant simulates at 2500 Hz",
+            "give --fs",
+        ],
     );
     assert!(!d.path().join("y.csv").exists());
     // Saying the rate on purpose runs it.

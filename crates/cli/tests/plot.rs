@@ -162,7 +162,7 @@ fn bad_input_fails_naming_the_file() {
             "-o",
             "x.png",
         ],
-        &["highest frequency"],
+        &["--max-freq", "positive, finite number of Hz"],
     );
     fails(
         d.path(),

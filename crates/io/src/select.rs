@@ -374,7 +374,7 @@ fn time_rate(
     let mut sorted = steps.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
-    if !(median > 0.0) {
+    if median <= 0.0 {
         return Err(IoError::NotTime {
             file: file.to_path_buf(),
             column: time.column,
