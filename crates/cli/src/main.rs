@@ -21,6 +21,7 @@ macro_rules! outln {
 
 mod data_args;
 mod datasets;
+mod device;
 mod eval;
 mod physics;
 mod physics_fit;
@@ -64,6 +65,11 @@ enum Command {
     Validate(validate::ValidateArgs),
     /// Draw a figure (PNG or SVG) of data, models on data, or a training run.
     Plot(plot::PlotArgs),
+    /// Run an experiment on a gimbal over the device protocol: upload the input, play it on
+    /// the device's clock, record the outputs (docs/device-protocol.md).
+    Acquire(Box<device::AcquireArgs>),
+    /// Serve the digital twin as a gimbal over the device protocol (loopback by default).
+    VirtualGimbal(Box<device::VirtualGimbalArgs>),
 }
 
 fn main() -> ExitCode {
@@ -78,6 +84,8 @@ fn main() -> ExitCode {
         Command::Datasets(a) => datasets::run(&a),
         Command::Validate(a) => validate::run(&a),
         Command::Plot(a) => plot::run(&a),
+        Command::Acquire(a) => device::run_acquire(&a),
+        Command::VirtualGimbal(a) => device::run_virtual_gimbal(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

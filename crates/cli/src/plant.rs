@@ -84,18 +84,12 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
     sysid_io::check_table_path(&a.output)?;
     let params = a.plant.params()?;
     let fs = a.fs.unwrap_or(params.sample_rate);
-    let col = ColumnSel::parse(&a.column);
-    let opts = ReadOptions {
-        inputs: vec![col.clone()],
-        outputs: vec![col],
-        fs: Some(fs),
-        ..ReadOptions::default()
-    };
-    let loaded = read_dataset(&a.input, &opts).map_err(|e| {
+    let loaded = read_input(&a.input, &a.column, Some(fs)).map_err(|e| {
         // Only a rate mismatch needs the hint; any other fault leads with its own cause.
-        let mismatch = matches!(e, sysid_io::IoError::FsMismatch { .. }) && a.fs.is_none();
-        let e = anyhow::Error::new(e);
-        if mismatch {
+        let mismatch = e
+            .downcast_ref::<sysid_io::IoError>()
+            .is_some_and(|e| matches!(e, sysid_io::IoError::FsMismatch { .. }));
+        if mismatch && a.fs.is_none() {
             e.context(format!(
                 "the plant simulates at {fs} Hz (its sample_rate); give --fs to simulate at the file's rate"
             ))
@@ -103,9 +97,6 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
             e
         }
     })?;
-    for note in &loaded.notes {
-        eprintln!("note: {}: {note}", a.input.display());
-    }
     let u = &loaded.dataset.inputs()[0].data;
     let run = simulate(&params, u, fs, a.seed)?;
     write_run(&a.output, u, &run, fs)?;
@@ -118,6 +109,23 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
         a.output.display()
     );
     Ok(())
+}
+
+/// One column of an input file (an excitation), at `fs` where given (checked against its
+/// time column); its notes printed.
+pub fn read_input(path: &Path, column: &str, fs: Option<f64>) -> Result<sysid_io::Loaded> {
+    let col = ColumnSel::parse(column);
+    let opts = ReadOptions {
+        inputs: vec![col.clone()],
+        outputs: vec![col],
+        fs,
+        ..ReadOptions::default()
+    };
+    let loaded = read_dataset(path, &opts)?;
+    for note in &loaded.notes {
+        eprintln!("note: {}: {note}", path.display());
+    }
+    Ok(loaded)
 }
 
 /// Writes t, u, y, y_true, angle: plain names, so the data readers pick u and y by default.

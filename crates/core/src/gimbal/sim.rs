@@ -19,9 +19,9 @@
 //! nonlinearities are smooth.
 
 use super::linear::expm;
-use super::twin::{TwinParams, EXACT_RATE, FALLBACK_FINER, FALLBACK_LEAVES};
+use super::twin::{Sensor, TwinParams, EXACT_RATE, FALLBACK_FINER, FALLBACK_LEAVES};
 use crate::error::{CoreError, Result};
-use crate::rng::{gaussian, seeded};
+use crate::rng::{gaussian, seeded, Rng};
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 
@@ -582,6 +582,97 @@ pub struct TwinRun {
     pub rk4_share: f64,
 }
 
+/// What the twin's sensors read at one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reading {
+    /// Measured gyro rate (rad/s), as `TwinRun::y`.
+    pub y: f64,
+    /// Noise-free gyro output (rad/s), as `TwinRun::y_true`.
+    pub y_true: f64,
+    /// True gimbal rate (rad/s).
+    pub rate: f64,
+    /// True gimbal angle (rad).
+    pub angle: f64,
+    /// Coil current (A).
+    pub current: f64,
+}
+
+/// The twin played one sample at a time, as a device plays its input: [`simulate`] is this
+/// over a whole record, so a sample-by-sample player (the virtual gimbal) records exactly
+/// what a simulation computes.
+pub struct Player {
+    twin: Twin,
+    rng: Rng,
+    sensor: Sensor,
+    adc: Option<(f64, f64)>,
+    drift_step: f64,
+    bias: f64,
+    played: usize,
+    /// The previous sample's gyro readings, for a one-sample sensor delay.
+    delayed: Option<(f64, f64)>,
+}
+
+impl Player {
+    /// The twin at rest, its noise and drift streams fixed by `seed`.
+    pub fn new(params: &TwinParams, fs: f64, seed: u64) -> Result<Player> {
+        let s = params.sensor;
+        Ok(Player {
+            twin: Twin::new(params, fs)?,
+            rng: seeded(seed),
+            sensor: s,
+            adc: params
+                .adc
+                .enabled
+                .then_some((params.adc.lsb, params.adc.full_scale)),
+            drift_step: s.bias_drift * (1.0 / fs).sqrt(),
+            bias: 0.0,
+            played: 0,
+            delayed: None,
+        })
+    }
+
+    /// Reads the sensors at the present sample, then holds `u` (V) over the sample period.
+    pub fn play(&mut self, u: f64) -> Reading {
+        let x = self.twin.state();
+        let s = &self.sensor;
+        if s.bias_drift > 0.0 && self.played > 0 {
+            self.bias += self.drift_step * gaussian(&mut self.rng);
+        }
+        let mut y = x.gyro + self.bias;
+        if s.noise_std > 0.0 {
+            y += s.noise_std * gaussian(&mut self.rng);
+        }
+        if let Some((lsb, full_scale)) = self.adc {
+            y = ((y / lsb).round() * lsb).clamp(-full_scale, full_scale);
+        }
+        let (mut y, mut y_true) = (y, x.gyro);
+        if s.delay_samples == 1 {
+            // The sensor reports the previous sample's reading (the first one twice).
+            let now = (y, y_true);
+            (y, y_true) = self.delayed.replace(now).unwrap_or(now);
+        }
+        self.twin.step(u);
+        self.played += 1;
+        Reading {
+            y,
+            y_true,
+            rate: x.rate,
+            angle: x.angle,
+            current: x.current,
+        }
+    }
+
+    /// The twin's sub-steps per sample where RK4 is used.
+    pub fn substeps(&self) -> usize {
+        self.twin.substeps()
+    }
+
+    /// The share of the samples played so far that RK4 integrated.
+    pub fn rk4_share(&self) -> f64 {
+        self.twin.rk4_share(self.played)
+    }
+}
+
 /// Simulates the twin from rest with the input `u` (V) sampled at `fs` Hz and held between
 /// samples. `seed` fixes the noise and drift streams (drawn per sample: white, then drift).
 pub fn simulate(params: &TwinParams, u: &[f64], fs: f64, seed: u64) -> Result<TwinRun> {
@@ -591,7 +682,7 @@ pub fn simulate(params: &TwinParams, u: &[f64], fs: f64, seed: u64) -> Result<Tw
             u[n]
         )));
     }
-    let mut twin = Twin::new(params, fs)?;
+    let mut player = Player::new(params, fs, seed)?;
     let len = u.len();
     let mut run = TwinRun {
         y: Vec::with_capacity(len),
@@ -599,39 +690,18 @@ pub fn simulate(params: &TwinParams, u: &[f64], fs: f64, seed: u64) -> Result<Tw
         rate: Vec::with_capacity(len),
         angle: Vec::with_capacity(len),
         current: Vec::with_capacity(len),
-        substeps: twin.substeps(),
+        substeps: player.substeps(),
         rk4_share: 0.0,
     };
-    let mut rng = seeded(seed);
-    let s = &params.sensor;
-    let drift_step = s.bias_drift * (1.0 / fs).sqrt();
-    let mut bias = 0.0;
     for &un in u {
-        let x = twin.state();
-        if s.bias_drift > 0.0 && !run.y.is_empty() {
-            bias += drift_step * gaussian(&mut rng);
-        }
-        let mut y = x.gyro + bias;
-        if s.noise_std > 0.0 {
-            y += s.noise_std * gaussian(&mut rng);
-        }
-        if params.adc.enabled {
-            let a = &params.adc;
-            y = ((y / a.lsb).round() * a.lsb).clamp(-a.full_scale, a.full_scale);
-        }
-        run.y.push(y);
-        run.y_true.push(x.gyro);
-        run.rate.push(x.rate);
-        run.angle.push(x.angle);
-        run.current.push(x.current);
-        twin.step(un);
+        let r = player.play(un);
+        run.y.push(r.y);
+        run.y_true.push(r.y_true);
+        run.rate.push(r.rate);
+        run.angle.push(r.angle);
+        run.current.push(r.current);
     }
-    run.rk4_share = twin.rk4_share(len);
-    if s.delay_samples == 1 && len > 1 {
-        for v in [&mut run.y, &mut run.y_true] {
-            v.copy_within(0..len - 1, 1);
-        }
-    }
+    run.rk4_share = player.rk4_share();
     if run.y.iter().any(|v| !v.is_finite()) {
         return Err(CoreError::Numerical(
             "the twin's output is not finite; raise `substeps`".into(),
