@@ -1,14 +1,14 @@
 //! Plots of gimbal-sysid as PNG or SVG files.
 //!
-//! Plain data in, one file out. The file extension picks the format (`.png` or `.svg`); the
-//! plot is drawn to a temporary file beside its destination and renamed into place, so a reader
-//! never sees half a plot. Text uses a bundled DejaVu Sans through ab_glyph, so no system font
-//! or fontconfig is needed.
+//! Plain data in, one file out. The file extension picks the format (`.png` or `.svg`); every
+//! plot is drawn as SVG, and a PNG is that SVG rendered by resvg (anti-aliased), so both show
+//! the same figure. The file is written to a temporary beside its destination and renamed into
+//! place, so a reader never sees half a plot. Text uses a bundled DejaVu Sans (ab_glyph
+//! measures it for the layout, resvg draws it), so no system font or fontconfig is needed.
 //!
 //! Axis ranges ignore non-finite values (and non-positive ones on log axes), which draw as gaps.
 
 mod axis;
-mod bitmap;
 mod bode;
 mod correlation;
 mod document;

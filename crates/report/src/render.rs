@@ -1,19 +1,22 @@
 //! What every plot shares: the bundled font, the output format, the atomic write, styles.
 
 use std::error::Error;
+use std::io::Write as _;
 use std::path::Path;
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use plotters::chart::SeriesLabelPosition;
 use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use resvg::{tiny_skia, usvg};
+use tiny_skia::Pixmap;
+
 use crate::axis::{self, Axis};
-use crate::bitmap::RobustLines;
 use crate::{PlotError, Series};
 
-/// Errors from drawing; both backends' errors fit, so one plot body serves PNG and SVG.
+/// Errors from drawing a plot body.
 pub(crate) type DrawResult = Result<(), Box<dyn Error + Send + Sync>>;
 
 /// Single-panel figures; two-panel ones are taller so each panel keeps its height.
@@ -22,6 +25,8 @@ pub(crate) const SIZE_TWO_PANELS: (u32, u32) = (1000, 900);
 
 pub(crate) const FONT: &str = "sans-serif";
 const FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+/// The bundled font's family name, which the PNG renderer takes "sans-serif" for.
+const FONT_FAMILY: &str = "DejaVu Sans";
 
 /// Distinguishable line colours (Tableau 10), cycled.
 const PALETTE: [RGBColor; 8] = [
@@ -39,7 +44,7 @@ pub(crate) fn colour(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
-/// A figure ready to draw on any plotters backend.
+/// A figure ready to draw on a plotters backend.
 pub(crate) trait Plot {
     fn size(&self) -> (u32, u32);
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
@@ -52,8 +57,9 @@ enum Format {
     Svg,
 }
 
-/// Checks the format, then draws `plot` (or reports why its data cannot be drawn) to a
-/// temporary file in the destination's folder and renames it over `path`.
+/// Checks the format, then draws `plot` (or reports why its data cannot be drawn) as SVG,
+/// rendered to PNG by resvg where asked, to a temporary file in the destination's folder and
+/// renames it over `path`. Both formats come from the same SVG, so they show the same figure.
 pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), PlotError> {
     let format = match path.extension().and_then(|e| e.to_str()) {
         Some(e) if e.eq_ignore_ascii_case("png") => Format::Png,
@@ -64,11 +70,18 @@ pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), 
         path: path.into(),
         reason,
     })?;
-    let draw_err = |e: Box<dyn Error + Send + Sync>| PlotError::Draw {
+    let draw_err = |reason: String| PlotError::Draw {
         path: path.into(),
-        reason: e.to_string(),
+        reason,
     };
-    register_font().map_err(draw_err)?;
+    register_font().map_err(|e| draw_err(e.to_string()))?;
+    let size = plot.size();
+    let mut svg = String::new();
+    draw_on(SVGBackend::with_string(&mut svg, size), &plot).map_err(|e| draw_err(e.to_string()))?;
+    let bytes = match format {
+        Format::Svg => svg.into_bytes(),
+        Format::Png => rasterize(&svg, size).map_err(draw_err)?,
+    };
     let io_err = |source| PlotError::Io {
         path: path.into(),
         source,
@@ -77,32 +90,11 @@ pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), 
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    // The bitmap backend picks its encoder from the name, so the temporary keeps the extension.
-    let suffix = match format {
-        Format::Png => ".png",
-        Format::Svg => ".svg",
-    };
-    let tmp = tempfile::Builder::new()
+    let mut tmp = tempfile::Builder::new()
         .prefix(".plot-")
-        .suffix(suffix)
         .tempfile_in(dir)
         .map_err(io_err)?;
-    let size = plot.size();
-    match format {
-        Format::Png => {
-            let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
-            draw_on(
-                RobustLines(BitMapBackend::with_buffer(&mut rgb, size)),
-                &plot,
-            )
-            .map_err(draw_err)?;
-            write_png(tmp.as_file(), size, &rgb).map_err(|e| PlotError::Draw {
-                path: path.into(),
-                reason: format!("PNG encoding failed: {e}"),
-            })?;
-        }
-        Format::Svg => draw_on(SVGBackend::new(tmp.path(), size), &plot).map_err(draw_err)?,
-    }
+    tmp.write_all(&bytes).map_err(io_err)?;
     // Temporary files are private (0600); a plot should be as readable as any other output.
     #[cfg(unix)]
     {
@@ -114,22 +106,48 @@ pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), 
     Ok(())
 }
 
-/// Encodes an RGB image with the best deflate level and adaptive filtering: a figure of
-/// dense, noisy records compresses about 5x better than at plotters' default level, which
-/// keeps a report that embeds fifty of them to a few megabytes.
-fn write_png(
-    file: &std::fs::File,
-    (w, h): (u32, u32),
-    rgb: &[u8],
-) -> Result<(), png::EncodingError> {
-    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+/// The SVG `svg` of `size` pixels as a PNG: anti-aliased by tiny-skia, text shaped (with
+/// kerning) from the bundled font, which is the only font the renderer knows.
+fn rasterize(svg: &str, (w, h): (u32, u32)) -> Result<Vec<u8>, String> {
+    static OPTIONS: OnceLock<usvg::Options<'static>> = OnceLock::new();
+    let options = OPTIONS.get_or_init(|| {
+        let mut fonts = usvg::fontdb::Database::new();
+        fonts.load_font_data(FONT_BYTES.to_vec());
+        fonts.set_sans_serif_family(FONT_FAMILY);
+        usvg::Options {
+            font_family: FONT_FAMILY.into(),
+            fontdb: Arc::new(fonts),
+            ..usvg::Options::default()
+        }
+    });
+    let tree = usvg::Tree::from_str(svg, options).map_err(|e| format!("SVG not rendered: {e}"))?;
+    let mut pixmap =
+        Pixmap::new(w, h).ok_or_else(|| format!("a {w} x {h} image cannot be made"))?;
+    pixmap.fill(tiny_skia::Color::WHITE);
+    resvg::render(
+        &tree,
+        tiny_skia::Transform::identity(),
+        &mut pixmap.as_mut(),
+    );
+    // The figure is opaque, so its premultiplied RGBA is plain RGB and alpha.
+    let rgb: Vec<u8> = pixmap
+        .data()
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    encode_png(&rgb, (w, h)).map_err(|e| format!("PNG encoding failed: {e}"))
+}
+
+/// An RGB image as PNG, compressed hard: a report embeds fifty figures, and the anti-aliased
+/// lines of dense, noisy records compress poorly at lighter levels.
+fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> Result<Vec<u8>, png::EncodingError> {
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, w, h);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
-    encoder.set_compression(png::Compression::Best);
-    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
-    let mut writer = encoder.write_header()?;
-    writer.write_image_data(rgb)?;
-    writer.finish()
+    encoder.set_compression(png::Compression::High);
+    encoder.write_header()?.write_image_data(rgb)?;
+    Ok(out)
 }
 
 fn draw_on<DB: DrawingBackend>(backend: DB, plot: &impl Plot) -> DrawResult
@@ -339,8 +357,7 @@ where
 /// What of a run its pixels can show: in each run of consecutive points on one pixel column,
 /// the first, lowest, highest and last (a min/max envelope, in their order), and no point on
 /// the pixel of the point before. A 30,000-sample record keeps its look in a few thousand
-/// points, which keeps SVG files small; and the bitmap backend's wide lines would turn a
-/// zero-length segment into a spike across the figure.
+/// points, which keeps SVG files small and their rendering fast.
 fn per_pixel_envelope<DB, X, Y>(
     chart: &ChartContext<'_, DB, Cartesian2d<X, Y>>,
     run: Vec<(f64, f64)>,

@@ -63,6 +63,48 @@ fn files_in(dir: &Path) -> Vec<PathBuf> {
     v
 }
 
+/// The decoded RGB pixels of a PNG, by row.
+fn png_pixels(path: &Path) -> Vec<Vec<[u8; 3]>> {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb);
+    buf[..info.buffer_size()]
+        .chunks(info.line_size)
+        .map(|row| row.chunks(3).map(|p| [p[0], p[1], p[2]]).collect())
+        .collect()
+}
+
+#[test]
+fn png_is_the_svg_rendered_with_smooth_lines_and_the_bundled_font() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("line.png");
+    let diagonal = series("diagonal", 100, |t| t);
+    time_series(&png, "Kerning AVAWAY", "t [s]", "y", &[diagonal], None).unwrap();
+    let px = png_pixels(&png);
+    // Anti-aliasing blends the line into the white background: many shades, not a handful.
+    let mut shades: Vec<[u8; 3]> = px.iter().flatten().copied().collect();
+    shades.sort_unstable();
+    shades.dedup();
+    assert!(shades.len() > 50, "{} colours", shades.len());
+    // The title is drawn (usvg leaves out text whose font it cannot find): dark pixels in
+    // the title's band, centred.
+    let dark = |p: &[u8; 3]| p.iter().all(|&c| c < 100);
+    let title: Vec<usize> = px[10..45]
+        .iter()
+        .flat_map(|row| {
+            row.iter()
+                .enumerate()
+                .filter(|(_, p)| dark(p))
+                .map(|(x, _)| x)
+        })
+        .collect();
+    assert!(title.len() > 200, "{} dark title pixels", title.len());
+    let (lo, hi) = (title.iter().min().unwrap(), title.iter().max().unwrap());
+    assert!(lo.abs_diff(1000 - hi) < 20, "title spans {lo}..{hi}");
+}
+
 #[test]
 fn time_series_with_and_without_zoom() {
     let s = two_series();
