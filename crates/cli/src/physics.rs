@@ -305,4 +305,12 @@ fn print_table(
         in_lb("in-lb/A"),
         "14.29 in-lb/A",
     );
+    let back_emf = thesis.back_emf_damping();
+    outln!(
+        "c is the total damping of the ringing (viscous + back-EMF), as the thesis's 0.18747 is; \
+         a plant file's gimbal.damping is the viscous part alone: c less the back-EMF damping \
+         ({} N m s/rad), here {} N m s/rad",
+        sig(back_emf),
+        sig(id.damping.coefficient - back_emf)
+    );
 }
