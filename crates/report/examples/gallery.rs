@@ -5,7 +5,8 @@ use std::f64::consts::PI;
 use std::path::PathBuf;
 
 use sysid_report::{
-    bode, correlation, spectrum, time_series, training_curves, xy, BodeSeries, Series,
+    bode, correlation, spectrum, time_series, training_curves, xy, Band, BodeSeries,
+    ConfidenceBand, Series,
 };
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -33,13 +34,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .enumerate()
         .map(|(i, &y)| y * 0.97 + 0.01 * (i as f64 * 0.05).cos())
         .collect();
-    let line = |label: &str, x: &[f64], y: &[f64]| Series {
-        label: label.into(),
-        x: x.to_vec(),
-        y: y.to_vec(),
-    };
+    let line = |label: &str, x: &[f64], y: &[f64]| Series::new(label, x.to_vec(), y.to_vec());
     let series = [
-        line("measured", &t, &y),
+        Series::measured("measured", t.clone(), y.clone()),
         line("simulated (free run)", &t, &model),
         line("input", &t, &u),
     ];
@@ -104,6 +101,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 line("training", &epochs, &train),
                 line("validation", &epochs, &val),
             ],
+            &[
+                Band {
+                    label: "one-step".into(),
+                    from: 0.0,
+                    to: 80.0,
+                },
+                Band {
+                    label: "free-run".into(),
+                    from: 80.0,
+                    to: 200.0,
+                },
+            ],
         )?;
         let freq: Vec<f64> = (0..300)
             .map(|i| 10f64.powf(-1.0 + 3.0 * i as f64 / 299.0))
@@ -125,11 +134,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 freq_hz: freq.clone(),
                 magnitude_db: mag,
                 phase_deg: ph,
+                measured: false,
             }
         };
         bode(
             file("bode"),
             "Frequency response",
+            "rad/V",
             &[
                 second_order("identified", 4.0, 0.3),
                 second_order("physical model", 4.5, 0.25),
@@ -151,7 +162,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "Residual autocorrelation (free-run, validation data)",
             &lags,
             &acf,
-            1.96 / (2000f64).sqrt(),
+            ConfidenceBand {
+                limit: 1.96 / (2000f64).sqrt(),
+                percent: 95.0,
+            },
         )?;
     }
     println!("figures in {}", dir.display());

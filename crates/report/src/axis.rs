@@ -1,6 +1,4 @@
-//! Robust axis ranges, drawable runs of points and the legend's corner.
-
-use plotters::chart::SeriesLabelPosition;
+//! Robust axis ranges and drawable runs of points.
 
 /// One axis: its shown range and whether it is logarithmic.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,15 +45,6 @@ impl Axis {
             }
         };
         Some(Axis { lo, hi, log })
-    }
-
-    /// Where `v` falls along the axis, 0 at `lo` and 1 at `hi`.
-    fn fraction(&self, v: f64) -> f64 {
-        if self.log {
-            (v / self.lo).ln() / (self.hi / self.lo).ln()
-        } else {
-            (v - self.lo) / (self.hi - self.lo)
-        }
     }
 }
 
@@ -131,58 +120,6 @@ fn clip_to_window(
     Some((start, end))
 }
 
-/// Where the legend goes and the y axis to draw with: the corner holding the fewest points if
-/// one holds none, otherwise the upper right with the y range raised so that the data stays
-/// below the legend. `size` is the legend box as a fraction of the plot's width and height.
-pub(crate) fn legend_place(
-    points: impl IntoIterator<Item = (f64, f64)>,
-    xa: Axis,
-    ya: Axis,
-    (width, height): (f64, f64),
-) -> (SeriesLabelPosition, Axis) {
-    // (right, upper), in order of preference when corners tie.
-    let corners = [(true, true), (false, true), (true, false), (false, false)];
-    let mut counts = [0usize; 4];
-    for (x, y) in points {
-        if !(Axis::drawable(xa.log, x) && Axis::drawable(ya.log, y)) {
-            continue;
-        }
-        let (fx, fy) = (xa.fraction(x), ya.fraction(y));
-        for (count, &(right, upper)) in counts.iter_mut().zip(&corners) {
-            let in_x = if right {
-                fx >= 1.0 - width
-            } else {
-                fx <= width
-            };
-            let in_y = if upper {
-                fy >= 1.0 - height
-            } else {
-                fy <= height
-            };
-            *count += usize::from(in_x && in_y);
-        }
-    }
-    let position = |i| match i {
-        1 => SeriesLabelPosition::UpperLeft,
-        2 => SeriesLabelPosition::LowerRight,
-        3 => SeriesLabelPosition::LowerLeft,
-        _ => SeriesLabelPosition::UpperRight,
-    };
-    match (0..4).find(|&i| counts[i] == 0) {
-        Some(i) => (position(i), ya),
-        None => {
-            // The data keeps the lower (1 - height) of the raised axis.
-            let stretch = 1.0 / (1.0 - height.min(0.5));
-            let hi = if ya.log {
-                ya.lo * (ya.hi / ya.lo).powf(stretch)
-            } else {
-                ya.lo + (ya.hi - ya.lo) * stretch
-            };
-            (position(0), Axis { hi, ..ya })
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -197,22 +134,6 @@ mod tests {
         assert_eq!((l.lo, l.hi), (5.0, 20.0));
         assert!(Axis::fit([f64::NAN], false, 0.05).is_none());
         assert!(Axis::fit([0.0, -2.0], true, 0.05).is_none());
-    }
-
-    #[test]
-    fn legend_takes_a_free_corner_or_makes_room() {
-        let lin = Axis {
-            lo: 0.0,
-            hi: 1.0,
-            log: false,
-        };
-        let (pos, ya) = legend_place([(0.9, 0.9), (0.1, 0.9)], lin, lin, (0.3, 0.2));
-        assert!(matches!(pos, SeriesLabelPosition::LowerRight));
-        assert_eq!(ya, lin);
-        let corners = [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)];
-        let (pos, ya) = legend_place(corners, lin, lin, (0.3, 0.2));
-        assert!(matches!(pos, SeriesLabelPosition::UpperRight));
-        assert!((ya.hi - 1.25).abs() < 1e-12);
     }
 
     #[test]

@@ -6,21 +6,26 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::axis::Axis;
+use crate::legend::Inks;
 use crate::lines::LinePanel;
 use crate::render::{self, DrawResult, Plot};
 use crate::{BodeSeries, PlotError, Series};
 
-/// A Bode diagram: magnitude in dB above, phase in degrees below, frequency in Hz on a log axis.
+/// A Bode diagram: magnitude in dB above, phase in degrees below, frequency in Hz on a log
+/// axis. `gain_unit` is the unit the magnitude's 0 dB stands for, e.g. `(rad/s)/V`.
 pub fn bode(
     path: impl AsRef<Path>,
     title: &str,
+    gain_unit: &str,
     responses: &[BodeSeries],
 ) -> Result<(), PlotError> {
-    render::save(path.as_ref(), Bode::new(title, responses))
+    let magnitude_label = format!("magnitude [dB re 1 {gain_unit}]");
+    render::save(path.as_ref(), Bode::new(title, &magnitude_label, responses))
 }
 
 struct Bode<'a> {
     title: &'a str,
+    magnitude_label: &'a str,
     magnitude: Vec<Series>,
     phase: Vec<Series>,
     magnitude_axes: (Axis, Axis),
@@ -28,7 +33,11 @@ struct Bode<'a> {
 }
 
 impl<'a> Bode<'a> {
-    fn new(title: &'a str, responses: &[BodeSeries]) -> Result<Self, String> {
+    fn new(
+        title: &'a str,
+        magnitude_label: &'a str,
+        responses: &[BodeSeries],
+    ) -> Result<Self, String> {
         if let Some(r) = responses.iter().find(|r| {
             r.magnitude_db.len() != r.freq_hz.len() || r.phase_deg.len() != r.freq_hz.len()
         }) {
@@ -47,6 +56,7 @@ impl<'a> Bode<'a> {
                     label: r.label.clone(),
                     x: r.freq_hz.clone(),
                     y: values(r).clone(),
+                    measured: r.measured,
                 })
                 .collect::<Vec<_>>()
         };
@@ -63,6 +73,7 @@ impl<'a> Bode<'a> {
         };
         Ok(Bode {
             title,
+            magnitude_label,
             magnitude,
             phase,
             magnitude_axes: (freq, magnitude_axes.1),
@@ -80,29 +91,29 @@ impl Plot for Bode<'_> {
     where
         DB::ErrorType: 'static,
     {
+        let inks = Inks::new(&self.magnitude);
         let area = render::titled(root, self.title)?;
+        let area = inks.legend().above(&area)?;
         let (top, bottom) = area.split_vertically(area.dim_in_pixel().1 / 2);
         let panels = [
             (
                 &top,
-                "magnitude [dB]",
+                self.magnitude_label,
                 &self.magnitude,
                 self.magnitude_axes,
-                true,
             ),
-            (&bottom, "phase [deg]", &self.phase, self.phase_axes, false),
+            (&bottom, "phase [deg]", &self.phase, self.phase_axes),
         ];
-        for (area, y_label, series, (xa, ya), legend) in panels {
+        for (area, y_label, series, axes) in panels {
             LinePanel {
                 caption: None,
                 labels: ("frequency [Hz]", y_label),
                 series,
-                axes: (xa, ya),
+                inks: &inks,
+                axes,
                 stroke: 2,
                 window: None,
-                // The magnitude panel's legend names the lines of both.
-                legend: legend && series.len() > 1,
-                shade: None,
+                bands: &[],
             }
             .draw(area)?;
         }

@@ -5,18 +5,23 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::axis::{self, Axis};
+use crate::axis::Axis;
+use crate::legend::{colour, Entry, Legend, Mark};
 use crate::render::{self, DrawResult, Plot};
-use crate::PlotError;
+use crate::{ConfidenceBand, PlotError};
 
-/// Stems of `values[i]` at `lags[i]` (in samples) and dashed lines at `±band`, the confidence
-/// limits a white residual stays within.
+/// The stems' colour and the band's.
+const STEM: RGBColor = colour(0);
+const LIMIT: RGBColor = colour(3);
+
+/// Stems of `values[i]` at `lags[i]` (in samples) and dashed lines at the band's limits, which
+/// a white residual's correlations stay within.
 pub fn correlation(
     path: impl AsRef<Path>,
     title: &str,
     lags: &[i64],
     values: &[f64],
-    band: f64,
+    band: ConfidenceBand,
 ) -> Result<(), PlotError> {
     let plot = Correlation::new(title, &[(None, lags, values)], band);
     render::save(path.as_ref(), plot)
@@ -28,7 +33,7 @@ pub fn correlations(
     path: impl AsRef<Path>,
     title: &str,
     panels: &[(&str, &[i64], &[f64])],
-    band: f64,
+    band: ConfidenceBand,
 ) -> Result<(), PlotError> {
     let panels: Vec<_> = panels.iter().map(|&(c, l, v)| (Some(c), l, v)).collect();
     render::save(path.as_ref(), Correlation::new(title, &panels, band))
@@ -37,7 +42,7 @@ pub fn correlations(
 struct Correlation<'a> {
     title: &'a str,
     panels: Vec<Stems<'a>>,
-    band: f64,
+    band: ConfidenceBand,
 }
 
 /// One panel of stems and the axes that fit them and the band.
@@ -55,19 +60,25 @@ impl<'a> Correlation<'a> {
     fn new(
         title: &'a str,
         panels: &[(Option<&'a str>, &[i64], &[f64])],
-        band: f64,
+        band: ConfidenceBand,
     ) -> Result<Self, String> {
         if panels.is_empty() {
             return Err("no correlations to plot".into());
         }
-        if !(band.is_finite() && band >= 0.0) {
+        let ConfidenceBand { limit, percent } = band;
+        if !(limit.is_finite() && limit >= 0.0) {
             return Err(format!(
-                "confidence band {band} is not a finite non-negative number"
+                "confidence band {limit} is not a finite non-negative number"
+            ));
+        }
+        if !(percent > 0.0 && percent < 100.0) {
+            return Err(format!(
+                "confidence level {percent} % is not between 0 and 100"
             ));
         }
         let panels = panels
             .iter()
-            .map(|&(caption, lags, values)| Stems::new(caption, lags, values, band))
+            .map(|&(caption, lags, values)| Stems::new(caption, lags, values, limit))
             .collect::<Result<_, String>>()?;
         Ok(Correlation {
             title,
@@ -122,15 +133,7 @@ impl<'a> Stems<'a> {
     where
         DB::ErrorType: 'static,
     {
-        let band_label = format!("±{} confidence band", significant(band, 3));
-        let labels = ["correlation", band_label.as_str()];
-        let plot = render::plot_size(area, self.caption.is_some());
-        let size = render::legend_size(area, &labels, plot);
-        let b = band;
         let (xa, ya) = (self.xa, self.ya);
-        let mut points = self.stems.clone();
-        points.extend([(xa.lo, b), (xa.hi, b), (xa.lo, -b), (xa.hi, -b)]);
-        let (position, ya) = axis::legend_place(points, xa, ya, size);
         let mut chart =
             render::panel(area, self.caption).build_cartesian_2d(xa.lo..xa.hi, ya.lo..ya.hi)?;
         render::mesh(&mut chart, "lag [samples]", "correlation")?;
@@ -138,26 +141,17 @@ impl<'a> Stems<'a> {
             [(xa.lo, 0.0), (xa.hi, 0.0)],
             BLACK.mix(0.6),
         ))?;
-        let stem = render::colour(0);
-        chart
-            .draw_series(
-                self.stems
-                    .iter()
-                    .map(|&(l, v)| PathElement::new([(l, 0.0), (l, v)], stem.stroke_width(2))),
-            )?
-            .label("correlation")
-            .legend(move |(x, y)| Circle::new((x + 12, y), 4, stem.filled()));
-        chart.draw_series(self.stems.iter().map(|&p| Circle::new(p, 3, stem.filled())))?;
-        let limit = render::colour(3).stroke_width(2);
-        for (i, sign) in [1.0, -1.0].into_iter().enumerate() {
+        chart.draw_series(
+            self.stems
+                .iter()
+                .map(|&(l, v)| PathElement::new([(l, 0.0), (l, v)], STEM.stroke_width(2))),
+        )?;
+        chart.draw_series(self.stems.iter().map(|&p| Circle::new(p, 3, STEM.filled())))?;
+        for sign in [1.0, -1.0] {
             let line = [(xa.lo, sign * band), (xa.hi, sign * band)];
-            let anno = chart.draw_series(DashedLineSeries::new(line, 8, 6, limit))?;
-            if i == 0 {
-                anno.label(band_label.as_str())
-                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], limit));
-            }
+            chart.draw_series(DashedLineSeries::new(line, 8, 6, LIMIT.stroke_width(2)))?;
         }
-        render::legend_box(&mut chart, position)
+        Ok(())
     }
 }
 
@@ -172,9 +166,27 @@ impl Plot for Correlation<'_> {
         DB::ErrorType: 'static,
     {
         let area = render::titled(root, self.title)?;
+        let ConfidenceBand { limit, percent } = self.band;
+        let legend = Legend(vec![
+            Entry {
+                label: "correlation".into(),
+                ink: STEM,
+                mark: Mark::Dot,
+            },
+            Entry {
+                label: format!(
+                    "{} % confidence band (±{})",
+                    render::tick(percent),
+                    significant(limit, 3)
+                ),
+                ink: LIMIT,
+                mark: Mark::Dashed,
+            },
+        ]);
+        let area = legend.above(&area)?;
         let cells = area.split_evenly((self.panels.len(), 1));
         for (panel, cell) in self.panels.iter().zip(&cells) {
-            panel.draw(cell, self.band)?;
+            panel.draw(cell, limit)?;
         }
         Ok(())
     }

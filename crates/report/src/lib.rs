@@ -12,6 +12,7 @@ mod axis;
 mod bode;
 mod correlation;
 mod document;
+mod legend;
 mod lines;
 mod render;
 mod spectrum;
@@ -30,6 +31,38 @@ pub struct Series {
     pub label: String,
     pub x: Vec<f64>,
     pub y: Vec<f64>,
+    /// A measured record, which the other lines are compared with: drawn first, under them,
+    /// in a neutral dark colour (the palette's colours are for models).
+    pub measured: bool,
+}
+
+impl Series {
+    /// A line in a colour of its own.
+    pub fn new(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>) -> Self {
+        Series {
+            label: label.into(),
+            x,
+            y,
+            measured: false,
+        }
+    }
+
+    /// A measured record, drawn under the models in a neutral dark colour.
+    pub fn measured(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>) -> Self {
+        Series {
+            measured: true,
+            ..Series::new(label, x, y)
+        }
+    }
+}
+
+/// A stretch `from..to` of a plot's x axis, shaded and named at the top by `label` (when
+/// not empty): e.g. one phase of a training.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Band {
+    pub label: String,
+    pub from: f64,
+    pub to: f64,
 }
 
 /// One frequency response for [`bode`]: three equally long columns.
@@ -39,6 +72,17 @@ pub struct BodeSeries {
     pub freq_hz: Vec<f64>,
     pub magnitude_db: Vec<f64>,
     pub phase_deg: Vec<f64>,
+    /// Estimated from measured data: drawn first, in a neutral dark colour, as a measured
+    /// [`Series`].
+    pub measured: bool,
+}
+
+/// The limits `±limit` that the correlations of a white residual stay within with `percent` %
+/// confidence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConfidenceBand {
+    pub limit: f64,
+    pub percent: f64,
 }
 
 /// Why a plot was not written; every variant names the file it was meant for.

@@ -6,10 +6,12 @@ use std::path::Path;
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use crate::axis::{self, Axis};
+use crate::axis::Axis;
+use crate::legend::Inks;
 use crate::render::{self, DrawResult, LineOpts, Plot};
-use crate::{amplitude_spectrum, PlotError, Series};
+use crate::{amplitude_spectrum, Band, PlotError, Series};
 
 /// Lines vs time. With `zoom = Some((t0, t1))` a second panel underneath shows only that
 /// window (shaded in the upper panel), scaled to the data inside it.
@@ -99,18 +101,17 @@ impl Plot for Panels<'_> {
     where
         DB::ErrorType: 'static,
     {
+        let inks = Inks::new(self.rows.iter().flat_map(|r| r.series.iter()));
         let area = render::titled(root, self.title)?;
+        // Panels of one line each are named by their axis labels.
+        let area = if self.rows.iter().any(|r| r.series.len() > 1) {
+            inks.legend().above(&area)?
+        } else {
+            area
+        };
         let cells = area.split_evenly((self.rows.len(), 1));
         for (row, cell) in self.rows.iter().zip(&cells) {
-            let full = (row.xa, row.ya);
-            let Some((zx, zy)) = row.zoom else {
-                row.panel(cell, None, full, None, None)?;
-                continue;
-            };
-            let (left, right) = cell.split_horizontally(cell.dim_in_pixel().0 / 2);
-            row.panel(&left, None, full, Some((zx.lo, zx.hi)), None)?;
-            let caption = row.zoom_caption(zx);
-            row.panel(&right, Some(&caption), (zx, zy), None, Some((zx.lo, zx.hi)))?;
+            row.draw_row(cell, &inks)?;
         }
         Ok(())
     }
@@ -129,16 +130,24 @@ pub fn xy(
     render::save(path.as_ref(), plot)
 }
 
-/// Training error vs epoch on a logarithmic y axis; `y_label` names the error and its unit.
+/// Training error vs epoch on a logarithmic y axis, a line per series (e.g. a trial, with NaN
+/// where it passes from one phase to the next) and `phases` as shaded, named bands; `y_label`
+/// names the error and its unit.
 pub fn training_curves(
     path: impl AsRef<Path>,
     title: &str,
     y_label: &str,
     series: &[Series],
+    phases: &[Band],
 ) -> Result<(), PlotError> {
     let plot = Lines::new(title, "epoch", y_label, series.into(), false, 0.0).and_then(|p| {
         let (xa, ya) = render::fit_axes(&p.series, false, true, 0.0)?;
-        Ok(Lines { xa, ya, ..p })
+        Ok(Lines {
+            xa,
+            ya,
+            bands: phases.to_vec(),
+            ..p
+        })
     });
     render::save(path.as_ref(), plot)
 }
@@ -164,11 +173,7 @@ pub fn spectrum(
                     return Err(format!("signal '{label}' has non-finite samples"));
                 }
                 let (x, y) = amplitude_spectrum(signal, fs);
-                Ok(Series {
-                    label: label.into(),
-                    x,
-                    y,
-                })
+                Ok(Series::new(label, x, y))
             })
             .collect()
     };
@@ -199,6 +204,8 @@ struct Lines<'a> {
     xa: Axis,
     ya: Axis,
     stroke: u32,
+    /// Stretches of the x axis to shade and name.
+    bands: Vec<Band>,
     /// The zoom panel's axes.
     zoom: Option<(Axis, Axis)>,
 }
@@ -232,6 +239,7 @@ impl<'a> Lines<'a> {
             xa,
             ya,
             stroke: 2,
+            bands: Vec::new(),
             zoom: None,
         })
     }
@@ -242,13 +250,25 @@ impl<'a> Lines<'a> {
         Ok(Lines { zoom, ..self })
     }
 
+    /// The full panel's bands: the figure's, and the zoom panel's window.
+    fn full_bands(&self) -> Vec<Band> {
+        let mut bands = self.bands.clone();
+        bands.extend(self.zoom.map(|(zx, _)| Band {
+            label: String::new(),
+            from: zx.lo,
+            to: zx.hi,
+        }));
+        bands
+    }
+
     fn panel<DB: DrawingBackend>(
         &self,
         area: &DrawingArea<DB, Shift>,
         caption: Option<&str>,
         axes: (Axis, Axis),
-        shade: Option<(f64, f64)>,
+        bands: &[Band],
         window: Option<(f64, f64)>,
+        inks: &Inks,
     ) -> DrawResult
     where
         DB::ErrorType: 'static,
@@ -257,14 +277,36 @@ impl<'a> Lines<'a> {
             caption,
             labels: (self.x_label, self.y_label),
             series: &self.series,
+            inks,
             axes,
             stroke: self.stroke,
             window,
-            // A zoom panel's lines are named by the legend above it.
-            legend: self.series.len() > 1 && window.is_none(),
-            shade,
+            bands,
         }
         .draw(area)
+    }
+
+    /// The panel in `cell` and, with a zoom, the zoom panel to its right.
+    fn draw_row<DB: DrawingBackend>(&self, cell: &DrawingArea<DB, Shift>, inks: &Inks) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let full = (self.xa, self.ya);
+        let bands = self.full_bands();
+        let Some((zx, zy)) = self.zoom else {
+            return self.panel(cell, None, full, &bands, None, inks);
+        };
+        let (left, right) = cell.split_horizontally(cell.dim_in_pixel().0 / 2);
+        self.panel(&left, None, full, &bands, None, inks)?;
+        let caption = self.zoom_caption(zx);
+        self.panel(
+            &right,
+            Some(&caption),
+            (zx, zy),
+            &[],
+            Some((zx.lo, zx.hi)),
+            inks,
+        )
     }
 }
 
@@ -280,20 +322,24 @@ impl Plot for Lines<'_> {
     where
         DB::ErrorType: 'static,
     {
+        let inks = Inks::new(self.series.iter());
         let area = render::titled(root, self.title)?;
+        let area = inks.legend().above(&area)?;
         let full = (self.xa, self.ya);
+        let bands = self.full_bands();
         let Some((zx, zy)) = self.zoom else {
-            return self.panel(&area, None, full, None, None);
+            return self.panel(&area, None, full, &bands, None, &inks);
         };
         let (top, bottom) = area.split_vertically(area.dim_in_pixel().1 / 2);
-        self.panel(&top, None, full, Some((zx.lo, zx.hi)), None)?;
+        self.panel(&top, None, full, &bands, None, &inks)?;
         let caption = self.zoom_caption(zx);
         self.panel(
             &bottom,
             Some(&caption),
             (zx, zy),
-            None,
+            &[],
             Some((zx.lo, zx.hi)),
+            &inks,
         )
     }
 }
@@ -303,13 +349,14 @@ pub(crate) struct LinePanel<'s> {
     pub caption: Option<&'s str>,
     pub labels: (&'s str, &'s str),
     pub series: &'s [Series],
+    pub inks: &'s Inks,
     pub axes: (Axis, Axis),
     pub stroke: u32,
     /// The x window lines are cut to (a zoom panel's).
     pub window: Option<(f64, f64)>,
-    pub legend: bool,
-    /// An x window to shade, marking what a zoom panel shows.
-    pub shade: Option<(f64, f64)>,
+    /// Stretches of the x axis, every other one shaded (the first is), each named at the top
+    /// unless its label is empty: phases of a training, the window a zoom panel shows.
+    pub bands: &'s [Band],
 }
 
 impl LinePanel<'_> {
@@ -318,41 +365,16 @@ impl LinePanel<'_> {
         DB::ErrorType: 'static,
     {
         let (xa, ya) = self.axes;
-        let legend = self.legend.then(|| {
-            let labels: Vec<&str> = self.series.iter().map(|s| s.label.as_str()).collect();
-            let plot = render::plot_size(area, self.caption.is_some());
-            let size = render::legend_size(area, &labels, plot);
-            let inside = |x: f64| self.window.is_none_or(|(a, b)| (a..=b).contains(&x));
-            let points = self
-                .series
-                .iter()
-                .flat_map(|s| s.x.iter().copied().zip(s.y.iter().copied()))
-                .filter(|&(x, _)| inside(x));
-            axis::legend_place(points, xa, ya, size)
-        });
-        let ya = legend.as_ref().map_or(ya, |l| l.1);
-        let opts = LineOpts {
-            stroke: self.stroke,
-            window: self.window,
-            legend: legend.map(|l| l.0),
-        };
         let (x, y) = (xa.lo..xa.hi, ya.lo..ya.hi);
         match (xa.log, ya.log) {
-            (false, false) => self.draw_on(area, x, y, ya, opts),
-            (false, true) => self.draw_on(area, x, y.log_scale(), ya, opts),
-            (true, false) => self.draw_on(area, x.log_scale(), y, ya, opts),
-            (true, true) => self.draw_on(area, x.log_scale(), y.log_scale(), ya, opts),
+            (false, false) => self.draw_on(area, x, y),
+            (false, true) => self.draw_on(area, x, y.log_scale()),
+            (true, false) => self.draw_on(area, x.log_scale(), y),
+            (true, true) => self.draw_on(area, x.log_scale(), y.log_scale()),
         }
     }
 
-    fn draw_on<DB, XS, YS>(
-        &self,
-        area: &DrawingArea<DB, Shift>,
-        xs: XS,
-        ys: YS,
-        ya: Axis,
-        opts: LineOpts,
-    ) -> DrawResult
+    fn draw_on<DB, XS, YS>(&self, area: &DrawingArea<DB, Shift>, xs: XS, ys: YS) -> DrawResult
     where
         DB: DrawingBackend,
         DB::ErrorType: 'static,
@@ -363,12 +385,60 @@ impl LinePanel<'_> {
     {
         let mut chart = render::panel(area, self.caption).build_cartesian_2d(xs, ys)?;
         render::mesh(&mut chart, self.labels.0, self.labels.1)?;
-        if let Some((a, b)) = self.shade {
+        let ya = self.axes.1;
+        for band in self.bands.iter().step_by(2) {
             chart.draw_series([Rectangle::new(
-                [(a, ya.lo), (b, ya.hi)],
+                [(band.from, ya.lo), (band.to, ya.hi)],
                 BLACK.mix(0.08).filled(),
             )])?;
         }
-        render::draw_lines(&mut chart, self.series, (self.axes.0, ya), opts)
+        let opts = LineOpts {
+            stroke: self.stroke,
+            window: self.window,
+        };
+        render::draw_lines(&mut chart, self.series, self.inks, self.axes, opts)?;
+        for band in self.bands.iter().filter(|b| !b.label.is_empty()) {
+            band_label(&mut chart, band, ya.hi)?;
+        }
+        Ok(())
     }
+}
+
+/// A band's label at the top of the band: across it where it fits, else upright along its
+/// left edge.
+fn band_label<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    band: &Band,
+    top: f64,
+) -> DrawResult
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let ink = BLACK.mix(0.75);
+    let style = TextStyle::from((render::FONT, 15)).color(&ink);
+    let (left, _) = chart.backend_coord(&(band.from, top));
+    let (right, _) = chart.backend_coord(&(band.to, top));
+    let (width, _) = chart
+        .plotting_area()
+        .estimate_text_size(&band.label, &style)?;
+    let (offset, style) = if width as i32 + 8 <= right - left {
+        (
+            ((right - left) / 2, 5),
+            style.pos(Pos::new(HPos::Center, VPos::Top)),
+        )
+    } else {
+        (
+            (3, 5),
+            style
+                .pos(Pos::new(HPos::Right, VPos::Top))
+                .transform(FontTransform::Rotate270),
+        )
+    };
+    chart.draw_series([
+        EmptyElement::at((band.from, top)) + Text::new(band.label.clone(), offset, style)
+    ])?;
+    Ok(())
 }

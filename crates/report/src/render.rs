@@ -5,7 +5,6 @@ use std::io::Write as _;
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
 
-use plotters::chart::SeriesLabelPosition;
 use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -14,6 +13,7 @@ use resvg::{tiny_skia, usvg};
 use tiny_skia::Pixmap;
 
 use crate::axis::{self, Axis};
+use crate::legend::Inks;
 use crate::{PlotError, Series};
 
 /// Errors from drawing a plot body.
@@ -27,22 +27,6 @@ pub(crate) const FONT: &str = "sans-serif";
 const FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 /// The bundled font's family name, which the PNG renderer takes "sans-serif" for.
 const FONT_FAMILY: &str = "DejaVu Sans";
-
-/// Distinguishable line colours (Tableau 10), cycled.
-const PALETTE: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-];
-
-pub(crate) fn colour(i: usize) -> RGBColor {
-    PALETTE[i % PALETTE.len()]
-}
 
 /// A figure ready to draw on a plotters backend.
 pub(crate) trait Plot {
@@ -192,41 +176,6 @@ const MARGIN_RIGHT: u32 = 30;
 const X_LABEL_AREA: u32 = 55;
 const Y_LABEL_AREA: u32 = 85;
 const CAPTION_SIZE: u32 = 18;
-const LEGEND_FONT: u32 = 16;
-
-/// The pixel size of the plotting area that [`panel`] leaves inside `area`.
-pub(crate) fn plot_size<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    caption: bool,
-) -> (f64, f64) {
-    let (w, h) = area.dim_in_pixel();
-    let caption = if caption { CAPTION_SIZE * 2 } else { 0 };
-    let w = w.saturating_sub(Y_LABEL_AREA + MARGIN + MARGIN_RIGHT);
-    let h = h.saturating_sub(X_LABEL_AREA + 2 * MARGIN + caption);
-    (f64::from(w.max(1)), f64::from(h.max(1)))
-}
-
-/// The legend box for `labels` as a fraction of a plotting area of `plot` pixels.
-pub(crate) fn legend_size<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    labels: &[&str],
-    plot: (f64, f64),
-) -> (f64, f64)
-where
-    DB::ErrorType: 'static,
-{
-    let style = TextStyle::from((FONT, LEGEND_FONT));
-    let text = labels
-        .iter()
-        .filter_map(|l| area.estimate_text_size(l, &style).ok())
-        .map(|(w, _)| w)
-        .max()
-        .unwrap_or(0);
-    // Marker, padding and the distance from the frame, as configured in `legend_box`.
-    let w = f64::from(text) + 30.0 + 2.0 * 12.0 + 10.0;
-    let h = labels.len() as f64 * 20.0 + 2.0 * 12.0 + 10.0;
-    ((w / plot.0).min(1.0), (h / plot.1).min(1.0))
-}
 
 /// A chart builder with the margins every panel uses; `caption` names a panel of a figure.
 pub(crate) fn panel<'a, 'b, DB: DrawingBackend>(
@@ -309,19 +258,19 @@ fn trim_zeros(s: &str) -> &str {
     }
 }
 
-/// How [`draw_lines`] draws: line width, the x window lines are cut to, and where a legend
-/// goes, if any.
-#[derive(Clone)]
+/// How [`draw_lines`] draws: line width and the x window lines are cut to.
+#[derive(Clone, Copy)]
 pub(crate) struct LineOpts {
     pub stroke: u32,
     pub window: Option<(f64, f64)>,
-    pub legend: Option<SeriesLabelPosition>,
 }
 
-/// Draws each series as lines (gaps where points are not drawable) and the legend, if asked.
+/// Draws each series as lines (gaps where points are not drawable) in its ink, measured
+/// records first so that the models are drawn over them.
 pub(crate) fn draw_lines<'a, DB, X, Y>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
     series: &[Series],
+    inks: &Inks,
     (xa, ya): (Axis, Axis),
     opts: LineOpts,
 ) -> DrawResult
@@ -331,25 +280,12 @@ where
     X: Ranged<ValueType = f64>,
     Y: Ranged<ValueType = f64>,
 {
-    for (i, s) in series.iter().enumerate() {
-        let style = colour(i).stroke_width(opts.stroke);
-        let mut runs = axis::runs(&s.x, &s.y, xa, ya, opts.window)
-            .into_iter()
-            .map(|run| per_pixel_envelope(chart, run))
-            .collect::<Vec<_>>()
-            .into_iter();
-        // The first (possibly empty) run carries the legend entry.
-        let anno = chart.draw_series(LineSeries::new(runs.next().unwrap_or_default(), style))?;
-        if opts.legend.is_some() {
-            anno.label(s.label.as_str())
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], style));
+    let (measured, models): (Vec<&Series>, Vec<&Series>) = series.iter().partition(|s| s.measured);
+    for s in measured.into_iter().chain(models) {
+        let style = inks.of(s).stroke_width(opts.stroke);
+        for run in axis::runs(&s.x, &s.y, xa, ya, opts.window) {
+            chart.draw_series(LineSeries::new(per_pixel_envelope(chart, run), style))?;
         }
-        for run in runs {
-            chart.draw_series(LineSeries::new(run, style))?;
-        }
-    }
-    if let Some(position) = opts.legend {
-        legend_box(chart, position)?;
     }
     Ok(())
 }
@@ -388,28 +324,6 @@ where
         start = end;
     }
     keep.into_iter().map(|i| run[i]).collect()
-}
-
-/// The legend, framed and mostly opaque so lines under it do not garble the labels.
-pub(crate) fn legend_box<'a, DB, X, Y>(
-    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
-    position: SeriesLabelPosition,
-) -> DrawResult
-where
-    DB: DrawingBackend + 'a,
-    DB::ErrorType: 'static,
-    X: Ranged<ValueType = f64>,
-    Y: Ranged<ValueType = f64>,
-{
-    chart
-        .configure_series_labels()
-        .position(position)
-        .margin(12)
-        .label_font((FONT, LEGEND_FONT))
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK.mix(0.5))
-        .draw()?;
-    Ok(())
 }
 
 /// Checks the series a line plot gets: at least one, each with as many `x` as `y` and at

@@ -3,25 +3,27 @@ use std::path::{Path, PathBuf};
 
 use sysid_report::{
     amplitude_spectrum, bode, correlation, correlations, spectrum, time_panels, time_series,
-    training_curves, xy, BodeSeries, PlotError, Series,
+    training_curves, xy, Band, BodeSeries, ConfidenceBand, PlotError, Series,
 };
 
 fn series(label: &str, n: usize, f: impl Fn(f64) -> f64) -> Series {
     let x: Vec<f64> = (0..n).map(|i| i as f64 * 0.01).collect();
     let y = x.iter().map(|&t| f(t)).collect();
-    Series {
-        label: label.into(),
-        x,
-        y,
-    }
+    Series::new(label, x, y)
 }
 
 fn two_series() -> Vec<Series> {
+    let measured = series("measured", 500, |t| (2.0 * PI * t).sin());
     vec![
-        series("measured", 500, |t| (2.0 * PI * t).sin()),
+        Series::measured(measured.label, measured.x, measured.y),
         series("model", 500, |t| 0.9 * (2.0 * PI * t).sin()),
     ]
 }
+
+const BAND_99: ConfidenceBand = ConfidenceBand {
+    limit: 0.1,
+    percent: 99.0,
+};
 
 /// Width and height from the PNG signature and IHDR chunk.
 fn png_size(path: &Path) -> (u32, u32) {
@@ -130,6 +132,75 @@ fn time_series_with_and_without_zoom() {
     });
 }
 
+/// Each data line of an SVG (a polyline 2 px wide of more than two points; the axes' ticks
+/// are 1 px, the legend's swatches two points), in drawing order: its stroke colour and its
+/// points' y values.
+fn polylines(svg: &str) -> Vec<(String, Vec<f64>)> {
+    svg.split("<polyline")
+        .skip(1)
+        .filter(|el| el.contains("stroke-width=\"2\""))
+        .map(|el| {
+            let attr = |name: &str| {
+                let start = el.find(&format!("{name}=\"")).unwrap() + name.len() + 2;
+                el[start..start + el[start..].find('"').unwrap()].to_string()
+            };
+            let ys = attr("points")
+                .split_whitespace()
+                .map(|p| p.split_once(',').unwrap().1.parse().unwrap())
+                .collect();
+            (attr("stroke"), ys)
+        })
+        .filter(|(_, ys): &(String, Vec<f64>)| ys.len() > 2)
+        .collect()
+}
+
+#[test]
+fn the_measured_record_is_drawn_first_in_dark_grey_under_models_of_distinct_colours() {
+    let mut lines: Vec<Series> = (1..=9)
+        .map(|k| {
+            series(&format!("model {k}"), 200, move |t| {
+                (t * f64::from(k)).sin()
+            })
+        })
+        .collect();
+    let measured = series("measured", 200, |t| t.sin());
+    // Given last, drawn first.
+    lines.push(Series::measured(measured.label, measured.x, measured.y));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("overlay.svg");
+    time_series(&path, "Overlay", "t [s]", "y", &lines, None).unwrap();
+    let svg = std::fs::read_to_string(&path).unwrap();
+    let drawn = polylines(&svg);
+    assert_eq!(drawn.len(), 10);
+    assert_eq!(drawn[0].0, "#2D2D2D", "measured first, neutral dark");
+    let mut colours: Vec<&str> = drawn.iter().map(|(c, _)| c.as_str()).collect();
+    colours.sort_unstable();
+    colours.dedup();
+    assert_eq!(colours.len(), 10, "no colour repeats: {colours:?}");
+    // The legend sits above the data: every label is higher up than every line's points.
+    let top_of_data = drawn
+        .iter()
+        .flat_map(|(_, ys)| ys.iter().copied())
+        .fold(f64::INFINITY, f64::min);
+    for label in ["measured", "model 1", "model 9"] {
+        let text = svg.find(&format!(">\n{label}\n</text>")).unwrap();
+        let tag = &svg[svg[..text].rfind("<text").unwrap()..text];
+        let y: f64 = tag
+            .split("y=\"")
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(
+            y + 10.0 < top_of_data,
+            "{label} at y {y}, data from {top_of_data}"
+        );
+    }
+}
+
 #[test]
 fn stacked_panels_with_and_without_zoom() {
     let u = vec![series("u", 500, |t| (t * 3.0).floor() % 2.0)];
@@ -167,17 +238,39 @@ fn xy_plot() {
 }
 
 #[test]
-fn training_curves_on_a_log_axis() {
-    let curve = |label: &str, scale: f64| Series {
-        label: label.into(),
-        x: (1..=100).map(f64::from).collect(),
-        y: (1..=100).map(|e| scale / f64::from(e).powi(2)).collect(),
+fn training_curves_on_a_log_axis_with_named_phases() {
+    let curve = |label: &str, scale: f64| {
+        Series::new(
+            label,
+            (1..=100).map(f64::from).collect(),
+            (1..=100).map(|e| scale / f64::from(e).powi(2)).collect(),
+        )
     };
     let s = vec![curve("training", 1.0), curve("validation", 2.0)];
+    let phase = |label: &str, from: f64, to: f64| Band {
+        label: label.into(),
+        from,
+        to,
+    };
+    // One phase too narrow for its name across it, which then stands upright.
+    let phases = [
+        phase("one-step", 1.0, 60.0),
+        phase("horizon 50", 60.0, 62.0),
+        phase("full", 62.0, 100.0),
+    ];
     check_both(
         (1000, 600),
-        &["Training", "MSE [rad²]", "training", "validation"],
-        |p| training_curves(p, "Training", "MSE [rad²]", &s),
+        &[
+            "Training",
+            "MSE [rad²]",
+            "training",
+            "validation",
+            "one-step",
+            "horizon 50",
+            "full",
+            "rotate(270",
+        ],
+        |p| training_curves(p, "Training", "MSE [rad²]", &s, &phases),
     );
 }
 
@@ -219,18 +312,19 @@ fn bode_plot() {
             .map(|f| -(f / pole).atan().to_degrees())
             .collect(),
         freq_hz: freq.clone(),
+        measured: false,
     };
     let r = vec![response("identified", 10.0), response("physical", 12.0)];
     check_both(
         (1000, 900),
         &[
             "Bode",
-            "magnitude [dB]",
+            "magnitude [dB re 1 rad/V]",
             "phase [deg]",
             "identified",
             "physical",
         ],
-        |p| bode(p, "Bode", &r),
+        |p| bode(p, "Bode", "rad/V", &r),
     );
 }
 
@@ -246,9 +340,9 @@ fn correlation_plot() {
         &[
             "Residual autocorrelation",
             "lag [samples]",
-            "confidence band",
+            "99 % confidence band (±0.100)",
         ],
-        |p| correlation(p, "Residual autocorrelation", &lags, &values, 0.1),
+        |p| correlation(p, "Residual autocorrelation", &lags, &values, BAND_99),
     );
 }
 
@@ -273,7 +367,7 @@ fn stacked_correlations() {
                     ("autocorrelation", &auto, &a),
                     ("cross-correlation", &cross, &c),
                 ],
-                0.05,
+                BAND_99,
             )
         },
     );
@@ -338,32 +432,33 @@ fn bad_input_is_an_error_naming_the_file() {
         other => panic!("expected a data error, got {other:?}"),
     };
     data_err(time_series(&png, "t", "x", "y", &[], None));
-    let empty = Series {
-        label: "empty".into(),
-        x: vec![],
-        y: vec![],
-    };
+    let empty = Series::new("empty", vec![], vec![]);
     data_err(xy(&png, "t", "x", "y", &[empty]));
-    let ragged = Series {
-        label: "ragged".into(),
-        x: vec![1.0, 2.0],
-        y: vec![1.0],
-    };
+    let ragged = Series::new("ragged", vec![1.0, 2.0], vec![1.0]);
     data_err(xy(&png, "t", "x", "y", &[ragged]));
     let nan = series("nan", 10, |_| f64::NAN);
     data_err(time_series(&png, "t", "x", "y", &[nan], None));
     data_err(time_series(&png, "t", "x", "y", &s, Some((100.0, 200.0))));
     data_err(time_series(&png, "t", "x", "y", &s, Some((2.0, 1.0))));
     let zeros = series("zero", 10, |_| 0.0);
-    data_err(training_curves(&png, "t", "MSE", &[zeros]));
+    data_err(training_curves(&png, "t", "MSE", &[zeros], &[]));
     data_err(spectrum(&png, "t", "A", 0.0, &[("u", &[1.0, 2.0])]));
     data_err(spectrum(&png, "t", "A", 10.0, &[("u", &[1.0, f64::NAN])]));
     data_err(spectrum(&png, "t", "A", 10.0, &[]));
-    data_err(bode(&png, "t", &[]));
-    data_err(correlation(&png, "t", &[0, 1], &[1.0], 0.1));
-    data_err(correlation(&png, "t", &[], &[], 0.1));
-    data_err(correlation(&png, "t", &[0], &[1.0], f64::NAN));
-    data_err(correlations(&png, "t", &[], 0.1));
+    data_err(bode(&png, "t", "rad/V", &[]));
+    data_err(correlation(&png, "t", &[0, 1], &[1.0], BAND_99));
+    data_err(correlation(&png, "t", &[], &[], BAND_99));
+    let nan_band = ConfidenceBand {
+        limit: f64::NAN,
+        ..BAND_99
+    };
+    data_err(correlation(&png, "t", &[0], &[1.0], nan_band));
+    let no_level = ConfidenceBand {
+        percent: 100.0,
+        ..BAND_99
+    };
+    data_err(correlation(&png, "t", &[0], &[1.0], no_level));
+    data_err(correlations(&png, "t", &[], BAND_99));
     data_err(time_panels(&png, "t", "x", &[], None));
     data_err(time_panels(
         &png,

@@ -8,12 +8,12 @@
 use anyhow::{bail, ensure, Result};
 use std::path::Path;
 use sysid_core::gimbal::GimbalParams;
-use sysid_core::optim::{EpochRecord, TrialReport};
+use sysid_core::optim::TrialReport;
 use sysid_core::validate::residual_tests;
 use sysid_core::{
     empirical_tf, physics_response, Channel, Dataset, FrequencyResponse, Mode, Model, Prediction,
 };
-use sysid_report::{BodeSeries, Series};
+use sysid_report::{Band, BodeSeries, ConfidenceBand, Series};
 
 /// The unit of `channels` for an axis label: theirs when they agree, `default` when none has
 /// one, all of them otherwise.
@@ -55,11 +55,7 @@ fn times(ds: &Dataset) -> Vec<f64> {
 fn channel_series(t: &[f64], channels: &[Channel]) -> Vec<Series> {
     channels
         .iter()
-        .map(|c| Series {
-            label: c.name.clone(),
-            x: t.to_vec(),
-            y: c.data.clone(),
-        })
+        .map(|c| Series::new(c.name.clone(), t.to_vec(), c.data.clone()))
         .collect()
 }
 
@@ -88,14 +84,13 @@ pub fn target_vs_input(path: &Path, ds: &Dataset) -> Result<()> {
         .outputs()
         .iter()
         .flat_map(|y| {
-            ds.inputs().iter().map(move |u| Series {
-                label: if several {
+            ds.inputs().iter().map(move |u| {
+                let label = if several {
                     format!("{} vs {}", y.name, u.name)
                 } else {
                     y.name.clone()
-                },
-                x: u.data.clone(),
-                y: y.data.clone(),
+                };
+                Series::new(label, u.data.clone(), y.data.clone())
             })
         })
         .collect();
@@ -137,51 +132,67 @@ pub fn spectra(path: &Path, ds: &Dataset) -> Result<()> {
     Ok(())
 }
 
-/// Training MSE (in `mse_unit`) vs epoch, log scale: per trial, each phase (a linear or
-/// grey-box start, the one-step fit, each horizon of free-run training, the whole records)
-/// as its own line on one continued epoch axis, and its validation MSE where recorded.
+/// Training MSE (in `mse_unit`) vs epoch, log scale: a line per trial (and its validation MSE
+/// where recorded) over the phases (a linear or grey-box start, the one-step fit, each
+/// horizon of free-run training, the whole records), which are shaded bands on one continued
+/// epoch axis. A phase's band is as long as its longest trial's, so every trial's phase
+/// starts where the band does; a line breaks between phases, whose errors differ in kind.
 pub fn training(path: &Path, title: &str, trials: &[TrialReport], mse_unit: &str) -> Result<()> {
+    let phase_count = trials.iter().map(|t| t.phases.len()).max().unwrap_or(0);
+    let mut bands = Vec::new();
+    let mut start = 0.0;
+    for p in 0..phase_count {
+        let length = trials
+            .iter()
+            .filter_map(|t| t.phases.get(p)?.record.last())
+            .map(|r| r.epoch)
+            .max()
+            .unwrap_or(0) as f64;
+        let label = trials
+            .iter()
+            .find_map(|t| t.phases.get(p))
+            .map_or(String::new(), |phase| phase.label.clone());
+        bands.push(Band {
+            label,
+            from: start,
+            to: start + length,
+        });
+        start += length;
+    }
     let mut series = Vec::new();
     for (i, trial) in trials.iter().enumerate() {
         let name = format!("trial {} (seed {})", i + 1, trial.seed);
-        let mut offset = 0;
-        for phase in &trial.phases {
-            let label = if trial.phases.len() == 1 {
-                name.clone()
-            } else {
-                format!("{name} {}", phase.label)
-            };
-            series.extend(curves(&label, &phase.record, offset));
-            offset += phase.record.last().map_or(0, |r| r.epoch);
+        let mut epochs = Vec::new();
+        let (mut mse, mut val_mse) = (Vec::new(), Vec::new());
+        for (phase, band) in trial.phases.iter().zip(&bands) {
+            for r in &phase.record {
+                epochs.push(band.from + r.epoch as f64);
+                mse.push(r.mse);
+                val_mse.push(r.val_mse.unwrap_or(f64::NAN));
+            }
+            epochs.push(band.to);
+            mse.push(f64::NAN);
+            val_mse.push(f64::NAN);
+        }
+        for (label, values) in [(name.clone(), mse), (format!("{name} validation"), val_mse)] {
+            if values.iter().any(|v| v.is_finite()) {
+                series.push(Series::new(label, epochs.clone(), values));
+            }
         }
     }
     ensure!(!series.is_empty(), "no training epochs to plot");
-    sysid_report::training_curves(path, title, &format!("training MSE ({mse_unit})"), &series)?;
+    // A lone phase needs no band to tell it from others.
+    if bands.len() < 2 {
+        bands.clear();
+    }
+    sysid_report::training_curves(
+        path,
+        title,
+        &format!("training MSE ({mse_unit})"),
+        &series,
+        &bands,
+    )?;
     Ok(())
-}
-
-/// The training MSE of `record`, epochs shifted by `offset`, and its validation MSE if any.
-fn curves(label: &str, record: &[EpochRecord], offset: usize) -> Vec<Series> {
-    if record.is_empty() {
-        return Vec::new();
-    }
-    let x: Vec<f64> = record.iter().map(|r| (r.epoch + offset) as f64).collect();
-    let mut out = vec![Series {
-        label: label.into(),
-        x: x.clone(),
-        y: record.iter().map(|r| r.mse).collect(),
-    }];
-    if record.iter().any(|r| r.val_mse.is_some()) {
-        out.push(Series {
-            label: format!("{label} validation"),
-            x,
-            y: record
-                .iter()
-                .map(|r| r.val_mse.unwrap_or(f64::NAN))
-                .collect(),
-        });
-    }
-    out
 }
 
 /// The measured output(s) against each model's, one panel per output; `lines` are `(label,
@@ -203,25 +214,22 @@ pub fn overlay(
         .iter()
         .enumerate()
         .map(|(k, ch)| {
-            let measured = Series {
-                label: "measured".into(),
-                x: t.clone(),
-                y: ch.data.clone(),
-            };
-            let models = lines.iter().map(|(label, pred)| Series {
-                label: (*label).into(),
-                x: t[pred.first..].to_vec(),
-                y: pred.outputs[k][pred.first..].to_vec(),
+            let measured = Series::measured("measured", t.clone(), ch.data.clone());
+            let models = lines.iter().map(|(label, pred)| {
+                Series::new(
+                    *label,
+                    t[pred.first..].to_vec(),
+                    pred.outputs[k][pred.first..].to_vec(),
+                )
             });
             let unit = if ch.unit.is_empty() {
                 "rad/s"
             } else {
                 &ch.unit
             };
-            // Measured last, on top: a model hidden under it is one that fits.
             (
                 format!("output {} [{unit}]", ch.name),
-                models.chain([measured]).collect(),
+                std::iter::once(measured).chain(models).collect(),
             )
         })
         .collect();
@@ -339,10 +347,10 @@ pub fn bode(
         }
         r
     };
-    let mut lines = vec![bode_series(
-        "measured (H1 estimate)",
-        nearest_turn(measured),
-    )];
+    let mut lines = vec![BodeSeries {
+        measured: true,
+        ..bode_series("measured (H1 estimate)", nearest_turn(measured))
+    }];
     for (label, response) in models {
         let r = match response {
             ModelResponse::Exact(p) => physics_response(p, ds.fs(), &grid),
@@ -356,7 +364,8 @@ pub fn bode(
         };
         lines.push(bode_series(label, below(r, options.max_hz)));
     }
-    sysid_report::bode(path, title, &lines)?;
+    let gain_unit = format!("({})/{}", output_unit(ds), input_unit(ds));
+    sysid_report::bode(path, title, &gain_unit, &lines)?;
     Ok(())
 }
 
@@ -388,6 +397,7 @@ fn bode_series(label: &str, r: FrequencyResponse) -> BodeSeries {
         freq_hz: r.freq_hz,
         magnitude_db: r.magnitude_db,
         phase_deg: r.phase_deg,
+        measured: false,
     }
 }
 
@@ -432,6 +442,11 @@ pub fn residual_correlation(
         .iter()
         .map(|(c, l, v)| (c.as_str(), &l[..], &v[..]))
         .collect();
+    // residual_tests' band is the 99 % one.
+    let band = ConfidenceBand {
+        limit: band,
+        percent: 99.0,
+    };
     sysid_report::correlations(path, title, &panels, band)?;
     Ok(())
 }

@@ -11,12 +11,13 @@
 pub mod figures;
 mod plan;
 mod plots;
+mod recommend;
 mod report;
 mod stages;
 mod tables;
 
 pub use report::{FORMAT, FORMAT_VERSION};
-pub use tables::{Column, Kind, StudyTable, Value};
+pub use tables::{Column, Kind, Part, Score, StudyTable, Value, EXPLODED_RATIO, PART_COLUMNS};
 
 use anyhow::{Context, Result};
 use rayon::prelude::*;
@@ -27,7 +28,7 @@ use sysid_core::gimbal::datasets::{thesis_sets, FS, NAMES};
 use sysid_core::gimbal::TwinParams;
 use sysid_core::optim::{Control, TrialReport};
 use sysid_core::train::{self, Settings};
-use sysid_core::{CoreError, Dataset, Metrics, Mode, Model};
+use sysid_core::{CoreError, Dataset, Metrics, Mode, Model, Prediction};
 use sysid_io::{read_dataset, ReadOptions};
 
 use plan::Spec;
@@ -122,16 +123,14 @@ pub struct Study {
 impl Study {
     /// The tables as Markdown, each under its title, as a terminal shows them.
     pub fn tables_markdown(&self) -> String {
-        self.tables
-            .iter()
-            .map(|t| {
-                format!(
-                    "\n{}\n\n{}",
-                    t.title,
-                    t.formatted(report::first_column(t)).to_markdown()
-                )
-            })
-            .collect()
+        let mut out = String::new();
+        for t in &self.tables {
+            out.push_str(&format!("\n{}\n", t.title));
+            for (caption, part) in t.formatted(report::first_column(t)) {
+                out.push_str(&format!("\n{caption}:\n\n{}", part.to_markdown()));
+            }
+        }
+        out
     }
 }
 
@@ -354,13 +353,29 @@ impl<'a> Lab<'a> {
         }
     }
 
-    /// The model's metrics on `set` in `mode`, or `None` where its simulation diverged.
-    pub fn score(&self, model: &Model, set: usize, mode: Mode) -> Result<Option<Metrics>> {
+    /// The model's output on `set` in `mode` and its metrics, or `None` where its simulation
+    /// diverged.
+    pub fn simulate(
+        &self,
+        model: &Model,
+        set: usize,
+        mode: Mode,
+    ) -> Result<Option<(Prediction, Metrics)>> {
         let ds = self.prepared(model, set, mode);
-        match model.evaluate(&ds, mode, 0) {
-            Ok(m) => Ok(Some(m[0]).filter(|m| m.mse.is_finite())),
+        match model.predict(&ds, mode, 0) {
+            Ok(p) => {
+                let m = p.metrics(&ds)[0];
+                Ok(m.mse.is_finite().then_some((p, m)))
+            }
             Err(CoreError::Numerical(_)) => Ok(None),
             Err(e) => Err(e.into()),
         }
+    }
+
+    /// How the model's run on `set` in `mode` went.
+    pub fn score(&self, model: &Model, set: usize, mode: Mode) -> Result<Score> {
+        Ok(self
+            .simulate(model, set, mode)?
+            .map_or(Score::Diverged, |(_, m)| Score::of(m)))
     }
 }

@@ -3,6 +3,7 @@
 
 use super::plan::{Spec, NARX_BEST_FREE_RUN, NARX_FINAL_FREE_RUN, NARX_SP_FINAL, STRUCTURES};
 use super::stages::{Results, GENERALISATION_SET, STRUCTURE_SET};
+use super::tables::Score;
 use super::{set_index, Lab};
 use crate::figures::{self, ModelResponse};
 use anyhow::{Context, Result};
@@ -41,7 +42,7 @@ const RESIDUAL_LAGS: usize = 50;
 
 /// Draws every figure (both formats) into `out/figures`; returns them by section, in order.
 pub fn draw_all(out: &Path, lab: &Lab, results: &Results) -> Result<Vec<(Section, Figure)>> {
-    let plots = plan(lab, results);
+    let plots = plan(lab, results)?;
     let dir = out.join("figures");
     lab.progress
         .message(&format!("drawing {} figures", plots.len()));
@@ -79,21 +80,34 @@ fn zoom(ds: &Dataset) -> Option<(f64, f64)> {
     (b <= end).then_some((a, b))
 }
 
-/// The model's output on set `k` in `mode` as the tables score it, or `None` where the
-/// simulation diverged.
-fn predict(lab: &Lab, model: &Model, k: usize, mode: Mode) -> Option<Prediction> {
-    model.predict(&lab.prepared(model, k, mode), mode, 0).ok()
+/// The model's output on set `k` in `mode` as the tables score it, or why there is none to
+/// draw: the run diverged or exploded (its line would crush the measured one).
+fn predict(
+    lab: &Lab,
+    model: &Model,
+    k: usize,
+    mode: Mode,
+) -> Result<Result<Prediction, &'static str>> {
+    Ok(match lab.simulate(model, k, mode)? {
+        None => Err("diverged"),
+        Some((p, m)) => match Score::of(m) {
+            Score::Bounded(_) => Ok(p),
+            Score::Exploded(_) | Score::Diverged => Err("exploded"),
+        },
+    })
 }
 
-fn mode_name(mode: Mode) -> &'static str {
-    match mode {
-        Mode::OneStep => "one-step",
-        _ => "free-run",
+/// `title`, and the runs left out of its figure and why.
+fn caption(title: &str, left_out: &[String]) -> String {
+    if left_out.is_empty() {
+        title.to_string()
+    } else {
+        format!("{title}; not drawn: {}", left_out.join(", "))
     }
 }
 
 /// An overlay of the measured output of set `k` with the given models' outputs; models whose
-/// simulation diverged are left out and named in the caption.
+/// run diverged or exploded are left out and named in the caption.
 fn overlay<'a>(
     lab: &'a Lab,
     section: Section,
@@ -101,39 +115,34 @@ fn overlay<'a>(
     title: String,
     k: usize,
     lines: Vec<(String, &'a Model, Mode)>,
-) -> Plot<'a> {
+) -> Result<Plot<'a>> {
     // Each simulation runs once, here, and serves the caption and both formats.
     let mut preds: Vec<(String, Prediction)> = Vec::new();
-    let mut diverged: Vec<String> = Vec::new();
+    let mut left_out: Vec<String> = Vec::new();
     for (l, m, mode) in &lines {
-        match predict(lab, m, k, *mode) {
-            Some(p) => preds.push((format!("{l}, {}", mode_name(*mode)), p)),
-            None => diverged.push(format!("{l} ({})", mode_name(*mode))),
+        match predict(lab, m, k, *mode)? {
+            Ok(p) => preds.push((format!("{l}, {mode}"), p)),
+            Err(why) => left_out.push(format!("{l} ({mode}, {why})")),
         }
     }
-    let caption = if diverged.is_empty() {
-        title.clone()
-    } else {
-        format!("{title}; diverged, not drawn: {}", diverged.join(", "))
-    };
-    Plot {
+    Ok(Plot {
         section,
         stem,
-        caption,
+        caption: caption(&title, &left_out),
         draw: Box::new(move |path| {
             let refs: Vec<(&str, &Prediction)> =
                 preds.iter().map(|(l, p)| (l.as_str(), p)).collect();
             let ds = &lab.sets[k];
             figures::overlay(path, &title, ds, &refs, zoom(ds))
         }),
-    }
+    })
 }
 
 fn kept<'a>(lab: &'a Lab, spec: &Spec, set: &str) -> &'a Model {
     &lab.kept(spec, set_index(set)).model
 }
 
-fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
+fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Result<Vec<Plot<'a>>> {
     let mut plots: Vec<Plot> = Vec::new();
     for (k, ds) in lab.sets.iter().enumerate() {
         let name = NAMES[k];
@@ -175,32 +184,26 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
             s5,
         ));
     }
-    let structure_lines = |mode: Mode, ids: &[&str]| {
-        STRUCTURES
+    for (mode, what) in [
+        (Mode::OneStep, "one-step predictions"),
+        (Mode::FreeRun, "free-run simulations"),
+    ] {
+        let lines = STRUCTURES
             .iter()
-            .filter(|s| ids.contains(&s.id))
             .map(|s| (s.label.to_string(), kept(lab, s, STRUCTURE_SET), mode))
-            .collect::<Vec<_>>()
-    };
-    plots.push(overlay(
-        lab,
-        Section::Structure,
-        format!("overlay_structures_one_step_{STRUCTURE_SET}"),
-        format!("{STRUCTURE_SET}: measured vs one-step predictions of the structures"),
-        s5,
-        structure_lines(Mode::OneStep, &["ff5", "ftdnn5", "narxsp5", "narxsp2"]),
-    ));
-    plots.push(overlay(
-        lab,
-        Section::Structure,
-        format!("overlay_structures_free_run_{STRUCTURE_SET}"),
-        format!("{STRUCTURE_SET}: measured vs free-run simulations of the structures"),
-        s5,
-        structure_lines(
-            Mode::FreeRun,
-            &["ftdnn5", "narx5", "narxsp5", "narxsp2", "narx2"],
-        ),
-    ));
+            .collect();
+        plots.push(overlay(
+            lab,
+            Section::Structure,
+            format!(
+                "overlay_structures_{}_{STRUCTURE_SET}",
+                mode.to_string().replace('-', "_")
+            ),
+            format!("{STRUCTURE_SET}: measured vs {what} of the structures"),
+            s5,
+            lines,
+        )?);
+    }
 
     for name in ["random", "step"] {
         let k = set_index(name);
@@ -236,16 +239,22 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
             format!("{name}: measured vs free-run simulations of the networks trained on {name}"),
             k,
             lines,
-        ));
+        )?);
     }
 
     let sp = kept(lab, &NARX_SP_FINAL, GENERALISATION_SET);
     let best = kept(lab, &NARX_BEST_FREE_RUN, GENERALISATION_SET);
+    let final_free_run = kept(lab, &NARX_FINAL_FREE_RUN, GENERALISATION_SET);
     for (k, name) in NAMES.iter().enumerate() {
         let lines = vec![
             (NARX_SP_FINAL.label.to_string(), sp, Mode::OneStep),
             (NARX_SP_FINAL.label.to_string(), sp, Mode::FreeRun),
             (NARX_BEST_FREE_RUN.label.to_string(), best, Mode::FreeRun),
+            (
+                NARX_FINAL_FREE_RUN.label.to_string(),
+                final_free_run,
+                Mode::FreeRun,
+            ),
         ];
         plots.push(overlay(
             lab,
@@ -254,7 +263,7 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
             format!("{name}: measured vs the networks trained on {GENERALISATION_SET}"),
             k,
             lines,
-        ));
+        )?);
     }
     let random = set_index(GENERALISATION_SET);
     let step = set_index("step");
@@ -290,7 +299,7 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
             Mode::FreeRun,
         ),
     ] {
-        let Some(pred) = predict(lab, model, k, mode) else {
+        let Ok(pred) = predict(lab, model, k, mode)? else {
             continue;
         };
         let caption = format!("{title}: residual autocorrelation and input-residual cross-correlation with the 99 % band");
@@ -308,7 +317,6 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
     for (k, name) in NAMES.iter().enumerate() {
         let mut lines: Vec<(String, &Model, Mode)> = physics
             .iter()
-            .filter(|(l, _)| *l != "thesis-computed")
             .map(|(l, m)| (l.to_string(), m, Mode::FreeRun))
             .collect();
         lines.push((NARX_SP_FINAL.label.to_string(), sp, Mode::FreeRun));
@@ -317,34 +325,40 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
             lab,
             Section::Traditional,
             format!("overlay_traditional_{name}"),
-            format!("{name}: measured vs traditional models and networks, free run"),
+            format!("{name}: measured vs traditional models and networks, free-run"),
             k,
             lines,
-        ));
+        )?);
     }
     // The 1 s chirp is too short for the 1.8 Hz resonance, whose ringing outlasts it.
     for name in ["random", "sines_multi"] {
         let k = set_index(name);
         let mut models: Vec<(String, &Model)> =
             physics.iter().map(|(l, m)| (l.to_string(), m)).collect();
-        models.push((format!("{} (free run)", NARX_SP_FINAL.label), sp));
-        models.push((format!("{} (free run)", NARX_BEST_FREE_RUN.label), best));
+        models.push((format!("{}, free-run", NARX_SP_FINAL.label), sp));
+        models.push((format!("{}, free-run", NARX_BEST_FREE_RUN.label), best));
         let title =
             format!("{name}: frequency response, empirical estimate from the data vs the models");
         // Simulated once for both formats.
-        let responses: Vec<(String, ModelResponse)> = models
-            .iter()
-            .filter_map(|(l, m)| {
-                let started = lab.prepared(m, k, Mode::FreeRun);
-                ModelResponse::of(m, &started, 0)
-                    .ok()
-                    .map(|r| (l.clone(), r))
-            })
-            .collect();
+        let mut responses: Vec<(String, ModelResponse)> = Vec::new();
+        let mut left_out = Vec::new();
+        for (label, model) in models {
+            let response = match model {
+                Model::Physics(m) => Ok(ModelResponse::Exact(*m.params())),
+                _ => predict(lab, model, k, Mode::FreeRun)?.map(ModelResponse::Simulated),
+            };
+            match response {
+                Ok(r) => responses.push((label, r)),
+                Err(why) => left_out.push(format!("{label} ({why})")),
+            }
+        }
         plots.push(Plot {
             section: Section::Traditional,
             stem: format!("bode_{name}"),
-            caption: format!("{title} (physics models exact, networks estimated from their simulation; diverged simulations left out)"),
+            caption: caption(
+                &format!("{title} (physics models exact, the others estimated from their free-run output)"),
+                &left_out,
+            ),
             draw: Box::new(move |p| {
                 let refs: Vec<(&str, ModelResponse)> =
                     responses.iter().map(|(l, r)| (l.as_str(), r.clone())).collect();
@@ -356,7 +370,7 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Vec<Plot<'a>> {
             }),
         });
     }
-    plots
+    Ok(plots)
 }
 
 fn training<'a>(

@@ -4,21 +4,23 @@
 use super::plan::{NARX_FINAL_FREE_RUN, NARX_SP_FINAL};
 use super::plots::{self, Section};
 use super::stages::{generalisation_specs, Results, GENERALISATION_SET, STRUCTURE_SET};
-use super::tables::{StudyTable, Value};
-use super::{set_index, Lab};
+use super::tables::{heading, Kind, StudyTable, Value, EXPLODED_RATIO};
+use super::{recommend, set_index, Lab};
 use anyhow::Result;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use sysid_core::gimbal::datasets::NAMES;
+use sysid_core::gimbal::{GimbalParams, IN_LB};
 use sysid_io::{atomic_write, ModelFile};
 use sysid_report::Document;
 
-/// results.json's format name and version.
 /// The value of results.json's `format` key.
 pub const FORMAT: &str = "gimbal-sysid-study";
-/// The layout version of results.json.
-pub const FORMAT_VERSION: u32 = 1;
+/// The layout version of results.json. 2: the held-out tables come first, tables have
+/// `parts`, a figure of an exploded run is `{"exploded": number}`, `structure-sets` has a row
+/// per network.
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Draws the figures, saves the kept models and writes report.md, report.html and
 /// results.json into `out`; returns the three report files.
@@ -31,6 +33,7 @@ pub fn write(out: &Path, lab: &Lab, results: &Results, started: Instant) -> Resu
         }
     };
     let mut doc = Document::new("gimbal-sysid study: the thesis's studies, re-run");
+    recommendation(&mut doc, results);
     introduction(&mut doc, lab);
     doc.heading(2, "The data sets");
     doc.paragraph(format!(
@@ -38,8 +41,8 @@ pub fn write(out: &Path, lab: &Lab, results: &Results, started: Instant) -> Resu
         NAMES.join(", ")
     ));
     add_figures(&mut doc, Section::Data);
-    for table in &results.tables {
-        section(&mut doc, table);
+    for table in results.tables.iter().filter(|t| !HELD_OUT.contains(&t.id)) {
+        section(&mut doc, 2, table);
         let section = match table.id {
             "structure-sets" => Some(Section::Structure),
             "per-set" => Some(Section::PerSet),
@@ -110,17 +113,45 @@ pub fn write(out: &Path, lab: &Lab, results: &Results, started: Instant) -> Resu
         .to_vec())
 }
 
+/// The held-out tables, which the recommendation opening the report is read from.
+const HELD_OUT: [&str; 2] = ["simulation", "prediction"];
+
 /// The heading of a table's first column.
 pub(crate) fn first_column(t: &StudyTable) -> &'static str {
-    if t.id == "structure" {
-        "network"
-    } else {
-        "set"
+    match t.id {
+        "structure" | "structure-sets" => "network",
+        id if HELD_OUT.contains(&id) => "model",
+        _ => "set",
+    }
+}
+
+/// Which model to use for what, and the tables it follows from.
+fn recommendation(doc: &mut Document, results: &Results) {
+    let [simulation, prediction] = HELD_OUT.map(|id| {
+        results
+            .tables
+            .iter()
+            .find(|t| t.id == id)
+            .expect("the study makes both held-out tables")
+    });
+    doc.heading(2, "Recommendation");
+    doc.list(recommend::recommendation(
+        [simulation, prediction],
+        &recommend::held_out_sets(),
+    ));
+    doc.paragraph(
+        "Chosen by the fit on the sets no model was trained on, among the models that neither \
+         diverged nor exploded on any of them; the numbers behind the choice follow, and the \
+         tables after them hold every model on every set.",
+    );
+    for t in [simulation, prediction] {
+        section(doc, 3, t);
     }
 }
 
 fn introduction(doc: &mut Document, lab: &Lab) {
     let c = lab.config;
+    doc.heading(2, "The study");
     doc.paragraph(format!(
         "Data: {}. {} trial(s) per network, {} epochs per training (Levenberg-Marquardt with the \
          thesis's trainlm settings: mu 0.001, x0.1 / x10, mu_max 1e10), seed {}{}.",
@@ -135,44 +166,63 @@ fn introduction(doc: &mut Document, lab: &Lab) {
         }
     ));
     doc.heading(2, "One-step and free-run figures");
-    doc.paragraph(
+    doc.paragraph(format!(
         "The thesis reports **one-step** figures: at every sample the network gets the measured \
          past outputs and predicts the next one. At 2500 Hz the output barely changes from one \
          sample to the next, so a one-step prediction is close to the measured output for almost \
          any model, and its MSE sits near the sensor noise floor (1e-6 (rad/s)^2 on the twin). \
          A model for controller design must **simulate**: given only the input, its own past \
          outputs fed back. Every table therefore has **free-run** columns beside the one-step \
-         ones, and rows marked (FR) for networks trained on the free-run error (issue 4). \
+         ones, and rows marked (FR) for networks trained on the free-run error. \
          R2 is the thesis's definition, the squared correlation of target and output, which \
-         ignores gain and offset errors: read it with the MSE.",
-    );
+         ignores gain and offset errors: read it with the MSE. A run that diverged (left the \
+         divergence bound) or exploded (an MSE over {EXPLODED_RATIO} times the variance of the measured \
+         output) has no figures to read: its cells say `diverged` or `exploded`, and \
+         results.json keeps an exploded run's numbers."
+    ));
     if c.rest_start {
         doc.paragraph(
             "The records start at rest, so every free run starts from the mean of the first \
              measured samples, not from each noisy sample (`--rest-start`).",
         );
     }
-    doc.paragraph(
-        "The twin's damping is the thesis's stated c = 0.18747 in-lb s/rad (damping ratio about \
-         0.005). A corrected reading of the thesis's step data gives about 0.40; run the study \
-         with `--plant FILE` (a plant file from `gimbal-sysid plant show --toml` with \
-         `gimbal.damping` changed) to see that plant.",
-    );
+    damping(doc);
 }
 
-fn section(doc: &mut Document, table: &StudyTable) {
-    doc.heading(2, &table.title);
+/// What `gimbal.damping` is, and what to set it to for the thesis's totals.
+fn damping(doc: &mut Document) {
+    let back_emf = GimbalParams::thesis_computed().back_emf_damping();
+    let viscous = |total_in_lb: f64| total_in_lb * IN_LB - back_emf;
+    doc.paragraph(format!(
+        "Damping: `gimbal.damping` in a plant file is the viscous part alone; the twin adds the \
+         back-EMF damping of the current loop, {back_emf:.5} N m s/rad, on top. The thesis's \
+         0.18747 in-lb s/rad (damping ratio about 0.005) and the about 0.40 in-lb s/rad that a \
+         corrected reading of its step data gives are totals, viscous plus back-EMF. The twin \
+         keeps the thesis's total, so its `gimbal.damping` is {:.5} N m s/rad. For a total of \
+         0.40, set `gimbal.damping` to {:.5} N m s/rad in a plant file from `gimbal-sysid plant \
+         show --toml` and run the study with `--plant FILE`.",
+        viscous(0.18747),
+        viscous(0.40),
+    ));
+}
+
+/// A table under a heading of `level`: its note, then each part under its caption.
+fn section(doc: &mut Document, level: u8, table: &StudyTable) {
+    doc.heading(level, &table.title);
     doc.paragraph(format!(
         "{} Stage wall time: {:.1} s.",
         table.note, table.wall_time_s
     ));
-    doc.table(table.formatted(first_column(table)));
+    for (caption, part) in table.formatted(first_column(table)) {
+        doc.paragraph(format!("**{caption}**"));
+        doc.table(part);
+    }
 }
 
 /// A short reading of the results, computed from the tables.
 fn reading(doc: &mut Document, results: &Results) {
     let table = |id: &str| results.tables.iter().find(|t| t.id == id);
-    let column = |t: &StudyTable, label: &str| t.columns.iter().position(|c| c.label == label);
+    let column = |t: &StudyTable, label: &str| t.column_index(label);
     let count_at_least = |t: &StudyTable, label: &str, limit: f64| {
         column(t, label).map(|i| {
             t.rows
@@ -216,7 +266,7 @@ fn reading(doc: &mut Document, results: &Results) {
                     .iter()
                     .filter_map(|r| match r.values[i] {
                         Value::Number(v) => Some((v, r.label.as_str())),
-                        Value::Text(_) => None,
+                        Value::Exploded { .. } | Value::Text(_) => None,
                     })
                     .max_by(|a, b| a.0.total_cmp(&b.0))
             };
@@ -229,10 +279,8 @@ fn reading(doc: &mut Document, results: &Results) {
         }
     }
     if let Some(t) = table("traditional") {
-        if let (Some(h), Some(g)) = (
-            column(t, "hand-tuned free-run MSE"),
-            column(t, "grey-box free-run MSE"),
-        ) {
+        let mse = |model: &str| column(t, &heading(&format!("{model} free-run MSE"), Kind::Mse));
+        if let (Some(h), Some(g)) = (mse("hand-tuned"), mse("grey-box")) {
             let wins = t
                 .rows
                 .iter()

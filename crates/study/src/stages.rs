@@ -2,15 +2,15 @@
 //! trained) and fills its tables.
 
 use super::plan::{Spec, NARX_BEST_FREE_RUN, NARX_FINAL_FREE_RUN, NARX_SP_FINAL, STRUCTURES};
-use super::tables::{mse_r2, trial_means, Kind, StudyTable, Value};
-use super::{set_index, Lab};
+use super::tables::{trial_means, Kind, Score, StudyTable, Value};
+use super::{recommend, set_index, Lab};
 use anyhow::Result;
 use std::time::Instant;
 use sysid_core::gimbal::datasets::NAMES;
 use sysid_core::gimbal::{FitSettings, GimbalParams, HybridSettings, PhysicsModel};
 use sysid_core::optim::{Control, StopRules};
 use sysid_core::train::{self, Outcome, Settings};
-use sysid_core::{Mode, Model};
+use sysid_core::{Metrics, Mode, Model};
 
 /// Training set of the structure comparison (thesis section 4.2).
 pub const STRUCTURE_SET: &str = "sine5";
@@ -48,51 +48,52 @@ pub fn run_all(lab: &mut Lab) -> Result<Results> {
     tables.push(generalisation(lab)?);
     let (table, physics) = traditional(lab)?;
     tables.push(table);
+    // The report opens with the choice these tables hold.
+    let held_out = recommend::held_out_tables(lab, &physics)?;
+    tables.splice(0..0, held_out);
     Ok(Results { tables, physics })
 }
 
-/// One-step and free-run scores of every trial of `spec` trained on `set`, scored on `on`.
-fn trial_scores(
-    lab: &Lab,
-    spec: &Spec,
-    set: usize,
-    on: usize,
-    mode: Mode,
-) -> Result<Vec<Option<sysid_core::Metrics>>> {
+/// The scores of every trial of `spec` trained on `set`, run on `on` in `mode`.
+fn trial_scores(lab: &Lab, spec: &Spec, set: usize, on: usize, mode: Mode) -> Result<Vec<Score>> {
     lab.trials(spec, set)
         .iter()
         .map(|t| lab.score(&t.model, on, mode))
         .collect()
 }
 
-/// Mean one-step MSE and R^2, mean free-run MSE and R^2 and the diverged count over the
-/// trials of `spec` trained and scored on `set`.
-fn trial_columns(lab: &Lab, spec: &Spec, set: usize) -> Result<Vec<Value>> {
-    let (os_mse, os_r2, _) = trial_means(&trial_scores(lab, spec, set, set, Mode::OneStep)?);
-    let (fr_mse, fr_r2, diverged) = trial_means(&trial_scores(lab, spec, set, set, Mode::FreeRun)?);
-    Ok(vec![
-        os_mse,
-        os_r2,
-        fr_mse,
-        fr_r2,
-        Value::Number(diverged as f64),
-    ])
+/// MSE and R^2 of a run, as [`by_metric`] takes them.
+const MSE_R2: [fn(&Metrics) -> f64; 2] = [|m| m.mse, |m| m.r2];
+
+/// The mean MSE and R^2 over the trials of `spec` trained and scored on `set` in `mode`, and
+/// how many trials diverged or exploded.
+fn trial_cells(lab: &Lab, spec: &Spec, set: usize, mode: Mode) -> Result<([Value; 2], usize)> {
+    let (values, failed) = trial_means(&trial_scores(lab, spec, set, set, mode)?, &MSE_R2);
+    Ok(([values[0], values[1]], failed))
 }
 
-/// The columns [`trial_columns`] fills, named after `who` (none for a table of one model).
-fn add_trial_columns(t: &mut StudyTable, who: Option<&str>) {
-    for (what, kind) in [
-        ("one-step MSE", Kind::Mse),
-        ("one-step R2", Kind::R2),
-        ("free-run MSE", Kind::Mse),
-        ("free-run R2", Kind::R2),
-        ("free-run diverged", Kind::Count),
-    ] {
-        t.column(
-            who.map_or(what.to_string(), |w| format!("{w} {what}")),
-            kind,
-        );
+/// The MSE and R^2 cells of one run.
+fn run_cells(score: Score) -> [Value; 2] {
+    MSE_R2.map(|f| score.value(f))
+}
+
+/// Two parts, MSE and R^2 (captions `{what} MSE` and `{what} R2`), each with a column per
+/// stem (who and in which mode): a table split by metric.
+fn by_metric(t: &mut StudyTable, what: &str, stems: &[String]) {
+    for metric in ["MSE", "R2"] {
+        t.part(format!("{what} {metric}").trim_start().to_string());
+        for stem in stems {
+            let kind = if metric == "MSE" { Kind::Mse } else { Kind::R2 };
+            t.column(format!("{stem} {metric}"), kind);
+        }
     }
+}
+
+/// A row's values in [`by_metric`]'s columns: `cells[i]` holds stem i's MSE and R^2.
+fn by_metric_row(cells: &[[Value; 2]]) -> Vec<Value> {
+    (0..2)
+        .flat_map(|m| cells.iter().map(move |c| c[m]))
+        .collect()
 }
 
 fn mean_train_seconds(lab: &Lab, spec: &Spec, set: usize) -> f64 {
@@ -138,19 +139,29 @@ fn structure(lab: &mut Lab) -> Result<[StudyTable; 2]> {
              feedback, so their two figures agree."
         ),
     );
-    add_trial_columns(&mut t, None);
+    t.part("one-step (the thesis's figure)");
+    t.column("one-step MSE", Kind::Mse);
+    t.column("one-step R2", Kind::R2);
     t.column("thesis MSE", Kind::Mse);
     t.column("thesis R2", Kind::R2);
-    t.column("training s per trial", Kind::Seconds);
+    t.column("training time per trial", Kind::Seconds);
+    t.part("free-run");
+    t.column("free-run MSE", Kind::Mse);
+    t.column("free-run R2", Kind::R2);
+    t.column("free-run runs diverged or exploded", Kind::Count);
     for spec in &STRUCTURES {
-        let mut values = trial_columns(lab, spec, set)?;
         let thesis = THESIS_STRUCTURES
             .iter()
             .find(|(id, _)| *id == spec.id)
             .map(|(_, v)| *v);
+        let (one_step, _) = trial_cells(lab, spec, set, Mode::OneStep)?;
+        let (free_run, failed) = trial_cells(lab, spec, set, Mode::FreeRun)?;
+        let mut values = one_step.to_vec();
         values.push(Value::or_missing(thesis.map(|v| v[0])));
         values.push(Value::or_missing(thesis.map(|v| v[1])));
         values.push(Value::Number(mean_train_seconds(lab, spec, set)));
+        values.extend(free_run);
+        values.push(Value::Number(failed as f64));
         t.row(spec.label, values);
     }
     let mut sets = StudyTable::new(
@@ -158,23 +169,26 @@ fn structure(lab: &mut Lab) -> Result<[StudyTable; 2]> {
         "The structures on every set",
         format!(
             "Each structure's kept trial (lowest training MSE), trained on {STRUCTURE_SET}, run on \
-             every set: R2 one-step / free-run. A structure that fits one 5 Hz sine one step ahead \
-             says little about the gimbal; its free run on other sets shows what it learned."
+             every set. A structure that fits one 5 Hz sine one step ahead says little about the \
+             gimbal; its free run on other sets shows what it learned."
         ),
     );
-    for spec in &STRUCTURES {
-        sets.column(format!("{} one-step R2", spec.label), Kind::R2);
-        sets.column(format!("{} free-run R2", spec.label), Kind::R2);
+    let modes = [Mode::OneStep, Mode::FreeRun];
+    for mode in modes {
+        sets.part(format!("{mode} R2"));
+        for name in NAMES {
+            sets.column(format!("{name} {mode} R2"), Kind::R2);
+        }
     }
-    for (k, name) in NAMES.iter().enumerate() {
+    for spec in &STRUCTURES {
+        let model = &lab.kept(spec, set).model;
         let mut values = Vec::new();
-        for spec in &STRUCTURES {
-            let model = &lab.kept(spec, set).model;
-            for mode in [Mode::OneStep, Mode::FreeRun] {
-                values.push(mse_r2(lab.score(model, k, mode)?)[1]);
+        for mode in modes {
+            for k in 0..NAMES.len() {
+                values.push(lab.score(model, k, mode)?.value(|m| m.r2));
             }
         }
-        sets.row(*name, values);
+        sets.row(spec.label, values);
     }
     let wall = started.elapsed().as_secs_f64();
     t.wall_time_s = wall;
@@ -195,20 +209,39 @@ fn per_set(lab: &mut Lab) -> Result<StudyTable> {
             NARX_SP_FINAL.label, NARX_FINAL_FREE_RUN.label, lab.config.trials
         ),
     );
-    add_trial_columns(&mut t, Some(NARX_SP_FINAL.label));
-    t.column("thesis MSE", Kind::Mse);
-    t.column("thesis R2", Kind::R2);
-    add_trial_columns(&mut t, Some(NARX_FINAL_FREE_RUN.label));
-    t.column("training s per trial (both)", Kind::Seconds);
+    let (sp, fr) = (NARX_SP_FINAL.label, NARX_FINAL_FREE_RUN.label);
+    let stems = [
+        format!("{sp} one-step"),
+        "thesis".to_string(),
+        format!("{sp} free-run"),
+        format!("{fr} one-step"),
+        format!("{fr} free-run"),
+    ];
+    by_metric(&mut t, "", &stems);
+    t.part("free-run failures and training time");
+    for label in [sp, fr] {
+        t.column(
+            format!("{label} free-run runs diverged or exploded"),
+            Kind::Count,
+        );
+    }
+    t.column("training time per trial (both)", Kind::Seconds);
     for (k, name) in NAMES.iter().enumerate() {
-        let mut values = trial_columns(lab, &NARX_SP_FINAL, k)?;
+        let (sp_one_step, _) = trial_cells(lab, &NARX_SP_FINAL, k, Mode::OneStep)?;
+        let (sp_free_run, sp_failed) = trial_cells(lab, &NARX_SP_FINAL, k, Mode::FreeRun)?;
+        let (fr_one_step, _) = trial_cells(lab, &NARX_FINAL_FREE_RUN, k, Mode::OneStep)?;
+        let (fr_free_run, fr_failed) = trial_cells(lab, &NARX_FINAL_FREE_RUN, k, Mode::FreeRun)?;
         let thesis = THESIS_PER_SET[k];
-        values.push(Value::Number(thesis.0));
-        values.push(Value::or_missing(thesis.1));
-        values.extend(trial_columns(lab, &NARX_FINAL_FREE_RUN, k)?);
+        let thesis = [Value::Number(thesis.0), Value::or_missing(thesis.1)];
+        let mut values =
+            by_metric_row(&[sp_one_step, thesis, sp_free_run, fr_one_step, fr_free_run]);
         let secs = mean_train_seconds(lab, &NARX_SP_FINAL, k)
             + mean_train_seconds(lab, &NARX_FINAL_FREE_RUN, k);
-        values.push(Value::Number(secs));
+        values.extend([
+            Value::Number(sp_failed as f64),
+            Value::Number(fr_failed as f64),
+            Value::Number(secs),
+        ]);
         t.row(*name, values);
     }
     t.wall_time_s = started.elapsed().as_secs_f64();
@@ -236,29 +269,28 @@ fn generalisation(lab: &mut Lab) -> Result<StudyTable> {
         ),
     );
     let specs = generalisation_specs();
+    let modes = [Mode::OneStep, Mode::FreeRun];
+    let mut stems = Vec::new();
     for spec in specs {
-        for (mode, m) in [("one-step", Kind::Mse), ("free-run", Kind::Mse)] {
-            t.column(format!("{} {mode} MSE", spec.label), m);
-            t.column(format!("{} {mode} R2", spec.label), Kind::R2);
-        }
+        stems.extend(modes.map(|mode| format!("{} {mode}", spec.label)));
         if spec.id == NARX_SP_FINAL.id {
-            t.column("thesis NN MSE", Kind::Mse);
-            t.column("thesis NN R2", Kind::R2);
+            stems.push("thesis NN".to_string());
         }
     }
+    by_metric(&mut t, "", &stems);
     for (k, name) in NAMES.iter().enumerate() {
-        let mut values = Vec::new();
+        let mut cells = Vec::new();
         for spec in specs {
             let model = &lab.kept(spec, train_set).model;
-            for mode in [Mode::OneStep, Mode::FreeRun] {
-                values.extend(mse_r2(lab.score(model, k, mode)?));
+            for mode in modes {
+                cells.push(run_cells(lab.score(model, k, mode)?));
             }
             if spec.id == NARX_SP_FINAL.id {
-                values.push(Value::Number(THESIS_GENERALISATION[k][0]));
-                values.push(Value::Number(THESIS_GENERALISATION[k][1]));
+                let [mse, r2, ..] = THESIS_GENERALISATION[k];
+                cells.push([Value::Number(mse), Value::Number(r2)]);
             }
         }
-        t.row(*name, values);
+        t.row(*name, by_metric_row(&cells));
     }
     t.wall_time_s = started.elapsed().as_secs_f64();
     Ok(t)
@@ -344,38 +376,45 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
              thesis's traditional figures are its hand-tuned model on the real gimbal."
         ),
     );
-    for (label, _) in &physics {
-        t.column(format!("{label} free-run MSE"), Kind::Mse);
-        t.column(format!("{label} free-run R2"), Kind::R2);
-    }
-    t.column("thesis traditional MSE", Kind::Mse);
-    t.column("thesis traditional R2", Kind::R2);
+    let mut physics_stems: Vec<String> = physics
+        .iter()
+        .map(|(label, _)| format!("{label} free-run"))
+        .collect();
+    physics_stems.push("thesis traditional".to_string());
+    by_metric(&mut t, "physics models,", &physics_stems);
     let [sp, best, _] = generalisation_specs();
-    t.column(format!("{} one-step MSE", sp.label), Kind::Mse);
-    t.column(format!("{} one-step R2", sp.label), Kind::R2);
-    t.column(format!("{} free-run MSE", sp.label), Kind::Mse);
-    t.column(format!("{} free-run R2", sp.label), Kind::R2);
-    t.column(format!("{} free-run MSE", best.label), Kind::Mse);
-    t.column(format!("{} free-run R2", best.label), Kind::R2);
-    t.column("thesis NN MSE", Kind::Mse);
-    t.column("thesis NN R2", Kind::R2);
+    let network_runs = [
+        (sp, Mode::OneStep),
+        (sp, Mode::FreeRun),
+        (best, Mode::FreeRun),
+    ];
+    let mut network_stems: Vec<String> = network_runs
+        .iter()
+        .map(|(spec, mode)| format!("{} {mode}", spec.label))
+        .collect();
+    network_stems.push("thesis NN".to_string());
+    by_metric(
+        &mut t,
+        &format!("networks trained on {GENERALISATION_SET},"),
+        &network_stems,
+    );
     for (k, name) in NAMES.iter().enumerate() {
-        let mut values = Vec::new();
-        for (_, model) in &physics {
-            values.extend(mse_r2(lab.score(model, k, Mode::FreeRun)?));
-        }
-        values.push(Value::Number(THESIS_GENERALISATION[k][2]));
-        values.push(Value::Number(THESIS_GENERALISATION[k][3]));
-        let sp_model = &lab.kept(sp, train_set).model;
-        values.extend(mse_r2(lab.score(sp_model, k, Mode::OneStep)?));
-        values.extend(mse_r2(lab.score(sp_model, k, Mode::FreeRun)?));
-        values.extend(mse_r2(lab.score(
-            &lab.kept(best, train_set).model,
-            k,
-            Mode::FreeRun,
-        )?));
-        values.push(Value::Number(THESIS_GENERALISATION[k][0]));
-        values.push(Value::Number(THESIS_GENERALISATION[k][1]));
+        let [nn_mse, nn_r2, trad_mse, trad_r2] = THESIS_GENERALISATION[k];
+        let mut physics_cells = physics
+            .iter()
+            .map(|(_, model)| Ok(run_cells(lab.score(model, k, Mode::FreeRun)?)))
+            .collect::<Result<Vec<_>>>()?;
+        physics_cells.push([Value::Number(trad_mse), Value::Number(trad_r2)]);
+        let mut network_cells = network_runs
+            .iter()
+            .map(|(spec, mode)| {
+                let model = &lab.kept(spec, train_set).model;
+                Ok(run_cells(lab.score(model, k, *mode)?))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        network_cells.push([Value::Number(nn_mse), Value::Number(nn_r2)]);
+        let mut values = by_metric_row(&physics_cells);
+        values.extend(by_metric_row(&network_cells));
         t.row(*name, values);
     }
     t.wall_time_s = started.elapsed().as_secs_f64();
