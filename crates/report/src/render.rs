@@ -122,14 +122,15 @@ fn rasterize(svg: &str, (w, h): (u32, u32)) -> Result<Vec<u8>, String> {
     encode_png(&rgb, (w, h)).map_err(|e| format!("PNG encoding failed: {e}"))
 }
 
-/// An RGB image as PNG, compressed hard: a report embeds fifty figures, and the anti-aliased
-/// lines of dense, noisy records compress poorly at lighter levels.
+/// An RGB image as PNG. RGB rather than tiny-skia's RGBA: the quick study's 56 figures take
+/// 3.9 MB, not 4.2 MB. At png's balanced level: its high level saves another 10 % but
+/// doubles the time the study spends on figures.
 fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> Result<Vec<u8>, png::EncodingError> {
     let mut out = Vec::new();
     let mut encoder = png::Encoder::new(&mut out, w, h);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
-    encoder.set_compression(png::Compression::High);
+    encoder.set_compression(png::Compression::Balanced);
     encoder.write_header()?.write_image_data(rgb)?;
     Ok(out)
 }
