@@ -335,21 +335,23 @@ fn plan<'a>(lab: &'a Lab, results: &'a Results) -> Result<Vec<Plot<'a>>> {
         let k = set_index(name);
         let mut models: Vec<(String, &Model)> =
             physics.iter().map(|(l, m)| (l.to_string(), m)).collect();
-        models.push((format!("{}, free-run", NARX_SP_FINAL.label), sp));
-        models.push((format!("{}, free-run", NARX_BEST_FREE_RUN.label), best));
+        models.push((NARX_SP_FINAL.label.to_string(), sp));
+        models.push((NARX_BEST_FREE_RUN.label.to_string(), best));
         let title =
             format!("{name}: frequency response, empirical estimate from the data vs the models");
         // Simulated once for both formats.
         let mut responses: Vec<(String, ModelResponse)> = Vec::new();
         let mut left_out = Vec::new();
         for (label, model) in models {
+            // A physics model's response is exact; any other's is estimated from its output.
             let response = match model {
-                Model::Physics(m) => Ok(ModelResponse::Exact(*m.params())),
-                _ => predict(lab, model, k, Mode::FreeRun)?.map(ModelResponse::Simulated),
+                Model::Physics(m) => Ok((label.clone(), ModelResponse::Exact(*m.params()))),
+                _ => predict(lab, model, k, Mode::FreeRun)?
+                    .map(|p| (format!("{label}, free-run"), ModelResponse::Simulated(p))),
             };
             match response {
-                Ok(r) => responses.push((label, r)),
-                Err(why) => left_out.push(format!("{label} ({why})")),
+                Ok(r) => responses.push(r),
+                Err(why) => left_out.push(format!("{label} (free-run, {why})")),
             }
         }
         plots.push(Plot {
