@@ -1,19 +1,22 @@
 //! What every plot shares: the bundled font, the output format, the atomic write, styles.
 
 use std::error::Error;
+use std::io::Write as _;
 use std::path::Path;
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
-use plotters::chart::SeriesLabelPosition;
 use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use resvg::{tiny_skia, usvg};
+use tiny_skia::Pixmap;
+
 use crate::axis::{self, Axis};
-use crate::bitmap::RobustLines;
+use crate::legend::Inks;
 use crate::{PlotError, Series};
 
-/// Errors from drawing; both backends' errors fit, so one plot body serves PNG and SVG.
+/// Errors from drawing a plot body.
 pub(crate) type DrawResult = Result<(), Box<dyn Error + Send + Sync>>;
 
 /// Single-panel figures; two-panel ones are taller so each panel keeps its height.
@@ -22,24 +25,10 @@ pub(crate) const SIZE_TWO_PANELS: (u32, u32) = (1000, 900);
 
 pub(crate) const FONT: &str = "sans-serif";
 const FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+/// The bundled font's family name, which the PNG renderer takes "sans-serif" for.
+const FONT_FAMILY: &str = "DejaVu Sans";
 
-/// Distinguishable line colours (Tableau 10), cycled.
-const PALETTE: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-];
-
-pub(crate) fn colour(i: usize) -> RGBColor {
-    PALETTE[i % PALETTE.len()]
-}
-
-/// A figure ready to draw on any plotters backend.
+/// A figure ready to draw on a plotters backend.
 pub(crate) trait Plot {
     fn size(&self) -> (u32, u32);
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
@@ -52,8 +41,9 @@ enum Format {
     Svg,
 }
 
-/// Checks the format, then draws `plot` (or reports why its data cannot be drawn) to a
-/// temporary file in the destination's folder and renames it over `path`.
+/// Checks the format, then draws `plot` (or reports why its data cannot be drawn) as SVG,
+/// rendered to PNG by resvg where asked, to a temporary file in the destination's folder and
+/// renames it over `path`. Both formats come from the same SVG, so they show the same figure.
 pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), PlotError> {
     let format = match path.extension().and_then(|e| e.to_str()) {
         Some(e) if e.eq_ignore_ascii_case("png") => Format::Png,
@@ -64,11 +54,18 @@ pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), 
         path: path.into(),
         reason,
     })?;
-    let draw_err = |e: Box<dyn Error + Send + Sync>| PlotError::Draw {
+    let draw_err = |reason: String| PlotError::Draw {
         path: path.into(),
-        reason: e.to_string(),
+        reason,
     };
-    register_font().map_err(draw_err)?;
+    register_font().map_err(|e| draw_err(e.to_string()))?;
+    let size = plot.size();
+    let mut svg = String::new();
+    draw_on(SVGBackend::with_string(&mut svg, size), &plot).map_err(|e| draw_err(e.to_string()))?;
+    let bytes = match format {
+        Format::Svg => svg.into_bytes(),
+        Format::Png => rasterize(&svg, size).map_err(draw_err)?,
+    };
     let io_err = |source| PlotError::Io {
         path: path.into(),
         source,
@@ -77,32 +74,11 @@ pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), 
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    // The bitmap backend picks its encoder from the name, so the temporary keeps the extension.
-    let suffix = match format {
-        Format::Png => ".png",
-        Format::Svg => ".svg",
-    };
-    let tmp = tempfile::Builder::new()
+    let mut tmp = tempfile::Builder::new()
         .prefix(".plot-")
-        .suffix(suffix)
         .tempfile_in(dir)
         .map_err(io_err)?;
-    let size = plot.size();
-    match format {
-        Format::Png => {
-            let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
-            draw_on(
-                RobustLines(BitMapBackend::with_buffer(&mut rgb, size)),
-                &plot,
-            )
-            .map_err(draw_err)?;
-            write_png(tmp.as_file(), size, &rgb).map_err(|e| PlotError::Draw {
-                path: path.into(),
-                reason: format!("PNG encoding failed: {e}"),
-            })?;
-        }
-        Format::Svg => draw_on(SVGBackend::new(tmp.path(), size), &plot).map_err(draw_err)?,
-    }
+    tmp.write_all(&bytes).map_err(io_err)?;
     // Temporary files are private (0600); a plot should be as readable as any other output.
     #[cfg(unix)]
     {
@@ -114,22 +90,49 @@ pub(crate) fn save<P: Plot>(path: &Path, plot: Result<P, String>) -> Result<(), 
     Ok(())
 }
 
-/// Encodes an RGB image with the best deflate level and adaptive filtering: a figure of
-/// dense, noisy records compresses about 5x better than at plotters' default level, which
-/// keeps a report that embeds fifty of them to a few megabytes.
-fn write_png(
-    file: &std::fs::File,
-    (w, h): (u32, u32),
-    rgb: &[u8],
-) -> Result<(), png::EncodingError> {
-    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+/// The SVG `svg` of `size` pixels as a PNG: anti-aliased by tiny-skia, text shaped (with
+/// kerning) from the bundled font, which is the only font the renderer knows.
+fn rasterize(svg: &str, (w, h): (u32, u32)) -> Result<Vec<u8>, String> {
+    static OPTIONS: OnceLock<usvg::Options<'static>> = OnceLock::new();
+    let options = OPTIONS.get_or_init(|| {
+        let mut fonts = usvg::fontdb::Database::new();
+        fonts.load_font_data(FONT_BYTES.to_vec());
+        fonts.set_sans_serif_family(FONT_FAMILY);
+        usvg::Options {
+            font_family: FONT_FAMILY.into(),
+            fontdb: Arc::new(fonts),
+            ..usvg::Options::default()
+        }
+    });
+    let tree = usvg::Tree::from_str(svg, options).map_err(|e| format!("SVG not rendered: {e}"))?;
+    let mut pixmap =
+        Pixmap::new(w, h).ok_or_else(|| format!("a {w} x {h} image cannot be made"))?;
+    pixmap.fill(tiny_skia::Color::WHITE);
+    resvg::render(
+        &tree,
+        tiny_skia::Transform::identity(),
+        &mut pixmap.as_mut(),
+    );
+    // The figure is opaque, so its premultiplied RGBA is plain RGB and alpha.
+    let rgb: Vec<u8> = pixmap
+        .data()
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    encode_png(&rgb, (w, h)).map_err(|e| format!("PNG encoding failed: {e}"))
+}
+
+/// An RGB image as PNG. RGB rather than tiny-skia's RGBA: the quick study's 56 figures take
+/// 3.9 MB, not 4.2 MB. At png's balanced level: its high level saves another 10 % but
+/// doubles the time the study spends on figures.
+fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> Result<Vec<u8>, png::EncodingError> {
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, w, h);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
-    encoder.set_compression(png::Compression::Best);
-    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
-    let mut writer = encoder.write_header()?;
-    writer.write_image_data(rgb)?;
-    writer.finish()
+    encoder.set_compression(png::Compression::Balanced);
+    encoder.write_header()?.write_image_data(rgb)?;
+    Ok(out)
 }
 
 fn draw_on<DB: DrawingBackend>(backend: DB, plot: &impl Plot) -> DrawResult
@@ -174,41 +177,6 @@ const MARGIN_RIGHT: u32 = 30;
 const X_LABEL_AREA: u32 = 55;
 const Y_LABEL_AREA: u32 = 85;
 const CAPTION_SIZE: u32 = 18;
-const LEGEND_FONT: u32 = 16;
-
-/// The pixel size of the plotting area that [`panel`] leaves inside `area`.
-pub(crate) fn plot_size<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    caption: bool,
-) -> (f64, f64) {
-    let (w, h) = area.dim_in_pixel();
-    let caption = if caption { CAPTION_SIZE * 2 } else { 0 };
-    let w = w.saturating_sub(Y_LABEL_AREA + MARGIN + MARGIN_RIGHT);
-    let h = h.saturating_sub(X_LABEL_AREA + 2 * MARGIN + caption);
-    (f64::from(w.max(1)), f64::from(h.max(1)))
-}
-
-/// The legend box for `labels` as a fraction of a plotting area of `plot` pixels.
-pub(crate) fn legend_size<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    labels: &[&str],
-    plot: (f64, f64),
-) -> (f64, f64)
-where
-    DB::ErrorType: 'static,
-{
-    let style = TextStyle::from((FONT, LEGEND_FONT));
-    let text = labels
-        .iter()
-        .filter_map(|l| area.estimate_text_size(l, &style).ok())
-        .map(|(w, _)| w)
-        .max()
-        .unwrap_or(0);
-    // Marker, padding and the distance from the frame, as configured in `legend_box`.
-    let w = f64::from(text) + 30.0 + 2.0 * 12.0 + 10.0;
-    let h = labels.len() as f64 * 20.0 + 2.0 * 12.0 + 10.0;
-    ((w / plot.0).min(1.0), (h / plot.1).min(1.0))
-}
 
 /// A chart builder with the margins every panel uses; `caption` names a panel of a figure.
 pub(crate) fn panel<'a, 'b, DB: DrawingBackend>(
@@ -291,19 +259,19 @@ fn trim_zeros(s: &str) -> &str {
     }
 }
 
-/// How [`draw_lines`] draws: line width, the x window lines are cut to, and where a legend
-/// goes, if any.
-#[derive(Clone)]
+/// How [`draw_lines`] draws: line width and the x window lines are cut to.
+#[derive(Clone, Copy)]
 pub(crate) struct LineOpts {
     pub stroke: u32,
     pub window: Option<(f64, f64)>,
-    pub legend: Option<SeriesLabelPosition>,
 }
 
-/// Draws each series as lines (gaps where points are not drawable) and the legend, if asked.
+/// Draws each series as lines (gaps where points are not drawable) in its ink, measured
+/// records first so that the models are drawn over them.
 pub(crate) fn draw_lines<'a, DB, X, Y>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
     series: &[Series],
+    inks: &Inks,
     (xa, ya): (Axis, Axis),
     opts: LineOpts,
 ) -> DrawResult
@@ -313,25 +281,12 @@ where
     X: Ranged<ValueType = f64>,
     Y: Ranged<ValueType = f64>,
 {
-    for (i, s) in series.iter().enumerate() {
-        let style = colour(i).stroke_width(opts.stroke);
-        let mut runs = axis::runs(&s.x, &s.y, xa, ya, opts.window)
-            .into_iter()
-            .map(|run| per_pixel_envelope(chart, run))
-            .collect::<Vec<_>>()
-            .into_iter();
-        // The first (possibly empty) run carries the legend entry.
-        let anno = chart.draw_series(LineSeries::new(runs.next().unwrap_or_default(), style))?;
-        if opts.legend.is_some() {
-            anno.label(s.label.as_str())
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], style));
+    let (measured, models): (Vec<&Series>, Vec<&Series>) = series.iter().partition(|s| s.measured);
+    for s in measured.into_iter().chain(models) {
+        let style = inks.of(s).stroke_width(opts.stroke);
+        for run in axis::runs(&s.x, &s.y, xa, ya, opts.window) {
+            chart.draw_series(LineSeries::new(per_pixel_envelope(chart, run), style))?;
         }
-        for run in runs {
-            chart.draw_series(LineSeries::new(run, style))?;
-        }
-    }
-    if let Some(position) = opts.legend {
-        legend_box(chart, position)?;
     }
     Ok(())
 }
@@ -339,8 +294,7 @@ where
 /// What of a run its pixels can show: in each run of consecutive points on one pixel column,
 /// the first, lowest, highest and last (a min/max envelope, in their order), and no point on
 /// the pixel of the point before. A 30,000-sample record keeps its look in a few thousand
-/// points, which keeps SVG files small; and the bitmap backend's wide lines would turn a
-/// zero-length segment into a spike across the figure.
+/// points, which keeps SVG files small and their rendering fast.
 fn per_pixel_envelope<DB, X, Y>(
     chart: &ChartContext<'_, DB, Cartesian2d<X, Y>>,
     run: Vec<(f64, f64)>,
@@ -371,28 +325,6 @@ where
         start = end;
     }
     keep.into_iter().map(|i| run[i]).collect()
-}
-
-/// The legend, framed and mostly opaque so lines under it do not garble the labels.
-pub(crate) fn legend_box<'a, DB, X, Y>(
-    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
-    position: SeriesLabelPosition,
-) -> DrawResult
-where
-    DB: DrawingBackend + 'a,
-    DB::ErrorType: 'static,
-    X: Ranged<ValueType = f64>,
-    Y: Ranged<ValueType = f64>,
-{
-    chart
-        .configure_series_labels()
-        .position(position)
-        .margin(12)
-        .label_font((FONT, LEGEND_FONT))
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK.mix(0.5))
-        .draw()?;
-    Ok(())
 }
 
 /// Checks the series a line plot gets: at least one, each with as many `x` as `y` and at
