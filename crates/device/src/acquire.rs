@@ -107,13 +107,13 @@ pub fn acquire(
     request: &Request,
     check: &mut dyn FnMut(&Caps) -> Result<()>,
     progress: &mut dyn FnMut(usize, usize),
-) -> std::result::Result<(Caps, Vec<Run>), Failed> {
+) -> std::result::Result<(Caps, Vec<Run>), Box<Failed>> {
     let mut caps = None;
     let mut runs = Vec::new();
     let result = session(transport, request, check, progress, &mut caps, &mut runs);
     match result {
         Ok(()) => Ok((caps.expect("a session that succeeded had CAPS"), runs)),
-        Err(error) => Err(Failed { error, caps, runs }),
+        Err(error) => Err(Box::new(Failed { error, caps, runs })),
     }
 }
 

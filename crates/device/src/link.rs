@@ -184,7 +184,8 @@ impl Drop for Sender {
 
 /// The receiving half: messages decoded by a reader thread, in order.
 pub struct Incoming {
-    rx: Receiver<Result<Message>>,
+    rx: Receiver<Result<(u32, Message)>>,
+    last_seq: std::cell::Cell<u32>,
 }
 
 impl Incoming {
@@ -192,12 +193,21 @@ impl Incoming {
     /// bad frame or a closed link is an error, and so is every call after it.
     pub fn recv(&self, timeout: Duration) -> Result<Option<Message>> {
         match self.rx.recv_timeout(timeout) {
-            Ok(m) => m.map(Some),
+            Ok(m) => m.map(|(seq, m)| {
+                self.last_seq.set(seq);
+                Some(m)
+            }),
             Err(RecvTimeoutError::Timeout) => Ok(None),
             Err(RecvTimeoutError::Disconnected) => {
                 Err(DeviceError::Link("the link is closed".into()))
             }
         }
+    }
+
+    /// The sequence number of the last message [`Incoming::recv`] returned (what an ACK
+    /// acknowledges).
+    pub fn last_seq(&self) -> u32 {
+        self.last_seq.get()
     }
 
     /// A message that must come within `timeout`, named for the error otherwise.
@@ -223,7 +233,7 @@ pub fn split(transport: Box<dyn Transport>) -> Result<(Sender, Incoming)> {
                     )));
                 }
                 expected = Some(f.seq.wrapping_add(1));
-                Message::from_frame(&f)
+                Message::from_frame(&f).map(|m| (f.seq, m))
             });
             let failed = got.is_err();
             if tx.send(got).is_err() || failed {
@@ -237,7 +247,10 @@ pub fn split(transport: Box<dyn Transport>) -> Result<(Sender, Incoming)> {
             seq: 0,
             version: VERSION,
         },
-        Incoming { rx },
+        Incoming {
+            rx,
+            last_seq: std::cell::Cell::new(0),
+        },
     ))
 }
 

@@ -186,7 +186,7 @@ impl VirtualGimbal {
                     }
                     input.extend_from_slice(&values);
                     tx.send(&Message::Ack {
-                        seq: 0,
+                        seq: rx.last_seq(),
                         stored: input.len() as u32,
                     })?;
                 }
@@ -274,10 +274,8 @@ impl VirtualGimbal {
         let mut played = 0u32;
         for (n, &u) in input.iter().enumerate() {
             let n32 = n as u32;
-            if self.pace == Pace::Realtime {
-                if wait_until(started + period * n32) > period / 2 {
-                    late += 1;
-                }
+            if self.pace == Pace::Realtime && wait_until(started + period * n32) > period / 2 {
+                late += 1;
             }
             if let Some((at, ms)) = self.faults.stall.filter(|(at, _)| *at == n32) {
                 let _ = at;
@@ -307,7 +305,11 @@ impl VirtualGimbal {
                     first,
                     values: std::mem::take(&mut values),
                 };
-                if self.faults.corrupt_every.is_some_and(|k| frames % k == 0) {
+                if self
+                    .faults
+                    .corrupt_every
+                    .is_some_and(|k| frames.is_multiple_of(k))
+                {
                     let mut bytes = tx.next_frame(&m);
                     let mid = bytes.len() / 2;
                     bytes[mid] ^= 0x5A;

@@ -46,7 +46,7 @@ fn run(
     uri: &Uri,
     u: &[f64],
     repeat: usize,
-) -> Result<(Vec<Run>, usize), sysid_device::acquire::Failed> {
+) -> Result<(Vec<Run>, usize), Box<sysid_device::acquire::Failed>> {
     let t = link::connect(uri, Duration::from_secs(5)).unwrap();
     let mut seen = 0;
     let request = Request {

@@ -1,0 +1,244 @@
+//! The lab workflow over the device link, on loopback: a virtual gimbal in its own process,
+//! `acquire` recording from it, `train` and `eval` on the record; and what a fault or a
+//! guard leaves behind.
+
+mod common;
+
+use common::*;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A `virtual-gimbal --once` serving in `dir`; killed when dropped.
+struct Device {
+    child: Child,
+    uri: String,
+}
+
+impl Device {
+    fn start(dir: &Path, extra: &[&str]) -> Device {
+        let port_file = dir.join("port.txt");
+        let _ = std::fs::remove_file(&port_file);
+        let mut args = vec![
+            "virtual-gimbal",
+            "--once",
+            "--pace",
+            "fast",
+            "--port-file",
+            "port.txt",
+        ];
+        args.extend_from_slice(extra);
+        let child = Command::new(env!("CARGO_BIN_EXE_gimbal-sysid"))
+            .args(&args)
+            .current_dir(dir)
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let started = Instant::now();
+        let port = loop {
+            if let Some(p) = std::fs::read_to_string(&port_file)
+                .ok()
+                .and_then(|t| t.trim().parse::<u16>().ok())
+            {
+                break p;
+            }
+            assert!(started.elapsed() < Duration::from_secs(20), "no port file");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        Device {
+            child,
+            uri: format!("tcp://127.0.0.1:{port}"),
+        }
+    }
+
+    /// Waits for the device to end its session; its log.
+    fn log(mut self) -> String {
+        let started = Instant::now();
+        while self.child.try_wait().unwrap().is_none() {
+            assert!(
+                started.elapsed() < Duration::from_secs(20),
+                "the device did not end"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let mut text = String::new();
+        use std::io::Read;
+        self.child
+            .stderr
+            .take()
+            .unwrap()
+            .read_to_string(&mut text)
+            .unwrap();
+        text
+    }
+}
+
+impl Drop for Device {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn column(path: &Path, name: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let at = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|h| h == name)
+        .unwrap();
+    lines
+        .map(|l| l.split(',').nth(at).unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn acquire_from_the_virtual_gimbal_then_train_and_eval() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    ok(
+        dir,
+        &[
+            "signal",
+            "random-steps",
+            "--amplitude",
+            "0.2",
+            "--duration",
+            "2",
+            "-o",
+            "u.csv",
+        ],
+    );
+    let device = Device::start(dir, &[]);
+    let said = ok(
+        dir,
+        &[
+            "acquire",
+            "--device",
+            &device.uri,
+            "--input",
+            "u.csv",
+            "-o",
+            "run.csv",
+            "--guard-plant",
+            "twin",
+        ],
+    );
+    assert!(said.contains("5000 samples at 2500 Hz"), "{said}");
+    assert!(device.log().contains("run: 5000 samples, complete"));
+    // The record is the simulation of the same input with the same seed, to the bit.
+    ok(
+        dir,
+        &[
+            "plant", "simulate", "--input", "u.csv", "--seed", "1", "-o", "sim.csv",
+        ],
+    );
+    for c in ["u", "y", "angle"] {
+        assert_eq!(
+            column(&dir.join("run.csv"), c),
+            column(&dir.join("sim.csv"), c),
+            "{c}"
+        );
+    }
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(manifest["runs"][0]["done"]["samples"], 5000);
+    assert_eq!(manifest["caps"]["sample_rate"], 2500.0);
+    assert_eq!(manifest["input"]["sha256"].as_str().unwrap().len(), 64);
+    quick_model(dir, "run.csv", "m.json", &[]);
+    let scored = ok(dir, &["eval", "--model", "m.json", "--data", "run.csv"]);
+    assert!(scored.contains("scored samples"), "{scored}");
+}
+
+#[test]
+fn a_dropped_link_leaves_only_a_record_named_partial_and_the_device_ramps_down() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    ok(
+        dir,
+        &[
+            "signal",
+            "chirp",
+            "--amplitude",
+            "0.2",
+            "--duration",
+            "2",
+            "-o",
+            "u.csv",
+        ],
+    );
+    let device = Device::start(dir, &["--drop-after", "1000"]);
+    let err = fails(
+        dir,
+        &[
+            "acquire",
+            "--device",
+            &device.uri,
+            "--input",
+            "u.csv",
+            "-o",
+            "run.csv",
+        ],
+        &["link", "partial", "run.partial.run1.csv"],
+    );
+    assert!(
+        !dir.join("run.csv").exists() && !dir.join("run.manifest.json").exists(),
+        "{err}"
+    );
+    let rows = column(&dir.join("run.partial.run1.csv"), "y").len();
+    assert!(rows > 0 && rows <= 1000, "{rows}");
+    let manifest = std::fs::read_to_string(dir.join("run.partial.manifest.json")).unwrap();
+    assert!(manifest.contains("\"error\""), "{manifest}");
+    assert!(device.log().contains("VIN ramped from"));
+}
+
+#[test]
+fn the_guard_refuses_an_input_that_would_hit_the_stops_before_anything_plays() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    ok(
+        dir,
+        &[
+            "signal",
+            "step",
+            "--initial",
+            "0",
+            "--amplitude",
+            "2",
+            "--duration",
+            "2",
+            "-o",
+            "u.csv",
+        ],
+    );
+    let device = Device::start(dir, &[]);
+    fails(
+        dir,
+        &[
+            "acquire",
+            "--device",
+            &device.uri,
+            "--input",
+            "u.csv",
+            "-o",
+            "run.csv",
+            "--guard-plant",
+            "twin",
+        ],
+        &[
+            "the guard plant predicts",
+            "of the stop angle",
+            "over the 80 % allowed",
+            "nothing was recorded",
+        ],
+    );
+    assert!(!dir.join("run.csv").exists());
+    let log = device.log();
+    assert!(
+        !log.contains("run:") && !log.contains("run aborted"),
+        "{log}"
+    );
+}
