@@ -220,18 +220,18 @@ static int send_caps(void)
     return send(T_CAPS);
 }
 
-/* Ramps the DAC from u to 0 V at the slew limit, a step a tick; the ticks it took. */
+/* Ramps the DAC from u to 0 V at the slew limit: the fewest equal steps of at most
+ * slew max / fs, a step a tick, ending at exactly 0 V; the ticks it took. */
 static uint32_t ramp_down(double u)
 {
     double step = cfg->slew_max / cfg->sample_rate;
-    uint32_t ticks = 0;
-    while (u != 0.0) {
-        u = fabs(u) <= step ? 0.0 : (u > 0.0 ? u - step : u + step);
+    double ticks = ceil(fabs(u) / step * (1.0 - 1e-12));
+    uint32_t n = ticks > 0.0 ? (uint32_t)ticks : (u != 0.0 ? 1u : 0u), k;
+    for (k = 1; k <= n; k++) {
         hal_wait_tick();
-        hal_write_dac(u);
-        ticks++;
+        hal_write_dac(k == n ? 0.0 : u * ((double)(n - k) / (double)n));
     }
-    return ticks;
+    return n;
 }
 
 /* The link's state after a run. */
