@@ -237,6 +237,20 @@ static uint32_t ramp_down(double u)
 /* The link's state after a run. */
 enum { LINK_OK, LINK_DEAD, LINK_BAD_FRAME };
 
+/* Sends DATA for the count samples of the block, from sample first; 0, or -1. */
+static int send_block(uint32_t first, uint32_t count)
+{
+    unsigned width = cfg->outputs + cfg->extras;
+    uint32_t v;
+    begin();
+    put_u32(first);
+    put_u16(count * width);
+    for (v = 0; v < count * width; v++) {
+        put_f64(block[v]);
+    }
+    return send(T_DATA);
+}
+
 /* Plays samples 0..n of the input on the tick; sends DATA blocks, answers pings, watches
  * the link and the angle; ramps down; sends DONE while the link works. */
 static int play(uint32_t n, uint32_t watchdog_ticks)
@@ -264,14 +278,7 @@ static int play(uint32_t n, uint32_t watchdog_ticks)
             code = GS_ANGLE;
         }
         if (in_block == GS_BLOCK || k + 1 == n || code != 0) {
-            uint32_t v;
-            begin();
-            put_u32(block_first);
-            put_u16(in_block * width);
-            for (v = 0; v < in_block * width; v++) {
-                put_f64(block[v]);
-            }
-            if (send(T_DATA) != 0) {
+            if (send_block(block_first, in_block) != 0) {
                 link = LINK_DEAD;
                 code = GS_WATCHDOG;
                 break;
@@ -321,6 +328,10 @@ static int play(uint32_t n, uint32_t watchdog_ticks)
         if (code == 0 && ++silent > watchdog_ticks) {
             code = GS_WATCHDOG;
         }
+    }
+    /* The samples of a run that a message or the watchdog ended. */
+    if (in_block > 0 && link != LINK_DEAD && send_block(block_first, in_block) != 0) {
+        link = LINK_DEAD;
     }
     /* A complete run ends at 0 V too when its input did not: the DAC rests at 0 V
      * between runs (the next upload is checked from 0 V). */
