@@ -1,12 +1,12 @@
-//! `gimbal-sysid signal KIND`: flags are applied to the kind's default parameters by name,
-//! so every parameter of every kind is reachable and a flag a kind lacks is refused.
+//! `gimbal-sysid signal KIND`: flags are applied to the kind's default parameters by name
+//! ([`SignalSpec::from_flags`]), so every parameter of every kind is reachable and a flag a
+//! kind lacks is refused.
 
 use crate::data_args::check_output_path;
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Args;
-use serde_json::{json, Map, Value};
 use std::path::PathBuf;
-use sysid_core::signal::{SignalSpec, KINDS};
+use sysid_core::signal::{parse_segments, FlagValue, SignalSpec, KINDS};
 
 #[derive(Args, Debug)]
 pub struct SignalArgs {
@@ -107,177 +107,50 @@ pub struct SignalArgs {
 
 impl SignalArgs {
     /// The flags given, as (parameter name, value) pairs.
-    fn overrides(&self) -> Result<Vec<(&'static str, Value)>> {
-        let mut o: Vec<(&'static str, Value)> = Vec::new();
-        let mut put = |k: &'static str, v: Option<Value>| {
+    fn flags(&self) -> Result<Vec<(&'static str, FlagValue)>> {
+        use FlagValue::{Count, Number, Numbers, Word};
+        let mut o: Vec<(&'static str, FlagValue)> = Vec::new();
+        let mut put = |k: &'static str, v: Option<FlagValue>| {
             if let Some(v) = v {
                 o.push((k, v));
             }
         };
-        put("amplitude", self.amplitude.map(|v| json!(v)));
-        put("duration", self.duration.map(|v| json!(v)));
-        put("freqs", self.freqs.as_ref().map(|v| json!(v)));
-        put("samples_per_sine", self.samples_per_sine.map(|v| json!(v)));
-        put("tail_freqs", self.tail_freqs.as_ref().map(|v| json!(v)));
-        put("tail_amplitude", self.tail_amplitude.map(|v| json!(v)));
-        put("tail_duration", self.tail_duration.map(|v| json!(v)));
-        put("phase", self.phase.as_ref().map(|v| json!(v)));
-        put("peak", self.peak.map(|v| json!(v)));
-        put("f0", self.f0.map(|v| json!(v)));
-        put("f1", self.f1.map(|v| json!(v)));
-        put("t1", self.t1.map(|v| json!(v)));
-        put("min", self.min.map(|v| json!(v)));
-        put("max", self.max.map(|v| json!(v)));
-        put("hold", self.hold.map(|v| json!(v)));
-        put("min_hold", self.min_hold.map(|v| json!(v)));
-        put("max_hold", self.max_hold.map(|v| json!(v)));
-        put("hold_spacing", self.hold_spacing.as_ref().map(|v| json!(v)));
-        put("step_time", self.step_time.map(|v| json!(v)));
-        put("initial", self.initial.map(|v| json!(v)));
-        put("order", self.order.map(|v| json!(v)));
-        put("clock_samples", self.clock_samples.map(|v| json!(v)));
-        put("periods", self.periods.map(|v| json!(v)));
-        put("low", self.low.map(|v| json!(v)));
-        put("high", self.high.map(|v| json!(v)));
+        let count = |n: usize| Count(n as u64);
+        put("amplitude", self.amplitude.map(Number));
+        put("duration", self.duration.map(Number));
+        put("freqs", self.freqs.clone().map(Numbers));
+        put("samples_per_sine", self.samples_per_sine.map(count));
+        put("tail_freqs", self.tail_freqs.clone().map(Numbers));
+        put("tail_amplitude", self.tail_amplitude.map(Number));
+        put("tail_duration", self.tail_duration.map(Number));
+        put("phase", self.phase.clone().map(Word));
+        put("peak", self.peak.map(Number));
+        put("f0", self.f0.map(Number));
+        put("f1", self.f1.map(Number));
+        put("t1", self.t1.map(Number));
+        put("min", self.min.map(Number));
+        put("max", self.max.map(Number));
+        put("hold", self.hold.map(Number));
+        put("min_hold", self.min_hold.map(Number));
+        put("max_hold", self.max_hold.map(Number));
+        put("hold_spacing", self.hold_spacing.clone().map(Word));
+        put("step_time", self.step_time.map(Number));
+        put("initial", self.initial.map(Number));
+        put("order", self.order.map(|n| Count(n.into())));
+        put("clock_samples", self.clock_samples.map(count));
+        put("periods", self.periods.map(count));
+        put("low", self.low.map(Number));
+        put("high", self.high.map(Number));
         if let Some(text) = &self.segments {
-            o.push(("segments", parse_segments(text)?));
+            o.push(("segments", FlagValue::Segments(parse_segments(text)?)));
         }
         Ok(o)
     }
 
     /// The kind's defaults with the flags applied.
     pub fn spec(&self) -> Result<SignalSpec> {
-        let default = SignalSpec::default_for(&self.kind)?;
-        let mut value = serde_json::to_value(&default)?;
-        let fields = value
-            .as_object_mut()
-            .context("a signal spec is a JSON object")?;
-        for (name, v) in self.overrides()? {
-            apply(fields, &self.kind, name, v)?;
-        }
-        serde_json::from_value(value)
-            .map_err(|e| anyhow::anyhow!("invalid signal parameters for {}: {e}", self.kind))
+        Ok(SignalSpec::from_flags(&self.kind, &self.flags()?)?)
     }
-}
-
-/// Sets one parameter, mapping the generic flags onto the kind's own names: --amplitude to
-/// the level limits of the random kinds and prbs, --duration to the sines' piece length.
-fn apply(fields: &mut Map<String, Value>, kind: &str, name: &str, v: Value) -> Result<()> {
-    let has = |f: &Map<String, Value>, k: &str| f.contains_key(k) || optional_field(kind, k);
-    if has(fields, name) {
-        fields.insert(name.into(), v);
-        return Ok(());
-    }
-    match name {
-        "amplitude" if fields.contains_key("min") => {
-            let a = v.as_f64().unwrap_or(f64::NAN);
-            fields.insert("min".into(), json!(-a));
-            fields.insert("max".into(), json!(a));
-        }
-        "amplitude" if fields.contains_key("segments") => {
-            let a = v.as_f64().unwrap_or(f64::NAN);
-            if let Some(segs) = fields.get_mut("segments").and_then(Value::as_array_mut) {
-                for s in segs {
-                    s["min"] = json!(-a);
-                    s["max"] = json!(a);
-                }
-            }
-        }
-        "amplitude" if fields.contains_key("low") => {
-            let a = v.as_f64().unwrap_or(f64::NAN);
-            fields.insert("low".into(), json!(-a));
-            fields.insert("high".into(), json!(a));
-        }
-        "duration" if optional_field(kind, "seconds_per_sine") => {
-            fields.remove("samples_per_sine");
-            fields.insert("seconds_per_sine".into(), v);
-        }
-        _ => {
-            // The flags this kind takes, optional ones (absent from the default) included.
-            let mut names: Vec<String> = FLAGS
-                .iter()
-                .filter(|k| {
-                    has(fields, k)
-                        || match **k {
-                            "amplitude" => ["min", "segments", "low"]
-                                .iter()
-                                .any(|f| fields.contains_key(*f)),
-                            "duration" => optional_field(kind, "seconds_per_sine"),
-                            _ => false,
-                        }
-                })
-                .map(|k| format!("--{}", k.replace('_', "-")))
-                .collect();
-            names.sort();
-            bail!(
-                "--{} does not apply to the {kind} signal; its parameters are {}",
-                name.replace('_', "-"),
-                names.join(", ")
-            )
-        }
-    }
-    Ok(())
-}
-
-/// The parameters that have a flag, as [`SignalArgs::overrides`] names them.
-const FLAGS: [&str; 26] = [
-    "amplitude",
-    "duration",
-    "freqs",
-    "samples_per_sine",
-    "tail_freqs",
-    "tail_amplitude",
-    "tail_duration",
-    "phase",
-    "peak",
-    "f0",
-    "f1",
-    "t1",
-    "min",
-    "max",
-    "hold",
-    "min_hold",
-    "max_hold",
-    "hold_spacing",
-    "segments",
-    "step_time",
-    "initial",
-    "order",
-    "clock_samples",
-    "periods",
-    "low",
-    "high",
-];
-
-/// Optional parameters that a default spec leaves out of its JSON.
-fn optional_field(kind: &str, name: &str) -> bool {
-    matches!(
-        (kind, name),
-        (
-            "sines" | "sines-multi",
-            "samples_per_sine" | "seconds_per_sine"
-        ) | ("multisine", "peak")
-            | ("chirp", "f1" | "t1")
-            | ("prbs", "periods" | "duration")
-    )
-}
-
-fn parse_segments(text: &str) -> Result<Value> {
-    let segs = text
-        .split(',')
-        .map(|s| {
-            let parts: Vec<&str> = s.split(':').collect();
-            let nums = parts
-                .iter()
-                .map(|p| p.trim().parse::<f64>())
-                .collect::<Result<Vec<_>, _>>();
-            match (parts.len(), nums) {
-                (3, Ok(n)) => Ok(json!({"duration": n[0], "min": n[1], "max": n[2]})),
-                _ => bail!("--segments: `{s}` is not DURATION:MIN:MAX"),
-            }
-        })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(Value::Array(segs))
 }
 
 pub fn run(args: &SignalArgs) -> Result<()> {

@@ -381,6 +381,21 @@ fn same_seed_same_bits_different_seed_different_random_kinds() {
 }
 
 #[test]
+fn samples_counts_what_generate_gives() {
+    for spec in all_defaults() {
+        for fs in [FS, 1000.0] {
+            let n = spec.samples(fs).unwrap();
+            assert_eq!(
+                spec.generate(fs, 3).unwrap().len(),
+                n,
+                "{spec:?} at {fs} Hz"
+            );
+        }
+        assert_eq!(spec.samples(0.0), spec.validate(0.0).map(|_| 0));
+    }
+}
+
+#[test]
 fn kinds_names_and_serde() {
     for (spec, &name) in all_defaults().iter().zip(KINDS.iter()) {
         assert_eq!(spec.kind_name(), name);

@@ -52,8 +52,8 @@ impl Chirp {
         Ok((n, f1, t1))
     }
 
-    pub(super) fn validate(&self, fs: f64) -> Result<()> {
-        self.plan(fs).map(|_| ())
+    pub(super) fn samples(&self, fs: f64) -> Result<usize> {
+        self.plan(fs).map(|(n, _, _)| n)
     }
 
     pub(super) fn generate(&self, fs: f64) -> Result<Vec<f64>> {

@@ -8,12 +8,14 @@
 //! end does not leave zeros in the next segment.
 
 mod chirp;
+mod flags;
 mod prbs;
 mod random;
 mod sines;
 mod step;
 
 pub use chirp::Chirp;
+pub use flags::{parse_segments, FlagValue};
 pub use prbs::Prbs;
 pub use random::{HoldSpacing, RandomHold, RandomSegments, RandomSteps, Segment};
 pub use sines::{Multisine, Phase, Sines, SinesMulti};
@@ -108,17 +110,24 @@ impl SignalSpec {
     /// Checks every parameter against the sampling frequency `fs` (Hz); the error names the
     /// offending field.
     pub fn validate(&self, fs: f64) -> Result<()> {
+        self.samples(fs).map(|_| ())
+    }
+
+    /// The number of samples [`SignalSpec::generate`] gives at `fs` Hz, after the checks of
+    /// [`SignalSpec::validate`]: cheap, so that a caller can refuse a long signal before it
+    /// is made.
+    pub fn samples(&self, fs: f64) -> Result<usize> {
         check_fs(fs)?;
         match self {
-            SignalSpec::Sines(s) => s.validate(fs),
-            SignalSpec::SinesMulti(s) => s.validate(fs),
-            SignalSpec::Multisine(s) => s.validate(fs),
-            SignalSpec::Chirp(s) => s.validate(fs),
-            SignalSpec::RandomHold(s) => s.validate(fs),
-            SignalSpec::RandomSteps(s) => s.validate(fs),
-            SignalSpec::RandomSegments(s) => s.validate(fs),
-            SignalSpec::Step(s) => s.validate(fs),
-            SignalSpec::Prbs(s) => s.validate(fs),
+            SignalSpec::Sines(s) => s.samples(fs),
+            SignalSpec::SinesMulti(s) => s.samples(fs),
+            SignalSpec::Multisine(s) => s.samples(fs),
+            SignalSpec::Chirp(s) => s.samples(fs),
+            SignalSpec::RandomHold(s) => s.samples(fs),
+            SignalSpec::RandomSteps(s) => s.samples(fs),
+            SignalSpec::RandomSegments(s) => s.samples(fs),
+            SignalSpec::Step(s) => s.samples(fs),
+            SignalSpec::Prbs(s) => s.samples(fs),
         }
     }
 

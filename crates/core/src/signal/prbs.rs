@@ -110,8 +110,8 @@ impl Prbs {
         }
     }
 
-    pub(super) fn validate(&self, fs: f64) -> Result<()> {
-        self.plan(fs).map(|_| ())
+    pub(super) fn samples(&self, fs: f64) -> Result<usize> {
+        self.plan(fs)
     }
 
     pub(super) fn generate(&self, fs: f64, rng: &mut Rng) -> Result<Vec<f64>> {

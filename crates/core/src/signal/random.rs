@@ -51,8 +51,8 @@ impl RandomHold {
         Ok((n, hold))
     }
 
-    pub(super) fn validate(&self, fs: f64) -> Result<()> {
-        self.plan(fs).map(|_| ())
+    pub(super) fn samples(&self, fs: f64) -> Result<usize> {
+        self.plan(fs).map(|(n, _)| n)
     }
 
     pub(super) fn generate(&self, fs: f64, rng: &mut Rng) -> Result<Vec<f64>> {
@@ -121,8 +121,8 @@ impl RandomSteps {
         seconds_to_samples("duration", self.duration, fs)
     }
 
-    pub(super) fn validate(&self, fs: f64) -> Result<()> {
-        self.plan(fs).map(|_| ())
+    pub(super) fn samples(&self, fs: f64) -> Result<usize> {
+        self.plan(fs)
     }
 
     pub(super) fn generate(&self, fs: f64, rng: &mut Rng) -> Result<Vec<f64>> {
@@ -206,8 +206,8 @@ impl RandomSegments {
         Ok(lens)
     }
 
-    pub(super) fn validate(&self, fs: f64) -> Result<()> {
-        self.plan(fs).map(|_| ())
+    pub(super) fn samples(&self, fs: f64) -> Result<usize> {
+        self.plan(fs).map(|lens| lens.iter().sum())
     }
 
     pub(super) fn generate(&self, fs: f64, rng: &mut Rng) -> Result<Vec<f64>> {

@@ -56,8 +56,8 @@ impl Sines {
         Ok(m)
     }
 
-    pub(super) fn validate(&self, fs: f64) -> Result<()> {
-        self.plan(fs).map(|_| ())
+    pub(super) fn samples(&self, fs: f64) -> Result<usize> {
+        self.plan(fs).map(|m| m * self.freqs.len())
     }
 
     pub(super) fn generate(&self, fs: f64) -> Result<Vec<f64>> {
@@ -131,8 +131,8 @@ impl SinesMulti {
         Ok((m, tail))
     }
 
-    pub(super) fn validate(&self, fs: f64) -> Result<()> {
-        self.plan(fs).map(|_| ())
+    pub(super) fn samples(&self, fs: f64) -> Result<usize> {
+        self.plan(fs).map(|(m, tail)| m * self.freqs.len() + tail)
     }
 
     pub(super) fn generate(&self, fs: f64) -> Result<Vec<f64>> {
@@ -207,8 +207,8 @@ impl Multisine {
         seconds_to_samples("duration", self.duration, fs)
     }
 
-    pub(super) fn validate(&self, fs: f64) -> Result<()> {
-        self.plan(fs).map(|_| ())
+    pub(super) fn samples(&self, fs: f64) -> Result<usize> {
+        self.plan(fs)
     }
 
     pub(super) fn generate(&self, fs: f64, rng: &mut Rng) -> Result<Vec<f64>> {

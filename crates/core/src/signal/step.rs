@@ -50,8 +50,8 @@ impl Step {
         Ok((n, before))
     }
 
-    pub(super) fn validate(&self, fs: f64) -> Result<()> {
-        self.plan(fs).map(|_| ())
+    pub(super) fn samples(&self, fs: f64) -> Result<usize> {
+        self.plan(fs).map(|(n, _)| n)
     }
 
     pub(super) fn generate(&self, fs: f64) -> Result<Vec<f64>> {
