@@ -1,10 +1,9 @@
 //! Delimited text: comma, semicolon, tab or whitespace separated, as lab tools and
 //! spreadsheets export it, read leniently; CSV written so that floats read back bit for bit.
 
-use crate::atomic::Hashing;
 use crate::error::{IoError, RowKind};
 use crate::table::{Cell, Grid};
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
 
 /// How fields are separated on a line.
@@ -17,13 +16,11 @@ enum Sep {
 /// Lines sampled to detect the separator.
 const SAMPLE_LINES: usize = 20;
 
-/// Reads the non-empty, non-comment lines of a text file as a grid, streaming: only the
+/// Reads the non-empty, non-comment lines of delimited text as a grid, streaming: only the
 /// cells are kept, not the text. Lines starting with `#` or `%` (MATLAB) are comments; a
-/// UTF-8 BOM and CRLF line ends are tolerated. Returns the grid and the SHA-256 of the
-/// file's bytes, hashed as they are read.
-pub(crate) fn read_grid(path: &Path) -> Result<(Grid, String), IoError> {
-    let file = std::fs::File::open(path).map_err(|e| IoError::open(path, e))?;
-    let mut reader = BufReader::new(Hashing::new(file));
+/// UTF-8 BOM and CRLF line ends are tolerated. `path` names the source in errors.
+pub(crate) fn read_grid(reader: impl Read, path: &Path) -> Result<Grid, IoError> {
+    let mut reader = BufReader::new(reader);
     let mut bytes = Vec::new();
     let mut number = 0;
     // The next data line with its number, or None at the end of the file.
@@ -68,7 +65,7 @@ pub(crate) fn read_grid(path: &Path) -> Result<(Grid, String), IoError> {
     while let Some(line) = next_line()? {
         push(line);
     }
-    Ok((grid, reader.into_inner().hex()))
+    Ok(grid)
 }
 
 /// The separator that splits every sampled line into the same number (> 1) of fields,

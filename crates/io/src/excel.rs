@@ -2,23 +2,25 @@
 //! rust_xlsxwriter, which stores floats as shortest round-trip text.
 
 use crate::error::{IoError, RowKind};
+use crate::extension;
 use crate::table::{Cell, Grid};
-use calamine::{open_workbook_auto, Data, Reader};
+use calamine::{open_workbook_auto_from_rs, open_workbook_from_rs, Data, Reader, Sheets};
 use rust_xlsxwriter::Workbook;
+use std::io::{Cursor, Read, Seek};
 use std::path::Path;
 
-/// Reads sheet `sheet` (default: the first) as a grid. Row numbers are the sheet's; column
-/// numbers count from the first used column, so a table may sit anywhere on the sheet.
-pub(crate) fn read_grid(path: &Path, sheet: Option<&str>) -> Result<Grid, IoError> {
+/// Reads sheet `sheet` (default: the first) of the workbook in `bytes` as a grid; the format
+/// is chosen by the extension of `path` (which names the file in errors), else detected. Row
+/// numbers are the sheet's; column numbers count from the first used column, so a table may
+/// sit anywhere on the sheet.
+pub(crate) fn read_grid(bytes: &[u8], path: &Path, sheet: Option<&str>) -> Result<Grid, IoError> {
     let excel = |reason: String| IoError::Excel {
         file: path.to_path_buf(),
         reason,
     };
-    // Open it ourselves first so that a missing file reads as such, not as an Excel error.
-    std::fs::File::open(path).map_err(|e| IoError::open(path, e))?;
     // A parser of a zip of XML meets hostile input; a panic in it must not end the program.
     let range = std::panic::catch_unwind(|| {
-        let mut book = open_workbook_auto(path).map_err(|e| e.to_string())?;
+        let mut book = open(Cursor::new(bytes), &extension(path)).map_err(|e| e.to_string())?;
         let names = book.sheet_names();
         let name = match sheet {
             Some(s) if names.iter().any(|n| n == s) => s.to_string(),
@@ -48,6 +50,19 @@ pub(crate) fn read_grid(path: &Path, sheet: Option<&str>) -> Result<Grid, IoErro
         }
     }
     Ok(grid)
+}
+
+/// Opens a workbook of the format that `ext` names, as calamine's `open_workbook_auto` does
+/// for a path: by extension, else the first format that reads it.
+fn open<RS: Read + Seek + Clone>(data: RS, ext: &str) -> Result<Sheets<RS>, calamine::Error> {
+    use calamine::Error;
+    Ok(match ext {
+        "xls" | "xla" => Sheets::Xls(open_workbook_from_rs(data).map_err(Error::Xls)?),
+        "xlsx" | "xlsm" | "xlam" => Sheets::Xlsx(open_workbook_from_rs(data).map_err(Error::Xlsx)?),
+        "xlsb" => Sheets::Xlsb(open_workbook_from_rs(data).map_err(Error::Xlsb)?),
+        "ods" => Sheets::Ods(open_workbook_from_rs(data).map_err(Error::Ods)?),
+        _ => open_workbook_auto_from_rs(data)?,
+    })
 }
 
 fn cell(data: &Data) -> Cell {

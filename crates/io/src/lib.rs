@@ -23,6 +23,8 @@ pub use model_file::{ModelFile, FORMAT, FORMAT_VERSION};
 pub use plant_file::{parse_plant, plant_toml, read_plant_file, shown, Key, Kind, Shown, KEYS};
 pub use select::{ColumnSel, FsSource, Loaded, ReadOptions, ASSUMED_FS};
 
+use atomic::{sha256_hex, Hashing};
+use std::io::Read;
 use std::path::Path;
 use sysid_core::{Dataset, Source};
 
@@ -40,24 +42,28 @@ pub fn read_dataset(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> 
         extension(path).as_str(),
         "xlsx" | "xlsm" | "xlsb" | "xls" | "ods"
     );
-    if opts.sheet.is_some() && !spreadsheet {
-        return Err(IoError::NotApplicable {
-            file: path.to_path_buf(),
-            option: "sheet",
-            reason: "the file is not a spreadsheet (.xlsx, .xlsm, .xlsb, .xls, .ods)",
-        });
+    if !spreadsheet {
+        no_sheet(path, opts)?;
     }
-    // Hashed as it is read (a spreadsheet's reader opens the file itself, so it alone is
-    // read a second time for its hash), so that a model's provenance names the content it
-    // was trained on without reading the file after training.
+    // Hashed as it is read, so that a model's provenance names the content it was trained on
+    // without reading the file after training.
+    let read = || std::fs::read(path).map_err(|e| IoError::open(path, e));
     let (mut loaded, sha256) = if spreadsheet {
-        let loaded = excel::read_grid(path, opts.sheet.as_deref())?.into_loaded(opts)?;
-        (loaded, sha256_file(path)?)
+        let bytes = read()?;
+        (
+            read_spreadsheet_from(&bytes, path, opts)?,
+            sha256_hex(&bytes),
+        )
     } else if extension(path) == "mat" {
-        mat::read(path, opts)?
+        let bytes = read()?;
+        (read_mat_from(&bytes, path, opts)?, sha256_hex(&bytes))
     } else {
-        let (grid, sha256) = delimited::read_grid(path)?;
-        (grid.into_loaded(opts)?, sha256)
+        let file = std::fs::File::open(path).map_err(|e| IoError::open(path, e))?;
+        let mut hashing = Hashing::new(file);
+        (
+            read_delimited_from(&mut hashing, path, opts)?,
+            hashing.hex(),
+        )
     };
     loaded.dataset = loaded.dataset.with_source(Source {
         file: path.display().to_string(),
@@ -65,6 +71,51 @@ pub fn read_dataset(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> 
         range: None,
     });
     Ok(loaded)
+}
+
+/// Reads delimited text as [`read_dataset`] reads a file that is not a spreadsheet or .mat:
+/// comma, semicolon, tab or whitespace separated, `#` and `%` lines are comments. `file`
+/// names the source in errors and names the data set, which has no [`Source`] (the caller
+/// knows where the text came from).
+pub fn read_delimited_from(
+    reader: impl Read,
+    file: &Path,
+    opts: &ReadOptions,
+) -> Result<Loaded, IoError> {
+    no_sheet(file, opts)?;
+    delimited::read_grid(reader, file)?.into_loaded(opts)
+}
+
+/// Reads the bytes of a spreadsheet as [`read_dataset`] reads a spreadsheet file: the format
+/// by the extension of `file`, else detected; the sheet [`ReadOptions::sheet`], else the
+/// first. `file` names the source in errors and names the data set, which has no
+/// [`Source`].
+pub fn read_spreadsheet_from(
+    bytes: &[u8],
+    file: &Path,
+    opts: &ReadOptions,
+) -> Result<Loaded, IoError> {
+    excel::read_grid(bytes, file, opts.sheet.as_deref())?.into_loaded(opts)
+}
+
+/// Reads the bytes of a MATLAB level-5 .mat file as [`read_dataset`] reads a .mat file:
+/// variables play the part of columns. `file` names the source in errors and names the data
+/// set, which has no [`Source`].
+pub fn read_mat_from(bytes: &[u8], file: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> {
+    no_sheet(file, opts)?;
+    mat::read(bytes, file, opts)
+}
+
+/// Refuses [`ReadOptions::sheet`] for a source that is not a spreadsheet.
+fn no_sheet(file: &Path, opts: &ReadOptions) -> Result<(), IoError> {
+    match opts.sheet {
+        Some(_) => Err(IoError::NotApplicable {
+            file: file.to_path_buf(),
+            option: "sheet",
+            reason: "the file is not a spreadsheet (.xlsx, .xlsm, .xlsb, .xls, .ods)",
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Writes named columns of equal length with a header row: .xlsx by extension, else CSV.

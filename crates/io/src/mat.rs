@@ -1,20 +1,18 @@
 //! MATLAB level-5 .mat files (`save -v7` and older), read with the matfile crate. Variables
 //! play the part of columns: each is a real numeric vector, chosen by name like a header.
 
-use crate::atomic::sha256_hex;
 use crate::error::{IoError, Place, RowKind};
 use crate::select::{channel, choose, finish, Heading, Loaded, Picked, ReadOptions, TimeData};
 use matfile::{Array, MatFile, NumericData};
 use std::path::Path;
 
-/// Reads the variables chosen by `opts` (by default `u*` inputs, `y*` outputs, time `t`);
-/// returns them and the SHA-256 of the file's bytes.
-pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<(Loaded, String), IoError> {
+/// Reads the variables chosen by `opts` (by default `u*` inputs, `y*` outputs, time `t`)
+/// from the bytes of a file; `path` names it in errors.
+pub(crate) fn read(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> {
     let mat_err = |reason: String| IoError::Mat {
         file: path.to_path_buf(),
         reason,
     };
-    let bytes = std::fs::read(path).map_err(|e| IoError::open(path, e))?;
     if bytes.is_empty() {
         return Err(IoError::Empty {
             file: path.to_path_buf(),
@@ -25,10 +23,10 @@ pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<(Loaded, String), 
             "this is a v7.3 (HDF5) file, which is not supported; save it with `save -v7`".into(),
         ));
     }
-    check_complete(&bytes).map_err(mat_err)?;
+    check_complete(bytes).map_err(mat_err)?;
     // The parser trusts sizes in the file (a product of dimensions can overflow); a corrupt
     // file must give an error, not end the program.
-    let mat = std::panic::catch_unwind(|| MatFile::parse(bytes.as_slice()))
+    let mat = std::panic::catch_unwind(|| MatFile::parse(bytes))
         .map_err(|_| mat_err("the file is corrupt (the parser failed)".into()))?
         .map_err(|e| mat_err(format!("not a readable level-5 MAT file: {e}")))?;
 
@@ -72,7 +70,7 @@ pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<(Loaded, String), 
         outputs,
         notes: chosen.notes,
     };
-    Ok((finish(path, picked, opts)?, sha256_hex(&bytes)))
+    finish(path, picked, opts)
 }
 
 /// Walks the top-level elements, because the parser silently drops a truncated last one and
