@@ -156,13 +156,35 @@ impl ModelFile {
         }
     }
 
-    /// Writes the file atomically (a failed save leaves any earlier file intact).
+    /// Writes the file atomically (a failed save leaves any earlier file intact), as
+    /// [`ModelFile::to_json`] gives it.
     pub fn save(&self, path: &Path) -> Result<(), IoError> {
-        let json = serde_json::to_vec_pretty(self).map_err(|e| IoError::NotAModel {
+        let json = self.to_json().map_err(|e| IoError::NotAModel {
             file: path.to_path_buf(),
             reason: format!("cannot encode: {e}"),
         })?;
-        atomic_write(path, |w| w.write_all(&json))
+        atomic_write(path, |w| w.write_all(json.as_bytes()))
+    }
+
+    /// The file as JSON, in the current layout whatever layout it was read from, so it is
+    /// stamped [`FORMAT_VERSION`] (a file read from version 1 is saved as version 2).
+    pub fn to_json(&self) -> serde_json::Result<String> {
+        /// The fields of a [`ModelFile`], borrowed, with the version of the layout written.
+        #[derive(Serialize)]
+        struct Current<'a> {
+            format: &'a str,
+            format_version: u32,
+            program_version: &'a str,
+            model: &'a Model,
+            provenance: &'a Option<Provenance>,
+        }
+        serde_json::to_string_pretty(&Current {
+            format: &self.format,
+            format_version: FORMAT_VERSION,
+            program_version: &self.program_version,
+            model: &self.model,
+            provenance: &self.provenance,
+        })
     }
 
     /// Reads and checks a model file: its format tag, its version, then every size in it.
@@ -171,11 +193,17 @@ impl ModelFile {
             file: path.to_path_buf(),
             source,
         })?;
+        Self::parse(&text, path)
+    }
+
+    /// Reads and checks the text of a model file as [`ModelFile::load`] does; `path` names
+    /// it in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, IoError> {
         let bad = |reason: String| IoError::NotAModel {
             file: PathBuf::from(path),
             reason,
         };
-        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| {
             bad(format!(
                 "invalid JSON at line {}, column {}: {e}",
                 e.line(),
@@ -198,9 +226,9 @@ impl ModelFile {
         }
         // Parsed from the text, not the `Value`, to keep float_roundtrip's exact digits.
         if version == 1 {
-            let v1: ModelFileV1 = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+            let v1: ModelFileV1 = serde_json::from_str(text).map_err(|e| bad(e.to_string()))?;
             return Ok(v1.upgrade());
         }
-        serde_json::from_str(&text).map_err(|e| bad(e.to_string()))
+        serde_json::from_str(text).map_err(|e| bad(e.to_string()))
     }
 }
