@@ -192,7 +192,7 @@ fn corrupt_files_are_errors_not_panics() {
         (&good[..good.len() - 20], "truncated"),
         (&good[..100], "not a level-5 MAT file"),
         (&hdf5, "v7.3"),
-        (&huge_dims, "MATLAB file"),
+        (&huge_dims, "more than 2^31 elements"),
     ];
     for (bytes, part) in cases {
         std::fs::write(&path, bytes).unwrap();
