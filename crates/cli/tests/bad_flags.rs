@@ -13,11 +13,11 @@ const CASES: &[(&str, &[&str])] = &[
     // ---- signal ----
     (
         "signal chirp --amplitude NaN -o out.csv",
-        &["--amplitude", "not a finite number"],
+        &["--amplitude", "must be finite, got NaN"],
     ),
     (
         "signal sines --freqs 5,inf -o out.csv",
-        &["--freqs", "not a finite number"],
+        &["--freqs", "must be finite, got inf"],
     ),
     ("signal chirp --duration -1 -o out.csv", &["duration", "-1"]),
     ("signal chirp --fs 0 -o out.csv", &["fs", "0"]),
