@@ -5,9 +5,7 @@ use crate::data_args::check_output_path;
 use crate::plant::{read_input, PlantSel};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::json;
-use std::io::IsTerminal;
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -179,7 +177,10 @@ pub fn run_acquire(a: &AcquireArgs) -> Result<()> {
         }
         Ok(())
     };
-    let bar = progress_bar(a.quiet);
+    let bar = crate::progress::bar(
+        a.quiet,
+        "acquire [{bar:30}] {pos}/{len} samples ({elapsed})",
+    );
     let transport = link::connect(&uri, Duration::from_secs(5))?;
     let request = Request {
         input: &u,
@@ -365,21 +366,6 @@ fn caps_json(c: &Caps) -> serde_json::Value {
         "max_samples": c.max_samples, "stream_buffer": c.stream_buffer, "u_max": c.u_max,
         "slew_max": c.slew_max, "angle_limit": c.angle_limit, "watchdog_ms": c.watchdog_ms,
     })
-}
-
-fn progress_bar(quiet: bool) -> ProgressBar {
-    let target = if quiet || !std::io::stderr().is_terminal() {
-        ProgressDrawTarget::hidden()
-    } else {
-        ProgressDrawTarget::stderr()
-    };
-    let bar = ProgressBar::with_draw_target(Some(0), target);
-    bar.set_style(
-        ProgressStyle::with_template("acquire [{bar:30}] {pos}/{len} samples ({elapsed})")
-            .expect("the template is valid")
-            .progress_chars("=> "),
-    );
-    bar
 }
 
 pub fn run_virtual_gimbal(a: &VirtualGimbalArgs) -> Result<()> {

@@ -9,20 +9,32 @@ pub struct TrainBar {
     trial: Option<usize>,
 }
 
+/// A progress bar drawn with `template` on stderr, hidden when quiet or when stderr is not
+/// a terminal.
+pub fn bar(quiet: bool, template: &str) -> ProgressBar {
+    let target = if quiet || !std::io::stderr().is_terminal() {
+        ProgressDrawTarget::hidden()
+    } else {
+        ProgressDrawTarget::stderr()
+    };
+    let bar = ProgressBar::with_draw_target(Some(0), target);
+    bar.set_style(
+        ProgressStyle::with_template(template)
+            .expect("the template is valid")
+            .progress_chars("=> "),
+    );
+    bar
+}
+
 impl TrainBar {
     pub fn new(quiet: bool) -> Self {
-        let target = if quiet || !std::io::stderr().is_terminal() {
-            ProgressDrawTarget::hidden()
-        } else {
-            ProgressDrawTarget::stderr()
-        };
-        let bar = ProgressBar::with_draw_target(Some(0), target);
-        bar.set_style(
-            ProgressStyle::with_template("{prefix} [{bar:30}] epoch {pos}/{len} {msg} ({elapsed})")
-                .expect("the template is valid")
-                .progress_chars("=> "),
-        );
-        TrainBar { bar, trial: None }
+        TrainBar {
+            bar: bar(
+                quiet,
+                "{prefix} [{bar:30}] epoch {pos}/{len} {msg} ({elapsed})",
+            ),
+            trial: None,
+        }
     }
 
     /// Observer for the trainer: updates the bar, never cancels.
