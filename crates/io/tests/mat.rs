@@ -186,13 +186,17 @@ fn corrupt_files_are_errors_not_panics() {
     // Dimensions of the first variable: 65536 x 65536 (the product overflows i32).
     huge_dims[128 + 8 + 16 + 8..128 + 8 + 16 + 16]
         .copy_from_slice(&[[0, 0, 1, 0], [0, 0, 1, 0]].concat());
-    let cases: [(&[u8], &str); 6] = [
+    let mut huge_part = good.clone();
+    // Size of the first variable's real part (its fourth part): near 4 GiB.
+    huge_part[128 + 8 + 16 + 16 + 16 + 4..][..4].copy_from_slice(&0xFFFF_FFF9u32.to_le_bytes());
+    let cases: [(&[u8], &str); 7] = [
         (b"", "no data rows"),
         (b"hello, this is not a MAT file", "not a level-5 MAT file"),
         (&good[..good.len() - 20], "truncated"),
         (&good[..100], "not a level-5 MAT file"),
         (&hdf5, "v7.3"),
         (&huge_dims, "more than 2^31 elements"),
+        (&huge_part, "its part 4 needs 4294967289 bytes"),
     ];
     for (bytes, part) in cases {
         std::fs::write(&path, bytes).unwrap();
