@@ -144,7 +144,7 @@ struct Window {
     end: usize,
 }
 
-/// A simulation that left [`DIVERGED`]: the first sample it could not predict, and the
+/// A simulation that left the divergence bound: the first sample it could not predict, and the
 /// outputs before it (one vector per channel, from the simulation's start).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Diverged {
