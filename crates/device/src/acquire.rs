@@ -68,23 +68,8 @@ pub fn check_input(caps: &Caps, u: &[f64]) -> Result<()> {
             caps.max_samples
         )));
     }
-    let step_max = caps.slew_max / caps.sample_rate;
-    let mut prev = 0.0;
-    for (n, &v) in u.iter().enumerate() {
-        if !v.is_finite() || v.abs() > caps.u_max {
-            return Err(DeviceError::Limit(format!(
-                "input sample {n} is {v} V, beyond the device's +-{} V",
-                caps.u_max
-            )));
-        }
-        if (v - prev).abs() > step_max * (1.0 + 1e-12) {
-            return Err(DeviceError::Limit(format!(
-                "input sample {n} steps by {} V from the one before (from 0 V at the start), beyond the device's slew limit of {} V/s ({step_max} V a sample)",
-                (v - prev).abs(),
-                caps.slew_max
-            )));
-        }
-        prev = v;
+    if let Some(why) = caps.limit_breach(0.0, 0, u) {
+        return Err(DeviceError::Limit(format!("the input's {why}")));
     }
     Ok(())
 }

@@ -51,6 +51,35 @@ pub struct Caps {
     pub watchdog_ms: u32,
 }
 
+impl Caps {
+    /// Why input `values` (sample `first` on, following `before`; 0 V at the start, where
+    /// the DAC rests) break this device's |u| or slew limit, if they do. The host checks an
+    /// input with it before uploading, the device each upload.
+    pub fn limit_breach(&self, before: f64, first: usize, values: &[f64]) -> Option<String> {
+        let step_max = self.slew_max / self.sample_rate;
+        let mut prev = before;
+        for (i, &v) in values.iter().enumerate() {
+            let n = first + i;
+            if !v.is_finite() || v.abs() > self.u_max {
+                return Some(format!(
+                    "sample {n}: |u| = {} V, beyond the +-{} V limit",
+                    v.abs(),
+                    self.u_max
+                ));
+            }
+            if (v - prev).abs() > step_max * (1.0 + 1e-12) {
+                return Some(format!(
+                    "sample {n}: a step of {} V, beyond the slew limit of {} V/s ({step_max} V a sample)",
+                    (v - prev).abs(),
+                    self.slew_max
+                ));
+            }
+            prev = v;
+        }
+        None
+    }
+}
+
 /// How a run plays its input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PlayMode {

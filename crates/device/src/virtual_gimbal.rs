@@ -180,7 +180,7 @@ impl VirtualGimbal {
                         );
                     }
                     let before = input.last().copied().unwrap_or(0.0);
-                    if let Some(why) = self.limit_breach(before, input.len(), &values) {
+                    if let Some(why) = self.caps().limit_breach(before, input.len(), &values) {
                         input.clear();
                         return refuse(&mut tx, code::LIMIT, why);
                     }
@@ -224,31 +224,6 @@ impl VirtualGimbal {
         }
     }
 
-    /// Why `values` (following `before`, starting at sample `at`) break a limit, if they do.
-    fn limit_breach(&self, before: f64, at: usize, values: &[f64]) -> Option<String> {
-        let step_max = self.limits.slew_max / self.params.sample_rate;
-        let mut prev = before;
-        for (i, &v) in values.iter().enumerate() {
-            let n = at + i;
-            if !v.is_finite() || v.abs() > self.limits.u_max {
-                return Some(format!(
-                    "sample {n}: |u| = {} V over the {} V limit",
-                    v.abs(),
-                    self.limits.u_max
-                ));
-            }
-            if (v - prev).abs() > step_max * (1.0 + 1e-12) {
-                return Some(format!(
-                    "sample {n}: a step of {} V, over the slew limit of {} V/s ({step_max} V a sample)",
-                    (v - prev).abs(),
-                    self.limits.slew_max
-                ));
-            }
-            prev = v;
-        }
-        None
-    }
-
     /// Plays `input` from rest on the device clock, sending DATA blocks and watching the
     /// link, the angle and the faults; then DONE.
     fn play(
@@ -277,8 +252,7 @@ impl VirtualGimbal {
             if self.pace == Pace::Realtime && wait_until(started + period * n32) > period / 2 {
                 late += 1;
             }
-            if let Some((at, ms)) = self.faults.stall.filter(|(at, _)| *at == n32) {
-                let _ = at;
+            if let Some((_, ms)) = self.faults.stall.filter(|(at, _)| *at == n32) {
                 std::thread::sleep(Duration::from_millis(ms));
             }
             if self.faults.drop_after == Some(n32) {
