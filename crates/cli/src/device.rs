@@ -6,6 +6,7 @@ use crate::plant::{read_input, PlantSel};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use serde_json::json;
+use std::collections::HashMap;
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -41,8 +42,8 @@ pub struct AcquireArgs {
     /// if the angle would pass --guard-fraction of the stop angle.
     #[arg(long, value_name = "twin|linear|FILE")]
     pub guard_plant: Option<String>,
-    /// Simulate the input on this rate model first (its free-run rate integrated to an
-    /// angle from rest) and refuse it as --guard-plant does.
+    /// Simulate the input on this rate model first (its free-run rate less its rate with no
+    /// input, integrated to an angle) and refuse it as --guard-plant does.
     #[arg(long, value_name = "FILE", conflicts_with = "guard_plant")]
     pub guard_model: Option<PathBuf>,
     /// The share of the stop angle a guarded input may reach.
@@ -160,7 +161,8 @@ pub fn run_acquire(a: &AcquireArgs) -> Result<()> {
                 Some(("plant", run.angle, stop))
             }
             (None, Some(file)) => {
-                let angle = model_angle(&file.model, &u, caps.sample_rate)
+                let angle = ModelAngle::new(&file.model, caps.sample_rate)
+                    .angle(&u)
                     .map_err(|e| DeviceError::Limit(format!("the guard model: {e}")))?;
                 let stop = a.stop_angle.unwrap_or(caps.angle_limit);
                 if stop <= 0.0 {
@@ -273,18 +275,47 @@ pub fn run_acquire(a: &AcquireArgs) -> Result<()> {
     }
 }
 
-/// The angle a rate model predicts for `u`: its free-run rate from rest, integrated.
-fn model_angle(model: &sysid_core::Model, u: &[f64], fs: f64) -> sysid_core::Result<Vec<f64>> {
-    let ds = Dataset::siso("guard", fs, u.to_vec(), vec![0.0; u.len()])?;
-    let rate = model.predict(&ds, Mode::FreeRun, 0)?.outputs.remove(0);
-    let mut angle = 0.0;
-    Ok(rate
-        .iter()
-        .map(|r| {
-            angle += r / fs;
-            angle
-        })
-        .collect())
+/// The angle a rate model predicts for `u`: its free-run rate from rest less its free-run
+/// rate with no input, integrated. A rate model knows no absolute angle, and what it
+/// predicts with no input is its own offset error, which integrated would drift without
+/// bound; the difference is the motion the input causes.
+pub(crate) struct ModelAngle<'a> {
+    model: &'a sysid_core::Model,
+    fs: f64,
+    /// The free-run rate with no input, by record length.
+    at_rest: HashMap<usize, Vec<f64>>,
+}
+
+impl<'a> ModelAngle<'a> {
+    pub(crate) fn new(model: &'a sysid_core::Model, fs: f64) -> Self {
+        ModelAngle {
+            model,
+            fs,
+            at_rest: HashMap::new(),
+        }
+    }
+
+    fn rate(&self, u: &[f64]) -> sysid_core::Result<Vec<f64>> {
+        let ds = Dataset::siso("predicted", self.fs, u.to_vec(), vec![0.0; u.len()])?;
+        Ok(self.model.predict(&ds, Mode::FreeRun, 0)?.outputs.remove(0))
+    }
+
+    pub(crate) fn angle(&mut self, u: &[f64]) -> sysid_core::Result<Vec<f64>> {
+        if !self.at_rest.contains_key(&u.len()) {
+            let rest = self.rate(&vec![0.0; u.len()])?;
+            self.at_rest.insert(u.len(), rest);
+        }
+        let rate = self.rate(u)?;
+        let mut angle = 0.0;
+        Ok(rate
+            .iter()
+            .zip(&self.at_rest[&u.len()])
+            .map(|(r, r0)| {
+                angle += (r - r0) / self.fs;
+                angle
+            })
+            .collect())
+    }
 }
 
 /// Refuses a predicted angle beyond `fraction` of `stop`, saying where and by how much.

@@ -21,6 +21,7 @@ macro_rules! outln {
 
 mod data_args;
 mod datasets;
+mod design;
 mod device;
 mod eval;
 mod physics;
@@ -49,8 +50,9 @@ enum Command {
     /// The thesis's four studies (structures, per-data-set, generalisation, traditional vs
     /// neural) with one-step and free-run figures, plots and a report (Markdown, HTML, JSON).
     Study(study::StudyArgs),
-    /// Generate an excitation signal and write it as CSV or .xlsx (columns t, u).
-    Signal(Box<signal::SignalArgs>),
+    /// Generate an excitation signal and write it as CSV or .xlsx (columns t, u), or design
+    /// one to fit a safety envelope (`signal design`).
+    Signal(Box<signal::SignalCommand>),
     /// Train a neural model on measured data and save it as a model file (JSON).
     Train(Box<train_args::TrainArgs>),
     /// Evaluate a saved model on data: one-step, k-step or free-run metrics.
@@ -123,6 +125,8 @@ fn with_flag(e: anyhow::Error) -> anyhow::Error {
         _ => None,
     });
     let Some(field) = setting else { return e };
+    // Core fields are snake_case, flags kebab-case.
+    let field = field.replace('_', "-");
     let flag = format!("--{field}");
     if message(&e).starts_with(&flag) {
         return e;

@@ -1,12 +1,30 @@
 //! `gimbal-sysid signal KIND`: flags are applied to the kind's default parameters by name
 //! ([`SignalSpec::from_flags`]), so every parameter of every kind is reachable and a flag a
-//! kind lacks is refused.
+//! kind lacks is refused. `gimbal-sysid signal design`: an excitation scaled to a safety
+//! envelope on a plant or a model ([`sysid_core::signal::design`]).
 
 use crate::data_args::check_output_path;
 use anyhow::{bail, Result};
-use clap::Args;
+use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use sysid_core::signal::{parse_segments, FlagValue, SignalSpec, KINDS};
+
+/// `signal KIND ...` or `signal design ...`.
+#[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct SignalCommand {
+    #[command(subcommand)]
+    pub design: Option<Design>,
+    #[command(flatten)]
+    pub kind: Option<SignalArgs>,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Design {
+    /// A broadband excitation scaled so the predicted angle stays inside an envelope while
+    /// its power in the band is as large as the shape allows.
+    Design(crate::design::DesignArgs),
+}
 
 #[derive(Args, Debug)]
 pub struct SignalArgs {
@@ -153,7 +171,15 @@ impl SignalArgs {
     }
 }
 
-pub fn run(args: &SignalArgs) -> Result<()> {
+pub fn run(command: &SignalCommand) -> Result<()> {
+    match (&command.design, &command.kind) {
+        (Some(Design::Design(a)), _) => crate::design::run(a),
+        (None, Some(a)) => run_kind(a),
+        (None, None) => bail!("give a signal kind ({}) or `design`", KINDS.join(", ")),
+    }
+}
+
+fn run_kind(args: &SignalArgs) -> Result<()> {
     if !KINDS.contains(&args.kind.as_str()) {
         bail!(
             "unknown signal kind `{}`; choose one of {}",

@@ -12,6 +12,58 @@ use std::path::Path;
 const CASES: &[(&str, &[&str])] = &[
     // ---- signal ----
     (
+        "signal design --max-angle 50% --band 50:5 --duration 20 -o out.csv",
+        &["--band", "above the lower"],
+    ),
+    (
+        "signal design --max-angle 50% --band 5 --duration 20 -o out.csv",
+        &["--band", "LO:HI"],
+    ),
+    (
+        "signal design --max-angle 50% --band 0.2:2000 --duration 20 -o out.csv",
+        &["--band 0.2:2000", "Nyquist"],
+    ),
+    (
+        "signal design --max-angle 50% --band 0.2:50 --duration 1 -o out.csv",
+        &["--band", "one period"],
+    ),
+    (
+        "signal design --max-angle -1 --band 0.2:50 --duration 20 -o out.csv",
+        &["--max-angle -1", "positive"],
+    ),
+    (
+        "signal design --max-angle 50% --plant linear --band 0.2:50 --duration 20 -o out.csv",
+        &["--max-angle 50%", "travel stops"],
+    ),
+    (
+        "signal design --max-angle 0.001 --band 0.2:50 --duration 20 -o out.csv",
+        &["--max-angle 0.001", "rests at"],
+    ),
+    (
+        "signal design --max-angle 50% --band 0.2:50 --duration 20 --fade 30 -o out.csv",
+        &["--fade 30", "half the duration"],
+    ),
+    (
+        "signal design --max-angle 50% --band 0.2:50 --duration 20 --u-max 0 -o out.csv",
+        &["--u-max 0", "positive"],
+    ),
+    (
+        "signal design --max-angle 50% --band 0.2:50 --duration NaN -o out.csv",
+        &["--duration NaN"],
+    ),
+    (
+        "signal design --max-angle 50% --band 0.2:50 --duration 20 --slew-max -5 -o out.csv",
+        &["--slew-max -5", "positive"],
+    ),
+    (
+        "signal design --max-angle 50% --band 0.2:50 --duration 20 --model truncated.json -o out.csv",
+        &["truncated.json"],
+    ),
+    (
+        "signal design --max-angle 50% --band 0.2:50 --duration 20 -o out.xls",
+        &["out.xls"],
+    ),
+    (
         "signal chirp --amplitude NaN -o out.csv",
         &["--amplitude", "must be finite, got NaN"],
     ),

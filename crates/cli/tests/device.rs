@@ -94,23 +94,34 @@ fn column(path: &Path, name: &str) -> Vec<String> {
         .collect()
 }
 
+/// The lab workflow from its start: `signal design` -> `virtual-gimbal` -> `acquire` ->
+/// `train` -> `eval`.
 #[test]
-fn acquire_from_the_virtual_gimbal_then_train_and_eval() {
+fn design_then_acquire_from_the_virtual_gimbal_then_train_and_eval() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
-    ok(
+    let designed = ok(
         dir,
         &[
             "signal",
-            "random-steps",
-            "--amplitude",
-            "0.2",
+            "design",
+            "--plant",
+            "twin",
+            "--max-angle",
+            "50%",
+            "--band",
+            "0.5:50",
             "--duration",
             "2",
+            "--json",
             "-o",
             "u.csv",
         ],
     );
+    let designed: serde_json::Value = serde_json::from_str(&designed).unwrap();
+    let predicted = designed["design"]["peak_angle"].as_f64().unwrap();
+    assert_eq!(designed["design"]["bound"], "angle");
+    assert!(predicted <= 0.05 && predicted > 0.0499, "{designed}");
     let device = Device::start(dir, &[]);
     let said = ok(
         dir,
@@ -127,6 +138,12 @@ fn acquire_from_the_virtual_gimbal_then_train_and_eval() {
         ],
     );
     assert!(said.contains("5000 samples at 2500 Hz"), "{said}");
+    // The gimbal kept to the envelope the design predicted, to the last digit.
+    let recorded = column(&dir.join("run.csv"), "angle")
+        .iter()
+        .map(|a| a.parse::<f64>().unwrap().abs())
+        .fold(0.0f64, f64::max);
+    assert_eq!(recorded, predicted);
     assert!(device.log().contains("run: 5000 samples, complete"));
     // The record is the simulation of the same input with the same seed, to the bit.
     ok(

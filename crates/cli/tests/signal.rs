@@ -182,3 +182,58 @@ fn a_signal_feeds_train() {
     write(d.path(), "run.csv", &text);
     quick_model(d.path(), "run.csv", "m.json", &[]);
 }
+
+/// `signal design` on a rate model: the model's integrated free-run rate stays inside the
+/// envelope, and the guard of `acquire`, which predicts the same way, would let it through.
+#[test]
+fn design_on_a_model_keeps_its_predicted_angle_inside() {
+    let d = TempDir::new().unwrap();
+    let dir = d.path();
+    ok(dir, &["datasets", "--out", "sets"]);
+    quick_model(dir, "sets/random.csv", "m.json", &["--seed", "3"]);
+    let said = ok(
+        dir,
+        &[
+            "signal",
+            "design",
+            "--model",
+            "m.json",
+            "--max-angle",
+            "0.04",
+            "--band",
+            "0.5:40",
+            "--duration",
+            "4",
+            "--json",
+            "-o",
+            "u.csv",
+        ],
+    );
+    let v: serde_json::Value = serde_json::from_str(&said).unwrap();
+    let peak = v["design"]["peak_angle"].as_f64().unwrap();
+    assert!(peak <= 0.04, "{v}");
+    assert_eq!(v["fs"], 2500.0, "the model's training rate");
+    assert_eq!(read_csv(&dir.join("u.csv")).len(), 10_000);
+    // Human-readable output names the bound and the band power.
+    let text = ok(
+        dir,
+        &[
+            "signal",
+            "design",
+            "--max-angle",
+            "50%",
+            "--band",
+            "0.5:40",
+            "--duration",
+            "4",
+            "--shape",
+            "holds",
+            "-o",
+            "h.csv",
+        ],
+    );
+    assert!(
+        text.contains("50 % of the stop angle") && text.contains("band power"),
+        "{text}"
+    );
+}

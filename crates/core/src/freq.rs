@@ -150,8 +150,21 @@ fn welch_segments(len: usize, segment: usize) -> usize {
 /// of `freq_hz`. Frequencies at or above Nyquist alias, as the sampled model does. A frequency
 /// on a pole (a singular solve) gives non-finite values, which plot as a gap.
 pub fn physics_response(params: &GimbalParams, fs: f64, freq_hz: &[f64]) -> FrequencyResponse {
+    let h = state_response(params, fs, freq_hz, OUTPUT);
+    FrequencyResponse {
+        freq_hz: freq_hz.to_vec(),
+        magnitude_db: h.iter().map(|z| 20.0 * z.norm().log10()).collect(),
+        phase_deg: unwrapped_deg(&h),
+        coherence: None,
+    }
+}
+
+/// The complex response from the input voltage to state `state` of the traditional model
+/// (`x = [I, theta, omega, g, g']`, see [`crate::gimbal::linear`]), discretised by zero-order
+/// hold at `fs`, at each of `freq_hz`.
+pub fn state_response(params: &GimbalParams, fs: f64, freq_hz: &[f64], state: usize) -> Vec<c64> {
     let d = Discrete::new(params, fs);
-    let h: Vec<c64> = freq_hz
+    freq_hz
         .iter()
         .map(|&f| {
             let z = c64::from_polar(1.0, TAU * f / fs);
@@ -161,15 +174,9 @@ pub fn physics_response(params: &GimbalParams, fs: f64, freq_hz: &[f64]) -> Freq
             });
             let mut x = Mat::<c64>::from_fn(N_STATES, 1, |i, _| c64::new(d.gamma[i * 2], 0.0));
             a.partial_piv_lu().solve_in_place(x.as_mut());
-            x[(OUTPUT, 0)]
+            x[(state, 0)]
         })
-        .collect();
-    FrequencyResponse {
-        freq_hz: freq_hz.to_vec(),
-        magnitude_db: h.iter().map(|z| 20.0 * z.norm().log10()).collect(),
-        phase_deg: unwrapped_deg(&h),
-        coherence: None,
-    }
+        .collect()
 }
 
 /// The phases of `h` in degrees, unwrapped.

@@ -8,6 +8,7 @@
 //! end does not leave zeros in the next segment.
 
 mod chirp;
+pub mod design;
 mod flags;
 mod prbs;
 mod random;
