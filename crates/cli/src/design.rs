@@ -16,6 +16,9 @@ use sysid_io::ModelFile;
 /// The angle state of the plant's linear core `[I, theta, omega, g, g']`.
 const ANGLE_STATE: usize = 1;
 
+/// The virtual gimbal's |u| limit (V), the default one.
+const DEVICE_U_MAX: f64 = 10.0;
+
 #[derive(Args, Debug)]
 pub struct DesignArgs {
     /// Predict the angle on this plant: twin, linear or a plant file (TOML).
@@ -46,14 +49,11 @@ pub struct DesignArgs {
     /// Sample rate (Hz); default the plant's, or the model's training data's.
     #[arg(long, value_name = "HZ", value_parser = crate::data_args::hertz, allow_negative_numbers = true)]
     pub fs: Option<f64>,
-    /// Largest |u| (V): the virtual gimbal's limit by default.
-    #[arg(
-        long,
-        default_value_t = 10.0,
-        value_name = "V",
-        allow_negative_numbers = true
-    )]
-    pub u_max: f64,
+    /// Largest |u| (V). Default the virtual gimbal's limit, 10 V, or for a plant with a
+    /// supply limit the input where its amplifier clips (2.87 V for the twin): power beyond
+    /// it drives the current loop into saturation rather than the gimbal.
+    #[arg(long, value_name = "V", allow_negative_numbers = true)]
+    pub u_max: Option<f64>,
     /// Largest slew (V/s), from 0 V before the first sample; default none.
     #[arg(long, value_name = "V/S", allow_negative_numbers = true)]
     pub slew_max: Option<f64>,
@@ -145,6 +145,13 @@ pub fn run(a: &DesignArgs) -> Result<()> {
         _ => None,
     };
     let max_angle = max_angle(&a.max_angle, stop)?;
+    let unclipped = match &predictor {
+        Predictor::Plant(p) => p.unclipped_input(),
+        Predictor::Model(_) => None,
+    };
+    let u_max = a
+        .u_max
+        .unwrap_or_else(|| unclipped.map_or(DEVICE_U_MAX, |u| u.min(DEVICE_U_MAX)));
     let spec = DesignSpec {
         band: a.band,
         duration: a.duration,
@@ -157,7 +164,7 @@ pub fn run(a: &DesignArgs) -> Result<()> {
             SpectrumArg::Flat => Spectrum::Flat,
         },
         max_angle,
-        u_max: a.u_max,
+        u_max,
         slew_max: a.slew_max.unwrap_or(f64::INFINITY),
         fade: a.fade.unwrap_or(0.05 * a.duration),
         iterations: a.iterations,
@@ -197,6 +204,7 @@ pub fn run(a: &DesignArgs) -> Result<()> {
             "samples": d.u.len(),
             "fs": fs,
             "max_angle": max_angle,
+            "u_max": u_max,
             "stop_angle": stop,
             "spec": spec,
             "design": d,
@@ -229,7 +237,7 @@ pub fn run(a: &DesignArgs) -> Result<()> {
         d.peak_angle_sample as f64 / fs
     );
     outln!(
-        "band power {:.4e} V^2 ({:.1} % of the input's {:.4e} V^2); rms {:.4} V, peak {:.4} V (crest factor {:.2}), largest slew {:.4} V/s",
+        "band power {:.4e} V^2 ({:.1} % of the input's {:.4e} V^2); rms {:.4} V, peak {:.4} V of {u_max:.4} V allowed (crest factor {:.2}), largest slew {:.4} V/s",
         d.band_power,
         100.0 * d.band_power / d.power,
         d.power,

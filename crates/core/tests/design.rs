@@ -254,3 +254,11 @@ fn bad_settings_are_refused_by_name() {
         assert!(e.contains(field) && e.contains(words), "{field}: {e}");
     }
 }
+
+#[test]
+fn the_twin_amplifier_clips_above_2_87_volts() {
+    // Va = G (u - Kc I), I = Va / R at rest: 28 V (10.1 + 300) / (300 * 10.1).
+    let u = TwinParams::default().unclipped_input().unwrap();
+    assert!((u - 28.0 * 310.1 / 3030.0).abs() < 1e-12, "{u}");
+    assert_eq!(TwinParams::linear().unclipped_input(), None);
+}

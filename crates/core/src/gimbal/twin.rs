@@ -344,6 +344,17 @@ impl TwinParams {
         (n as usize).clamp(1, MAX_SUBSTEPS)
     }
 
+    /// The input (V) at which the amplifier reaches the supply in steady state, the gimbal
+    /// still: `Va = G (u - Kc I)` with `I = Va / R` gives `u = V (R + G Kc) / (G R)`. Above
+    /// it the current loop clips (2.87 V for the twin's 28 V). `None` with the supply off.
+    pub fn unclipped_input(&self) -> Option<f64> {
+        let g = &self.gimbal;
+        self.supply.enabled.then(|| {
+            self.supply.voltage * (g.resistance + g.amp_gain * g.current_scale)
+                / (g.amp_gain * g.resistance)
+        })
+    }
+
     /// The viscous damping plus the back-EMF damping (N m s/rad): what a log decrement of
     /// the linear twin measures.
     pub fn total_damping(&self) -> f64 {

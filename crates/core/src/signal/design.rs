@@ -224,8 +224,7 @@ pub fn design(
                     // Probed at the level a flat design reaches, in its periodic form.
                     let flat = multisine(n, &bins, &vec![1.0; bins.len()], &phases);
                     let shape = faded(flat.clone(), spec.fade, fs);
-                    let level =
-                        scale_to_envelope(spec, fs, shape.clone(), angle)?.peak_u / peak(&shape).1;
+                    let level = scale_to_envelope(spec, fs, shape, angle)?.peak_u;
                     let probe: Vec<f64> = flat.iter().map(|v| v * level).collect();
                     estimate_response(&probe, n, &bins, angle)?
                 }
@@ -387,7 +386,7 @@ fn peak(x: &[f64]) -> (usize, f64) {
         .fold((0, 0.0), |b, (n, a)| if a > b.1 { (n, a) } else { b })
 }
 
-/// `shape` (peak 1) scaled as far as the envelope and the limits allow, by bisection on the
+/// `shape` scaled as far as the envelope and the limits allow, by bisection on the
 /// predicted angle: every scale tried below the result kept the angle inside.
 fn scale_to_envelope(
     spec: &DesignSpec,
@@ -395,6 +394,8 @@ fn scale_to_envelope(
     shape: Vec<f64>,
     angle: &mut dyn FnMut(&[f64]) -> Result<Vec<f64>>,
 ) -> Result<Design> {
+    let top = peak(&shape).1;
+    let shape: Vec<f64> = shape.iter().map(|v| v / top).collect();
     let unit_slew = slew(&shape, fs);
     let (hi, limit) = if spec.u_max * unit_slew > spec.slew_max {
         (spec.slew_max / unit_slew, Bound::Slew)
