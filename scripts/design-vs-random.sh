@@ -12,13 +12,18 @@ mkdir -p "$work" && cd "$work"
 
 gimbal-sysid datasets --out sets >/dev/null
 # The same length as the random set (20000 samples, 8 s), the lowest line two periods long.
-gimbal-sysid signal design --plant twin --max-angle 50% --band 0.25:50 --duration 8 \
-    --seed 1 -o design_u.csv
-gimbal-sysid virtual-gimbal --pace fast --once --port-file port.txt 2>/dev/null &
-for _ in $(seq 100); do [ -s port.txt ] && break; sleep 0.1; done
-gimbal-sysid acquire --device "tcp://127.0.0.1:$(cat port.txt)" --input design_u.csv \
-    -o design.csv --quiet
-wait
+# Two spectra: limited (the default: the resonance lowered to the band's low-frequency
+# level, so the amplifier's unclipped range binds first) and flat (the envelope binds).
+for spectrum in limited flat; do
+  gimbal-sysid signal design --plant twin --max-angle 50% --band 0.25:50 --duration 8 \
+      --spectrum "$spectrum" --seed 1 -o "design_${spectrum}_u.csv"
+  rm -f port.txt
+  gimbal-sysid virtual-gimbal --pace fast --once --port-file port.txt 2>/dev/null &
+  for _ in $(seq 100); do [ -s port.txt ] && break; sleep 0.1; done
+  gimbal-sysid acquire --device "tcp://127.0.0.1:$(cat port.txt)" \
+      --input "design_${spectrum}_u.csv" -o "design_${spectrum}.csv" --quiet
+  wait
+done
 
 # family: name and train flags (eval takes --rest-start for the free-run families).
 families=(
@@ -33,7 +38,7 @@ fit() { python3 -c 'import json,sys; d=json.load(sys.stdin); print("%.1f" % d["f
 
 printf '| trained on | family |'; for s in "${sets[@]}"; do printf ' %s |' "$s"; done; echo
 printf '|---|---|'; for _ in "${sets[@]}"; do printf -- '---:|'; done; echo
-for train in design sets/random; do
+for train in design_limited design_flat sets/random; do
   for f in "${families[@]}"; do
     name="${f%%|*}"; flags="${f#*|}"
     model="$(basename "$train")_$name.json"
