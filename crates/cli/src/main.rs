@@ -13,10 +13,9 @@ macro_rules! out {
 
 /// `println!` as [`out!`].
 macro_rules! outln {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($arg)*);
-    }};
+    ($($arg:tt)*) => {
+        $crate::output::line(format_args!($($arg)*))
+    };
 }
 
 mod data_args;
@@ -24,11 +23,13 @@ mod datasets;
 mod design;
 mod device;
 mod eval;
+mod output;
 mod physics;
 mod physics_fit;
 mod plant;
 mod plot;
 mod progress;
+mod serve;
 mod signal;
 mod study;
 mod train;
@@ -40,13 +41,13 @@ use std::process::ExitCode;
 
 #[derive(Parser)]
 #[command(name = "gimbal-sysid", version, about, long_about = None)]
-struct Cli {
+pub(crate) struct Cli {
     #[command(subcommand)]
-    command: Command,
+    pub(crate) command: Command,
 }
 
 #[derive(Subcommand)]
-enum Command {
+pub(crate) enum Command {
     /// The thesis's four studies (structures, per-data-set, generalisation, traditional vs
     /// neural) with one-step and free-run figures, plots and a report (Markdown, HTML, JSON).
     Study(study::StudyArgs),
@@ -72,6 +73,9 @@ enum Command {
     Acquire(Box<device::AcquireArgs>),
     /// Serve the digital twin as a gimbal over the device protocol (loopback by default).
     VirtualGimbal(Box<device::VirtualGimbalArgs>),
+    /// The web workbench: signals, data, training with live curves, comparison and models
+    /// in the browser, over the same code as these commands (loopback by default).
+    Serve(Box<serve::ServeArgs>),
 }
 
 fn main() -> ExitCode {
@@ -88,6 +92,7 @@ fn main() -> ExitCode {
         Command::Plot(a) => plot::run(&a),
         Command::Acquire(a) => device::run_acquire(&a),
         Command::VirtualGimbal(a) => device::run_virtual_gimbal(&a),
+        Command::Serve(a) => serve::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -10,13 +10,34 @@ use anyhow::Result;
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use sysid_core::narx::TrainMode;
-use sysid_core::optim::{Phase, StopReason, TrialReport};
+use sysid_core::optim::{Control, Phase, Progress, StopReason, TrialReport};
 use sysid_core::stability;
 use sysid_core::train::{self, Settings};
 use sysid_core::{Dataset, Model};
 use sysid_io::ModelFile;
 
+/// What watches a training run: every epoch (and may cancel), then the end of the fit,
+/// before the report is written.
+pub trait Watch: Send {
+    fn observe(&mut self, progress: &Progress) -> Control;
+    fn finish(&mut self);
+}
+
+impl Watch for TrainBar {
+    fn observe(&mut self, progress: &Progress) -> Control {
+        TrainBar::observe(self, progress)
+    }
+    fn finish(&mut self) {
+        TrainBar::finish(self)
+    }
+}
+
 pub fn run(args: &TrainArgs) -> Result<()> {
+    run_watched(args, &mut TrainBar::new(args.quiet))
+}
+
+/// `train` with `watch` seeing the run: the progress bar, or a workbench job.
+pub fn run_watched(args: &TrainArgs, watch: &mut dyn Watch) -> Result<()> {
     let mut inputs: Vec<&Path> = args.data.data.iter().map(PathBuf::as_path).collect();
     inputs.extend(args.validation.as_deref().map(Path::new));
     inputs.extend(args.state.from.as_deref());
@@ -47,9 +68,8 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         data.iter().map(|d| d.as_ref()).collect(),
         val.iter().map(|d| d.as_ref()).collect(),
     );
-    let mut bar = TrainBar::new(args.quiet);
-    let outcome = train::fit(&checked, &data_refs, &val_refs, &mut |p| bar.observe(p));
-    bar.finish();
+    let outcome = train::fit(&checked, &data_refs, &val_refs, &mut |p| watch.observe(p));
+    watch.finish();
     let outcome = outcome?;
     let n_params = n_params(&outcome.model);
     let samples = data_refs.iter().map(|d| d.len()).sum::<usize>();

@@ -25,6 +25,18 @@ pub enum Structure {
     NeuralSs,
 }
 
+/// The structures `--structure` takes, listed so that help and the workbench's form show
+/// them as choices.
+const STRUCTURES: [&str; 6] = ["ff", "ftdnn", "narx", "narx-sp", "hybrid", "neural-ss"];
+
+fn structure_parser() -> impl clap::builder::TypedValueParser<Value = Structure> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(STRUCTURES).map(|s| {
+        s.parse::<Structure>()
+            .expect("every listed structure parses")
+    })
+}
+
 impl FromStr for Structure {
     type Err = CoreError;
     fn from_str(s: &str) -> Result<Self, CoreError> {
@@ -295,7 +307,7 @@ pub struct TrainArgs {
     /// the free-run error: hybrid (the thesis's physics model with a network torque in its
     /// torque balance; one input in V, one rate output in rad/s, records starting at rest)
     /// or neural-ss (a neural state-space model with an encoder of its initial state).
-    #[arg(long, default_value = "narx-sp")]
+    #[arg(long, default_value = "narx-sp", value_parser = structure_parser())]
     pub structure: Structure,
     /// Hidden layer sizes (neurons), comma-separated for several layers, e.g. 5 or 10,5;
     /// `none` for no hidden layer (with the default linear output: a linear ARX model, or an

@@ -73,6 +73,17 @@ pub fn read_dataset(path: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> 
     Ok(loaded)
 }
 
+/// Reads the bytes of a data file as [`read_dataset`] reads the file `file` (the format by
+/// its extension), for a file not yet on disk such as an upload. The data set has no
+/// [`Source`].
+pub fn read_dataset_from(bytes: &[u8], file: &Path, opts: &ReadOptions) -> Result<Loaded, IoError> {
+    match extension(file).as_str() {
+        "xlsx" | "xlsm" | "xlsb" | "xls" | "ods" => read_spreadsheet_from(bytes, file, opts),
+        "mat" => read_mat_from(bytes, file, opts),
+        _ => read_delimited_from(bytes, file, opts),
+    }
+}
+
 /// Reads delimited text as [`read_dataset`] reads a file that is not a spreadsheet or .mat:
 /// comma, semicolon, tab or whitespace separated, `#` and `%` lines are comments. `file`
 /// names the source in errors and names the data set, which has no [`Source`] (the caller

@@ -4,6 +4,7 @@
 
 use super::{Segment, SignalSpec};
 use crate::error::{CoreError, Result};
+use serde::Serialize;
 use serde_json::{json, Map, Value};
 
 /// The value of one flag.
@@ -172,22 +173,7 @@ fn apply(fields: &mut Map<String, Value>, kind: &str, name: &str, v: Value) -> R
             fields.insert("seconds_per_sine".into(), v);
         }
         _ => {
-            // The flags this kind takes, optional ones (absent from the default) included.
-            let mut names: Vec<String> = FLAGS
-                .iter()
-                .map(|(k, _)| *k)
-                .filter(|k| {
-                    has(fields, k)
-                        || match *k {
-                            "amplitude" => ["min", "segments", "low"]
-                                .iter()
-                                .any(|f| fields.contains_key(*f)),
-                            "duration" => optional_field(kind, "seconds_per_sine"),
-                            _ => false,
-                        }
-                })
-                .map(flag)
-                .collect();
+            let mut names: Vec<String> = kind_flags(fields, kind).map(|(k, _)| flag(k)).collect();
             names.sort();
             return Err(CoreError::setting(
                 flag(name),
@@ -199,6 +185,86 @@ fn apply(fields: &mut Map<String, Value>, kind: &str, name: &str, v: Value) -> R
         }
     }
     Ok(())
+}
+
+/// The flags kind `kind` takes, optional ones (absent from the default `fields`) included,
+/// in the order of [`FLAGS`].
+fn kind_flags<'a>(
+    fields: &'a Map<String, Value>,
+    kind: &'a str,
+) -> impl Iterator<Item = (&'static str, Takes)> + 'a {
+    FLAGS.iter().copied().filter(move |(k, _)| {
+        fields.contains_key(*k)
+            || optional_field(kind, k)
+            || match *k {
+                "amplitude" => ["min", "segments", "low"]
+                    .iter()
+                    .any(|f| fields.contains_key(*f)),
+                "duration" => optional_field(kind, "seconds_per_sine"),
+                _ => false,
+            }
+    })
+}
+
+/// The words a word flag takes.
+pub const WORDS: [(&str, &[&str]); 2] = [
+    ("phase", &["zero", "random", "schroeder"]),
+    ("hold_spacing", &["uniform", "log"]),
+];
+
+/// One parameter of a signal kind, as a form or a help text shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Parameter {
+    /// The name [`SignalSpec::from_flags`] takes (`min_hold`).
+    pub name: &'static str,
+    /// The command-line flag (`--min-hold`).
+    pub flag: String,
+    /// `number`, `count`, `numbers`, `word` or `segments`.
+    pub takes: &'static str,
+    /// The kind's default, as its spec's JSON holds it; `null` where the kind computes it.
+    pub default: Value,
+    /// The words a word parameter takes; empty for the others.
+    pub choices: &'static [&'static str],
+}
+
+impl SignalSpec {
+    /// The parameters kind `kind` takes with their defaults: the description the command
+    /// line and the workbench's form are both made from, so the two cannot drift.
+    pub fn parameters(kind: &str) -> Result<Vec<Parameter>> {
+        let value = serde_json::to_value(SignalSpec::default_for(kind)?)
+            .map_err(|e| CoreError::setting(kind, e.to_string()))?;
+        let fields = value.as_object().cloned().unwrap_or_default();
+        let generic = |name: &str| match name {
+            "amplitude" => fields
+                .get("max")
+                .or_else(|| fields.get("high"))
+                .or_else(|| fields.get("segments").and_then(|s| s.get(0)?.get("max")))
+                .cloned(),
+            _ => None,
+        };
+        Ok(kind_flags(&fields, kind)
+            .map(|(name, takes)| Parameter {
+                name,
+                flag: flag(name),
+                takes: match takes {
+                    Takes::Number => "number",
+                    Takes::Count => "count",
+                    Takes::Numbers => "numbers",
+                    Takes::Word => "word",
+                    Takes::Segments => "segments",
+                },
+                default: fields
+                    .get(name)
+                    .cloned()
+                    .or_else(|| generic(name))
+                    .unwrap_or(Value::Null),
+                choices: WORDS
+                    .iter()
+                    .find(|(w, _)| *w == name)
+                    .map_or(&[], |(_, c)| c),
+            })
+            .collect())
+    }
 }
 
 /// Optional parameters that a default spec leaves out of its JSON.
@@ -277,6 +343,43 @@ mod tests {
             .map(|s| (s.duration, s.min, s.max))
             .collect();
         assert_eq!(limits, [(1.0, -0.25, 0.25), (0.5, -0.25, 0.25)]);
+    }
+
+    #[test]
+    fn every_parameter_of_every_kind_is_taken_with_its_default_and_every_choice() {
+        for kind in crate::signal::KINDS {
+            let params = SignalSpec::parameters(kind).unwrap();
+            assert!(
+                params
+                    .iter()
+                    .any(|p| matches!(p.name, "duration" | "periods" | "segments")),
+                "{kind}: {params:?}"
+            );
+            for p in params {
+                let values: Vec<FlagValue> = match p.takes {
+                    "word" => p
+                        .choices
+                        .iter()
+                        .map(|w| FlagValue::Word(w.to_string()))
+                        .collect(),
+                    "number" => vec![FlagValue::Number(p.default.as_f64().unwrap_or(1.0))],
+                    "count" => vec![FlagValue::Count(p.default.as_u64().unwrap_or(8))],
+                    "numbers" => vec![FlagValue::Numbers(vec![5.0, 10.0])],
+                    _ => vec![FlagValue::Segments(parse_segments("1:-1:1").unwrap())],
+                };
+                assert!(!values.is_empty(), "{kind} {}", p.name);
+                for v in values {
+                    SignalSpec::from_flags(kind, &[(p.name, v.clone())])
+                        .unwrap_or_else(|e| panic!("{kind} {} {v:?}: {e}", p.name));
+                }
+            }
+        }
+        let chirp = SignalSpec::parameters("chirp").unwrap();
+        let f1 = chirp.iter().find(|p| p.name == "f1").unwrap();
+        assert_eq!((f1.flag.as_str(), &f1.default), ("--f1", &Value::Null));
+        let random = SignalSpec::parameters("random-steps").unwrap();
+        let a = random.iter().find(|p| p.name == "amplitude").unwrap();
+        assert_eq!(a.default, json!(0.5));
     }
 
     #[test]

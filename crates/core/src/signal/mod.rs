@@ -16,7 +16,7 @@ mod sines;
 mod step;
 
 pub use chirp::Chirp;
-pub use flags::{parse_segments, FlagValue};
+pub use flags::{parse_segments, FlagValue, Parameter, WORDS};
 pub use prbs::Prbs;
 pub use random::{HoldSpacing, RandomHold, RandomSegments, RandomSteps, Segment};
 pub use sines::{Multisine, Phase, Sines, SinesMulti};

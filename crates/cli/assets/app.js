@@ -1,0 +1,375 @@
+// The workbench page: one module, a section per page, all state on the server.
+import { linePlot, times } from "/assets/plot.js";
+
+const token = new URLSearchParams(location.search).get("token");
+const $ = (id) => document.getElementById(id);
+
+/// A call to the API; throws the server's message on failure.
+async function api(path, { method = "GET", json, body } = {}) {
+  const headers = {};
+  if (token) headers.Authorization = `Bearer ${token}`;
+  if (json !== undefined) { headers["Content-Type"] = "application/json"; body = JSON.stringify(json); }
+  const r = await fetch(path, { method, headers, body });
+  const text = await r.text();
+  let value;
+  try { value = text ? JSON.parse(text) : null; } catch { value = { error: text }; }
+  if (!r.ok) throw new Error(value && value.error ? value.error : `${r.status} ${r.statusText}`);
+  return value;
+}
+
+/// A link the browser can follow (downloads, streams): the token in the query.
+const withToken = (path) => token ? `${path}${path.includes("?") ? "&" : "?"}token=${token}` : path;
+
+function say(el, text, error = false) {
+  el.textContent = text;
+  el.classList.toggle("error", error);
+}
+
+function option(value, text = value) {
+  const o = document.createElement("option");
+  o.value = value; o.textContent = text;
+  return o;
+}
+
+// ---- pages ----
+
+const loaders = {};
+
+function show(page) {
+  for (const s of document.querySelectorAll(".page")) s.hidden = s.id !== `page-${page}`;
+  for (const a of document.querySelectorAll("nav a")) a.classList.toggle("active", a.dataset.page === page);
+  if (loaders[page]) loaders[page]().catch((e) => console.error(e));
+}
+addEventListener("hashchange", () => show(location.hash.slice(1) || "signals"));
+
+async function status() {
+  try {
+    const m = await api("/api/memory");
+    $("status").textContent = `server ${m.rss_kb ? (m.rss_kb / 1024).toFixed(0) + " MB" : ""}, ${m.jobs} job(s)`;
+  } catch (e) { $("status").textContent = e.message; }
+}
+
+// ---- signals ----
+
+let kinds = [];
+
+async function loadSignals() {
+  if (!kinds.length) {
+    kinds = (await api("/api/signals")).kinds;
+    const select = $("signal-kind");
+    for (const k of kinds) select.append(option(k.kind));
+    select.value = "multisine";
+    select.addEventListener("change", () => { renderSignalParams(); preview(); });
+    for (const id of ["signal-fs", "signal-seed"]) $(id).addEventListener("input", schedulePreview);
+    $("signal-form").addEventListener("submit", saveSignal);
+    renderSignalParams();
+  }
+  preview();
+}
+
+function renderSignalParams() {
+  const kind = kinds.find((k) => k.kind === $("signal-kind").value);
+  const box = $("signal-params");
+  box.innerHTML = "";
+  for (const p of kind.parameters) {
+    const label = document.createElement("label");
+    label.textContent = `${p.flag.slice(2)} `;
+    let input;
+    if (p.takes === "word") {
+      input = document.createElement("select");
+      for (const c of p.choices) input.append(option(c));
+      if (p.default !== null) input.value = p.default;
+    } else {
+      input = document.createElement("input");
+      const d = p.default;
+      input.value = d === null ? "" : p.takes === "segments"
+        ? d.map((s) => `${s.duration}:${s.min}:${s.max}`).join(",")
+        : Array.isArray(d) ? d.join(",") : d;
+      input.placeholder = d === null ? "computed" : "";
+    }
+    input.dataset.name = p.name;
+    input.addEventListener("input", schedulePreview);
+    label.append(input);
+    box.append(label);
+  }
+}
+
+function signalRequest() {
+  const params = {};
+  for (const input of $("signal-params").querySelectorAll("[data-name]")) {
+    if (input.value !== "") params[input.dataset.name] = input.value;
+  }
+  return {
+    kind: $("signal-kind").value,
+    fs: Number($("signal-fs").value),
+    seed: Number($("signal-seed").value),
+    params,
+  };
+}
+
+let previewTimer;
+function schedulePreview() { clearTimeout(previewTimer); previewTimer = setTimeout(preview, 200); }
+
+async function preview() {
+  try {
+    const r = await api("/api/signals/preview", { method: "POST", json: signalRequest() });
+    say($("signal-message"), `${r.samples} samples, ${(r.samples / r.fs).toFixed(3)} s`);
+    linePlot($("signal-time"), times(r.samples, r.fs), [{ label: "u (V)", y: r.u }], { xlabel: "t (s)", ylabel: "u (V)" });
+    const f = r.spectrum.freq_hz.slice(1), a = r.spectrum.amplitude.slice(1);
+    linePlot($("signal-spectrum"), f, [{ label: "|U| (V)", y: a }], { xlabel: "f (Hz)", ylabel: "amplitude (V)", logx: true });
+  } catch (e) { say($("signal-message"), e.message, true); }
+}
+
+async function saveSignal(e) {
+  e.preventDefault();
+  try {
+    const r = await api("/api/signals/save", { method: "POST", json: { ...signalRequest(), name: $("signal-name").value } });
+    say($("signal-message"), `saved ${r.name}: ${r.samples} samples`);
+  } catch (err) { say($("signal-message"), err.message, true); }
+}
+
+// ---- data ----
+
+async function dataFiles() { return api("/api/files"); }
+
+async function loadData() {
+  const files = await dataFiles();
+  const table = $("data-files");
+  table.innerHTML = "<tr><th>file</th><th>size</th><th></th></tr>";
+  for (const f of files) {
+    const row = table.insertRow();
+    row.insertCell().textContent = f.name;
+    row.insertCell().textContent = `${(f.bytes / 1024).toFixed(1)} kB`;
+    const actions = row.insertCell();
+    const view = document.createElement("button");
+    view.textContent = "view"; view.onclick = () => viewData(f.name);
+    const get = document.createElement("a");
+    get.textContent = "download"; get.href = withToken(`/api/files/${f.name}`);
+    const del = document.createElement("button");
+    del.textContent = "delete";
+    del.onclick = async () => {
+      if (!confirm(`Delete ${f.name}?`)) return;
+      try { await api(`/api/files/${f.name}`, { method: "DELETE" }); loadData(); }
+      catch (err) { say($("data-message"), err.message, true); }
+    };
+    actions.append(view, " ", get, " ", del);
+  }
+}
+
+async function viewData(name) {
+  try {
+    const d = await api(`/api/files/${name}/data`);
+    say($("data-notes"), `${name}: ${d.samples} samples at ${d.fs} Hz. ${d.notes.join(" ")}`);
+    const t = times(d.samples, d.fs);
+    const channels = [...d.inputs, ...d.outputs];
+    linePlot($("data-time"), t, channels.map((c) => ({ label: `${c.name}${c.unit ? ` (${c.unit})` : ""}`, y: c.data })), { xlabel: "t (s)" });
+  } catch (e) { say($("data-notes"), e.message, true); }
+}
+
+$("data-upload").addEventListener("change", async (e) => {
+  const file = e.target.files[0];
+  if (!file) return;
+  try {
+    const r = await api(`/api/files/${encodeURIComponent(file.name)}`, { method: "PUT", body: file });
+    say($("data-message"), `uploaded ${r.name}: ${r.samples} samples at ${r.fs} Hz. ${r.notes.join(" ")}`);
+    loadData();
+  } catch (err) { say($("data-message"), err.message, true); }
+  e.target.value = "";
+});
+
+// ---- training ----
+
+/// The flags shown first; the others go under "More settings".
+const MAIN_FLAGS = ["--structure", "--hidden", "--input-delays", "--output-delays", "--mode", "--epochs", "--trials", "--algorithm", "--seed", "--rest-start"];
+let trainForm;
+
+async function loadTrain() {
+  const files = await dataFiles();
+  const data = $("train-data"), chosen = new Set([...data.selectedOptions].map((o) => o.value));
+  data.innerHTML = "";
+  $("train-validation-files").innerHTML = "";
+  for (const f of files) {
+    const o = option(f.name); o.selected = chosen.has(f.name); data.append(o);
+    $("train-validation-files").append(option(f.name));
+  }
+  if (!trainForm) {
+    trainForm = (await api("/api/train/form")).flags;
+    for (const f of trainForm) {
+      const label = document.createElement("label");
+      label.title = f.help;
+      let input;
+      if (f.switch) {
+        label.className = "check";
+        input = document.createElement("input"); input.type = "checkbox";
+        label.append(input, ` ${f.flag.slice(2)}`);
+      } else {
+        label.append(`${f.flag.slice(2)} `);
+        if (f.choices.length) {
+          input = document.createElement("select");
+          if (!f.default) input.append(option("", "(default)"));
+          for (const c of f.choices) input.append(option(c));
+          input.value = f.default;
+        } else {
+          input = document.createElement("input");
+          input.placeholder = f.default || f.value_name || "";
+        }
+        label.append(input);
+      }
+      input.dataset.flag = f.flag;
+      input.dataset.default = f.default;
+      (MAIN_FLAGS.includes(f.flag) ? $("train-flags") : $("train-more")).append(label);
+    }
+    $("train-form").addEventListener("submit", startTraining);
+  }
+  for (const j of await api("/api/jobs")) if (!jobViews.has(j.id)) watchJob(j);
+}
+
+function trainArgs() {
+  const args = [];
+  for (const input of $("train-form").querySelectorAll("[data-flag]")) {
+    if (input.type === "checkbox") { if (input.checked) args.push(input.dataset.flag); continue; }
+    if (input.value !== "" && input.value !== input.dataset.default) args.push(input.dataset.flag, input.value);
+  }
+  return args;
+}
+
+async function startTraining(e) {
+  e.preventDefault();
+  const data = [...$("train-data").selectedOptions].map((o) => o.value);
+  const validation = $("train-validation").value.trim() || undefined;
+  try {
+    const r = await api("/api/train", { method: "POST", json: { data, validation, model: $("train-model").value, args: trainArgs() } });
+    say($("train-message"), `job ${r.job} started`);
+    watchJob(await api(`/api/jobs/${r.job}`));
+  } catch (err) { say($("train-message"), err.message, true); }
+}
+
+const jobViews = new Map();
+
+/// A job's card: its live training curve (MSE per trial, log scale), cancel, its report.
+function watchJob(job) {
+  const card = document.createElement("div");
+  card.className = "job panel";
+  card.innerHTML = `<h3></h3><p class="state"></p><div class="plot"></div><pre class="report"></pre>`;
+  card.querySelector("h3").textContent = `#${job.id} ${job.title}`;
+  const cancel = document.createElement("button");
+  cancel.textContent = "cancel";
+  cancel.onclick = () => api(`/api/jobs/${job.id}/cancel`, { method: "POST" }).catch((e) => say(card.querySelector(".state"), e.message, true));
+  card.querySelector("h3").append(" ", cancel);
+  $("jobs").prepend(card);
+  const view = { card, events: [], plot: null, drawn: 0, frame: 0 };
+  jobViews.set(job.id, view);
+  const stream = new EventSource(withToken(`/api/jobs/${job.id}/events`));
+  stream.addEventListener("epochs", (m) => {
+    view.events.push(...JSON.parse(m.data));
+    if (!view.frame) view.frame = requestAnimationFrame(() => { view.frame = 0; drawCurve(view); });
+  });
+  stream.addEventListener("end", (m) => {
+    stream.close();
+    const j = JSON.parse(m.data);
+    cancel.remove();
+    const s = j.status;
+    drawCurve(view);
+    say(card.querySelector(".state"), s.state === "done" ? `done: ${s.result.model}` : `failed: ${s.message}`, s.state !== "done");
+    card.querySelector(".report").textContent = j.report;
+    card.dataset.state = s.state;
+    loaders.models && refreshModelLists();
+  });
+  stream.onerror = () => { if (stream.readyState === EventSource.CLOSED) say(card.querySelector(".state"), "the stream closed", true); };
+  say(card.querySelector(".state"), job.status.state);
+}
+
+function drawCurve(view) {
+  const ev = view.events;
+  if (!ev.length) return;
+  const trials = ev[0].trials;
+  const x = ev.map((_, i) => i);
+  const series = [];
+  for (let t = 0; t < trials; t++) {
+    series.push({ label: `trial ${t + 1} MSE`, y: ev.map((e) => (e.trial === t ? e.mse : null)) });
+  }
+  const last = ev[ev.length - 1];
+  say(view.card.querySelector(".state"), `running: trial ${last.trial + 1}/${last.trials}, ${last.phase}, epoch ${last.epoch}/${last.epochs}, MSE ${last.mse?.toExponential(3)}`);
+  if (!view.plot || view.drawn !== series.length) {
+    view.plot = linePlot(view.card.querySelector(".plot"), x, series.map((s) => ({ ...s })), { xlabel: "epochs (all phases)", ylabel: "MSE", logy: true, height: 200 });
+    view.plot.series.forEach((s) => { s.spanGaps = true; });
+    view.drawn = series.length;
+  } else {
+    view.plot.setData([x, ...series.map((s) => s.y)]);
+  }
+  view.card.dataset.events = ev.length;
+}
+
+// ---- compare ----
+
+async function refreshModelLists() {
+  const models = await api("/api/models");
+  const select = $("compare-models"), chosen = new Set([...select.selectedOptions].map((o) => o.value));
+  select.innerHTML = "";
+  for (const m of models) { const o = option(m.name, `${m.name} (${m.family ?? "unreadable"})`); o.selected = chosen.has(m.name); select.append(o); }
+  return models;
+}
+
+async function loadCompare() {
+  await refreshModelLists();
+  const data = $("compare-data"), was = data.value;
+  data.innerHTML = "";
+  for (const f of await dataFiles()) data.append(option(f.name));
+  if (was) data.value = was;
+}
+
+$("compare-form").addEventListener("submit", async (e) => {
+  e.preventDefault();
+  const models = [...$("compare-models").selectedOptions].map((o) => o.value);
+  const data = $("compare-data").value;
+  const mode = $("compare-mode").value, rest_start = $("compare-rest").checked;
+  say($("compare-message"), "evaluating...");
+  try {
+    const results = await Promise.all(models.map((model) => api("/api/eval", { method: "POST", json: { model, data, mode, rest_start } })));
+    const table = $("compare-metrics");
+    table.innerHTML = `<tr><th>model</th><th>mode</th><th>fit (%)</th><th>RMSE</th><th>R² (1-SSE/SST)</th><th>note</th></tr>`;
+    for (const r of results) {
+      const m = r.metrics && r.metrics[0];
+      const row = table.insertRow();
+      for (const v of [r.model, r.mode, m ? m.fit_pct.toFixed(2) : "", m ? m.rmse.toExponential(3) : "", m ? m.r2_det.toFixed(4) : "", r.error ? `diverged at sample ${r.error.sample}` : ""]) row.insertCell().textContent = v;
+    }
+    if (!results.length) { say($("compare-message"), "choose at least one model", true); return; }
+    const n = results[0].measured[0].length;
+    const series = [{ label: "measured", y: results[0].measured[0] }];
+    for (const r of results) series.push({ label: r.model, y: r.predicted ? r.predicted[0] : new Array(n).fill(null) });
+    linePlot($("compare-plot"), times(n, results[0].fs), series, { xlabel: "t (s)", ylabel: "y", height: 360 });
+    say($("compare-message"), `${models.length} model(s) on ${data}, ${n} samples`);
+  } catch (err) { say($("compare-message"), err.message, true); }
+});
+
+// ---- models ----
+
+async function loadModels() {
+  const models = await refreshModelLists();
+  const table = $("models-list");
+  table.innerHTML = "<tr><th>model</th><th>family</th><th>trained on</th><th>size</th><th></th></tr>";
+  for (const m of models) {
+    const row = table.insertRow();
+    row.insertCell().textContent = m.name;
+    row.insertCell().textContent = m.family ?? m.error;
+    row.insertCell().textContent = (m.data || []).join(", ");
+    row.insertCell().textContent = `${(m.bytes / 1024).toFixed(1)} kB`;
+    const actions = row.insertCell();
+    const get = document.createElement("a");
+    get.textContent = "download"; get.href = withToken(`/api/models/${m.name}`);
+    const rename = document.createElement("button");
+    rename.textContent = "rename";
+    rename.onclick = async () => {
+      const to = prompt(`Rename ${m.name} to`, m.name);
+      if (!to || to === m.name) return;
+      try { await api(`/api/models/${m.name}/rename`, { method: "POST", json: { to } }); loadModels(); }
+      catch (err) { say($("models-message"), err.message, true); }
+    };
+    actions.append(get, " ", rename);
+  }
+}
+
+Object.assign(loaders, { signals: loadSignals, data: loadData, train: loadTrain, compare: loadCompare, models: loadModels });
+show(location.hash.slice(1) || "signals");
+status();
+setInterval(status, 5000);

@@ -1,0 +1,704 @@
+//! The workbench's JSON API. Every handler is thin: it checks names against the workspace
+//! and calls the code the commands call, so the page and the terminal give the same results
+//! and the same messages.
+
+use super::jobs::Job;
+use super::workspace::Area;
+use super::{ApiError, Shared};
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{DefaultBodyLimit, Path, Query, State};
+use axum::http::{header, StatusCode};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use clap::CommandFactory;
+use futures_util::stream::{self, Stream};
+use serde::Deserialize;
+use serde_json::{json, Value};
+use std::convert::Infallible;
+use std::sync::Arc;
+use std::time::Duration;
+use sysid_core::optim::{Control, Progress};
+use sysid_core::signal::{parse_segments, FlagValue, SignalSpec, KINDS};
+use sysid_core::Mode;
+use sysid_io::{ColumnSel, ModelFile, ReadOptions};
+
+type ApiResult<T> = Result<T, ApiError>;
+
+/// Longest signal the preview computes (samples): 400 s at 2500 Hz.
+const PREVIEW_SAMPLES: usize = 1_000_000;
+
+/// Pause between two batches of a job's stream: at most 20 updates a second, however fast
+/// the epochs come.
+const STREAM_BATCH: Duration = Duration::from_millis(50);
+
+pub fn routes(app: Shared) -> Router<Shared> {
+    Router::new()
+        .route(
+            "/api/health",
+            get(|| async { Json(json!({ "status": "ok" })) }),
+        )
+        .route("/api/memory", get(memory))
+        .route("/api/signals", get(signal_kinds))
+        .route("/api/signals/preview", post(signal_preview))
+        .route("/api/signals/save", post(signal_save))
+        .route("/api/files", get(list_data))
+        .route(
+            "/api/files/{name}",
+            get(download_data).put(upload_data).delete(delete_data),
+        )
+        .route("/api/files/{name}/data", get(file_data))
+        .route("/api/train/form", get(train_form))
+        .route("/api/train", post(train))
+        .route("/api/jobs", get(list_jobs))
+        .route("/api/jobs/{id}", get(job))
+        .route("/api/jobs/{id}/events", get(job_events))
+        .route("/api/jobs/{id}/cancel", post(cancel_job))
+        .route("/api/models", get(list_models))
+        .route("/api/models/{name}", get(download_model))
+        .route("/api/models/{name}/rename", post(rename_model))
+        .route("/api/eval", post(eval))
+        .layer(DefaultBodyLimit::max(app.max_upload))
+}
+
+/// The server's resident memory (from /proc on Linux), for the page's status line.
+async fn memory(State(app): State<Shared>) -> Json<Value> {
+    let rss_kb = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmRSS:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        });
+    Json(json!({ "rss_kb": rss_kb, "jobs": app.jobs.all().len() }))
+}
+
+// ---- signals ----
+
+/// Every kind with its parameters: the description `signal KIND --help` is made from.
+async fn signal_kinds() -> ApiResult<Json<Value>> {
+    let kinds = KINDS
+        .iter()
+        .map(|kind| Ok(json!({ "kind": kind, "parameters": SignalSpec::parameters(kind)? })))
+        .collect::<sysid_core::Result<Vec<Value>>>()
+        .map_err(ApiError::internal)?;
+    Ok(Json(json!({ "kinds": kinds })))
+}
+
+#[derive(Deserialize)]
+struct SignalRequest {
+    kind: String,
+    #[serde(default = "thesis_rate")]
+    fs: f64,
+    #[serde(default = "one")]
+    seed: u64,
+    /// Parameter name to value, as the form holds them: numbers, lists of numbers, words,
+    /// segments as `DURATION:MIN:MAX,...`.
+    #[serde(default)]
+    params: serde_json::Map<String, Value>,
+}
+
+fn thesis_rate() -> f64 {
+    2500.0
+}
+
+fn one() -> u64 {
+    1
+}
+
+impl SignalRequest {
+    fn spec(&self) -> ApiResult<SignalSpec> {
+        let known = SignalSpec::parameters(&self.kind).map_err(|e| ApiError::bad(e.to_string()))?;
+        let mut flags = Vec::new();
+        for (name, value) in &self.params {
+            if value.is_null() || value == "" {
+                continue;
+            }
+            let Some(p) = known.iter().find(|p| p.name == name) else {
+                return Err(ApiError::bad(format!(
+                    "the {} signal has no parameter `{name}`",
+                    self.kind
+                )));
+            };
+            let bad = || ApiError::bad(format!("{}: `{value}` is not a {}", p.flag, p.takes));
+            let number = |v: &Value| {
+                v.as_f64()
+                    .or_else(|| v.as_str().and_then(|s| s.trim().parse().ok()))
+            };
+            let flag = match p.takes {
+                "number" => FlagValue::Number(number(value).ok_or_else(bad)?),
+                "count" => FlagValue::Count(
+                    value
+                        .as_u64()
+                        .or_else(|| value.as_str().and_then(|s| s.trim().parse().ok()))
+                        .ok_or_else(bad)?,
+                ),
+                "numbers" => FlagValue::Numbers(
+                    match value {
+                        Value::Array(a) => a.iter().map(number).collect::<Option<_>>(),
+                        Value::String(s) => s.split(',').map(|x| x.trim().parse().ok()).collect(),
+                        v => number(v).map(|x| vec![x]),
+                    }
+                    .ok_or_else(bad)?,
+                ),
+                "word" => FlagValue::Word(value.as_str().ok_or_else(bad)?.to_string()),
+                _ => FlagValue::Segments(
+                    parse_segments(value.as_str().ok_or_else(bad)?)
+                        .map_err(|e| ApiError::bad(e.to_string()))?,
+                ),
+            };
+            flags.push((p.name, flag));
+        }
+        SignalSpec::from_flags(&self.kind, &flags).map_err(|e| ApiError::bad(e.to_string()))
+    }
+
+    fn generate(&self, limit: usize) -> ApiResult<(SignalSpec, Vec<f64>)> {
+        let spec = self.spec()?;
+        let n = spec
+            .samples(self.fs)
+            .map_err(|e| ApiError::bad(e.to_string()))?;
+        if n > limit {
+            return Err(ApiError::bad(format!(
+                "{n} samples: more than the {limit} the workbench makes at once"
+            )));
+        }
+        let u = spec
+            .generate(self.fs, self.seed)
+            .map_err(|e| ApiError::bad(e.to_string()))?;
+        Ok((spec, u))
+    }
+}
+
+/// The signal and its amplitude spectrum, for the form's live preview.
+async fn signal_preview(Json(r): Json<SignalRequest>) -> ApiResult<Json<Value>> {
+    let (spec, u) =
+        tokio::task::spawn_blocking(move || r.generate(PREVIEW_SAMPLES).map(|s| (s, r.fs)))
+            .await
+            .map_err(ApiError::internal)?
+            .map(|((spec, u), fs)| (spec, (u, fs)))?;
+    let (u, fs) = u;
+    let (freq, amplitude) = sysid_report::amplitude_spectrum(&u, fs);
+    Ok(Json(json!({
+        "spec": spec,
+        "fs": fs,
+        "samples": u.len(),
+        "u": u,
+        "spectrum": { "freq_hz": freq, "amplitude": amplitude },
+    })))
+}
+
+#[derive(Deserialize)]
+struct SaveSignal {
+    #[serde(flatten)]
+    signal: SignalRequest,
+    /// The data file to write (`.csv` or `.xlsx`).
+    name: String,
+}
+
+async fn signal_save(
+    State(app): State<Shared>,
+    Json(r): Json<SaveSignal>,
+) -> ApiResult<Json<Value>> {
+    let path = app.workspace.path(Area::Data, &r.name)?;
+    sysid_io::check_table_path(&path).map_err(|e| ApiError::bad(e.to_string()))?;
+    let fs = r.signal.fs;
+    let (_, u) = r.signal.generate(sysid_core::signal::MAX_SAMPLES)?;
+    let t: Vec<f64> = (0..u.len()).map(|n| n as f64 / fs).collect();
+    sysid_io::write_table(&path, &[("t", &t), ("u", &u)])
+        .map_err(|e| ApiError::internal(e.to_string()))?;
+    Ok(Json(json!({ "name": r.name, "samples": u.len() })))
+}
+
+// ---- data files ----
+
+fn listing(files: Vec<(String, u64, u64)>) -> Json<Value> {
+    Json(Value::Array(
+        files
+            .into_iter()
+            .map(|(name, bytes, modified)| json!({ "name": name, "bytes": bytes, "modified": modified }))
+            .collect(),
+    ))
+}
+
+async fn list_data(State(app): State<Shared>) -> ApiResult<Json<Value>> {
+    Ok(listing(app.workspace.list(Area::Data)?))
+}
+
+fn download(path: &std::path::Path, name: &str, kind: &str) -> ApiResult<Response> {
+    let bytes = std::fs::read(path).map_err(ApiError::internal)?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, kind.to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{name}\""),
+            ),
+        ],
+        bytes,
+    )
+        .into_response())
+}
+
+async fn download_data(State(app): State<Shared>, Path(name): Path<String>) -> ApiResult<Response> {
+    let path = app.workspace.existing(Area::Data, &name)?;
+    download(&path, &name, "application/octet-stream")
+}
+
+/// Stores an upload, after reading it as the data reader would: a file that does not read
+/// is refused with the reader's message and never lands in the workspace.
+async fn upload_data(
+    State(app): State<Shared>,
+    Path(name): Path<String>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult<Json<Value>> {
+    let body = body.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError {
+                status: StatusCode::PAYLOAD_TOO_LARGE,
+                message: format!(
+                    "`{name}` is larger than the upload limit of {} MB (serve --max-upload-mb)",
+                    app.max_upload / 1_000_000
+                ),
+            }
+        } else {
+            ApiError::bad(e.body_text())
+        }
+    })?;
+    let path = app.workspace.path(Area::Data, &name)?;
+    let checked = {
+        let path = path.clone();
+        tokio::task::spawn_blocking(move || {
+            let file = std::path::Path::new(path.file_name().unwrap_or_default());
+            sysid_io::read_dataset_from(&body, file, &ReadOptions::default())
+                .map(|loaded| (loaded, body))
+        })
+        .await
+        .map_err(ApiError::internal)?
+    };
+    let (loaded, body) = checked.map_err(|e| ApiError::bad(e.to_string()))?;
+    sysid_io::atomic_write(&path, |w| w.write_all(&body))
+        .map_err(|e| ApiError::internal(e.to_string()))?;
+    Ok(Json(json!({
+        "name": name,
+        "bytes": body.len(),
+        "samples": loaded.dataset.len(),
+        "fs": loaded.dataset.fs(),
+        "notes": loaded.notes,
+    })))
+}
+
+async fn delete_data(
+    State(app): State<Shared>,
+    Path(name): Path<String>,
+) -> ApiResult<Json<Value>> {
+    let path = app.workspace.existing(Area::Data, &name)?;
+    std::fs::remove_file(path).map_err(ApiError::internal)?;
+    Ok(Json(json!({ "deleted": name })))
+}
+
+#[derive(Deserialize)]
+struct Channels {
+    /// Input columns, comma-separated, as `--inputs`.
+    inputs: Option<String>,
+    /// Output columns, as `--outputs`.
+    outputs: Option<String>,
+    /// Sample rate (Hz) for a file without a time column.
+    fs: Option<f64>,
+}
+
+fn read_options(c: &Channels) -> ReadOptions {
+    let sel = |s: &Option<String>| {
+        s.as_deref()
+            .filter(|s| !s.trim().is_empty())
+            .map(|s| s.split(',').map(|c| ColumnSel::parse(c.trim())).collect())
+            .unwrap_or_default()
+    };
+    ReadOptions {
+        inputs: sel(&c.inputs),
+        outputs: sel(&c.outputs),
+        fs: c.fs,
+        ..ReadOptions::default()
+    }
+}
+
+fn channel_json(c: &sysid_core::Channel) -> Value {
+    json!({ "name": c.name, "unit": c.unit, "data": c.data })
+}
+
+/// A data file's channels, read with the same checks and notes as the commands.
+async fn file_data(
+    State(app): State<Shared>,
+    Path(name): Path<String>,
+    Query(c): Query<Channels>,
+) -> ApiResult<Json<Value>> {
+    let path = app.workspace.existing(Area::Data, &name)?;
+    let loaded =
+        tokio::task::spawn_blocking(move || sysid_io::read_dataset(&path, &read_options(&c)))
+            .await
+            .map_err(ApiError::internal)?
+            .map_err(|e| ApiError::bad(e.to_string()))?;
+    let ds = &loaded.dataset;
+    Ok(Json(json!({
+        "name": name,
+        "fs": ds.fs(),
+        "samples": ds.len(),
+        "inputs": ds.inputs().iter().map(channel_json).collect::<Vec<_>>(),
+        "outputs": ds.outputs().iter().map(channel_json).collect::<Vec<_>>(),
+        "notes": loaded.notes,
+    })))
+}
+
+// ---- training ----
+
+/// Flags the page may not give: the server names the files itself, from the workspace.
+const PATH_FLAGS: [&str; 6] = [
+    "--data",
+    "--validation",
+    "--from",
+    "--output",
+    "-o",
+    "--physics",
+];
+
+/// The `train` flags with their help, defaults and choices, as `train --help` lists them
+/// (less those that name files): the page's form is made from the command's own
+/// description, so the two cannot drift.
+async fn train_form() -> Json<Value> {
+    let command = crate::Cli::command();
+    let train = command
+        .find_subcommand("train")
+        .expect("the train command exists");
+    let flags: Vec<Value> = train
+        .get_arguments()
+        .filter(|a| a.get_long().is_some_and(|l| !PATH_FLAGS.contains(&format!("--{l}").as_str())))
+        .filter(|a| !matches!(a.get_long(), Some("help" | "quiet" | "inputs" | "outputs" | "time" | "fs" | "range" | "sheet")))
+        .map(|a| {
+            json!({
+                "flag": format!("--{}", a.get_long().unwrap_or_default()),
+                "help": a.get_help().map(|h| h.to_string()).unwrap_or_default(),
+                "default": a.get_default_values().iter().map(|v| v.to_string_lossy().into_owned()).collect::<Vec<_>>().join(","),
+                "choices": a.get_possible_values().iter().map(|v| v.get_name().to_string()).collect::<Vec<_>>(),
+                "switch": !a.get_action().takes_values(),
+                "value_name": a.get_value_names().and_then(|v| v.first()).map(|v| v.to_string()),
+            })
+        })
+        .collect();
+    Json(json!({ "flags": flags }))
+}
+
+#[derive(Deserialize)]
+struct TrainRequest {
+    /// Data files of the workspace to train on.
+    data: Vec<String>,
+    /// Early-stopping data: a data file of the workspace, or a range START:END.
+    validation: Option<String>,
+    /// hybrid: the starting physics, `thesis`, `hand-tuned` or a model of the workspace.
+    physics: Option<String>,
+    /// The model file to write.
+    model: String,
+    /// The other `train` flags, as the command line takes them.
+    #[serde(default)]
+    args: Vec<String>,
+}
+
+/// Starts a training job: `train` with the page's flags, the files named by the server.
+async fn train(State(app): State<Shared>, Json(r): Json<TrainRequest>) -> ApiResult<Json<Value>> {
+    if let Some(flag) = r.args.iter().find(|a| {
+        PATH_FLAGS
+            .iter()
+            .any(|f| *a == f || a.starts_with(&format!("{f}=")))
+    }) {
+        return Err(ApiError::bad(format!(
+            "{flag}: the workbench names the files itself; choose them in the form"
+        )));
+    }
+    if r.data.is_empty() {
+        return Err(ApiError::bad("choose at least one data file to train on"));
+    }
+    let mut argv: Vec<String> = vec!["gimbal-sysid".into(), "train".into()];
+    argv.extend(r.args.iter().cloned());
+    for name in &r.data {
+        argv.push("--data".into());
+        argv.push(path_arg(app.workspace.existing(Area::Data, name)?));
+    }
+    if let Some(v) = &r.validation {
+        argv.push("--validation".into());
+        argv.push(match app.workspace.existing(Area::Data, v) {
+            Ok(path) => path_arg(path),
+            Err(_) if v.contains(':') => v.clone(),
+            Err(e) => return Err(e),
+        });
+    }
+    if let Some(p) = &r.physics {
+        argv.push("--physics".into());
+        argv.push(match p.as_str() {
+            "thesis" | "hand-tuned" => p.clone(),
+            name => path_arg(app.workspace.existing(Area::Models, name)?),
+        });
+    }
+    let output = app.workspace.path(Area::Models, &r.model)?;
+    argv.extend(["-o".into(), path_arg(output), "--quiet".into()]);
+    let args = match <crate::Cli as clap::Parser>::try_parse_from(&argv) {
+        Ok(crate::Cli {
+            command: crate::Command::Train(args),
+        }) => args,
+        Ok(_) => return Err(ApiError::internal("not a train command")),
+        Err(e) => return Err(ApiError::bad(e.render().to_string().trim().to_string())),
+    };
+    let title = format!("train {} on {}", r.model, r.data.join(", "));
+    let model = r.model.clone();
+    let job = app.jobs.start("train", title, move |job| {
+        let mut watch = JobWatch { job };
+        let (result, report) =
+            crate::output::capture(|| crate::train::run_watched(&args, &mut watch));
+        let result = result
+            .map(|()| json!({ "model": model }))
+            .map_err(|e| crate::message(&e));
+        (result, report)
+    });
+    Ok(Json(json!({ "job": job.id })))
+}
+
+fn path_arg(path: std::path::PathBuf) -> String {
+    path.to_string_lossy().into_owned()
+}
+
+/// A training job's observer: every epoch becomes an event; cancel is read here.
+struct JobWatch<'a> {
+    job: &'a Job,
+}
+
+impl crate::train::Watch for JobWatch<'_> {
+    fn observe(&mut self, p: &Progress) -> Control {
+        let e = p.epoch;
+        self.job.push(json!({
+            "trial": p.trial,
+            "trials": p.trials,
+            "phase": p.phase,
+            "epochs": p.epochs,
+            "epoch": e.epoch,
+            "mse": finite(e.mse),
+            "val_mse": e.val_mse.map(finite),
+            "mu": e.mu,
+            "time_s": e.time_s,
+        }));
+        if self.job.cancelled() {
+            Control::Cancel
+        } else {
+            Control::Continue
+        }
+    }
+    fn finish(&mut self) {}
+}
+
+/// JSON has no infinity: a non-finite MSE is sent as null.
+fn finite(v: f64) -> Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        Value::Null
+    }
+}
+
+// ---- jobs ----
+
+async fn list_jobs(State(app): State<Shared>) -> Json<Value> {
+    Json(Value::Array(
+        app.jobs.all().iter().map(|j| j.summary(false)).collect(),
+    ))
+}
+
+fn find_job(app: &Shared, id: u64) -> ApiResult<Arc<Job>> {
+    app.jobs
+        .get(id)
+        .ok_or_else(|| ApiError::not_found(format!("no job {id}")))
+}
+
+async fn job(State(app): State<Shared>, Path(id): Path<u64>) -> ApiResult<Json<Value>> {
+    Ok(Json(find_job(&app, id)?.summary(true)))
+}
+
+async fn cancel_job(State(app): State<Shared>, Path(id): Path<u64>) -> ApiResult<Json<Value>> {
+    let job = find_job(&app, id)?;
+    job.cancel();
+    Ok(Json(job.summary(false)))
+}
+
+#[derive(Deserialize)]
+struct From {
+    /// Events already received.
+    #[serde(default)]
+    from: usize,
+}
+
+/// A job's events as they come: `epochs` (a batch of epoch records) and at the end one
+/// `end` with the job's status and report.
+async fn job_events(
+    State(app): State<Shared>,
+    Path(id): Path<u64>,
+    Query(f): Query<From>,
+) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
+    let job = find_job(&app, id)?;
+    let changes = job.subscribe();
+    let stream = stream::unfold(
+        (job, changes, f.from, false),
+        |(job, mut changes, sent, ended)| async move {
+            if ended {
+                return None;
+            }
+            loop {
+                let (events, status) = job.since(sent);
+                if !events.is_empty() {
+                    let sent = sent + events.len();
+                    let event = Event::default()
+                        .event("epochs")
+                        .id(sent.to_string())
+                        .data(Value::Array(events).to_string());
+                    tokio::time::sleep(STREAM_BATCH).await;
+                    return Some((Ok(event), (job, changes, sent, false)));
+                }
+                if status.finished() {
+                    let event = Event::default()
+                        .event("end")
+                        .data(job.summary(false).to_string());
+                    return Some((Ok(event), (job, changes, sent, true)));
+                }
+                if changes.changed().await.is_err() {
+                    return None;
+                }
+            }
+        },
+    );
+    Ok(Sse::new(stream).keep_alive(KeepAlive::default()))
+}
+
+// ---- models ----
+
+async fn list_models(State(app): State<Shared>) -> ApiResult<Json<Value>> {
+    let files = app.workspace.list(Area::Models)?;
+    let models: Vec<Value> = files
+        .into_iter()
+        .map(|(name, bytes, modified)| {
+            let path = app.workspace.root().join("models").join(&name);
+            let described = ModelFile::load(&path).map(|f| {
+                json!({
+                    "family": family(&f.model),
+                    "trained": f.provenance.is_some(),
+                    "data": f.provenance.as_ref().map(|p| p.data.iter().map(|d| d.file.rsplit('/').next().unwrap_or(&d.file).to_string()).collect::<Vec<_>>()),
+                })
+            });
+            match described {
+                Ok(mut v) => {
+                    v["name"] = json!(name);
+                    v["bytes"] = json!(bytes);
+                    v["modified"] = json!(modified);
+                    v
+                }
+                Err(e) => json!({ "name": name, "bytes": bytes, "modified": modified, "error": e.to_string() }),
+            }
+        })
+        .collect();
+    Ok(Json(Value::Array(models)))
+}
+
+fn family(m: &sysid_core::Model) -> String {
+    match m {
+        sysid_core::Model::Neural(n) => n.structure().kind().to_string(),
+        sysid_core::Model::Physics(_) => "physics".into(),
+        sysid_core::Model::Hybrid(_) => "hybrid".into(),
+        sysid_core::Model::NeuralSs(_) => "neural-ss".into(),
+    }
+}
+
+async fn download_model(
+    State(app): State<Shared>,
+    Path(name): Path<String>,
+) -> ApiResult<Response> {
+    let path = app.workspace.existing(Area::Models, &name)?;
+    download(&path, &name, "application/json")
+}
+
+#[derive(Deserialize)]
+struct Rename {
+    to: String,
+}
+
+async fn rename_model(
+    State(app): State<Shared>,
+    Path(name): Path<String>,
+    Json(r): Json<Rename>,
+) -> ApiResult<Json<Value>> {
+    let from = app.workspace.existing(Area::Models, &name)?;
+    let to = app.workspace.path(Area::Models, &r.to)?;
+    if to.exists() {
+        return Err(ApiError::bad(format!("a model `{}` exists already", r.to)));
+    }
+    std::fs::rename(from, to).map_err(ApiError::internal)?;
+    Ok(Json(json!({ "name": r.to })))
+}
+
+// ---- evaluation ----
+
+#[derive(Deserialize)]
+struct EvalRequest {
+    model: String,
+    data: String,
+    /// one-step, k-step:K or free-run; default the model's own.
+    mode: Option<String>,
+    #[serde(default)]
+    rest_start: bool,
+    #[serde(default)]
+    init: usize,
+}
+
+/// A model on a data file: its metrics and its output beside the measured one, as `eval`
+/// scores it. A diverged free run answers with the part before it and the sample.
+async fn eval(State(app): State<Shared>, Json(r): Json<EvalRequest>) -> ApiResult<Json<Value>> {
+    let model_path = app.workspace.existing(Area::Models, &r.model)?;
+    let data_path = app.workspace.existing(Area::Data, &r.data)?;
+    tokio::task::spawn_blocking(move || -> ApiResult<Json<Value>> {
+        let file = ModelFile::load(&model_path).map_err(|e| ApiError::bad(e.to_string()))?;
+        let model = &file.model;
+        let mode = match &r.mode {
+            Some(m) => m
+                .parse::<Mode>()
+                .map_err(|e| ApiError::bad(e.to_string()))?,
+            None => model.default_mode(),
+        };
+        let loaded = sysid_io::read_dataset(&data_path, &ReadOptions::default())
+            .map_err(|e| ApiError::bad(e.to_string()))?;
+        let start = crate::data_args::StartArgs {
+            init: r.init,
+            rest_start: r.rest_start,
+        };
+        let ds = start.prepare(model, &loaded.dataset);
+        let measured: Vec<&[f64]> = ds.outputs().iter().map(|c| c.data.as_slice()).collect();
+        let (prediction, error) = match model.predict(&ds, mode, r.init) {
+            Ok(p) => (Some(p), None),
+            Err(sysid_core::CoreError::Diverged { sample, partial }) => (
+                Some(*partial),
+                Some(json!({ "kind": "diverged", "sample": sample })),
+            ),
+            Err(e) => return Err(ApiError::bad(e.to_string())),
+        };
+        let metrics = match (&prediction, &error) {
+            (Some(p), None) => Some(p.metrics(&ds)),
+            _ => None,
+        };
+        Ok(Json(json!({
+            "model": r.model,
+            "data": r.data,
+            "mode": mode.to_string(),
+            "fs": ds.fs(),
+            "measured": measured,
+            "predicted": prediction.as_ref().map(|p| &p.outputs),
+            "first": prediction.as_ref().map(|p| p.first),
+            "metrics": metrics,
+            "error": error,
+        })))
+    })
+    .await
+    .map_err(ApiError::internal)?
+}
