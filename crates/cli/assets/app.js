@@ -162,7 +162,9 @@ async function viewData(name) {
     say($("data-notes"), `${name}: ${d.samples} samples at ${d.fs} Hz. ${d.notes.join(" ")}`);
     const t = times(d.samples, d.fs);
     const channels = [...d.inputs, ...d.outputs];
-    linePlot($("data-time"), t, channels.map((c) => ({ label: `${c.name}${c.unit ? ` (${c.unit})` : ""}`, y: c.data })), { xlabel: "t (s)" });
+    const label = (c) => `${c.name}${c.unit ? ` (${c.unit})` : ""}`;
+    linePlot($("data-time"), t, channels.map((c) => ({ label: label(c), y: c.data })), { xlabel: "t (s)" });
+    linePlot($("data-spectrum"), channels[0].spectrum.freq_hz, channels.map((c) => ({ label: `|${label(c)}|`, y: c.spectrum.amplitude })), { xlabel: "f (Hz)", ylabel: "amplitude", logx: true, logy: true });
   } catch (e) { say($("data-notes"), e.message, true); }
 }
 
@@ -266,6 +268,7 @@ function watchJob(job) {
   });
   stream.addEventListener("end", (m) => {
     stream.close();
+    view.ended = true;
     const j = JSON.parse(m.data);
     cancel.remove();
     const s = j.status;
@@ -289,7 +292,7 @@ function drawCurve(view) {
     series.push({ label: `trial ${t + 1} MSE`, y: ev.map((e) => (e.trial === t ? e.mse : null)) });
   }
   const last = ev[ev.length - 1];
-  say(view.card.querySelector(".state"), `running: trial ${last.trial + 1}/${last.trials}, ${last.phase}, epoch ${last.epoch}/${last.epochs}, MSE ${last.mse?.toExponential(3)}`);
+  if (!view.ended) say(view.card.querySelector(".state"), `running: trial ${last.trial + 1}/${last.trials}, ${last.phase}, epoch ${last.epoch}/${last.epochs}, MSE ${last.mse?.toExponential(3)}`);
   if (!view.plot || view.drawn !== series.length) {
     view.plot = linePlot(view.card.querySelector(".plot"), x, series.map((s) => ({ ...s })), { xlabel: "epochs (all phases)", ylabel: "MSE", logy: true, height: 200 });
     view.plot.series.forEach((s) => { s.spanGaps = true; });
@@ -298,6 +301,7 @@ function drawCurve(view) {
     view.plot.setData([x, ...series.map((s) => s.y)]);
   }
   view.card.dataset.events = ev.length;
+  view.card.dataset.draws = Number(view.card.dataset.draws || 0) + 1;
 }
 
 // ---- compare ----
@@ -331,7 +335,8 @@ $("compare-form").addEventListener("submit", async (e) => {
     for (const r of results) {
       const m = r.metrics && r.metrics[0];
       const row = table.insertRow();
-      for (const v of [r.model, r.mode, m ? m.fit_pct.toFixed(2) : "", m ? m.rmse.toExponential(3) : "", m ? m.r2_det.toFixed(4) : "", r.error ? `diverged at sample ${r.error.sample}` : ""]) row.insertCell().textContent = v;
+      const num = (v, f) => (v == null ? "n/a" : f(v));
+      for (const v of [r.model, r.mode, m ? num(m.fit_pct, (x) => x.toFixed(2)) : "", m ? num(m.rmse, (x) => x.toExponential(3)) : "", m ? num(m.r2_det, (x) => x.toFixed(4)) : "", r.error ? `diverged at sample ${r.error.sample}` : ""]) row.insertCell().textContent = v;
     }
     if (!results.length) { say($("compare-message"), "choose at least one model", true); return; }
     const n = results[0].measured[0].length;

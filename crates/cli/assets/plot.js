@@ -36,7 +36,7 @@ function wheelAndPan() {
 }
 
 /// Tick labels of a log axis: 1e-5 rather than 0.
-const powers = (u, ticks) => ticks.map((v) => (v >= 0.01 && v < 1e4 ? String(+v.toPrecision(3)) : v.toExponential(0)));
+const powers = (u, ticks) => ticks.map((v) => (v == null ? "" : v >= 0.01 && v < 1e4 ? String(+v.toPrecision(3)) : v.toExponential(0)));
 
 /// Draws lines `series` ([{label, y}]) over `x` into `el`, replacing what was there.
 export function linePlot(el, x, series, { xlabel = "", ylabel = "", logx = false, logy = false, height = 260 } = {}) {

@@ -323,8 +323,15 @@ fn read_options(c: &Channels) -> ReadOptions {
     }
 }
 
-fn channel_json(c: &sysid_core::Channel) -> Value {
-    json!({ "name": c.name, "unit": c.unit, "data": c.data })
+/// A channel with its amplitude spectrum (DC left out), for the time and spectrum plots.
+fn channel_json(c: &sysid_core::Channel, fs: f64) -> Value {
+    let (freq, amplitude) = sysid_report::amplitude_spectrum(&c.data, fs);
+    json!({
+        "name": c.name,
+        "unit": c.unit,
+        "data": c.data,
+        "spectrum": { "freq_hz": freq.get(1..), "amplitude": amplitude.get(1..) },
+    })
 }
 
 /// A data file's channels, read with the same checks and notes as the commands.
@@ -344,8 +351,8 @@ async fn file_data(
         "name": name,
         "fs": ds.fs(),
         "samples": ds.len(),
-        "inputs": ds.inputs().iter().map(channel_json).collect::<Vec<_>>(),
-        "outputs": ds.outputs().iter().map(channel_json).collect::<Vec<_>>(),
+        "inputs": ds.inputs().iter().map(|c| channel_json(c, ds.fs())).collect::<Vec<_>>(),
+        "outputs": ds.outputs().iter().map(|c| channel_json(c, ds.fs())).collect::<Vec<_>>(),
         "notes": loaded.notes,
     })))
 }

@@ -1,0 +1,170 @@
+"""End to end in a real headless Chromium (Debian's package, driven by Playwright for
+Python): design a signal, upload the thesis sets, train a NARX-SP and a hybrid while the
+curve moves, compare both free-run on a 100k-sample record, download a model and load it
+with the CLI. Prints the figures the issue asks for and leaves a screenshot of every page.
+
+Usage: python3 tests/browser/workbench.py [BINARY] [SCREENSHOT_DIR]
+"""
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+from playwright.sync_api import expect, sync_playwright
+
+ROOT = Path(__file__).resolve().parents[2]
+BINARY = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "target/release/gimbal-sysid"
+SHOTS = Path(sys.argv[2]) if len(sys.argv) > 2 else ROOT / "target/workbench-screenshots"
+CHROMIUM = os.environ.get("CHROMIUM", "/usr/bin/chromium")
+
+
+def cli(*args, cwd):
+    return subprocess.run([str(BINARY), *args], cwd=cwd, check=True, capture_output=True, text=True).stdout
+
+
+def main():
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix="workbench-e2e-"))
+    cli("datasets", "--out", "sets", cwd=work)
+    # A 100k-sample record (40 s at 2500 Hz) for the overlay's pan and zoom.
+    cli("signal", "design", "--plant", "twin", "--max-angle", "50%", "--band", "0.25:50",
+        "--duration", "40", "-o", "long_u.csv", cwd=work)
+    cli("plant", "simulate", "--input", "long_u.csv", "-o", "long.csv", cwd=work)
+    server = subprocess.Popen([str(BINARY), "serve", "--listen", "127.0.0.1:0", "--port-file", "port.txt",
+                               "--workspace", "ws"], cwd=work, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(200):
+            if (work / "port.txt").exists() and (work / "port.txt").read_text().strip():
+                break
+            time.sleep(0.05)
+        base = f"http://127.0.0.1:{(work / 'port.txt').read_text().strip()}"
+        run(base, work)
+    finally:
+        server.kill()
+        server.wait()
+
+
+def run(base, work):
+    figures = {}
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1300, "height": 900}, accept_downloads=True)
+        errors = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+
+        # Page load, from the request to the load event, measured by the browser.
+        page.goto(base + "/#signals")
+        page.wait_for_load_state("load")
+        figures["page_load_ms"] = page.evaluate(
+            "() => { const t = performance.getEntriesByType('navigation')[0]; return t.loadEventEnd - t.startTime; }")
+
+        # Signals: a kind, its parameters, the preview, saved to the workspace.
+        page.select_option("#signal-kind", "random-steps")
+        page.fill("[data-name=duration]", "8")
+        page.fill("[data-name=amplitude]", "0.3")
+        expect(page.locator("#signal-message")).to_contain_text("20000 samples")
+        expect(page.locator("#signal-time canvas")).to_have_count(1)
+        page.fill("#signal-name", "steps.csv")
+        page.click("#signal-form button[type=submit]")
+        expect(page.locator("#signal-message")).to_contain_text("saved steps.csv")
+        page.screenshot(path=str(SHOTS / "signals.png"), full_page=True)
+
+        # Data: upload the thesis sets and the long record; a bad file shows its message.
+        page.click("nav a[data-page=data]")
+        for name in ["random.csv", "sine5.csv"]:
+            page.set_input_files("#data-upload", str(work / "sets" / name))
+            expect(page.locator("#data-message")).to_contain_text(f"uploaded {name}")
+        page.set_input_files("#data-upload", str(work / "long.csv"))
+        expect(page.locator("#data-message")).to_contain_text("100000 samples")
+        bad = work / "broken.csv"
+        bad.write_text("t,u,y\n0,0,0\n0.0004,oops,1\n")
+        page.set_input_files("#data-upload", str(bad))
+        expect(page.locator("#data-message")).to_contain_text("line 3")
+        page.locator("#data-files tr", has_text="sine5.csv").locator("button", has_text="view").click()
+        expect(page.locator("#data-notes")).to_contain_text("3500 samples")
+        page.screenshot(path=str(SHOTS / "data.png"), full_page=True)
+
+        # Train: a NARX-SP, then a hybrid; the curve moves while they run.
+        page.click("nav a[data-page=train]")
+        page.select_option("#train-data", "random.csv")
+
+        def train(model, structure, flags):
+            page.fill("#train-model", model)
+            page.select_option("[data-flag='--structure']", structure)
+            for flag, value in flags.items():
+                page.fill(f"[data-flag='{flag}']", value)
+            page.click("#train-form button[type=submit]")
+            expect(page.locator("#train-message")).to_contain_text("started")
+            for flag in flags:
+                page.fill(f"[data-flag='{flag}']", "")
+
+        # A long run to watch: the draw rate of its curve, then cancel it.
+        train("watched.json", "narx-sp", {"--hidden": "8", "--epochs": "3000", "--trials": "1"})
+        card = page.locator(".job").first
+        page.wait_for_function("() => Number(document.querySelector('.job')?.dataset.draws || 0) > 2", timeout=30000)
+        d0 = int(card.get_attribute("data-draws"))
+        time.sleep(2.0)
+        d1 = int(card.get_attribute("data-draws"))
+        figures["curve_updates_per_s"] = (d1 - d0) / 2.0
+        card.locator("button", has_text="cancel").click()
+        expect(card.locator(".state")).to_contain_text("done", timeout=30000)
+        expect(card.locator(".report")).to_contain_text("cancelled")
+
+        train("sp.json", "narx-sp", {"--hidden": "2", "--epochs": "100", "--trials": "2"})
+        expect(page.locator(".job").first.locator(".state")).to_contain_text("done: sp.json", timeout=60000)
+        train("hybrid.json", "hybrid", {"--hidden": "8", "--epochs": "30"})
+        expect(page.locator(".job").first.locator(".state")).to_contain_text("done: hybrid.json", timeout=120000)
+        expect(page.locator(".job").first.locator(".plot canvas")).to_have_count(1)
+        page.screenshot(path=str(SHOTS / "train.png"), full_page=True)
+
+        # Compare both free-run on the 100k-sample record; pan and zoom it.
+        page.click("nav a[data-page=compare]")
+        expect(page.locator("#compare-models option")).to_have_count(3)
+        page.select_option("#compare-models", ["sp.json", "hybrid.json"])
+        page.select_option("#compare-data", "long.csv")
+        page.click("#compare-form button[type=submit]")
+        expect(page.locator("#compare-message")).to_contain_text("100000 samples", timeout=60000)
+        expect(page.locator("#compare-metrics tr")).to_have_count(3)
+        figures["zoom_pan_ms_per_step"] = page.evaluate("""async () => {
+            const over = document.querySelector('#compare-plot .u-over');
+            const r = over.getBoundingClientRect();
+            const frame = () => new Promise((ok) => requestAnimationFrame(() => ok()));
+            await frame();
+            const t0 = performance.now();
+            const steps = 20;
+            for (let i = 0; i < steps; i++) {
+                over.dispatchEvent(new WheelEvent('wheel', { deltaY: i < 10 ? -100 : 100, clientX: r.x + r.width / 2, clientY: r.y + 20, bubbles: true, cancelable: true }));
+                await frame();
+            }
+            return (performance.now() - t0) / steps;
+        }""")
+        page.screenshot(path=str(SHOTS / "compare.png"), full_page=True)
+
+        # Models: listed; one downloaded and loaded by the command line.
+        page.click("nav a[data-page=models]")
+        expect(page.locator("#models-list tr")).to_have_count(4)
+        with page.expect_download() as download:
+            page.locator("#models-list tr", has_text="hybrid.json").locator("a", has_text="download").click()
+        target = work / "downloaded.json"
+        download.value.save_as(str(target))
+        said = cli("eval", "--model", str(target), "--data", "sets/sine5.csv", "--mode", "free-run",
+                   "--rest-start", cwd=work)
+        assert "scored samples" in said, said
+        page.screenshot(path=str(SHOTS / "models.png"), full_page=True)
+
+        with urllib.request.urlopen(base + "/api/memory") as r:
+            figures["server_rss_mb_after_3_jobs"] = json.load(r)["rss_kb"] / 1024
+        assert not errors, errors
+        browser.close()
+    print(json.dumps(figures, indent=2))
+    assert figures["page_load_ms"] < 1000, figures
+    assert figures["curve_updates_per_s"] >= 5, figures
+
+
+if __name__ == "__main__":
+    main()
