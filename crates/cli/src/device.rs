@@ -11,10 +11,10 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 use sysid_core::gimbal::simulate;
 use sysid_core::{Dataset, Mode};
-use sysid_device::acquire::{acquire, Request, Run};
+use sysid_device::acquire::{acquire, HostFaults, Request, Run};
 use sysid_device::error::code_name;
 use sysid_device::link::{self, Uri};
-use sysid_device::message::Caps;
+use sysid_device::message::{Caps, PlayMode};
 use sysid_device::virtual_gimbal::{Faults, Limits, Pace, VirtualGimbal};
 use sysid_device::DeviceError;
 use sysid_io::ModelFile;
@@ -55,12 +55,31 @@ pub struct AcquireArgs {
     /// The device's watchdog (ms of link silence before it ramps down); 0 for its default.
     #[arg(long, default_value_t = 0, value_name = "MS")]
     pub watchdog_ms: u32,
+    /// play: upload the input, then play it from the device's memory (the thesis's way);
+    /// stream: keep the device's stream buffer filled while it plays (records longer than
+    /// its memory); auto: play when the input fits the device's memory, else stream.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub mode: ModeArg,
+    /// Fault, for tests of a device's underrun handling: streaming, stop sending chunks
+    /// for MS milliseconds once N samples have been sent.
+    #[arg(long, value_name = "N:MS", hide = true)]
+    pub fault_feed_stall: Option<String>,
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    /// Play when the input fits the device's memory, else stream.
+    Auto,
+    /// Upload, then play from the device's memory.
+    Play,
+    /// Stream through the device's buffer.
+    Stream,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -102,6 +121,13 @@ pub struct VirtualGimbalArgs {
     /// Default watchdog: ms of link silence before a run ramps down.
     #[arg(long, value_name = "MS")]
     pub watchdog_ms: Option<u64>,
+    /// Input samples the device stores for upload-then-play; default 10 minutes.
+    #[arg(long, value_name = "N")]
+    pub max_samples: Option<u32>,
+    /// Samples of the stream buffer (records longer than the memory stream through it);
+    /// 0: no streaming.
+    #[arg(long, default_value_t = 8192, value_name = "N")]
+    pub stream_buffer: u32,
     /// Fault: close the link after N samples of a run.
     #[arg(long, value_name = "N")]
     pub drop_after: Option<u32>,
@@ -130,6 +156,12 @@ pub fn run_acquire(a: &AcquireArgs) -> Result<()> {
         a.guard_fraction
     );
     let uri: Uri = a.device.parse()?;
+    let feed_stall = a
+        .fault_feed_stall
+        .as_deref()
+        .map(|s| parse_stall("--fault-feed-stall", s))
+        .transpose()?
+        .map(|(n, ms)| (n, Duration::from_millis(ms)));
     let loaded = read_input(&a.input, &a.column, None)?;
     let ds = &loaded.dataset;
     let u = ds.inputs()[0].data.clone();
@@ -186,6 +218,12 @@ pub fn run_acquire(a: &AcquireArgs) -> Result<()> {
         input: &u,
         repeat: a.repeat,
         watchdog_ms: a.watchdog_ms,
+        mode: match a.mode {
+            ModeArg::Auto => None,
+            ModeArg::Play => Some(PlayMode::Play),
+            ModeArg::Stream => Some(PlayMode::Stream),
+        },
+        faults: HostFaults { feed_stall },
     };
     let started = std::time::SystemTime::now();
     let result = acquire(transport, &request, &mut check, &mut |got, total| {
@@ -200,11 +238,13 @@ pub fn run_acquire(a: &AcquireArgs) -> Result<()> {
             "caps": caps.map(caps_json),
             "input": { "file": a.input.display().to_string(), "sha256": sha, "samples": u.len(), "column": a.column },
             "repeats": a.repeat,
+            "mode": runs.first().map(|r| mode_name(r.mode)),
             "started_unix_s": started.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0),
             "runs": runs.iter().zip(files).map(|(r, f)| json!({
                 "file": f.display().to_string(),
                 "samples": r.channels.first().map_or(0, Vec::len),
                 "seconds": r.seconds,
+                "mode": mode_name(r.mode),
                 "done": r.done.map(|d| json!({
                     "samples": d.samples, "late_ticks": d.late_ticks, "overruns": d.overruns,
                     "underruns": d.underruns, "aborted": d.aborted.map(code_name),
@@ -229,8 +269,8 @@ pub fn run_acquire(a: &AcquireArgs) -> Result<()> {
                 for (r, f) in runs.iter().zip(&files) {
                     let d = r.done.expect("a complete run has its DONE");
                     outln!(
-                        "{} samples at {} Hz from {} in {:.2} s ({} late ticks, {} overruns), written to {}",
-                        d.samples, caps.sample_rate, caps.name, r.seconds, d.late_ticks, d.overruns, f.display()
+                        "{} samples at {} Hz from {} in {:.2} s ({}; {} late ticks, {} overruns, {} underruns), written to {}",
+                        d.samples, caps.sample_rate, caps.name, r.seconds, mode_name(r.mode), d.late_ticks, d.overruns, d.underruns, f.display()
                     );
                 }
             }
@@ -271,6 +311,20 @@ pub fn run_acquire(a: &AcquireArgs) -> Result<()> {
             )
         }
     }
+}
+
+fn mode_name(m: PlayMode) -> &'static str {
+    match m {
+        PlayMode::Play => "play",
+        PlayMode::Stream => "stream",
+    }
+}
+
+/// `N:MS` of the stall flags.
+fn parse_stall(flag: &str, s: &str) -> Result<(u32, u64)> {
+    s.split_once(':')
+        .and_then(|(n, ms)| Some((n.parse().ok()?, ms.parse().ok()?)))
+        .with_context(|| format!("{flag} {s}: write SAMPLE:MS, e.g. 1000:800"))
 }
 
 /// The angle a rate model predicts for `u`: its free-run rate from rest, integrated.
@@ -377,6 +431,14 @@ pub fn run_virtual_gimbal(a: &VirtualGimbalArgs) -> Result<()> {
     if let Some(ms) = a.watchdog_ms {
         limits.watchdog = Duration::from_millis(ms);
     }
+    if let Some(n) = a.max_samples {
+        anyhow::ensure!(
+            n > 0,
+            "--max-samples 0: the device must store at least 1 sample"
+        );
+        limits.max_samples = n;
+    }
+    limits.stream_buffer = a.stream_buffer;
     for (flag, v) in [("--u-max", limits.u_max), ("--slew-max", limits.slew_max)] {
         anyhow::ensure!(
             v.is_finite() && v > 0.0,
@@ -386,11 +448,7 @@ pub fn run_virtual_gimbal(a: &VirtualGimbalArgs) -> Result<()> {
     let stall = a
         .stall
         .as_deref()
-        .map(|s| {
-            s.split_once(':')
-                .and_then(|(n, ms)| Some((n.parse().ok()?, ms.parse().ok()?)))
-                .with_context(|| format!("--stall {s}: write SAMPLE:MS, e.g. 1000:800"))
-        })
+        .map(|s| parse_stall("--stall", s))
         .transpose()?;
     let gimbal = VirtualGimbal {
         params,
@@ -423,10 +481,15 @@ pub fn run_virtual_gimbal(a: &VirtualGimbalArgs) -> Result<()> {
             Ok(runs) => {
                 for r in runs {
                     match r.aborted {
-                        None => eprintln!("run: {} samples, complete", r.samples),
+                        None => eprintln!(
+                            "run: {} samples, complete ({}, {} underruns)",
+                            r.samples,
+                            mode_name(r.mode),
+                            r.underruns
+                        ),
                         Some(c) => eprintln!(
-                            "run aborted ({}) after {} samples; VIN ramped from {} V to 0 V in {} samples",
-                            code_name(c), r.samples, r.last_u, r.ramp_samples
+                            "run aborted ({}) after {} samples ({}, {} underruns); VIN ramped from {} V to 0 V in {} samples",
+                            code_name(c), r.samples, mode_name(r.mode), r.underruns, r.last_u, r.ramp_samples
                         ),
                     }
                 }

@@ -64,6 +64,7 @@ fn fast_mode() {
             input: &u,
             repeat: 1,
             watchdog_ms: 0,
+            ..Request::default()
         },
         &mut |_| Ok(()),
         &mut |_, _| {},

@@ -148,6 +148,11 @@ impl Sender {
         self.writer.hang_up();
     }
 
+    /// The sequence number the next frame goes out with (what its ACK will name).
+    pub fn next_seq(&self) -> u32 {
+        self.seq
+    }
+
     /// Sends one message.
     pub fn send(&mut self, m: &Message) -> Result<()> {
         let frame = m.to_frame(self.seq);

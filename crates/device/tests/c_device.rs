@@ -299,6 +299,7 @@ fn the_c_device_plays_a_record_that_is_the_stub_plant_bit_for_bit() {
         // Fast ticks: the watchdog counts ticks, so the host's pings every 100 ms would
         // not keep up with the default 500 ms (1250 ticks).
         watchdog_ms: 3_600_000,
+        ..Request::default()
     };
     let (caps, runs) = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {})
         .unwrap_or_else(|f| panic!("{f}"));
@@ -339,6 +340,7 @@ fn a_realtime_run_is_kept_alive_by_the_hosts_pings() {
         input: &u,
         repeat: 1,
         watchdog_ms: 0,
+        ..Request::default()
     };
     let (_, runs) = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {})
         .unwrap_or_else(|f| panic!("{f}"));
@@ -359,6 +361,7 @@ fn an_input_beyond_the_limits_is_refused_with_error_limit_naming_the_sample() {
         input: &[0.0, 1.0, 12.0],
         repeat: 1,
         watchdog_ms: 0,
+        ..Request::default()
     };
     let f = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {}).unwrap_err();
     assert!(matches!(f.error, DeviceError::Limit(_)), "{f}");
@@ -481,6 +484,7 @@ fn the_angle_limit_and_a_host_abort_end_the_run_with_a_ramp() {
         input: &u,
         repeat: 1,
         watchdog_ms: 3_600_000,
+        ..Request::default()
     };
     let f = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {}).unwrap_err();
     assert!(

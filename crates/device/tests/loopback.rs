@@ -1,12 +1,13 @@
 //! The host and the virtual gimbal over TCP on loopback: the record is the simulation bit for
-//! bit, limits are refused before anything plays, and every fault ends in a clear error,
-//! a partial record and a device that ramped down.
+//! bit (played from memory or streamed), limits are refused before anything plays, and every
+//! fault (an underrun included) ends in a clear error, a partial record and a device that
+//! ramped down.
 
 use std::net::TcpListener;
 use std::thread::JoinHandle;
 use std::time::Duration;
 use sysid_core::gimbal::{simulate, TwinParams};
-use sysid_device::acquire::{acquire, Request, Run};
+use sysid_device::acquire::{acquire, HostFaults, Request, Run};
 use sysid_device::error::code;
 use sysid_device::link::{self, Uri};
 use sysid_device::message::{Message, PlayMode};
@@ -53,6 +54,7 @@ fn run(
         input: u,
         repeat,
         watchdog_ms: 0,
+        ..Request::default()
     };
     acquire(t, &request, &mut |_| Ok(()), &mut |got, _| seen = got).map(|(_, runs)| (runs, seen))
 }
@@ -222,4 +224,361 @@ fn the_angle_limit_aborts_before_the_stops() {
     let angles = &e.runs[0].channels[1];
     assert!(angles.last().unwrap().abs() > limit);
     assert!(angles[..angles.len() - 1].iter().all(|a| a.abs() <= limit));
+}
+
+/// A gimbal that stores `max_samples` and streams through a buffer of `buffer`.
+fn streaming(pace: Pace, max_samples: u32, buffer: u32) -> VirtualGimbal {
+    let mut g = gimbal(Faults::default());
+    g.pace = pace;
+    g.limits.max_samples = max_samples;
+    g.limits.stream_buffer = buffer;
+    g
+}
+
+fn stream_run(
+    uri: &Uri,
+    request: &Request,
+) -> Result<Vec<Run>, Box<sysid_device::acquire::Failed>> {
+    let t = link::connect(uri, Duration::from_secs(5)).unwrap();
+    acquire(t, request, &mut |_| Ok(()), &mut |_, _| {}).map(|(_, runs)| runs)
+}
+
+fn assert_is_simulation(r: &Run, g: &VirtualGimbal, u: &[f64]) {
+    let expected = simulate(&g.params, u, g.params.sample_rate, g.seed).unwrap();
+    assert_eq!(r.channels[0], expected.y, "y");
+    assert_eq!(r.channels[1], expected.angle, "angle");
+    assert_eq!(r.channels[2], expected.current, "current");
+}
+
+#[test]
+fn a_record_longer_than_the_memory_streams_and_is_the_simulation_bit_for_bit() {
+    // 12 000 samples through a buffer of 1000 on a device that stores 2000: auto mode streams.
+    let g = streaming(Pace::Fast, 2000, 1000);
+    let twin = streaming(Pace::Fast, 2000, 1000);
+    let (uri, device) = serve(g);
+    let u = input(12_000);
+    let runs = stream_run(
+        &uri,
+        &Request {
+            input: &u,
+            repeat: 2,
+            ..Request::default()
+        },
+    )
+    .unwrap_or_else(|f| panic!("{f}"));
+    assert_eq!(runs.len(), 2);
+    for r in &runs {
+        assert_eq!(r.mode, PlayMode::Stream);
+        assert_is_simulation(r, &twin, &u);
+        let d = r.done.unwrap();
+        assert_eq!((d.samples, d.underruns, d.aborted), (12_000, 0, None));
+    }
+    let log = device.join().unwrap().unwrap();
+    assert!(log
+        .iter()
+        .all(|l| l.mode == PlayMode::Stream && l.underruns == 0 && l.aborted.is_none()));
+}
+
+#[test]
+fn a_short_record_can_be_streamed_too_and_a_long_one_cannot_be_played() {
+    let g = streaming(Pace::Fast, 2000, 700);
+    let twin = streaming(Pace::Fast, 2000, 700);
+    let (uri, device) = serve(g);
+    let u = input(1500);
+    let runs = stream_run(
+        &uri,
+        &Request {
+            input: &u,
+            repeat: 1,
+            mode: Some(PlayMode::Stream),
+            ..Request::default()
+        },
+    )
+    .unwrap_or_else(|f| panic!("{f}"));
+    assert_eq!(runs[0].mode, PlayMode::Stream);
+    assert_is_simulation(&runs[0], &twin, &u);
+    assert_eq!(device.join().unwrap().unwrap().len(), 1);
+
+    // Asked to play from memory, a record longer than the memory is refused before anything
+    // is sent, with the way out named.
+    let (uri, device) = serve(streaming(Pace::Fast, 2000, 700));
+    let u = input(3000);
+    let f = stream_run(
+        &uri,
+        &Request {
+            input: &u,
+            repeat: 1,
+            mode: Some(PlayMode::Play),
+            ..Request::default()
+        },
+    )
+    .unwrap_err();
+    let text = f.error.to_string();
+    assert!(
+        text.contains("3000 samples") && text.contains("1 to 2000") && text.contains("stream mode"),
+        "{text}"
+    );
+    assert!(f.runs.is_empty());
+    assert!(device.join().unwrap().unwrap().is_empty());
+
+    // A device without a stream buffer: a record longer than its memory is refused.
+    let (uri, device) = serve(streaming(Pace::Fast, 2000, 0));
+    let f = stream_run(
+        &uri,
+        &Request {
+            input: &u,
+            repeat: 1,
+            ..Request::default()
+        },
+    )
+    .unwrap_err();
+    let text = f.error.to_string();
+    assert!(text.contains("does not stream"), "{text}");
+    assert!(device.join().unwrap().unwrap().is_empty());
+}
+
+#[test]
+fn realtime_streaming_keeps_the_buffer_filled_through_a_short_host_stall() {
+    // 2 s on the device clock through a 1 s buffer; the host stops feeding for 200 ms once
+    // 2500 samples are out, which the buffer covers.
+    let g = streaming(Pace::Realtime, 1000, 2500);
+    let twin = streaming(Pace::Realtime, 1000, 2500);
+    let (uri, device) = serve(g);
+    let u = input(5000);
+    let runs = stream_run(
+        &uri,
+        &Request {
+            input: &u,
+            repeat: 1,
+            faults: HostFaults {
+                feed_stall: Some((2500, Duration::from_millis(200))),
+            },
+            ..Request::default()
+        },
+    )
+    .unwrap_or_else(|f| panic!("{f}"));
+    assert_is_simulation(&runs[0], &twin, &u);
+    assert!(runs[0].seconds >= 1.9, "{} s", runs[0].seconds);
+    let d = runs[0].done.unwrap();
+    assert_eq!((d.samples, d.underruns, d.aborted), (5000, 0, None));
+    assert_eq!(device.join().unwrap().unwrap()[0].underruns, 0);
+}
+
+#[test]
+fn in_fast_pace_the_device_waits_for_a_slow_host_instead_of_underrunning() {
+    // A buffer of 300 and a host that pauses 150 ms (under the 500 ms watchdog) three
+    // times as long as the buffer: no underrun, the same record.
+    let g = streaming(Pace::Fast, 100, 300);
+    let twin = streaming(Pace::Fast, 100, 300);
+    let (uri, device) = serve(g);
+    let u = input(4000);
+    let runs = stream_run(
+        &uri,
+        &Request {
+            input: &u,
+            repeat: 1,
+            faults: HostFaults {
+                feed_stall: Some((1000, Duration::from_millis(150))),
+            },
+            ..Request::default()
+        },
+    )
+    .unwrap_or_else(|f| panic!("{f}"));
+    assert_is_simulation(&runs[0], &twin, &u);
+    assert_eq!(runs[0].done.unwrap().underruns, 0);
+    device.join().unwrap().unwrap();
+}
+
+#[test]
+fn a_host_that_stops_feeding_gets_an_underrun_and_the_device_ramps_down() {
+    for pace in [Pace::Realtime, Pace::Fast] {
+        // 0.4 V held when the host stops for good after 2000 samples, so that the device
+        // has a ramp to make (one step at the twin's slew limit).
+        let g = streaming(pace, 1000, 1000);
+        let twin = streaming(pace, 1000, 1000);
+        let (uri, device) = serve(g);
+        let u: Vec<f64> = (0..6000).map(|k| (0.1 * k as f64).min(0.4)).collect();
+        let f = stream_run(
+            &uri,
+            &Request {
+                input: &u,
+                repeat: 1,
+                watchdog_ms: 300,
+                faults: HostFaults {
+                    feed_stall: Some((2000, Duration::from_secs(3600))),
+                },
+                ..Request::default()
+            },
+        )
+        .unwrap_err();
+        let text = f.error.to_string();
+        assert!(
+            matches!(f.error, DeviceError::Device { code: c, .. } if c == code::UNDERRUN),
+            "{pace:?}: {text}"
+        );
+        assert!(
+            text.contains("UNDERRUN")
+                && text.contains("ran empty at sample 2000 of 6000")
+                && text.contains("ramped"),
+            "{pace:?}: {text}"
+        );
+        // Every sample played arrived, and it is the simulation's.
+        let run = &f.runs[0];
+        assert_eq!(run.channels[0].len(), 2000, "{pace:?}");
+        let expected =
+            simulate(&twin.params, &u[..2000], twin.params.sample_rate, twin.seed).unwrap();
+        assert_eq!(run.channels[0], expected.y);
+        let d = run.done.unwrap();
+        assert_eq!(
+            (d.samples, d.underruns, d.aborted),
+            (2000, 1, Some(code::UNDERRUN)),
+            "{pace:?}"
+        );
+        let log = device.join().unwrap().unwrap();
+        assert_eq!(log[0].aborted, Some(code::UNDERRUN));
+        assert_eq!(log[0].underruns, 1);
+        assert_eq!(log[0].last_u, 0.4);
+        assert!(log[0].ramp_samples >= 1, "{log:?}");
+    }
+}
+
+/// A raw host after HELLO and CAPS.
+fn raw(
+    g: VirtualGimbal,
+) -> (
+    link::Sender,
+    link::Incoming,
+    JoinHandle<Result<Vec<RunLog>, DeviceError>>,
+) {
+    let (uri, device) = serve(g);
+    let (mut tx, rx) = link::split(link::connect(&uri, Duration::from_secs(5)).unwrap()).unwrap();
+    tx.send(&Message::Hello {
+        version: 1,
+        host: "test".into(),
+    })
+    .unwrap();
+    assert!(matches!(
+        rx.expect(Duration::from_secs(5), "CAPS").unwrap(),
+        Message::Caps(_)
+    ));
+    (tx, rx, device)
+}
+
+fn expect_error(rx: &link::Incoming) -> (u16, String) {
+    loop {
+        match rx.expect(Duration::from_secs(5), "ERROR").unwrap() {
+            Message::Error { code, text } => return (code, text),
+            Message::Ack { .. } | Message::Data { .. } | Message::Pong(_) => {}
+            other => panic!("{other:?}"),
+        }
+    }
+}
+
+#[test]
+fn the_device_refuses_stream_chunks_that_break_its_rules() {
+    let chunk = |first: u32, values: Vec<f64>| Message::Stream { first, values };
+    // No stream buffer; too much for the buffer; out of order; a slew breach across the
+    // boundary of two chunks; START with nothing streamed.
+    let cases: Vec<(u32, Vec<Message>, u16, &str)> = vec![
+        (
+            0,
+            vec![chunk(0, vec![0.1])],
+            code::BAD_STATE,
+            "does not stream",
+        ),
+        (
+            100,
+            vec![chunk(0, vec![0.0; 101])],
+            code::TOO_LONG,
+            "more than the 100",
+        ),
+        (
+            100,
+            vec![chunk(0, vec![0.0; 60]), chunk(60, vec![0.0; 41])],
+            code::TOO_LONG,
+            "60 buffered",
+        ),
+        (
+            100,
+            vec![chunk(0, vec![0.0; 10]), chunk(11, vec![0.0])],
+            code::BAD_STATE,
+            "sample 11 where 10",
+        ),
+        (
+            100,
+            vec![chunk(0, vec![0.0, 1.0]), chunk(2, vec![9.5])],
+            code::LIMIT,
+            "sample 2: a step",
+        ),
+        (
+            100,
+            vec![Message::Start {
+                mode: PlayMode::Stream,
+                samples: 10,
+                watchdog_ms: 0,
+            }],
+            code::BAD_STATE,
+            "send the first chunks with STREAM",
+        ),
+    ];
+    for (buffer, messages, want, says) in cases {
+        let mut g = streaming(Pace::Fast, 1000, buffer);
+        // A slew limit of 4 V a sample, for the breach across chunks.
+        g.limits.slew_max = 4.0 * g.params.sample_rate;
+        let (mut tx, rx, device) = raw(g);
+        for m in &messages {
+            tx.send(m).unwrap();
+        }
+        let (c, text) = expect_error(&rx);
+        assert_eq!(c, want, "{text}");
+        assert!(text.contains(says), "{text}");
+        assert!(device.join().unwrap().is_err());
+    }
+}
+
+#[test]
+fn a_bad_chunk_while_streaming_aborts_the_run_with_a_ramp() {
+    let mut g = streaming(Pace::Fast, 1000, 1000);
+    g.limits.u_max = 1.0;
+    let (mut tx, rx, device) = raw(g);
+    tx.send(&Message::Stream {
+        first: 0,
+        values: vec![0.5; 500],
+    })
+    .unwrap();
+    assert!(matches!(
+        rx.expect(Duration::from_secs(5), "ACK").unwrap(),
+        Message::Ack {
+            seq: 1,
+            stored: 500
+        }
+    ));
+    tx.send(&Message::Start {
+        mode: PlayMode::Stream,
+        samples: 2000,
+        watchdog_ms: 0,
+    })
+    .unwrap();
+    let mut bad = vec![0.5; 500];
+    bad[200] = 1.5;
+    tx.send(&Message::Stream {
+        first: 500,
+        values: bad,
+    })
+    .unwrap();
+    let (c, text) = expect_error(&rx);
+    assert_eq!(c, code::LIMIT);
+    assert!(
+        text.contains("sample 700") && text.contains("aborted"),
+        "{text}"
+    );
+    let done = loop {
+        if let Message::Done(d) = rx.expect(Duration::from_secs(5), "DONE").unwrap() {
+            break d;
+        }
+    };
+    assert_eq!((done.samples, done.aborted), (500, Some(code::LIMIT)));
+    drop(tx);
+    let log = device.join().unwrap().unwrap();
+    assert_eq!((log[0].last_u, log[0].ramp_samples), (0.5, 1));
 }
