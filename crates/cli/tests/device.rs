@@ -242,3 +242,214 @@ fn the_guard_refuses_an_input_that_would_hit_the_stops_before_anything_plays() {
         "{log}"
     );
 }
+
+fn manifest(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn acquire_streams_a_record_longer_than_the_devices_memory() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    ok(
+        dir,
+        &[
+            "signal",
+            "random-steps",
+            "--amplitude",
+            "0.2",
+            "--duration",
+            "2",
+            "-o",
+            "u.csv",
+        ],
+    );
+    // 5000 samples; the device stores 2000 and streams through 1024.
+    let device = Device::start(dir, &["--max-samples", "2000", "--stream-buffer", "1024"]);
+    let said = ok(
+        dir,
+        &[
+            "acquire",
+            "--device",
+            &device.uri,
+            "--input",
+            "u.csv",
+            "-o",
+            "run.csv",
+        ],
+    );
+    assert!(
+        said.contains("5000 samples at 2500 Hz")
+            && said.contains("stream;")
+            && said.contains("0 underruns"),
+        "{said}"
+    );
+    let log = device.log();
+    assert!(
+        log.contains("run: 5000 samples, complete (stream, 0 underruns)"),
+        "{log}"
+    );
+    ok(
+        dir,
+        &[
+            "plant", "simulate", "--input", "u.csv", "--seed", "1", "-o", "sim.csv",
+        ],
+    );
+    for c in ["u", "y", "angle"] {
+        assert_eq!(
+            column(&dir.join("run.csv"), c),
+            column(&dir.join("sim.csv"), c),
+            "{c}"
+        );
+    }
+    let m = manifest(&dir.join("run.manifest.json"));
+    assert_eq!(m["mode"], "stream");
+    assert_eq!(m["runs"][0]["mode"], "stream");
+    assert_eq!(m["runs"][0]["done"]["samples"], 5000);
+    assert_eq!(m["runs"][0]["done"]["underruns"], 0);
+    assert_eq!(m["caps"]["stream_buffer"], 1024);
+    assert_eq!(m["caps"]["max_samples"], 2000);
+
+    // Asked to play from memory, the same input is refused before anything plays.
+    let device = Device::start(dir, &["--max-samples", "2000", "--stream-buffer", "1024"]);
+    fails(
+        dir,
+        &[
+            "acquire",
+            "--device",
+            &device.uri,
+            "--input",
+            "u.csv",
+            "-o",
+            "run2.csv",
+            "--mode",
+            "play",
+        ],
+        &[
+            "5000 samples",
+            "1 to 2000",
+            "ask for stream mode",
+            "nothing was recorded",
+        ],
+    );
+    assert!(!dir.join("run2.csv").exists());
+    drop(device);
+}
+
+#[test]
+fn an_underrun_leaves_only_a_record_named_partial_and_the_device_ramps_down() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    ok(
+        dir,
+        &[
+            "signal",
+            "chirp",
+            "--amplitude",
+            "0.2",
+            "--duration",
+            "2",
+            "-o",
+            "u.csv",
+        ],
+    );
+    let device = Device::start(dir, &["--stream-buffer", "1000", "--watchdog-ms", "300"]);
+    // The host stops feeding for good once 2000 samples are out.
+    fails(
+        dir,
+        &[
+            "acquire",
+            "--device",
+            &device.uri,
+            "--input",
+            "u.csv",
+            "-o",
+            "run.csv",
+            "--mode",
+            "stream",
+            "--fault-feed-stall",
+            "2000:3600000",
+        ],
+        &[
+            "UNDERRUN",
+            "ran empty at sample 2000 of 5000",
+            "ramped to 0 V",
+            "run.partial.run1.csv",
+        ],
+    );
+    assert!(
+        !dir.join("run.csv").exists() && !dir.join("run.manifest.json").exists(),
+        "only partial files"
+    );
+    assert_eq!(column(&dir.join("run.partial.run1.csv"), "y").len(), 2000);
+    let m = manifest(&dir.join("run.partial.manifest.json"));
+    assert_eq!(m["mode"], "stream");
+    let done = &m["runs"][0]["done"];
+    assert_eq!(done["underruns"], 1);
+    assert_eq!(done["aborted"], "UNDERRUN");
+    assert_eq!(done["samples"], 2000);
+    assert!(m["error"].as_str().unwrap().contains("UNDERRUN"), "{m}");
+    let log = device.log();
+    assert!(
+        log.contains("run aborted (UNDERRUN) after 2000 samples (stream, 1 underruns)")
+            && log.contains("VIN ramped from"),
+        "{log}"
+    );
+}
+
+#[test]
+fn bad_streaming_flags_are_refused_in_words() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    ok(
+        dir,
+        &[
+            "signal",
+            "chirp",
+            "--amplitude",
+            "0.2",
+            "--duration",
+            "1",
+            "-o",
+            "u.csv",
+        ],
+    );
+    fails(
+        dir,
+        &["virtual-gimbal", "--once", "--max-samples", "0"],
+        &["--max-samples 0", "at least 1 sample"],
+    );
+    fails(
+        dir,
+        &[
+            "acquire",
+            "--device",
+            "tcp://127.0.0.1:1",
+            "--input",
+            "u.csv",
+            "-o",
+            "run.csv",
+            "--fault-feed-stall",
+            "soon",
+        ],
+        &["--fault-feed-stall soon", "SAMPLE:MS"],
+    );
+    // A device without a stream buffer cannot be asked to stream.
+    let device = Device::start(dir, &["--stream-buffer", "0"]);
+    fails(
+        dir,
+        &[
+            "acquire",
+            "--device",
+            &device.uri,
+            "--input",
+            "u.csv",
+            "-o",
+            "run.csv",
+            "--mode",
+            "stream",
+        ],
+        &["does not stream", "nothing was recorded"],
+    );
+    drop(device);
+}
