@@ -231,6 +231,9 @@ impl VirtualGimbal {
         let mut runs = Vec::new();
         let mut input: Vec<f64> = Vec::new();
         let mut stream = StreamBuf::default();
+        // After a stream run that ended early, its chunks still in flight (not starting at
+        // sample 0) are dropped without an ACK.
+        let mut leftovers = false;
         let mut hello = false;
         loop {
             let m = match rx.recv(Duration::from_secs(3600)) {
@@ -246,6 +249,9 @@ impl VirtualGimbal {
                     return Err(e);
                 }
             };
+            if !matches!(m, Message::Stream { .. } | Message::Ping(_)) {
+                leftovers = false;
+            }
             match m {
                 Message::Hello { version, .. } => {
                     if version < VERSION {
@@ -298,7 +304,9 @@ impl VirtualGimbal {
                         stored: input.len() as u32,
                     })?;
                 }
+                Message::Stream { first, .. } if leftovers && first != 0 => {}
                 Message::Stream { first, values } => {
+                    leftovers = false;
                     if caps.stream_buffer == 0 {
                         return refuse(
                             &mut tx,
@@ -370,6 +378,7 @@ impl VirtualGimbal {
                                 &rx,
                             )?;
                             stream = StreamBuf::default();
+                            leftovers = log.aborted.is_some();
                             log
                         }
                     };

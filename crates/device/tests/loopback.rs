@@ -577,8 +577,69 @@ fn a_bad_chunk_while_streaming_aborts_the_run_with_a_ramp() {
             break d;
         }
     };
-    assert_eq!((done.samples, done.aborted), (500, Some(code::LIMIT)));
+    // Played as far as the first chunk went when the bad one came (fast pace: a race).
+    assert!(
+        (1..=500).contains(&done.samples) && done.aborted == Some(code::LIMIT),
+        "{done:?}"
+    );
     drop(tx);
     let log = device.join().unwrap().unwrap();
     assert_eq!((log[0].last_u, log[0].ramp_samples), (0.5, 1));
+}
+
+#[test]
+fn after_an_underrun_the_chunks_still_in_flight_are_dropped_and_the_session_goes_on() {
+    let (mut tx, rx, device) = raw(streaming(Pace::Fast, 1000, 1000));
+    tx.send(&Message::Stream {
+        first: 0,
+        values: vec![0.1; 500],
+    })
+    .unwrap();
+    rx.expect(Duration::from_secs(5), "ACK").unwrap();
+    tx.send(&Message::Start {
+        mode: PlayMode::Stream,
+        samples: 2000,
+        watchdog_ms: 100,
+    })
+    .unwrap();
+    // The host keeps pinging (the watchdog stays fed) but sends no more chunks.
+    let (c, text) = loop {
+        tx.send(&Message::Ping(0)).unwrap();
+        match rx.recv(Duration::from_millis(20)).unwrap() {
+            Some(Message::Error { code, text }) => break (code, text),
+            Some(Message::Data { .. } | Message::Pong(_)) | None => {}
+            Some(other) => panic!("{other:?}"),
+        }
+    };
+    assert_eq!(c, code::UNDERRUN, "{text}");
+    let done = loop {
+        if let Message::Done(d) = rx.expect(Duration::from_secs(5), "DONE").unwrap() {
+            break d;
+        }
+    };
+    assert_eq!(
+        (done.samples, done.underruns, done.aborted),
+        (500, 1, Some(code::UNDERRUN))
+    );
+    // A chunk the host sent before it heard: dropped without an answer; the device still
+    // answers a ping, and a new stream run starts from sample 0.
+    tx.send(&Message::Stream {
+        first: 500,
+        values: vec![0.1; 100],
+    })
+    .unwrap();
+    tx.send(&Message::Ping(5)).unwrap();
+    while rx.expect(Duration::from_secs(5), "PONG").unwrap() != Message::Pong(5) {}
+    tx.send(&Message::Stream {
+        first: 0,
+        values: vec![0.1; 10],
+    })
+    .unwrap();
+    assert!(matches!(
+        rx.expect(Duration::from_secs(5), "ACK").unwrap(),
+        Message::Ack { stored: 10, .. }
+    ));
+    drop(tx);
+    let log = device.join().unwrap().unwrap();
+    assert_eq!(log.len(), 1);
 }
