@@ -1,11 +1,14 @@
 /* gs_device.h - the device side of the gimbal device protocol, version 1
  * (docs/device-protocol.md): HELLO -> CAPS, UPLOAD (checked against the limits) -> ACK,
  * START (play from memory) -> DATA blocks while playing on the device clock -> DONE;
- * PING -> PONG; ABORT, a watchdog on the link and an angle limit, each ending the run with
- * a ramp to 0 V at the slew limit.
+ * streaming: STREAM chunks (checked) into a ring buffer -> ACK with the samples buffered,
+ * START (stream) -> DATA while the host keeps the ring filled -> DONE, an empty ring an
+ * underrun; PING -> PONG; ABORT, a watchdog on the link and an angle limit, each ending the
+ * run with a ramp to 0 V at the slew limit.
  *
  * Portable C99, no malloc: every buffer is static, the input store holds GS_MAX_SAMPLES
- * samples (a compile-time constant). The port provides hal.h and gs_link.h. */
+ * samples and the stream ring GS_STREAM_BUFFER (compile-time constants). The port provides
+ * hal.h and gs_link.h. */
 #ifndef GS_DEVICE_H
 #define GS_DEVICE_H
 
@@ -13,6 +16,10 @@
 
 #ifndef GS_MAX_SAMPLES
 #define GS_MAX_SAMPLES 65536u
+#endif
+/* Samples of the stream ring (8 bytes each); gs_config.stream_buffer may use fewer. */
+#ifndef GS_STREAM_BUFFER
+#define GS_STREAM_BUFFER 8192u
 #endif
 /* Recorded channels (outputs + extras) at most. */
 #ifndef GS_MAX_CHANNELS
@@ -41,6 +48,12 @@ typedef struct {
     const char *channel_names[GS_MAX_CHANNELS]; /* outputs, then extras */
     const char *channel_units[GS_MAX_CHANNELS];
     uint32_t max_samples; /* 0 or more than GS_MAX_SAMPLES: GS_MAX_SAMPLES */
+    uint32_t stream_buffer; /* samples of the stream ring, 0: no streaming; more than
+                               GS_STREAM_BUFFER: GS_STREAM_BUFFER */
+    uint32_t stream_wait_ms; /* 0 on a real clock: a tick that finds the ring empty is an
+                                underrun. A port whose ticks are not real time (the stub's
+                                fast mode) sets how long an empty ring waits for the host:
+                                the ms of link silence, in 1 ms reads, before it underruns */
     double u_max;         /* V */
     double slew_max;      /* V/s */
     double angle_limit;   /* rad, 0: none */
@@ -53,6 +66,8 @@ typedef struct {
     uint32_t samples;    /* played */
     uint32_t late_ticks; /* counted by gs_note_late_tick */
     uint32_t overruns;   /* always 0: a DATA frame that cannot be written ends the run */
+    uint32_t underruns;  /* 0 or 1: an empty stream ring aborts the run */
+    unsigned streamed;   /* 1: the run played from the stream ring */
     uint16_t abort_code; /* 0: complete */
     double last_u;       /* the DAC when the run ended, V */
     uint32_t ramp_ticks; /* ticks of the ramp to 0 V */

@@ -1,6 +1,7 @@
 //! The C reference device (`device/c/`) against the Rust side: its frame codec against the
 //! Rust codec on random frames both ways, and the C device on a stub plant driven over
-//! loopback TCP by the Rust host (`acquire`) and by a raw client.
+//! loopback TCP by the Rust host (`acquire`, playing from memory and streaming) and by a raw
+//! client.
 //!
 //! The C sources are compiled here with the system C compiler (`$CC` or `cc`), with
 //! `-std=c99 -Wall -Wextra -Werror -pedantic -O2`; without a C compiler the tests say so and
@@ -12,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::sync::OnceLock;
 use std::time::Duration;
-use sysid_device::acquire::{acquire, Request};
+use sysid_device::acquire::{acquire, HostFaults, Request};
 use sysid_device::error::code;
 use sysid_device::frame::{Frame, MAX_PAYLOAD, VERSION};
 use sysid_device::link::{self, Uri};
@@ -245,7 +246,8 @@ impl Stub {
         link::connect(&self.uri, Duration::from_secs(5)).unwrap()
     }
 
-    /// The stub's last line ("end CODE samples N abort CODE ramp TICKS late N") as numbers.
+    /// The stub's last line ("end CODE samples N abort CODE ramp TICKS late N underruns N
+    /// streamed 0|1") as numbers.
     fn finish(mut self) -> Vec<i64> {
         let mut line = String::new();
         self.stdout.read_line(&mut line).unwrap();
@@ -528,4 +530,189 @@ fn tempdir(name: &str) -> PathBuf {
         .join(format!("device-c-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
+}
+
+#[test]
+fn the_c_device_streams_a_record_longer_than_its_memory_bit_for_bit() {
+    let b = need_cc!();
+    // 20 000 samples; the stub stores 4000 and streams through a ring of 1000.
+    let u = chirp(20_000);
+    let stub = Stub::start(b, &["--max-samples", "4000", "--stream-buffer", "1000"]);
+    let request = Request {
+        input: &u,
+        repeat: 2,
+        watchdog_ms: 3_600_000,
+        ..Request::default()
+    };
+    let (caps, runs) = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {})
+        .unwrap_or_else(|f| panic!("{f}"));
+    assert_eq!((caps.max_samples, caps.stream_buffer), (4000, 1000));
+    assert_eq!(runs.len(), 2);
+    let mut plant = Plant::default();
+    for run in &runs {
+        assert_eq!(run.mode, PlayMode::Stream);
+        let (y, angle): (Vec<f64>, Vec<f64>) = u.iter().map(|&v| plant.play(v)).unzip();
+        // The one-tick ramp from the chirp's last value to 0 V between runs.
+        plant.tick();
+        plant.dac = 0.0;
+        assert!(run.channels[0] == y, "y differs from the stub plant");
+        assert!(run.channels[1] == angle, "the angle differs");
+        let d = run.done.unwrap();
+        assert_eq!((d.samples, d.underruns, d.aborted), (20_000, 0, None));
+    }
+    let end = stub.finish();
+    // end 0, 20 000 samples, no abort, a one-tick ramp, no underrun, streamed.
+    assert_eq!((&end[..4], end[5], end[6]), (&[0, 20_000, 0, 1][..], 0, 1));
+}
+
+#[test]
+fn a_c_device_that_the_host_stops_feeding_underruns_and_ramps_down() {
+    let b = need_cc!();
+    for realtime in [true, false] {
+        let dir = tempdir(if realtime {
+            "underrun-rt"
+        } else {
+            "underrun-fast"
+        });
+        let log = dir.join("dac.txt");
+        // 0.1 V a tick up to 0.5 V: the ramp from 0.5 V takes 5 ticks.
+        let mut args = vec![
+            "--stream-buffer",
+            "1000",
+            "--slew-max",
+            "250",
+            "--dac-log",
+            log.to_str().unwrap(),
+        ];
+        if realtime {
+            args.push("--realtime");
+        }
+        let stub = Stub::start(b, &args);
+        let u: Vec<f64> = (0..5000).map(|k| (0.1 * (k + 1) as f64).min(0.5)).collect();
+        let request = Request {
+            input: &u,
+            repeat: 1,
+            mode: Some(PlayMode::Stream),
+            watchdog_ms: if realtime { 0 } else { 3_600_000 },
+            faults: HostFaults {
+                feed_stall: Some((2000, Duration::from_secs(3600))),
+            },
+        };
+        let f = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {}).unwrap_err();
+        let text = f.error.to_string();
+        assert!(
+            matches!(f.error, DeviceError::Device { code: c, .. } if c == code::UNDERRUN)
+                && text.contains("ran empty at sample 2000 of 5000"),
+            "{text}"
+        );
+        let run = &f.runs[0];
+        assert_eq!(run.channels[0].len(), 2000);
+        let mut plant = Plant::default();
+        let y: Vec<f64> = u[..2000].iter().map(|&v| plant.play(v).0).collect();
+        assert!(run.channels[0] == y, "the samples before the underrun");
+        let d = run.done.unwrap();
+        assert_eq!(
+            (d.samples, d.underruns, d.aborted),
+            (2000, 1, Some(code::UNDERRUN))
+        );
+        let end = stub.finish();
+        assert_eq!(
+            (&end[..4], end[5], end[6]),
+            (&[0, 2000, code::UNDERRUN as i64, 5][..], 1, 1)
+        );
+        let dac: Vec<f64> = std::fs::read_to_string(&log)
+            .unwrap()
+            .lines()
+            .map(|l| l.parse().unwrap())
+            .collect();
+        // The rest at 0 V, 2000 samples played, 5 ramp ticks down to 0 V.
+        assert_eq!(dac.len(), 1 + 2000 + 5);
+        assert_eq!(dac[2000], 0.5);
+        assert_eq!(*dac.last().unwrap(), 0.0);
+        for w in dac[2000..].windows(2) {
+            assert!(w[1] < w[0] && w[0] - w[1] <= 0.1 + 1e-12, "{w:?}");
+        }
+    }
+}
+
+#[test]
+fn the_c_device_refuses_stream_chunks_that_break_its_rules() {
+    let b = need_cc!();
+    let chunk = |first: u32, values: Vec<f64>| Message::Stream { first, values };
+    let cases: Vec<(&str, Vec<Message>, u16, &str)> = vec![
+        (
+            "0",
+            vec![chunk(0, vec![0.1])],
+            code::BAD_STATE,
+            "does not stream",
+        ),
+        (
+            "100",
+            vec![chunk(0, vec![0.0; 101])],
+            code::TOO_LONG,
+            "more than the 100",
+        ),
+        (
+            "100",
+            vec![chunk(0, vec![0.0; 10]), chunk(11, vec![0.0])],
+            code::BAD_STATE,
+            "sample 11 where 10",
+        ),
+        // 1 V a tick: the breach is across the boundary of two chunks.
+        (
+            "100",
+            vec![chunk(0, vec![0.0, 0.9]), chunk(2, vec![2.0])],
+            code::LIMIT,
+            "sample 2: a step",
+        ),
+        (
+            "100",
+            vec![Message::Start {
+                mode: PlayMode::Stream,
+                samples: 10,
+                watchdog_ms: 0,
+            }],
+            code::BAD_STATE,
+            "send the first chunks with STREAM",
+        ),
+        (
+            "100",
+            vec![
+                chunk(0, vec![0.0; 10]),
+                Message::Upload {
+                    first: 0,
+                    values: vec![0.0],
+                },
+            ],
+            code::BAD_STATE,
+            "UPLOAD after STREAM",
+        ),
+    ];
+    for (buffer, messages, want, says) in cases {
+        let stub = Stub::start(b, &["--stream-buffer", buffer, "--slew-max", "2500"]);
+        let (mut tx, rx) = link::split(stub.connect()).unwrap();
+        tx.send(&Message::Hello {
+            version: VERSION,
+            host: "raw".into(),
+        })
+        .unwrap();
+        assert!(matches!(
+            rx.expect(Duration::from_secs(5), "CAPS").unwrap(),
+            Message::Caps(c) if c.stream_buffer.to_string() == buffer
+        ));
+        for m in &messages {
+            tx.send(m).unwrap();
+        }
+        let (c, text) = loop {
+            match rx.expect(Duration::from_secs(5), "ERROR").unwrap() {
+                Message::Error { code, text } => break (code, text),
+                Message::Ack { .. } => {}
+                other => panic!("{other:?}"),
+            }
+        };
+        assert_eq!(c, want, "{text}");
+        assert!(text.contains(says), "{text}");
+        drop(tx);
+        assert_eq!(stub.finish()[0], want as i64);
+    }
 }

@@ -2,9 +2,10 @@
  * 127.0.0.1 for the link, the stub plant of stub_plant.h for the hardware layer, ticks as
  * fast as possible (or on a realtime clock with --realtime).
  *
- * gs_stub [--port N] [--realtime] [--angle-limit RAD] [--dac-log PATH]
+ * gs_stub [--port N] [--realtime] [--angle-limit RAD] [--slew-max V/s] [--dac-log PATH]
+ *         [--max-samples N] [--stream-buffer N]
  * Prints "port N" on stdout once it listens, serves one host, then prints
- * "end CODE samples N abort CODE ramp TICKS" and exits 0. */
+ * "end CODE samples N abort CODE ramp TICKS late N underruns N streamed 0|1" and exits 0. */
 #define _POSIX_C_SOURCE 200809L
 
 #include "../gs_device.h"
@@ -132,6 +133,7 @@ int main(int argc, char **argv)
     cfg.channel_names[1] = "angle";
     cfg.channel_units[1] = "rad";
     cfg.max_samples = GS_MAX_SAMPLES;
+    cfg.stream_buffer = GS_STREAM_BUFFER;
     cfg.u_max = 10.0;
     cfg.slew_max = 2.0 * 10.0 * STUB_FS;
     cfg.angle_limit = 0.0;
@@ -147,6 +149,10 @@ int main(int argc, char **argv)
             cfg.angle_limit = atof(argv[++i]);
         } else if (strcmp(argv[i], "--slew-max") == 0 && i + 1 < argc) {
             cfg.slew_max = atof(argv[++i]);
+        } else if (strcmp(argv[i], "--max-samples") == 0 && i + 1 < argc) {
+            cfg.max_samples = (uint32_t)strtoul(argv[++i], NULL, 10);
+        } else if (strcmp(argv[i], "--stream-buffer") == 0 && i + 1 < argc) {
+            cfg.stream_buffer = (uint32_t)strtoul(argv[++i], NULL, 10);
         } else if (strcmp(argv[i], "--dac-log") == 0 && i + 1 < argc) {
             dac_log = fopen(argv[++i], "w");
             if (dac_log == NULL) {
@@ -155,10 +161,14 @@ int main(int argc, char **argv)
             }
         } else {
             fprintf(stderr, "usage: gs_stub [--port N] [--realtime] [--angle-limit RAD] "
-                            "[--slew-max V/s] [--dac-log PATH]\n");
+                            "[--slew-max V/s] [--dac-log PATH] [--max-samples N] "
+                            "[--stream-buffer N]\n");
             return 2;
         }
     }
+    /* Fast ticks are no clock: an empty stream ring waits for the host (up to the default
+     * watchdog time of link silence) instead of underrunning at once. */
+    cfg.stream_wait_ms = realtime ? 0u : cfg.watchdog_ms;
     signal(SIGPIPE, SIG_IGN);
     listener = socket(AF_INET, SOCK_STREAM, 0);
     if (listener < 0) {
@@ -186,9 +196,10 @@ int main(int argc, char **argv)
     clock_gettime(CLOCK_MONOTONIC, &next_tick);
     code = gs_device_serve(&cfg);
     log = gs_last_run();
-    printf("end %d samples %lu abort %u ramp %lu late %lu\n", code, (unsigned long)log->samples,
-           (unsigned)log->abort_code, (unsigned long)log->ramp_ticks,
-           (unsigned long)log->late_ticks);
+    printf("end %d samples %lu abort %u ramp %lu late %lu underruns %lu streamed %u\n", code,
+           (unsigned long)log->samples, (unsigned)log->abort_code,
+           (unsigned long)log->ramp_ticks, (unsigned long)log->late_ticks,
+           (unsigned long)log->underruns, log->streamed);
     fflush(stdout);
     if (dac_log != NULL) {
         fclose(dac_log);
