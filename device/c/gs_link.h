@@ -7,7 +7,8 @@
 #include <stdint.h>
 
 /* Reads at most n bytes into buf, waiting at most timeout_ms for the first of them
- * (0: do not wait). Returns the bytes read, 0 when none came in time, -1 when the link is
+ * (0: do not wait; the device calls it with 0 while it plays, and with 1 while an empty
+ * stream ring waits on a port that sets stream_wait_ms). Returns the bytes read, 0 when none came in time, -1 when the link is
  * closed or failed. */
 long gs_link_read(uint8_t *buf, size_t n, uint32_t timeout_ms);
 

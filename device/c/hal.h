@@ -5,7 +5,7 @@
 #define GS_HAL_H
 
 /* Sets the DAC (the motor driver's input) to u volts. u is always within the u max and
- * slew max of the device's gs_config (the device checked it when it was uploaded). */
+ * slew max of the device's gs_config (the device checked it when it was uploaded or streamed). */
 void hal_write_dac(double u);
 
 /* Reads the recorded channels into values: the gs_config's outputs, then its extras
