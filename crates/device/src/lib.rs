@@ -1,7 +1,8 @@
 //! The device link of gimbal-sysid: run an experiment on a gimbal's electronics as the
-//! thesis's lab did (upload the input, play it on the device's clock, record the gyro), over
-//! the framed protocol of `docs/device-protocol.md`, and a virtual gimbal that serves the
-//! digital twin over the same protocol.
+//! thesis's lab did (upload the input, play it on the device's clock, record the gyro), or
+//! stream an input longer than the device's memory through its buffer, over the framed
+//! protocol of `docs/device-protocol.md`, and a virtual gimbal that serves the digital twin
+//! over the same protocol.
 //!
 //! - [`frame`] and [`message`]: the bytes on the wire.
 //! - [`link`]: transports by URI (TCP, serial) split into a sender and a reader thread.
