@@ -575,10 +575,12 @@ fn a_c_device_that_the_host_stops_feeding_underruns_and_ramps_down() {
             "underrun-fast"
         });
         let log = dir.join("dac.txt");
-        // 0.1 V a tick up to 0.5 V: the ramp from 0.5 V takes 5 ticks.
+        // 0.1 V a tick up to 0.5 V: the ramp from 0.5 V takes 5 ticks. On the realtime
+        // clock the 2000 samples fed fit the ring before START, so that a loaded machine
+        // cannot make the underrun come earlier; fast ticks top up.
         let mut args = vec![
             "--stream-buffer",
-            "1000",
+            if realtime { "2000" } else { "1000" },
             "--slew-max",
             "250",
             "--dac-log",

@@ -394,8 +394,11 @@ fn a_host_that_stops_feeding_gets_an_underrun_and_the_device_ramps_down() {
     for pace in [Pace::Realtime, Pace::Fast] {
         // 0.4 V held when the host stops for good after 2000 samples, so that the device
         // has a ramp to make (one step at the twin's slew limit).
-        let g = streaming(pace, 1000, 1000);
-        let twin = streaming(pace, 1000, 1000);
+        // On the realtime clock the 2000 samples fit the buffer before START, so that a
+        // loaded machine cannot make the underrun come earlier; fast pace tops up.
+        let buffer = if pace == Pace::Realtime { 2000 } else { 1000 };
+        let g = streaming(pace, 1000, buffer);
+        let twin = streaming(pace, 1000, buffer);
         let (uri, device) = serve(g);
         let u: Vec<f64> = (0..6000).map(|k| (0.1 * k as f64).min(0.4)).collect();
         let f = stream_run(
