@@ -474,9 +474,9 @@ fn unknown_structure() {
         &["good.csv"],
         &["--structure", "rnn"],
         &[
-            "structure",
-            "`rnn`",
-            "ff, ftdnn, narx, narx-sp, hybrid or neural-ss",
+            "--structure",
+            "'rnn'",
+            "ff, ftdnn, narx, narx-sp, hybrid, neural-ss",
         ],
     );
 }

@@ -113,6 +113,8 @@ fn design_then_acquire_from_the_virtual_gimbal_then_train_and_eval() {
             "0.5:50",
             "--duration",
             "2",
+            "--u-max",
+            "10",
             "--json",
             "-o",
             "u.csv",
