@@ -6,7 +6,7 @@ mod common;
 
 use common::*;
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::time::{Duration, Instant};
 
 /// A `virtual-gimbal --once` serving in `dir`; killed when dropped.
@@ -17,34 +17,9 @@ struct Device {
 
 impl Device {
     fn start(dir: &Path, extra: &[&str]) -> Device {
-        let port_file = dir.join("port.txt");
-        let _ = std::fs::remove_file(&port_file);
-        let mut args = vec![
-            "virtual-gimbal",
-            "--once",
-            "--pace",
-            "fast",
-            "--port-file",
-            "port.txt",
-        ];
+        let mut args = vec!["virtual-gimbal", "--once", "--pace", "fast"];
         args.extend_from_slice(extra);
-        let child = Command::new(env!("CARGO_BIN_EXE_gimbal-sysid"))
-            .args(&args)
-            .current_dir(dir)
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let started = Instant::now();
-        let port = loop {
-            if let Some(p) = std::fs::read_to_string(&port_file)
-                .ok()
-                .and_then(|t| t.trim().parse::<u16>().ok())
-            {
-                break p;
-            }
-            assert!(started.elapsed() < Duration::from_secs(20), "no port file");
-            std::thread::sleep(Duration::from_millis(20));
-        };
+        let (child, port) = spawn_listening(dir, &args);
         Device {
             child,
             uri: format!("tcp://127.0.0.1:{port}"),
@@ -176,19 +151,7 @@ fn design_then_acquire_from_the_virtual_gimbal_then_train_and_eval() {
 fn a_dropped_link_leaves_only_a_record_named_partial_and_the_device_ramps_down() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
-    ok(
-        dir,
-        &[
-            "signal",
-            "chirp",
-            "--amplitude",
-            "0.2",
-            "--duration",
-            "2",
-            "-o",
-            "u.csv",
-        ],
-    );
+    short_signal(dir, "chirp");
     let device = Device::start(dir, &["--drop-after", "1000"]);
     let err = fails(
         dir,
@@ -270,19 +233,7 @@ fn manifest(path: &Path) -> serde_json::Value {
 fn acquire_streams_a_record_longer_than_the_devices_memory() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
-    ok(
-        dir,
-        &[
-            "signal",
-            "random-steps",
-            "--amplitude",
-            "0.2",
-            "--duration",
-            "2",
-            "-o",
-            "u.csv",
-        ],
-    );
+    short_signal(dir, "random-steps");
     // 5000 samples; the device stores 2000 and streams through 1024.
     let device = Device::start(dir, &["--max-samples", "2000", "--stream-buffer", "1024"]);
     let said = ok(
@@ -359,19 +310,7 @@ fn acquire_streams_a_record_longer_than_the_devices_memory() {
 fn an_underrun_leaves_only_a_record_named_partial_and_the_device_ramps_down() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
-    ok(
-        dir,
-        &[
-            "signal",
-            "chirp",
-            "--amplitude",
-            "0.2",
-            "--duration",
-            "2",
-            "-o",
-            "u.csv",
-        ],
-    );
+    short_signal(dir, "chirp");
     let device = Device::start(dir, &["--stream-buffer", "1000", "--watchdog-ms", "300"]);
     // The host stops feeding for good once 2000 samples are out.
     fails(

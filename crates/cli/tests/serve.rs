@@ -8,7 +8,7 @@ use serde_json::{json, Value};
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::time::{Duration, Instant};
 
 /// A `serve` on a free loopback port in `dir`; killed when dropped.
@@ -19,35 +19,9 @@ struct Server {
 
 impl Server {
     fn start(dir: &Path, extra: &[&str]) -> Server {
-        let port_file = dir.join("port.txt");
-        let _ = std::fs::remove_file(&port_file);
-        let mut args = vec![
-            "serve",
-            "--listen",
-            "127.0.0.1:0",
-            "--port-file",
-            "port.txt",
-            "--workspace",
-            "ws",
-        ];
+        let mut args = vec!["serve", "--listen", "127.0.0.1:0", "--workspace", "ws"];
         args.extend_from_slice(extra);
-        let child = Command::new(env!("CARGO_BIN_EXE_gimbal-sysid"))
-            .args(&args)
-            .current_dir(dir)
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let started = Instant::now();
-        let port = loop {
-            if let Some(p) = std::fs::read_to_string(&port_file)
-                .ok()
-                .and_then(|t| t.trim().parse::<u16>().ok())
-            {
-                break p;
-            }
-            assert!(started.elapsed() < Duration::from_secs(20), "no port file");
-            std::thread::sleep(Duration::from_millis(20));
-        };
+        let (child, port) = spawn_listening(dir, &args);
         Server { child, port }
     }
 

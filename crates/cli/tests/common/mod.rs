@@ -2,7 +2,8 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 /// What one run of the binary gave.
 pub struct Run {
@@ -163,4 +164,46 @@ pub fn write_rows(dir: &Path, name: &str, header: &str, n: usize, row: impl Fn(u
         text.push('\n');
     }
     std::fs::write(dir.join(name), text).unwrap();
+}
+
+/// Starts the binary with `args` in `dir` (a server that writes the port it listens on to
+/// `dir/port.txt`), its stderr piped; the child and the port once the file is there.
+pub fn spawn_listening(dir: &Path, args: &[&str]) -> (Child, u16) {
+    let port_file = dir.join("port.txt");
+    let _ = std::fs::remove_file(&port_file);
+    let child = Command::new(env!("CARGO_BIN_EXE_gimbal-sysid"))
+        .args(args)
+        .args(["--port-file", "port.txt"])
+        .current_dir(dir)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    loop {
+        if let Some(p) = std::fs::read_to_string(&port_file)
+            .ok()
+            .and_then(|t| t.trim().parse::<u16>().ok())
+        {
+            return (child, p);
+        }
+        assert!(started.elapsed() < Duration::from_secs(20), "no port file");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Writes a 2 s signal `u.csv` of `kind` at 0.2 V into `dir`.
+pub fn short_signal(dir: &Path, kind: &str) {
+    ok(
+        dir,
+        &[
+            "signal",
+            kind,
+            "--amplitude",
+            "0.2",
+            "--duration",
+            "2",
+            "-o",
+            "u.csv",
+        ],
+    );
 }
