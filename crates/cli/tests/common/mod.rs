@@ -168,10 +168,12 @@ pub fn write_rows(dir: &Path, name: &str, header: &str, n: usize, row: impl Fn(u
 
 /// Starts the binary with `args` in `dir` (a server that writes the port it listens on to
 /// `dir/port.txt`), its stderr piped; the child and the port once the file is there.
+// The caller owns the child and kills and waits for it when done (on drop).
+#[allow(clippy::zombie_processes)]
 pub fn spawn_listening(dir: &Path, args: &[&str]) -> (Child, u16) {
     let port_file = dir.join("port.txt");
     let _ = std::fs::remove_file(&port_file);
-    let child = Command::new(env!("CARGO_BIN_EXE_gimbal-sysid"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gimbal-sysid"))
         .args(args)
         .args(["--port-file", "port.txt"])
         .current_dir(dir)
@@ -186,7 +188,11 @@ pub fn spawn_listening(dir: &Path, args: &[&str]) -> (Child, u16) {
         {
             return (child, p);
         }
-        assert!(started.elapsed() < Duration::from_secs(20), "no port file");
+        if started.elapsed() > Duration::from_secs(20) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{args:?}: no port file after 20 s");
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
 }
