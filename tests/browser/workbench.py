@@ -35,6 +35,10 @@ def main():
     cli("signal", "design", "--plant", "twin", "--max-angle", "50%", "--band", "0.25:50",
         "--duration", "40", "-o", "long_u.csv", cwd=work)
     cli("plant", "simulate", "--input", "long_u.csv", "-o", "long.csv", cwd=work)
+    # An 8 s record designed to keep the twin within half its stop angle, in the workspace.
+    (work / "ws" / "data").mkdir(parents=True)
+    cli("signal", "design", "--plant", "twin", "--max-angle", "50%", "--band", "0.25:50",
+        "--duration", "8", "-o", "ws/data/designed.csv", cwd=work)
     server = subprocess.Popen([str(BINARY), "serve", "--listen", "127.0.0.1:0", "--port-file", "port.txt",
                                "--workspace", "ws"], cwd=work, stderr=subprocess.DEVNULL)
     try:
@@ -74,6 +78,49 @@ def run(base, work):
         expect(page.locator("#signal-message")).to_contain_text("saved steps.csv")
         page.screenshot(path=str(SHOTS / "signals.png"), full_page=True)
 
+        # Experiment: the signal on the virtual gimbal in real time, the record streaming in,
+        # aborted; then in fast pace with the guard, recorded whole.
+        page.click("nav a[data-page=experiment]")
+        # 0.3 V steps drive the twin towards its stops: without a guard the device itself
+        # aborts at its angle limit and ramps down; what arrived is kept as partial.
+        page.select_option("#experiment-input", "steps.csv")
+        page.select_option("#experiment-pace", "fast")
+        page.select_option("#experiment-guard", "")
+        page.fill("#experiment-output", "stops.csv")
+        page.click("#experiment-form button[type=submit]")
+        first = page.locator("#experiments .job").first
+        expect(first.locator(".state")).to_contain_text("ANGLE", timeout=20000)
+        expect(first.locator(".state")).to_contain_text("stops.partial.run1.csv")
+        # The guard refuses it before anything plays.
+        page.select_option("#experiment-guard", "twin")
+        page.click("#experiment-check")
+        expect(page.locator("#experiment-safety")).to_have_attribute("data-safe", "false")
+        page.click("#experiment-form button[type=submit]")
+        expect(page.locator("#experiments .job").first.locator(".state")).to_contain_text("guard", timeout=20000)
+        # The designed signal in real time: it streams in live, then abort stops it.
+        page.select_option("#experiment-input", "designed.csv")
+        page.select_option("#experiment-pace", "realtime")
+        page.fill("#experiment-output", "aborted.csv")
+        page.click("#experiment-form button[type=submit]")
+        expect(page.locator("#experiment-safety")).to_contain_text("peak |u|")
+        run = page.locator("#experiments .job").first
+        page.wait_for_function("() => Number(document.querySelector('#experiments .job')?.dataset.samples || 0) > 2500", timeout=20000)
+        s0 = int(run.get_attribute("data-samples"))
+        time.sleep(0.5)
+        s1 = int(run.get_attribute("data-samples"))
+        figures["live_samples_per_s"] = (s1 - s0) / 0.5
+        run.locator("button", has_text="abort").click(timeout=5000)
+        expect(run.locator(".state")).to_contain_text("HOST_ABORT", timeout=20000)
+        expect(run.locator(".state")).to_contain_text("aborted.partial.run1.csv")
+        page.screenshot(path=str(SHOTS / "experiment-aborted.png"), full_page=True)
+        page.select_option("#experiment-pace", "fast")
+        page.fill("#experiment-output", "run.csv")
+        page.click("#experiment-check")
+        expect(page.locator("#experiment-safety")).to_contain_text("guard twin")
+        page.click("#experiment-form button[type=submit]")
+        expect(page.locator("#experiments .job").first.locator(".state")).to_contain_text("recorded run.csv", timeout=30000)
+        page.screenshot(path=str(SHOTS / "experiment.png"), full_page=True)
+
         # Data: upload the thesis sets and the long record; a bad file shows its message.
         page.click("nav a[data-page=data]")
         for name in ["random.csv", "sine5.csv"]:
@@ -105,8 +152,8 @@ def run(base, work):
 
         # A long run to watch: the draw rate of its curve, then cancel it.
         train("watched.json", "narx-sp", {"--hidden": "8", "--epochs": "3000", "--trials": "1"})
-        card = page.locator(".job").first
-        page.wait_for_function("() => Number(document.querySelector('.job')?.dataset.draws || 0) > 2", timeout=30000)
+        card = page.locator("#jobs .job").first
+        page.wait_for_function("() => Number(document.querySelector('#jobs .job')?.dataset.draws || 0) > 2", timeout=30000)
         d0 = int(card.get_attribute("data-draws"))
         time.sleep(2.0)
         d1 = int(card.get_attribute("data-draws"))
@@ -116,10 +163,10 @@ def run(base, work):
         expect(card.locator(".report")).to_contain_text("cancelled")
 
         train("sp.json", "narx-sp", {"--hidden": "2", "--epochs": "100", "--trials": "2"})
-        expect(page.locator(".job").first.locator(".state")).to_contain_text("done: sp.json", timeout=60000)
+        expect(page.locator("#jobs .job").first.locator(".state")).to_contain_text("done: sp.json", timeout=60000)
         train("hybrid.json", "hybrid", {"--hidden": "8", "--epochs": "30"})
-        expect(page.locator(".job").first.locator(".state")).to_contain_text("done: hybrid.json", timeout=120000)
-        expect(page.locator(".job").first.locator(".plot canvas")).to_have_count(1)
+        expect(page.locator("#jobs .job").first.locator(".state")).to_contain_text("done: hybrid.json", timeout=120000)
+        expect(page.locator("#jobs .job").first.locator(".plot canvas")).to_have_count(1)
         page.screenshot(path=str(SHOTS / "train.png"), full_page=True)
 
         # Compare both free-run on the 100k-sample record; pan and zoom it.
@@ -158,12 +205,15 @@ def run(base, work):
         page.screenshot(path=str(SHOTS / "models.png"), full_page=True)
 
         with urllib.request.urlopen(base + "/api/memory") as r:
-            figures["server_rss_mb_after_3_jobs"] = json.load(r)["rss_kb"] / 1024
+            memory = json.load(r)
+        figures["finished_jobs"] = memory["jobs"]
+        figures["server_rss_mb"] = memory["rss_kb"] / 1024
         assert not errors, errors
         browser.close()
     print(json.dumps(figures, indent=2))
     assert figures["page_load_ms"] < 1000, figures
     assert figures["curve_updates_per_s"] >= 5, figures
+    assert 1500 < figures["live_samples_per_s"] < 3500, figures
 
 
 if __name__ == "__main__":

@@ -223,7 +223,7 @@ async function loadTrain() {
     }
     $("train-form").addEventListener("submit", startTraining);
   }
-  for (const j of await api("/api/jobs")) if (!jobViews.has(j.id)) watchJob(j);
+  for (const j of await api("/api/jobs")) if (j.kind === "train" && !jobViews.has(j.id)) watchJob(j);
 }
 
 function trainArgs() {
@@ -304,6 +304,111 @@ function drawCurve(view) {
   view.card.dataset.draws = Number(view.card.dataset.draws || 0) + 1;
 }
 
+// ---- experiment ----
+
+async function loadExperiment() {
+  const select = $("experiment-input"), was = select.value;
+  select.innerHTML = "";
+  for (const f of await dataFiles()) select.append(option(f.name));
+  if (was) select.value = was;
+  for (const j of await api("/api/jobs")) if (j.kind === "acquire" && !jobViews.has(j.id)) watchExperiment(j, 2500);
+}
+
+function experimentRequest() {
+  const virtual = $("experiment-device").value === "virtual";
+  return {
+    input: $("experiment-input").value,
+    device: virtual ? "virtual" : $("experiment-uri").value.trim(),
+    pace: $("experiment-pace").value,
+    guard_plant: $("experiment-guard").value || undefined,
+    output: $("experiment-output").value,
+  };
+}
+
+$("experiment-device").addEventListener("change", () => {
+  const virtual = $("experiment-device").value === "virtual";
+  $("experiment-uri-label").hidden = virtual;
+  $("experiment-pace-label").hidden = !virtual;
+});
+
+/// The safety check shown before start: |u|, slew and the guard's predicted angle.
+async function checkExperiment() {
+  const c = await api("/api/experiment/check", { method: "POST", json: experimentRequest() });
+  const l = c.virtual_limits;
+  const lines = [
+    `${c.samples} samples at ${c.fs} Hz (${c.seconds.toFixed(2)} s)`,
+    `peak |u| ${c.peak_u.toFixed(3)} V (virtual gimbal: at most ${l.u_max} V)`,
+    `largest slew ${c.slew.toFixed(1)} V/s (at most ${l.slew_max} V/s)`,
+  ];
+  let safe = c.peak_u <= l.u_max && c.slew <= l.slew_max;
+  if (c.guard) {
+    const share = 100 * c.guard.share_of_stop;
+    lines.push(`guard ${c.guard.plant}: peak |angle| ${c.guard.peak_angle.toFixed(4)} rad, ${share.toFixed(0)} % of the stop angle ${c.guard.stop_angle} rad (at most ${100 * c.guard.allowed_share} %)`);
+    safe = safe && c.guard.share_of_stop <= c.guard.allowed_share;
+  }
+  const box = $("experiment-safety");
+  box.innerHTML = "";
+  for (const l of lines) { const p = document.createElement("p"); p.textContent = l; box.append(p); }
+  box.classList.toggle("error", !safe);
+  box.dataset.safe = safe;
+  box.dataset.fs = c.fs;
+  return safe;
+}
+
+$("experiment-check").addEventListener("click", () => checkExperiment().catch((e) => say($("experiment-message"), e.message, true)));
+
+$("experiment-form").addEventListener("submit", async (e) => {
+  e.preventDefault();
+  try {
+    await checkExperiment();
+    const r = await api("/api/experiment", { method: "POST", json: experimentRequest() });
+    say($("experiment-message"), `job ${r.job} started`);
+    watchExperiment(await api(`/api/jobs/${r.job}`), Number($("experiment-safety").dataset.fs));
+  } catch (err) { say($("experiment-message"), err.message, true); }
+});
+
+/// An experiment's card: the measured output as it streams in, abort, the report.
+function watchExperiment(job, fs) {
+  jobViews.set(job.id, null);
+  const card = document.createElement("div");
+  card.className = "job panel";
+  card.innerHTML = `<h3></h3><p class="state"></p><div class="plot"></div><pre class="report"></pre>`;
+  card.querySelector("h3").textContent = `#${job.id} ${job.title}`;
+  const abort = document.createElement("button");
+  abort.textContent = "abort";
+  abort.onclick = () => api(`/api/jobs/${job.id}/cancel`, { method: "POST" });
+  card.querySelector("h3").append(" ", abort);
+  $("experiments").prepend(card);
+  let y = [], total = 0, frame = 0, plot = null, ended = false;
+  const draw = () => {
+    frame = 0;
+    const x = y.map((_, i) => i / fs);
+    if (!plot) plot = linePlot(card.querySelector(".plot"), x, [{ label: "y (rad/s)", y }], { xlabel: "t (s)", height: 220 });
+    else plot.setData([x, y]);
+    if (!ended) say(card.querySelector(".state"), `recording: ${y.length} of ${total} samples`);
+    card.dataset.samples = y.length;
+  };
+  const stream = new EventSource(withToken(`/api/jobs/${job.id}/events`));
+  stream.addEventListener("epochs", (m) => {
+    for (const e of JSON.parse(m.data)) {
+      if (e.first === 0) y = [];
+      y.push(...e.y);
+      total = e.total;
+    }
+    if (!frame) frame = requestAnimationFrame(draw);
+  });
+  stream.addEventListener("end", (m) => {
+    stream.close();
+    ended = true;
+    const j = JSON.parse(m.data), s = j.status;
+    abort.remove();
+    draw();
+    say(card.querySelector(".state"), s.state === "done" ? `recorded ${s.result.record}` : `failed: ${s.message}`, s.state !== "done");
+    card.querySelector(".report").textContent = j.report;
+    card.dataset.state = s.state;
+  });
+}
+
 // ---- compare ----
 
 async function refreshModelLists() {
@@ -374,7 +479,7 @@ async function loadModels() {
   }
 }
 
-Object.assign(loaders, { signals: loadSignals, data: loadData, train: loadTrain, compare: loadCompare, models: loadModels });
+Object.assign(loaders, { signals: loadSignals, experiment: loadExperiment, data: loadData, train: loadTrain, compare: loadCompare, models: loadModels });
 show(location.hash.slice(1) || "signals");
 status();
 setInterval(status, 5000);

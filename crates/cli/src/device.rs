@@ -144,6 +144,15 @@ pub struct VirtualGimbalArgs {
 }
 
 pub fn run_acquire(a: &AcquireArgs) -> Result<()> {
+    run_acquire_watched(a, &mut |_, _| true)
+}
+
+/// `acquire` with `watch` seeing the channels of the present run after every DATA block
+/// (and the run's length); it returns false to abort the run (the workbench's abort).
+pub fn run_acquire_watched(
+    a: &AcquireArgs,
+    watch: &mut dyn FnMut(&[Vec<f64>], usize) -> bool,
+) -> Result<()> {
     check_output_path(&a.output, &[&a.input])?;
     sysid_io::check_table_path(&a.output)?;
     anyhow::ensure!(
@@ -230,7 +239,8 @@ pub fn run_acquire(a: &AcquireArgs) -> Result<()> {
     let started = std::time::SystemTime::now();
     let result = acquire(transport, &request, &mut check, &mut |got, total| {
         bar.set_length(total as u64);
-        bar.set_position(got as u64);
+        bar.set_position(got[0].len() as u64);
+        watch(got, total)
     });
     bar.finish_and_clear();
     let sha = ds.source().map(|s| s.sha256.clone());
@@ -454,6 +464,13 @@ fn caps_json(c: &Caps) -> serde_json::Value {
 }
 
 pub fn run_virtual_gimbal(a: &VirtualGimbalArgs) -> Result<()> {
+    let (gimbal, listener) = bind_virtual_gimbal(a)?;
+    serve_virtual_gimbal(&gimbal, &listener, a.once)
+}
+
+/// The virtual gimbal `a` describes, bound to its address (the port written to
+/// `--port-file`), not yet serving.
+pub fn bind_virtual_gimbal(a: &VirtualGimbalArgs) -> Result<(VirtualGimbal, TcpListener)> {
     let params = a.plant.params()?;
     let mut limits = Limits::for_twin(&params);
     limits.u_max = a.u_max.unwrap_or(limits.u_max);
@@ -506,8 +523,18 @@ pub fn run_virtual_gimbal(a: &VirtualGimbalArgs) -> Result<()> {
         "virtual gimbal listening on tcp://{addr} ({})",
         a.plant.plant
     );
+    Ok((gimbal, listener))
+}
+
+/// Serves sessions on `listener` one after the other, logging each run; one only when
+/// `once`.
+pub fn serve_virtual_gimbal(
+    gimbal: &VirtualGimbal,
+    listener: &TcpListener,
+    once: bool,
+) -> Result<()> {
     loop {
-        let transport = link::accept(&listener)?;
+        let transport = link::accept(listener)?;
         match gimbal.serve(transport) {
             Ok(runs) => {
                 for r in runs {
@@ -527,7 +554,7 @@ pub fn run_virtual_gimbal(a: &VirtualGimbalArgs) -> Result<()> {
             }
             Err(e) => eprintln!("session ended: {e}"),
         }
-        if a.once {
+        if once {
             return Ok(());
         }
     }

@@ -82,7 +82,7 @@ fn stream_fast(buffer: u32) {
             ..Request::default()
         },
         &mut |_| Ok(()),
-        &mut |_, _| {},
+        &mut |_, _| true,
     )
     .unwrap_or_else(|f| panic!("{f}"));
     let s = started.elapsed().as_secs_f64();
@@ -113,7 +113,7 @@ fn realtime(mode: PlayMode, buffer: u32, seconds: f64) {
             ..Request::default()
         },
         &mut |_| Ok(()),
-        &mut |_, _| {},
+        &mut |_, _| true,
     );
     let s = started.elapsed().as_secs_f64();
     let (done, error) = match result {
@@ -183,7 +183,7 @@ fn fast_mode() {
             ..Request::default()
         },
         &mut |_| Ok(()),
-        &mut |_, _| {},
+        &mut |_, _| true,
     )
     .unwrap();
     let s = started.elapsed().as_secs_f64();

@@ -135,12 +135,14 @@ pub struct Request<'a> {
 
 /// Runs a session: HELLO, the checks `check(caps)` (the caller's: sample rate, guard), then
 /// `repeat` times UPLOAD, START, DATA until DONE (or, streaming, STREAM chunks before and
-/// during the run). `progress` sees the samples received of the present run.
+/// during the run). `progress` sees the channels received so far of the present run and its
+/// length after every DATA block; it returns false to stop: the host sends ABORT, the
+/// device ramps down, and the session fails with what arrived.
 pub fn acquire(
     transport: Box<dyn Transport>,
     request: &Request,
     check: &mut dyn FnMut(&Caps) -> Result<()>,
-    progress: &mut dyn FnMut(usize, usize),
+    progress: &mut dyn FnMut(&[Vec<f64>], usize) -> bool,
 ) -> std::result::Result<(Caps, Vec<Run>), Box<Failed>> {
     let mut caps = None;
     let mut runs = Vec::new();
@@ -260,7 +262,7 @@ fn session(
     transport: Box<dyn Transport>,
     request: &Request,
     check: &mut dyn FnMut(&Caps) -> Result<()>,
-    progress: &mut dyn FnMut(usize, usize),
+    progress: &mut dyn FnMut(&[Vec<f64>], usize) -> bool,
     caps_out: &mut Option<Caps>,
     runs: &mut Vec<Run>,
 ) -> Result<()> {
@@ -326,6 +328,7 @@ fn session(
         let deadline = started + Duration::from_secs_f64(n as f64 / caps.sample_rate * 2.0 + 10.0);
         // An ERROR while the run plays: the device says why it ends, then sends DONE.
         let mut failure: Option<(DeviceError, Instant)> = None;
+        let mut aborting = false;
         let done = loop {
             if failure.as_ref().is_some_and(|(_, by)| Instant::now() > *by) {
                 return Err(failure.expect("checked").0);
@@ -365,7 +368,14 @@ fn session(
                     if let Some(f) = feed.as_mut() {
                         f.recorded(run.channels[0].len());
                     }
-                    progress(run.channels[0].len(), n);
+                    if !progress(&run.channels, n) && !aborting {
+                        // Asked to stop: the device ramps down and ends with DONE (aborted).
+                        tx.send(&Message::Abort {
+                            code: crate::error::code::HOST_ABORT,
+                            text: "aborted from the host".into(),
+                        })?;
+                        aborting = true;
+                    }
                 }
                 Some(Message::Ack { seq, stored }) if feed.is_some() => {
                     feed.as_mut().expect("streaming").ack(seq, stored)?;

@@ -303,7 +303,7 @@ fn the_c_device_plays_a_record_that_is_the_stub_plant_bit_for_bit() {
         watchdog_ms: 3_600_000,
         ..Request::default()
     };
-    let (caps, runs) = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {})
+    let (caps, runs) = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| true)
         .unwrap_or_else(|f| panic!("{f}"));
     assert_eq!(caps.sample_rate, FS);
     assert_eq!(caps.outputs[0].name, "y");
@@ -344,7 +344,7 @@ fn a_realtime_run_is_kept_alive_by_the_hosts_pings() {
         watchdog_ms: 0,
         ..Request::default()
     };
-    let (_, runs) = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {})
+    let (_, runs) = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| true)
         .unwrap_or_else(|f| panic!("{f}"));
     let mut plant = Plant::default();
     let y: Vec<f64> = u.iter().map(|&v| plant.play(v).0).collect();
@@ -365,7 +365,7 @@ fn an_input_beyond_the_limits_is_refused_with_error_limit_naming_the_sample() {
         watchdog_ms: 0,
         ..Request::default()
     };
-    let f = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {}).unwrap_err();
+    let f = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| true).unwrap_err();
     assert!(matches!(f.error, DeviceError::Limit(_)), "{f}");
     assert_eq!(stub.finish()[..2], [0, 0]);
 
@@ -488,7 +488,7 @@ fn the_angle_limit_and_a_host_abort_end_the_run_with_a_ramp() {
         watchdog_ms: 3_600_000,
         ..Request::default()
     };
-    let f = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {}).unwrap_err();
+    let f = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| true).unwrap_err();
     assert!(
         matches!(f.error, DeviceError::Device { code: c, .. } if c == code::ANGLE),
         "{f}"
@@ -544,7 +544,7 @@ fn the_c_device_streams_a_record_longer_than_its_memory_bit_for_bit() {
         watchdog_ms: 3_600_000,
         ..Request::default()
     };
-    let (caps, runs) = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {})
+    let (caps, runs) = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| true)
         .unwrap_or_else(|f| panic!("{f}"));
     assert_eq!((caps.max_samples, caps.stream_buffer), (4000, 1000));
     assert_eq!(runs.len(), 2);
@@ -600,7 +600,7 @@ fn a_c_device_that_the_host_stops_feeding_underruns_and_ramps_down() {
                 feed_stall: Some((2000, Duration::from_secs(3600))),
             },
         };
-        let f = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| {}).unwrap_err();
+        let f = acquire(stub.connect(), &request, &mut |_| Ok(()), &mut |_, _| true).unwrap_err();
         let text = f.error.to_string();
         assert!(
             matches!(f.error, DeviceError::Device { code: c, .. } if c == code::UNDERRUN)

@@ -56,7 +56,11 @@ fn run(
         watchdog_ms: 0,
         ..Request::default()
     };
-    acquire(t, &request, &mut |_| Ok(()), &mut |got, _| seen = got).map(|(_, runs)| (runs, seen))
+    acquire(t, &request, &mut |_| Ok(()), &mut |got, _| {
+        seen = got[0].len();
+        true
+    })
+    .map(|(_, runs)| (runs, seen))
 }
 
 #[test]
@@ -240,7 +244,7 @@ fn stream_run(
     request: &Request,
 ) -> Result<Vec<Run>, Box<sysid_device::acquire::Failed>> {
     let t = link::connect(uri, Duration::from_secs(5)).unwrap();
-    acquire(t, request, &mut |_| Ok(()), &mut |_, _| {}).map(|(_, runs)| runs)
+    acquire(t, request, &mut |_| Ok(()), &mut |_, _| true).map(|(_, runs)| runs)
 }
 
 fn assert_is_simulation(r: &Run, g: &VirtualGimbal, u: &[f64]) {
