@@ -192,6 +192,15 @@ def run(base, work):
         }""")
         page.screenshot(path=str(SHOTS / "compare.png"), full_page=True)
 
+        # Study: the quick study with its progress, then its report in the page.
+        page.click("nav a[data-page=study]")
+        page.fill("#study-name", "quick")
+        page.click("#study-form button[type=submit]")
+        expect(page.locator("#study-progress")).to_have_attribute("data-state", "done", timeout=120000)
+        expect(page.locator("#study-progress")).to_contain_text("trainings")
+        expect(page.frame_locator("#study-report").locator("body")).to_contain_text("Recommendation", timeout=20000)
+        page.screenshot(path=str(SHOTS / "study.png"), full_page=True)
+
         # Models: listed; one downloaded and loaded by the command line.
         page.click("nav a[data-page=models]")
         expect(page.locator("#models-list tr")).to_have_count(4)

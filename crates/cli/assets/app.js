@@ -452,6 +452,55 @@ $("compare-form").addEventListener("submit", async (e) => {
   } catch (err) { say($("compare-message"), err.message, true); }
 });
 
+// ---- study ----
+
+async function loadStudy() {
+  const box = $("study-reports");
+  box.innerHTML = "";
+  for (const r of await api("/api/reports")) {
+    const a = document.createElement("a");
+    a.href = "#study"; a.textContent = r.name;
+    a.onclick = (e) => { e.preventDefault(); showReport(r.name); };
+    box.append(a, " ");
+  }
+}
+
+function showReport(name) {
+  const frame = $("study-report");
+  frame.src = withToken(`/api/reports/${name}`);
+  frame.hidden = false;
+}
+
+$("study-form").addEventListener("submit", async (e) => {
+  e.preventDefault();
+  const name = $("study-name").value;
+  try {
+    const r = await api("/api/study", { method: "POST", json: { name, quick: $("study-quick").checked } });
+    say($("study-message"), `job ${r.job} started`);
+    const progress = $("study-progress");
+    let planned = 0, done = 0, stage = "", message = "";
+    const show = () => say(progress, `${stage}: ${done}/${planned} trainings. ${message}`);
+    const stream = new EventSource(withToken(`/api/jobs/${r.job}/events`));
+    stream.addEventListener("epochs", (m) => {
+      for (const ev of JSON.parse(m.data)) {
+        if (ev.planned !== undefined) planned = ev.planned;
+        if (ev.stage !== undefined) stage = `stage ${ev.stage}/4 ${ev.name}`;
+        if (ev.done !== undefined) done = ev.done;
+        if (ev.message !== undefined) message = ev.message;
+      }
+      show();
+      progress.dataset.done = done;
+    });
+    stream.addEventListener("end", (m) => {
+      stream.close();
+      const s = JSON.parse(m.data).status;
+      if (s.state === "done") { say(progress, `done: ${done}/${planned} trainings`); showReport(s.result.report); loadStudy(); }
+      else say(progress, `failed: ${s.message}`, true);
+      progress.dataset.state = s.state;
+    });
+  } catch (err) { say($("study-message"), err.message, true); }
+});
+
 // ---- models ----
 
 async function loadModels() {
@@ -479,7 +528,7 @@ async function loadModels() {
   }
 }
 
-Object.assign(loaders, { signals: loadSignals, experiment: loadExperiment, data: loadData, train: loadTrain, compare: loadCompare, models: loadModels });
+Object.assign(loaders, { signals: loadSignals, experiment: loadExperiment, data: loadData, train: loadTrain, compare: loadCompare, study: loadStudy, models: loadModels });
 show(location.hash.slice(1) || "signals");
 status();
 setInterval(status, 5000);

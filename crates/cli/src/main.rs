@@ -5,10 +5,9 @@
 /// `print!` to stdout that never panics: when stdout is closed (`| head -1`) the text is
 /// dropped and the command still finishes its work (every file it writes).
 macro_rules! out {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = write!(std::io::stdout(), $($arg)*);
-    }};
+    ($($arg:tt)*) => {
+        $crate::output::text(format_args!($($arg)*))
+    };
 }
 
 /// `println!` as [`out!`].

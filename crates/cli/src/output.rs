@@ -10,15 +10,24 @@ thread_local! {
 /// Writes one line of a command's report: to the capture buffer of this thread if one is
 /// open, else to stdout (a closed pipe is not an error worth a panic).
 pub fn line(text: std::fmt::Arguments) {
+    text_of(format_args!("{text}\n"));
+}
+
+/// Writes text of a command's report, as [`line`] without the line end.
+pub fn text(text: std::fmt::Arguments) {
+    text_of(text);
+}
+
+fn text_of(text: std::fmt::Arguments) {
     let captured = CAPTURED.with(|c| {
         c.borrow_mut().as_mut().map(|buffer| {
             use std::fmt::Write as _;
-            let _ = writeln!(buffer, "{text}");
+            let _ = buffer.write_fmt(text);
         })
     });
     if captured.is_none() {
         use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), "{text}");
+        let _ = std::io::stdout().write_fmt(text);
     }
 }
 

@@ -89,6 +89,15 @@ impl StudyProgress for Bar {
 }
 
 pub fn run(args: &StudyArgs) -> Result<()> {
+    let bar = Bar::new(args.quiet);
+    let study = run_study(args, &bar);
+    bar.bar.finish_and_clear();
+    print_study(&study?);
+    Ok(())
+}
+
+/// The study `args` describe, `progress` seeing its stages and trainings.
+pub fn run_study(args: &StudyArgs, progress: &dyn StudyProgress) -> Result<sysid_study::Study> {
     let data = match &args.data {
         Some(dir) => StudyData::Folder(dir.clone()),
         None => StudyData::Plant {
@@ -113,10 +122,11 @@ pub fn run(args: &StudyArgs) -> Result<()> {
         "study: {trials} trials, {epochs} epochs, report in {}",
         args.out.display()
     );
-    let bar = Bar::new(args.quiet);
-    let study = sysid_study::run(&options, &bar);
-    bar.bar.finish_and_clear();
-    let study = study?;
+    sysid_study::run(&options, progress)
+}
+
+/// The study's tables and the files it wrote.
+pub fn print_study(study: &sysid_study::Study) {
     out!("{}", study.tables_markdown());
     let files: Vec<String> = study
         .files
@@ -128,5 +138,4 @@ pub fn run(args: &StudyArgs) -> Result<()> {
         study.wall_time_s,
         files.join(", ")
     );
-    Ok(())
 }

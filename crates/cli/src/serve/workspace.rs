@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 pub enum Area {
     Data,
     Models,
+    /// Study reports, a folder each.
+    Reports,
 }
 
 impl Area {
@@ -17,14 +19,16 @@ impl Area {
         match self {
             Area::Data => "data",
             Area::Models => "models",
+            Area::Reports => "reports",
         }
     }
 
-    /// The file endings kept in this area.
+    /// The file endings kept in this area; none for folders.
     fn endings(self) -> &'static [&'static str] {
         match self {
             Area::Data => &[".csv", ".txt", ".xlsx", ".mat"],
             Area::Models => &[".json"],
+            Area::Reports => &[],
         }
     }
 }
@@ -40,7 +44,7 @@ const MAX_NAME: usize = 128;
 impl Workspace {
     /// The workspace at `root`, its folders created.
     pub fn open(root: &Path) -> std::io::Result<Workspace> {
-        for area in [Area::Data, Area::Models] {
+        for area in [Area::Data, Area::Models, Area::Reports] {
             std::fs::create_dir_all(root.join(area.dir()))?;
         }
         Ok(Workspace {
@@ -66,7 +70,8 @@ impl Workspace {
                 "`{name}` is not a file name: use letters, digits, `.`, `-` and `_` (at most {MAX_NAME}), not starting with a dot"
             )));
         }
-        if !area.endings().iter().any(|e| name.ends_with(e)) {
+        let endings = area.endings();
+        if !endings.is_empty() && !endings.iter().any(|e| name.ends_with(e)) {
             return Err(ApiError::bad(format!(
                 "`{name}`: {} files end in {}",
                 area.dir(),
@@ -76,10 +81,10 @@ impl Workspace {
         Ok(self.root.join(area.dir()).join(name))
     }
 
-    /// The path of an existing file `name` in `area`.
+    /// The path of an existing file `name` in `area` (a folder's for the reports).
     pub fn existing(&self, area: Area, name: &str) -> Result<PathBuf, ApiError> {
         let path = self.path(area, name)?;
-        if path.is_file() {
+        if path.is_file() || (area == Area::Reports && path.is_dir()) {
             Ok(path)
         } else {
             Err(ApiError::not_found(format!(
@@ -99,7 +104,8 @@ impl Workspace {
             let name = entry.file_name().to_string_lossy().into_owned();
             let Ok(meta) = entry.metadata() else { continue };
             // Temporary files of an atomic write in progress, and anything not ours, hidden.
-            if !meta.is_file() || self.path(area, &name).is_err() {
+            let kind_ok = if area == Area::Reports { meta.is_dir() } else { meta.is_file() };
+            if !kind_ok || self.path(area, &name).is_err() {
                 continue;
             }
             let modified = meta
