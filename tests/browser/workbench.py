@@ -190,6 +190,12 @@ def run(base, work):
             }
             return (performance.now() - t0) / steps;
         }""")
+        # Bode against the data's estimate, residual tests and the stability verdict.
+        page.select_option("#compare-data", "sine5.csv")
+        page.click("#compare-analyse")
+        expect(page.locator("#compare-validate tr")).to_have_count(3, timeout=60000)
+        expect(page.locator("#compare-bode img")).to_have_count(1)
+        expect(page.locator("#compare-validate")).to_contain_text("stable")
         page.screenshot(path=str(SHOTS / "compare.png"), full_page=True)
 
         # Study: the quick study with its progress, then its report in the page.

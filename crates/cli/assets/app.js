@@ -501,6 +501,30 @@ $("study-form").addEventListener("submit", async (e) => {
   } catch (err) { say($("study-message"), err.message, true); }
 });
 
+$("compare-analyse").addEventListener("click", async () => {
+  const models = [...$("compare-models").selectedOptions].map((o) => o.value);
+  say($("compare-analysis-message"), "validating...");
+  try {
+    const r = await api("/api/analysis", { method: "POST", json: { models, data: $("compare-data").value, rest_start: $("compare-rest").checked } });
+    const table = $("compare-validate");
+    table.innerHTML = "<tr><th>model</th><th>stability</th><th>residuals white (Ljung-Box, 99 %)</th><th>independent of the input</th><th>why</th></tr>";
+    for (const v of r.validate) {
+      const row = table.insertRow();
+      const yes = (b) => (b === true ? "yes" : b === false ? "no" : "");
+      for (const c of [v.model, v.stability ?? "", yes(v.whiteness_pass), yes(v.independence_pass), v.error ?? (v.reasons || []).join("; ")]) row.insertCell().textContent = c;
+    }
+    const box = $("compare-bode");
+    box.innerHTML = "";
+    if (r.bode_svg) {
+      const img = document.createElement("img");
+      img.alt = "Bode diagram";
+      img.src = URL.createObjectURL(new Blob([r.bode_svg], { type: "image/svg+xml" }));
+      box.append(img);
+    }
+    say($("compare-analysis-message"), r.bode_error ? `Bode: ${r.bode_error}` : "", Boolean(r.bode_error));
+  } catch (err) { say($("compare-analysis-message"), err.message, true); }
+});
+
 // ---- models ----
 
 async function loadModels() {

@@ -62,6 +62,7 @@ pub fn routes(app: Shared) -> Router<Shared> {
         .route("/api/eval", post(eval))
         .route("/api/experiment/check", post(experiment_check))
         .route("/api/experiment", post(experiment))
+        .route("/api/analysis", post(analysis))
         .route("/api/study", post(study))
         .route("/api/reports", get(list_reports))
         .route("/api/reports/{name}", get(report))
@@ -928,7 +929,8 @@ impl sysid_study::StudyProgress for StudyWatch<'_> {
         self.job.push(json!({ "planned": jobs }));
     }
     fn stage(&self, number: usize, name: &str, jobs: usize) {
-        self.job.push(json!({ "stage": number, "name": name, "jobs": jobs }));
+        self.job
+            .push(json!({ "stage": number, "name": name, "jobs": jobs }));
     }
     fn message(&self, text: &str) {
         let mut said = self.said.lock().unwrap_or_else(|e| e.into_inner());
@@ -945,7 +947,13 @@ impl sysid_study::StudyProgress for StudyWatch<'_> {
 
 async fn study(State(app): State<Shared>, Json(r): Json<StudyRequest>) -> ApiResult<Json<Value>> {
     let out = app.workspace.path(Area::Reports, &r.name)?;
-    let mut argv: Vec<String> = vec!["gimbal-sysid".into(), "study".into(), "--out".into(), path_arg(out), "--quiet".into()];
+    let mut argv: Vec<String> = vec![
+        "gimbal-sysid".into(),
+        "study".into(),
+        "--out".into(),
+        path_arg(out),
+        "--quiet".into(),
+    ];
     if r.quick {
         argv.push("--quick".into());
     }
@@ -958,17 +966,24 @@ async fn study(State(app): State<Shared>, Json(r): Json<StudyRequest>) -> ApiRes
         return Err(ApiError::internal("not a study command"));
     };
     let name = r.name.clone();
-    let job = app.jobs.start("study", format!("study into {name}"), move |job| {
-        let watch = StudyWatch {
-            job,
-            done: Default::default(),
-            said: std::sync::Mutex::new(std::time::Instant::now()),
-        };
-        let (result, report) = crate::output::capture(|| {
-            crate::study::run_study(&args, &watch).map(|s| crate::study::print_study(&s))
+    let job = app
+        .jobs
+        .start("study", format!("study into {name}"), move |job| {
+            let watch = StudyWatch {
+                job,
+                done: Default::default(),
+                said: std::sync::Mutex::new(std::time::Instant::now()),
+            };
+            let (result, report) = crate::output::capture(|| {
+                crate::study::run_study(&args, &watch).map(|s| crate::study::print_study(&s))
+            });
+            (
+                result
+                    .map(|()| json!({ "report": name }))
+                    .map_err(|e| crate::message(&e)),
+                report,
+            )
         });
-        (result.map(|()| json!({ "report": name })).map_err(|e| crate::message(&e)), report)
-    });
     Ok(Json(json!({ "job": job.id })))
 }
 
@@ -977,7 +992,14 @@ async fn list_reports(State(app): State<Shared>) -> ApiResult<Json<Value>> {
         .workspace
         .list(Area::Reports)?
         .into_iter()
-        .filter(|(name, _, _)| app.workspace.root().join("reports").join(name).join("report.html").is_file())
+        .filter(|(name, _, _)| {
+            app.workspace
+                .root()
+                .join("reports")
+                .join(name)
+                .join("report.html")
+                .is_file()
+        })
         .map(|(name, _, modified)| json!({ "name": name, "modified": modified }))
         .collect();
     Ok(Json(Value::Array(reports)))
@@ -985,7 +1007,122 @@ async fn list_reports(State(app): State<Shared>) -> ApiResult<Json<Value>> {
 
 /// A study's self-contained report.html (its figures are inside it).
 async fn report(State(app): State<Shared>, Path(name): Path<String>) -> ApiResult<Response> {
-    let path = app.workspace.existing(Area::Reports, &name)?.join("report.html");
-    let html = std::fs::read(&path).map_err(|_| ApiError::not_found(format!("the study `{name}` has no report yet")))?;
+    let path = app
+        .workspace
+        .existing(Area::Reports, &name)?
+        .join("report.html");
+    let html = std::fs::read(&path)
+        .map_err(|_| ApiError::not_found(format!("the study `{name}` has no report yet")))?;
     Ok(([(header::CONTENT_TYPE, "text/html; charset=utf-8")], html).into_response())
+}
+
+// ---- analysis: Bode, residual tests, stability ----
+
+#[derive(Deserialize)]
+struct AnalysisRequest {
+    models: Vec<String>,
+    data: String,
+    #[serde(default)]
+    rest_start: bool,
+    /// Highest frequency of the Bode diagram (Hz).
+    max_freq: Option<f64>,
+}
+
+/// Runs `argv` as the command line would, its report captured; the report.
+fn run_captured(argv: &[String]) -> ApiResult<String> {
+    let command = parse_command(argv)?;
+    let (result, report) = crate::output::capture(|| match command {
+        crate::Command::Validate(a) => crate::validate::run(&a),
+        crate::Command::Plot(a) => crate::plot::run(&a),
+        _ => Err(anyhow::anyhow!("not a command the analysis runs")),
+    });
+    result.map_err(|e| ApiError::bad(crate::message(&e)))?;
+    Ok(report)
+}
+
+/// The Bode diagram of the data's estimate against every model (the figure `plot bode`
+/// draws, as SVG) and, per model, `validate`'s residual tests and stability verdict.
+async fn analysis(
+    State(app): State<Shared>,
+    Json(r): Json<AnalysisRequest>,
+) -> ApiResult<Json<Value>> {
+    let data = path_arg(app.workspace.existing(Area::Data, &r.data)?);
+    let models = r
+        .models
+        .iter()
+        .map(|m| {
+            Ok((
+                m.clone(),
+                path_arg(app.workspace.existing(Area::Models, m)?),
+            ))
+        })
+        .collect::<ApiResult<Vec<_>>>()?;
+    if models.is_empty() {
+        return Err(ApiError::bad("choose at least one model"));
+    }
+    tokio::task::spawn_blocking(move || -> ApiResult<Json<Value>> {
+        let rest: Vec<String> = r
+            .rest_start
+            .then(|| "--rest-start".to_string())
+            .into_iter()
+            .collect();
+        let mut validated = Vec::new();
+        for (name, path) in &models {
+            let mut argv: Vec<String> = [
+                "gimbal-sysid",
+                "validate",
+                "--json",
+                "--model",
+                path,
+                "--data",
+                &data,
+            ]
+            .map(String::from)
+            .to_vec();
+            argv.extend(rest.iter().cloned());
+            let report = run_captured(&argv);
+            validated.push(
+                match report
+                    .and_then(|t| serde_json::from_str::<Value>(&t).map_err(ApiError::internal))
+                {
+                    Ok(v) => json!({
+                        "model": name,
+                        "stability": v["stability"]["verdict"],
+                        "reasons": v["stability"]["reasons"],
+                        "whiteness_pass": v["whiteness_pass"],
+                        "independence_pass": v["independence_pass"],
+                        "residual_tests": v["residual_tests"],
+                    }),
+                    Err(e) => json!({ "model": name, "error": e.message }),
+                },
+            );
+        }
+        static FIGURES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let svg = std::env::temp_dir().join(format!(
+            "gimbal-sysid-bode-{}-{}.svg",
+            std::process::id(),
+            FIGURES.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+        ));
+        let mut argv: Vec<String> = ["gimbal-sysid", "plot", "bode", "--data", &data]
+            .map(String::from)
+            .to_vec();
+        for (_, path) in &models {
+            argv.extend(["--model".into(), path.clone()]);
+        }
+        argv.extend(rest.iter().cloned());
+        if let Some(f) = r.max_freq {
+            argv.extend(["--max-freq".into(), f.to_string()]);
+        }
+        argv.extend(["-o".into(), path_arg(svg.clone())]);
+        let bode = run_captured(&argv)
+            .and_then(|_| std::fs::read_to_string(&svg).map_err(ApiError::internal));
+        let _ = std::fs::remove_file(&svg);
+        Ok(Json(json!({
+            "validate": validated,
+            "bode_svg": bode.as_ref().ok(),
+            "bode_error": bode.err().map(|e| e.message),
+        })))
+    })
+    .await
+    .map_err(ApiError::internal)?
 }

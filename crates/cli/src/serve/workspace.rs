@@ -104,7 +104,11 @@ impl Workspace {
             let name = entry.file_name().to_string_lossy().into_owned();
             let Ok(meta) = entry.metadata() else { continue };
             // Temporary files of an atomic write in progress, and anything not ours, hidden.
-            let kind_ok = if area == Area::Reports { meta.is_dir() } else { meta.is_file() };
+            let kind_ok = if area == Area::Reports {
+                meta.is_dir()
+            } else {
+                meta.is_file()
+            };
             if !kind_ok || self.path(area, &name).is_err() {
                 continue;
             }
