@@ -35,10 +35,6 @@ def main():
     cli("signal", "design", "--plant", "twin", "--max-angle", "50%", "--band", "0.25:50",
         "--duration", "40", "-o", "long_u.csv", cwd=work)
     cli("plant", "simulate", "--input", "long_u.csv", "-o", "long.csv", cwd=work)
-    # An 8 s record designed to keep the twin within half its stop angle, in the workspace.
-    (work / "ws" / "data").mkdir(parents=True)
-    cli("signal", "design", "--plant", "twin", "--max-angle", "50%", "--band", "0.25:50",
-        "--duration", "8", "-o", "ws/data/designed.csv", cwd=work)
     server = subprocess.Popen([str(BINARY), "serve", "--listen", "127.0.0.1:0", "--port-file", "port.txt",
                                "--workspace", "ws"], cwd=work, stderr=subprocess.DEVNULL)
     try:
@@ -76,6 +72,13 @@ def run(base, work):
         page.fill("#signal-name", "steps.csv")
         page.click("#signal-form button[type=submit]")
         expect(page.locator("#signal-message")).to_contain_text("saved steps.csv")
+        # signal design: 8 s in 0.25-50 Hz within half the stop angle, predicted on the twin.
+        page.select_option("#signal-kind", "design")
+        expect(page.locator("[data-flag='--max-angle']")).to_have_value("50%")
+        page.fill("#signal-name", "designed.csv")
+        page.click("#signal-form button[type=submit]")
+        expect(page.locator("#signal-message")).to_contain_text("saved designed.csv", timeout=30000)
+        expect(page.locator("#signal-message")).to_contain_text("% of the stop angle")
         page.screenshot(path=str(SHOTS / "signals.png"), full_page=True)
 
         # Experiment: the signal on the virtual gimbal in real time, the record streaming in,

@@ -58,8 +58,10 @@ async function loadSignals() {
     kinds = (await api("/api/signals")).kinds;
     const select = $("signal-kind");
     for (const k of kinds) select.append(option(k.kind));
+    select.append(option("design", "design: fit the gimbal's envelope"));
     select.value = "multisine";
     select.addEventListener("change", () => { renderSignalParams(); preview(); });
+    designForm = (await api("/api/signals/design/form")).flags;
     for (const id of ["signal-fs", "signal-seed"]) $(id).addEventListener("input", schedulePreview);
     $("signal-form").addEventListener("submit", saveSignal);
     renderSignalParams();
@@ -67,10 +69,70 @@ async function loadSignals() {
   preview();
 }
 
+let designForm = [];
+
+/// Inputs for command-line flags (as `/api/.../form` describes them) into `box`.
+function renderFlags(box, flags) {
+  for (const f of flags) {
+    const label = document.createElement("label");
+    label.title = f.help;
+    let input;
+    if (f.switch) {
+      label.className = "check";
+      input = document.createElement("input"); input.type = "checkbox";
+      label.append(input, ` ${f.flag.slice(2)}`);
+    } else {
+      label.append(`${f.flag.slice(2)} `);
+      if (f.choices.length) {
+        input = document.createElement("select");
+        if (!f.default) input.append(option("", "(default)"));
+        for (const c of f.choices) input.append(option(c));
+        input.value = f.default;
+      } else {
+        input = document.createElement("input");
+        input.placeholder = f.default || f.value_name || "";
+      }
+      label.append(input);
+    }
+    input.dataset.flag = f.flag;
+    input.dataset.default = f.default;
+    box.append(label);
+  }
+}
+
+/// The flags set in the inputs under `box`, as an argument list.
+function flagArgs(box) {
+  const args = [];
+  for (const input of box.querySelectorAll("[data-flag]")) {
+    if (input.type === "checkbox") { if (input.checked) args.push(input.dataset.flag); continue; }
+    if (input.value !== "" && input.value !== input.dataset.default) args.push(input.dataset.flag, input.value);
+  }
+  return args;
+}
+
+async function renderDesign(box) {
+  renderFlags(box, designForm);
+  const label = document.createElement("label");
+  label.append("model (instead of the plant) ");
+  const select = document.createElement("select");
+  select.id = "design-model";
+  select.append(option("", "none: the plant"));
+  for (const m of await api("/api/models")) select.append(option(m.name));
+  label.append(select);
+  box.append(label);
+  box.querySelector("[data-flag='--max-angle']").value = "50%";
+  box.querySelector("[data-flag='--band']").value = "0.25:50";
+  box.querySelector("[data-flag='--duration']").value = "8";
+}
+
 function renderSignalParams() {
-  const kind = kinds.find((k) => k.kind === $("signal-kind").value);
   const box = $("signal-params");
   box.innerHTML = "";
+  const designing = $("signal-kind").value === "design";
+  $("signal-fs").parentElement.hidden = designing;
+  $("signal-seed").parentElement.hidden = designing;
+  if (designing) { renderDesign(box); return; }
+  const kind = kinds.find((k) => k.kind === $("signal-kind").value);
   for (const p of kind.parameters) {
     const label = document.createElement("label");
     label.textContent = `${p.flag.slice(2)} `;
@@ -111,6 +173,7 @@ let previewTimer;
 function schedulePreview() { clearTimeout(previewTimer); previewTimer = setTimeout(preview, 200); }
 
 async function preview() {
+  if ($("signal-kind").value === "design") { say($("signal-message"), "design simulates the plant: press the button"); return; }
   try {
     const r = await api("/api/signals/preview", { method: "POST", json: signalRequest() });
     say($("signal-message"), `${r.samples} samples, ${(r.samples / r.fs).toFixed(3)} s`);
@@ -120,8 +183,25 @@ async function preview() {
   } catch (e) { say($("signal-message"), e.message, true); }
 }
 
+/// Designs, saves, then plots the designed signal and says what the design predicts.
+async function designSignal() {
+  const name = $("signal-name").value;
+  const model = $("design-model").value || undefined;
+  say($("signal-message"), "designing...");
+  try {
+    const r = await api("/api/signals/design", { method: "POST", json: { args: flagArgs($("signal-params")), model, name } });
+    const d = r.design, stop = r.stop_angle;
+    say($("signal-message"), `saved ${name}: ${r.samples} samples; predicted peak |angle| ${d.peak_angle.toFixed(4)} rad${stop ? ` (${(100 * d.peak_angle / stop).toFixed(0)} % of the stop angle)` : ""}, set by the ${d.bound} limit; band power ${d.band_power.toExponential(3)} V², peak ${d.peak_u.toFixed(3)} V`);
+    const f = await api(`/api/files/${name}/data?outputs=1`);
+    const u = f.inputs[0];
+    linePlot($("signal-time"), times(f.samples, f.fs), [{ label: "u (V)", y: u.data }], { xlabel: "t (s)", ylabel: "u (V)" });
+    linePlot($("signal-spectrum"), u.spectrum.freq_hz, [{ label: "|U| (V)", y: u.spectrum.amplitude }], { xlabel: "f (Hz)", ylabel: "amplitude (V)", logx: true, logy: true });
+  } catch (err) { say($("signal-message"), err.message, true); }
+}
+
 async function saveSignal(e) {
   e.preventDefault();
+  if ($("signal-kind").value === "design") { designSignal(); return; }
   try {
     const r = await api("/api/signals/save", { method: "POST", json: { ...signalRequest(), name: $("signal-name").value } });
     say($("signal-message"), `saved ${r.name}: ${r.samples} samples`);
@@ -196,51 +276,20 @@ async function loadTrain() {
   }
   if (!trainForm) {
     trainForm = (await api("/api/train/form")).flags;
-    for (const f of trainForm) {
-      const label = document.createElement("label");
-      label.title = f.help;
-      let input;
-      if (f.switch) {
-        label.className = "check";
-        input = document.createElement("input"); input.type = "checkbox";
-        label.append(input, ` ${f.flag.slice(2)}`);
-      } else {
-        label.append(`${f.flag.slice(2)} `);
-        if (f.choices.length) {
-          input = document.createElement("select");
-          if (!f.default) input.append(option("", "(default)"));
-          for (const c of f.choices) input.append(option(c));
-          input.value = f.default;
-        } else {
-          input = document.createElement("input");
-          input.placeholder = f.default || f.value_name || "";
-        }
-        label.append(input);
-      }
-      input.dataset.flag = f.flag;
-      input.dataset.default = f.default;
-      (MAIN_FLAGS.includes(f.flag) ? $("train-flags") : $("train-more")).append(label);
-    }
+    renderFlags($("train-flags"), trainForm.filter((f) => MAIN_FLAGS.includes(f.flag)));
+    renderFlags($("train-more"), trainForm.filter((f) => !MAIN_FLAGS.includes(f.flag)));
     $("train-form").addEventListener("submit", startTraining);
   }
   for (const j of await api("/api/jobs")) if (j.kind === "train" && !jobViews.has(j.id)) watchJob(j);
 }
 
-function trainArgs() {
-  const args = [];
-  for (const input of $("train-form").querySelectorAll("[data-flag]")) {
-    if (input.type === "checkbox") { if (input.checked) args.push(input.dataset.flag); continue; }
-    if (input.value !== "" && input.value !== input.dataset.default) args.push(input.dataset.flag, input.value);
-  }
-  return args;
-}
 
 async function startTraining(e) {
   e.preventDefault();
   const data = [...$("train-data").selectedOptions].map((o) => o.value);
   const validation = $("train-validation").value.trim() || undefined;
   try {
-    const r = await api("/api/train", { method: "POST", json: { data, validation, model: $("train-model").value, args: trainArgs() } });
+    const r = await api("/api/train", { method: "POST", json: { data, validation, model: $("train-model").value, args: flagArgs($("train-form")) } });
     say($("train-message"), `job ${r.job} started`);
     watchJob(await api(`/api/jobs/${r.job}`));
   } catch (err) { say($("train-message"), err.message, true); }

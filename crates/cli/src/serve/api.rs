@@ -51,6 +51,8 @@ pub fn routes(app: Shared) -> Router<Shared> {
         )
         .route("/api/files/{name}/data", get(file_data))
         .route("/api/train/form", get(train_form))
+        .route("/api/signals/design/form", get(design_form))
+        .route("/api/signals/design", post(signal_design))
         .route("/api/train", post(train))
         .route("/api/jobs", get(list_jobs))
         .route("/api/jobs/{id}", get(job))
@@ -365,31 +367,21 @@ async fn file_data(
 
 // ---- training ----
 
-/// Flags the page may not give: the server names the files itself, from the workspace.
-const PATH_FLAGS: [&str; 6] = [
-    "--data",
-    "--validation",
-    "--from",
-    "--output",
-    "-o",
-    "--physics",
-];
+/// Train flags the page may not give: the server names the files itself, from the
+/// workspace.
+const TRAIN_PATH_FLAGS: [&str; 5] = ["--data", "--validation", "--from", "--output", "--physics"];
 
-/// The `train` flags with their help, defaults and choices, as `train --help` lists them
-/// (less those that name files): the page's form is made from the command's own
-/// description, so the two cannot drift.
-async fn train_form() -> Json<Value> {
-    let command = crate::Cli::command();
-    let train = command
-        .find_subcommand("train")
-        .expect("the train command exists");
-    let flags: Vec<Value> = train
+/// The flags of `command` with their help, defaults and choices, as its `--help` lists
+/// them, less `skip` (the ones that name files, which the server names itself): the page's
+/// forms are made from the commands' own descriptions, so the two cannot drift.
+fn form_of(command: &clap::Command, skip: &[&str]) -> Json<Value> {
+    let flags: Vec<Value> = command
         .get_arguments()
-        .filter(|a| a.get_long().is_some_and(|l| !PATH_FLAGS.contains(&format!("--{l}").as_str())))
-        .filter(|a| !matches!(a.get_long(), Some("help" | "quiet" | "inputs" | "outputs" | "time" | "fs" | "range" | "sheet")))
-        .map(|a| {
+        .filter_map(|a| a.get_long().map(|l| (a, format!("--{l}"))))
+        .filter(|(_, flag)| flag != "--help" && !skip.contains(&flag.as_str()))
+        .map(|(a, flag)| {
             json!({
-                "flag": format!("--{}", a.get_long().unwrap_or_default()),
+                "flag": flag,
                 "help": a.get_help().map(|h| h.to_string()).unwrap_or_default(),
                 "default": a.get_default_values().iter().map(|v| v.to_string_lossy().into_owned()).collect::<Vec<_>>().join(","),
                 "choices": a.get_possible_values().iter().map(|v| v.get_name().to_string()).collect::<Vec<_>>(),
@@ -399,6 +391,102 @@ async fn train_form() -> Json<Value> {
         })
         .collect();
     Json(json!({ "flags": flags }))
+}
+
+/// Flags the train form leaves out: files, and the data options of a single file.
+const TRAIN_SKIP: [&str; 13] = [
+    "--data",
+    "--validation",
+    "--from",
+    "--output",
+    "--physics",
+    "--quiet",
+    "--inputs",
+    "--outputs",
+    "--time",
+    "--fs",
+    "--range",
+    "--sheet",
+    "--init",
+];
+
+/// Flags the design form leaves out: the files and the output format.
+const DESIGN_SKIP: [&str; 3] = ["--output", "--model", "--json"];
+
+async fn train_form() -> Json<Value> {
+    let command = crate::Cli::command();
+    form_of(
+        command
+            .find_subcommand("train")
+            .expect("the train command exists"),
+        &TRAIN_SKIP,
+    )
+}
+
+async fn design_form() -> Json<Value> {
+    let command = crate::Cli::command();
+    let design = command
+        .find_subcommand("signal")
+        .and_then(|s| s.find_subcommand("design"))
+        .expect("the signal design command exists");
+    form_of(design, &DESIGN_SKIP)
+}
+
+#[derive(Deserialize)]
+struct DesignRequest {
+    /// `signal design`'s flags, as the command line takes them.
+    #[serde(default)]
+    args: Vec<String>,
+    /// A rate model of the workspace to predict the angle on, instead of a plant.
+    model: Option<String>,
+    /// The data file to write.
+    name: String,
+}
+
+/// `signal design` into the workspace; its summary (peak angle, band power, bound).
+async fn signal_design(
+    State(app): State<Shared>,
+    Json(r): Json<DesignRequest>,
+) -> ApiResult<Json<Value>> {
+    refuse_path_flags(&r.args, &DESIGN_SKIP)?;
+    let output = app.workspace.path(Area::Data, &r.name)?;
+    let mut argv: Vec<String> = vec!["gimbal-sysid".into(), "signal".into(), "design".into()];
+    argv.extend(r.args.iter().cloned());
+    if let Some(m) = &r.model {
+        argv.extend([
+            "--model".into(),
+            path_arg(app.workspace.existing(Area::Models, m)?),
+        ]);
+    }
+    argv.extend(["--json".into(), "-o".into(), path_arg(output)]);
+    let command = parse_command(&argv)?;
+    tokio::task::spawn_blocking(move || {
+        let (result, report) = crate::output::capture(|| match command {
+            crate::Command::Signal(s) => crate::signal::run(&s),
+            _ => Err(anyhow::anyhow!("not a signal command")),
+        });
+        result.map_err(|e| ApiError::bad(crate::message(&e)))?;
+        serde_json::from_str::<Value>(&report)
+            .map(Json)
+            .map_err(ApiError::internal)
+    })
+    .await
+    .map_err(ApiError::internal)?
+}
+
+/// Refuses flags in `args` that the server sets itself.
+fn refuse_path_flags(args: &[String], flags: &[&str]) -> ApiResult<()> {
+    match args.iter().find(|a| {
+        flags
+            .iter()
+            .chain(&["-o"])
+            .any(|f| *a == f || a.starts_with(&format!("{f}=")))
+    }) {
+        Some(flag) => Err(ApiError::bad(format!(
+            "{flag}: the workbench names the files itself; choose them in the form"
+        ))),
+        None => Ok(()),
+    }
 }
 
 #[derive(Deserialize)]
@@ -418,15 +506,7 @@ struct TrainRequest {
 
 /// Starts a training job: `train` with the page's flags, the files named by the server.
 async fn train(State(app): State<Shared>, Json(r): Json<TrainRequest>) -> ApiResult<Json<Value>> {
-    if let Some(flag) = r.args.iter().find(|a| {
-        PATH_FLAGS
-            .iter()
-            .any(|f| *a == f || a.starts_with(&format!("{f}=")))
-    }) {
-        return Err(ApiError::bad(format!(
-            "{flag}: the workbench names the files itself; choose them in the form"
-        )));
-    }
+    refuse_path_flags(&r.args, &TRAIN_PATH_FLAGS)?;
     if r.data.is_empty() {
         return Err(ApiError::bad("choose at least one data file to train on"));
     }
