@@ -18,7 +18,7 @@ from pathlib import Path
 from playwright.sync_api import expect, sync_playwright
 
 ROOT = Path(__file__).resolve().parents[2]
-BINARY = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "target/release/gimbal-sysid"
+BINARY = (Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "target/release/gimbal-sysid").resolve()
 SHOTS = Path(sys.argv[2]) if len(sys.argv) > 2 else ROOT / "target/workbench-screenshots"
 CHROMIUM = os.environ.get("CHROMIUM", "/usr/bin/chromium")
 
