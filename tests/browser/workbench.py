@@ -137,6 +137,16 @@ def run(base, work):
         expect(page.locator("#data-message")).to_contain_text("line 3")
         page.locator("#data-files tr", has_text="sine5.csv").locator("button", has_text="view").click()
         expect(page.locator("#data-notes")).to_contain_text("3500 samples")
+        # Channels and a range, with the command line's checks and messages.
+        page.fill("#data-range", "100:1100")
+        page.click("#data-channels button[type=submit]")
+        expect(page.locator("#data-notes")).to_contain_text("1000 samples")
+        page.fill("#data-outputs", "nope")
+        page.click("#data-channels button[type=submit]")
+        expect(page.locator("#data-notes")).to_contain_text("no column named `nope`")
+        page.fill("#data-outputs", "y_true")
+        page.click("#data-channels button[type=submit]")
+        expect(page.locator("#data-notes")).to_contain_text("1000 samples")
         page.screenshot(path=str(SHOTS / "data.png"), full_page=True)
 
         # Train: a NARX-SP, then a hybrid; the curve moves while they run.

@@ -237,8 +237,15 @@ async function loadData() {
 }
 
 async function viewData(name) {
+  if ($("data-name").textContent !== name) for (const id of ["data-inputs", "data-outputs", "data-fs", "data-range"]) $(id).value = "";
+  $("data-name").textContent = name;
+  $("data-channels").hidden = false;
+  const query = new URLSearchParams();
+  for (const [key, id] of [["inputs", "data-inputs"], ["outputs", "data-outputs"], ["fs", "data-fs"], ["range", "data-range"]]) {
+    if ($(id).value.trim()) query.set(key, $(id).value.trim());
+  }
   try {
-    const d = await api(`/api/files/${name}/data`);
+    const d = await api(`/api/files/${name}/data?${query}`);
     say($("data-notes"), `${name}: ${d.samples} samples at ${d.fs} Hz. ${d.notes.join(" ")}`);
     const t = times(d.samples, d.fs);
     const channels = [...d.inputs, ...d.outputs];
@@ -247,6 +254,8 @@ async function viewData(name) {
     linePlot($("data-spectrum"), channels[0].spectrum.freq_hz, channels.map((c) => ({ label: `|${label(c)}|`, y: c.spectrum.amplitude })), { xlabel: "f (Hz)", ylabel: "amplitude", logx: true, logy: true });
   } catch (e) { say($("data-notes"), e.message, true); }
 }
+
+$("data-channels").addEventListener("submit", (e) => { e.preventDefault(); viewData($("data-name").textContent); });
 
 $("data-upload").addEventListener("change", async (e) => {
   const file = e.target.files[0];

@@ -81,6 +81,21 @@ impl DataArgs {
     }
 
     fn load_part(&self, path: &Path, range: Option<&str>, flag: &str) -> Result<Record> {
+        let (record, notes) = self.read_part(path, range, flag)?;
+        for note in &notes {
+            eprintln!("note: {}: {note}", path.display());
+        }
+        Ok(record)
+    }
+
+    /// `path` read with these column flags and `range` (given by `flag`), and the choices
+    /// made without being asked (default columns, an assumed rate).
+    pub fn read_part(
+        &self,
+        path: &Path,
+        range: Option<&str>,
+        flag: &str,
+    ) -> Result<(Record, Vec<String>)> {
         let loaded = read_dataset(path, &self.options())?;
         if let Some(ch) = loaded
             .dataset
@@ -94,9 +109,6 @@ impl DataArgs {
                 ch.name
             );
         }
-        for note in &loaded.notes {
-            eprintln!("note: {}: {note}", path.display());
-        }
         let dataset = match range {
             None => loaded.dataset,
             Some(text) => {
@@ -105,10 +117,13 @@ impl DataArgs {
                 loaded.dataset.slice(r)?
             }
         };
-        Ok(Record {
-            path: path.to_path_buf(),
-            dataset,
-        })
+        Ok((
+            Record {
+                path: path.to_path_buf(),
+                dataset,
+            },
+            loaded.notes,
+        ))
     }
 }
 

@@ -124,6 +124,12 @@ pub(crate) fn message(e: &anyhow::Error) -> String {
 /// user gave (`--goal -1: invalid setting `goal`: ...`), so the message points at what to
 /// change. Left as it is when the message already names the flag.
 fn with_flag(e: anyhow::Error) -> anyhow::Error {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    with_flag_of(e, &args)
+}
+
+/// [`with_flag`] for the command line `args` (without the program's name).
+pub(crate) fn with_flag_of(e: anyhow::Error, args: &[String]) -> anyhow::Error {
     let setting = e.chain().find_map(|c| match c.downcast_ref() {
         Some(sysid_core::CoreError::InvalidSetting { field, .. }) => Some(field.clone()),
         _ => None,
@@ -135,10 +141,9 @@ fn with_flag(e: anyhow::Error) -> anyhow::Error {
     if message(&e).starts_with(&flag) {
         return e;
     }
-    let args: Vec<String> = std::env::args().skip(1).collect();
     // The subcommand run: follow the arguments that name one.
     let mut command = Cli::command();
-    for a in &args {
+    for a in args {
         match command.find_subcommand(a) {
             Some(sub) => command = sub.clone(),
             None => break,

@@ -468,3 +468,179 @@ fn two_training_jobs_finish_one_is_cancelled_and_the_model_loads_in_the_cli() {
     assert_eq!(memory["jobs"], 4);
     assert!(memory["rss_kb"].as_u64().unwrap() > 0, "{memory}");
 }
+
+/// The column `name` of a CSV file, as text.
+fn csv_column(path: &Path, name: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let at = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|h| h == name)
+        .unwrap();
+    lines
+        .map(|l| l.split(',').nth(at).unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn designs_experiments_analyses_and_the_study_through_the_api() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    with_sets(dir);
+    let s = Server::start(dir, &[]);
+    // signal design, its form from the command's flags.
+    let form = s.get_json("/api/signals/design/form");
+    let flags: Vec<&str> = form["flags"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["flag"].as_str().unwrap())
+        .collect();
+    assert!(
+        flags.contains(&"--max-angle") && !flags.contains(&"--output"),
+        "{flags:?}"
+    );
+    let design_args = json!([
+        "--max-angle",
+        "50%",
+        "--band",
+        "0.5:50",
+        "--duration",
+        "2",
+        "--u-max",
+        "10"
+    ]);
+    let (status, r) = s.json(
+        "POST",
+        "/api/signals/design",
+        &json!({ "args": design_args, "name": "d.csv" }),
+    );
+    assert_eq!(status, 200, "{r}");
+    let peak = r["design"]["peak_angle"].as_f64().unwrap();
+    assert!(peak <= 0.05 && peak > 0.049, "{r}");
+    for (args, name, words) in [
+        (json!(["-o", "/tmp/x.csv"]), "x.csv", "-o"),
+        (json!(["--model", "/etc/passwd"]), "x.csv", "--model"),
+        (design_args.clone(), "../x.csv", "not a file name"),
+        (
+            json!(["--band", "5:1", "--max-angle", "0.01", "--duration", "2"]),
+            "x.csv",
+            "--band",
+        ),
+    ] {
+        let (status, r) = s.json(
+            "POST",
+            "/api/signals/design",
+            &json!({ "args": args, "name": name }),
+        );
+        assert!(
+            status == 400 && r["error"].as_str().unwrap().contains(words),
+            "{words}: {r}"
+        );
+    }
+    // The safety check, then the experiment on the virtual gimbal: the record is the
+    // simulation, bit for bit.
+    let request = json!({ "input": "d.csv", "device": "virtual", "pace": "fast", "guard_plant": "twin", "output": "run.csv" });
+    let (status, check) = s.json("POST", "/api/experiment/check", &request);
+    assert_eq!(status, 200, "{check}");
+    assert_eq!(check["guard"]["peak_angle"].as_f64(), Some(peak));
+    let (status, r) = s.json("POST", "/api/experiment", &request);
+    assert_eq!(status, 200, "{r}");
+    let job = s.finished(r["job"].as_u64().unwrap());
+    assert_eq!(job["status"]["state"], "done", "{job}");
+    assert!(job["events"].as_u64().unwrap() > 0);
+    ok(
+        dir,
+        &[
+            "plant",
+            "simulate",
+            "--input",
+            "ws/data/d.csv",
+            "--seed",
+            "1",
+            "-o",
+            "sim.csv",
+        ],
+    );
+    assert_eq!(
+        csv_column(&dir.join("ws/data/run.csv"), "y"),
+        csv_column(&dir.join("sim.csv"), "y")
+    );
+    // In real time, aborted: the device ramps down, only a partial record is left.
+    let (status, r) = s.json(
+        "POST",
+        "/api/experiment",
+        &json!({ "input": "sine35.csv", "device": "virtual", "pace": "realtime", "output": "stopped.csv" }),
+    );
+    assert_eq!(status, 200, "{r}");
+    let id = r["job"].as_u64().unwrap();
+    let started = Instant::now();
+    while s.get_json(&format!("/api/jobs/{id}"))["events"].as_u64() < Some(2) {
+        assert!(started.elapsed() < Duration::from_secs(30));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    s.raw("POST", &format!("/api/jobs/{id}/cancel"), &[], b"");
+    let job = s.finished(id);
+    let message = job["status"]["message"].as_str().unwrap_or_default();
+    assert!(
+        message.contains("HOST_ABORT") && message.contains("stopped.partial.run1.csv"),
+        "{job}"
+    );
+    assert!(!dir.join("ws/data/stopped.csv").exists());
+    assert!(dir.join("ws/data/stopped.partial.run1.csv").exists());
+    // A record in part, with the command line's data checks.
+    let part = s.get_json("/api/files/sine5.csv/data?range=100:600&outputs=y_true");
+    assert_eq!(
+        (
+            part["samples"].as_u64(),
+            part["outputs"][0]["name"].as_str()
+        ),
+        (Some(500), Some("y_true"))
+    );
+    let (status, e) = s.get("/api/files/sine5.csv/data?outputs=nope");
+    assert!(status == 400 && e.contains("no column named `nope`"), "{e}");
+    // Bode, residual tests and stability of a model trained here.
+    let (_, r) = s.json(
+        "POST",
+        "/api/train",
+        &json!({ "data": ["random.csv"], "model": "m.json", "args": ["--epochs", "10"] }),
+    );
+    assert_eq!(
+        s.finished(r["job"].as_u64().unwrap())["status"]["state"],
+        "done"
+    );
+    let (status, a) = s.json(
+        "POST",
+        "/api/analysis",
+        &json!({ "models": ["m.json"], "data": "chirp.csv", "rest_start": true }),
+    );
+    assert_eq!(status, 200, "{a}");
+    assert!(
+        ["stable", "marginal", "unstable"]
+            .contains(&a["validate"][0]["stability"].as_str().unwrap()),
+        "{a}"
+    );
+    assert!(a["validate"][0]["whiteness_pass"].is_boolean(), "{a}");
+    assert!(a["bode_svg"].as_str().unwrap().contains("<svg"), "{a}");
+    // The quick study, its progress and its report.
+    let (status, r) = s.json(
+        "POST",
+        "/api/study",
+        &json!({ "name": "quick", "quick": true }),
+    );
+    assert_eq!(status, 200, "{r}");
+    let job = s.finished(r["job"].as_u64().unwrap());
+    assert_eq!(job["status"]["state"], "done", "{job}");
+    let events = s.get_json(&format!("/api/jobs/{}", job["id"]))["event_list"].clone();
+    assert!(
+        events.as_array().unwrap().iter().any(|e| e["stage"] == 4),
+        "{events}"
+    );
+    assert_eq!(s.get_json("/api/reports")[0]["name"], "quick");
+    let (status, html) = s.get("/api/reports/quick");
+    assert!(status == 200 && html.contains("Recommendation"));
+    assert_eq!(s.get("/api/reports/..%2F..").0, 400);
+    assert_eq!(s.get("/api/reports/none").0, 404);
+}

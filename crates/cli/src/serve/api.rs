@@ -23,7 +23,7 @@ use std::time::Duration;
 use sysid_core::optim::{Control, Progress};
 use sysid_core::signal::{parse_segments, FlagValue, SignalSpec, KINDS};
 use sysid_core::Mode;
-use sysid_io::{ColumnSel, ModelFile, ReadOptions};
+use sysid_io::{ModelFile, ReadOptions};
 
 type ApiResult<T> = Result<T, ApiError>;
 
@@ -312,22 +312,34 @@ struct Channels {
     inputs: Option<String>,
     /// Output columns, as `--outputs`.
     outputs: Option<String>,
-    /// Sample rate (Hz) for a file without a time column.
+    /// Sample rate (Hz) for a file without a time column, as `--fs`.
     fs: Option<f64>,
+    /// Samples START:END, as `--range`.
+    range: Option<String>,
 }
 
-fn read_options(c: &Channels) -> ReadOptions {
-    let sel = |s: &Option<String>| {
-        s.as_deref()
-            .filter(|s| !s.trim().is_empty())
-            .map(|s| s.split(',').map(|c| ColumnSel::parse(c.trim())).collect())
-            .unwrap_or_default()
-    };
-    ReadOptions {
-        inputs: sel(&c.inputs),
-        outputs: sel(&c.outputs),
-        fs: c.fs,
-        ..ReadOptions::default()
+impl Channels {
+    /// The command line's data flags for these choices.
+    fn data_args(&self, path: std::path::PathBuf) -> crate::data_args::DataArgs {
+        let list = |s: &Option<String>| -> Vec<String> {
+            s.as_deref()
+                .map(|s| {
+                    s.split(',')
+                        .map(|c| c.trim().to_string())
+                        .filter(|c| !c.is_empty())
+                        .collect()
+                })
+                .unwrap_or_default()
+        };
+        crate::data_args::DataArgs {
+            data: vec![path],
+            inputs: list(&self.inputs),
+            outputs: list(&self.outputs),
+            time: None,
+            fs: self.fs,
+            range: self.range.clone().filter(|r| !r.trim().is_empty()),
+            sheet: None,
+        }
     }
 }
 
@@ -349,19 +361,20 @@ async fn file_data(
     Query(c): Query<Channels>,
 ) -> ApiResult<Json<Value>> {
     let path = app.workspace.existing(Area::Data, &name)?;
-    let loaded =
-        tokio::task::spawn_blocking(move || sysid_io::read_dataset(&path, &read_options(&c)))
-            .await
-            .map_err(ApiError::internal)?
-            .map_err(|e| ApiError::bad(e.to_string()))?;
-    let ds = &loaded.dataset;
+    let (record, notes) = tokio::task::spawn_blocking(move || {
+        let args = c.data_args(path.clone());
+        args.read_part(&path, args.range.as_deref(), "range")
+    })
+    .await
+    .map_err(ApiError::internal)??;
+    let ds = &record.dataset;
     Ok(Json(json!({
         "name": name,
         "fs": ds.fs(),
         "samples": ds.len(),
         "inputs": ds.inputs().iter().map(|c| channel_json(c, ds.fs())).collect::<Vec<_>>(),
         "outputs": ds.outputs().iter().map(|c| channel_json(c, ds.fs())).collect::<Vec<_>>(),
-        "notes": loaded.notes,
+        "notes": notes,
     })))
 }
 
@@ -465,7 +478,7 @@ async fn signal_design(
             crate::Command::Signal(s) => crate::signal::run(&s),
             _ => Err(anyhow::anyhow!("not a signal command")),
         });
-        result.map_err(|e| ApiError::bad(crate::message(&e)))?;
+        result.map_err(|e| ApiError::bad(said(e, &argv)))?;
         serde_json::from_str::<Value>(&report)
             .map(Json)
             .map_err(ApiError::internal)
@@ -548,7 +561,7 @@ async fn train(State(app): State<Shared>, Json(r): Json<TrainRequest>) -> ApiRes
             crate::output::capture(|| crate::train::run_watched(&args, &mut watch));
         let result = result
             .map(|()| json!({ "model": model }))
-            .map_err(|e| crate::message(&e));
+            .map_err(|e| said(e, &argv));
         (result, report)
     });
     Ok(Json(json!({ "job": job.id })))
@@ -885,6 +898,11 @@ async fn experiment_check(
     .map_err(ApiError::internal)?
 }
 
+/// A command's failure as the command line words it, with the flag of a refused setting.
+fn said(e: anyhow::Error, argv: &[String]) -> String {
+    crate::message(&crate::with_flag_of(e, argv.get(1..).unwrap_or_default()))
+}
+
 /// Parses `argv` as the command line would; its command.
 fn parse_command(argv: &[String]) -> ApiResult<crate::Command> {
     <crate::Cli as clap::Parser>::try_parse_from(argv)
@@ -977,7 +995,7 @@ async fn experiment(
         });
         let result = result
             .map(|()| json!({ "record": output_name, "device": device }))
-            .map_err(|e| crate::message(&e));
+            .map_err(|e| said(e, &argv));
         (result, report)
     });
     Ok(Json(json!({ "job": job.id })))
@@ -1060,7 +1078,7 @@ async fn study(State(app): State<Shared>, Json(r): Json<StudyRequest>) -> ApiRes
             (
                 result
                     .map(|()| json!({ "report": name }))
-                    .map_err(|e| crate::message(&e)),
+                    .map_err(|e| said(e, &argv)),
                 report,
             )
         });
@@ -1116,7 +1134,7 @@ fn run_captured(argv: &[String]) -> ApiResult<String> {
         crate::Command::Plot(a) => crate::plot::run(&a),
         _ => Err(anyhow::anyhow!("not a command the analysis runs")),
     });
-    result.map_err(|e| ApiError::bad(crate::message(&e)))?;
+    result.map_err(|e| ApiError::bad(said(e, argv)))?;
     Ok(report)
 }
 
