@@ -172,7 +172,7 @@ def run(base, work):
         d1 = int(card.get_attribute("data-draws"))
         figures["curve_updates_per_s"] = (d1 - d0) / 2.0
         card.locator("button", has_text="cancel").click()
-        expect(card.locator(".state")).to_contain_text("done", timeout=30000)
+        expect(card.locator(".state")).to_contain_text("cancelled", timeout=30000)
         expect(card.locator(".report")).to_contain_text("cancelled")
 
         train("sp.json", "narx-sp", {"--hidden": "2", "--epochs": "100", "--trials": "2"})
@@ -188,8 +188,9 @@ def run(base, work):
         page.select_option("#compare-models", ["sp.json", "hybrid.json"])
         page.select_option("#compare-data", "long.csv")
         page.click("#compare-form button[type=submit]")
-        expect(page.locator("#compare-message")).to_contain_text("100000 samples", timeout=60000)
-        expect(page.locator("#compare-metrics tr")).to_have_count(3)
+        expect(page.locator("#compare-message")).to_contain_text("100000 samples", timeout=120000)
+        # Both claims per model: one-step and free-run.
+        expect(page.locator("#compare-metrics tr")).to_have_count(5)
         figures["zoom_pan_ms_per_step"] = page.evaluate("""async () => {
             const over = document.querySelector('#compare-plot .u-over');
             const r = over.getBoundingClientRect();

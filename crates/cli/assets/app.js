@@ -331,7 +331,8 @@ function watchJob(job) {
     cancel.remove();
     const s = j.status;
     drawCurve(view);
-    say(card.querySelector(".state"), s.state === "done" ? `done: ${s.result.model}` : `failed: ${s.message}`, s.state !== "done");
+    const done = j.cancel_requested ? `cancelled: the model as trained so far is in ${s.result?.model}` : `done: ${s.result?.model}`;
+    say(card.querySelector(".state"), s.state === "done" ? done : `failed: ${s.message}`, s.state !== "done");
     card.querySelector(".report").textContent = j.report;
     card.dataset.state = s.state;
     loaders.models && refreshModelLists();
@@ -343,12 +344,13 @@ function watchJob(job) {
 function drawCurve(view) {
   const ev = view.events;
   if (!ev.length) return;
-  const trials = ev[0].trials;
+  // A line per trial and phase (a free-run training starts with a one-step phase).
   const x = ev.map((_, i) => i);
-  const series = [];
-  for (let t = 0; t < trials; t++) {
-    series.push({ label: `trial ${t + 1} MSE`, y: ev.map((e) => (e.trial === t ? e.mse : null)) });
-  }
+  const keys = [...new Set(ev.map((e) => `${e.trial}\u0000${e.phase}`))];
+  const series = keys.map((key) => {
+    const [trial, phase] = key.split("\u0000");
+    return { label: `trial ${Number(trial) + 1}, ${phase}`, y: ev.map((e) => (`${e.trial}\u0000${e.phase}` === key ? e.mse : null)) };
+  });
   const last = ev[ev.length - 1];
   if (!view.ended) say(view.card.querySelector(".state"), `running: trial ${last.trial + 1}/${last.trials}, ${last.phase}, epoch ${last.epoch}/${last.epochs}, MSE ${last.mse?.toExponential(3)}`);
   if (!view.plot || view.drawn !== series.length) {
@@ -492,10 +494,13 @@ $("compare-form").addEventListener("submit", async (e) => {
   const mode = $("compare-mode").value, rest_start = $("compare-rest").checked;
   say($("compare-message"), "evaluating...");
   try {
-    const results = await Promise.all(models.map((model) => api("/api/eval", { method: "POST", json: { model, data, mode, rest_start } })));
+    // The table has both claims, one-step and free-run; the overlay shows the mode chosen.
+    const modes = ["one-step", "free-run"];
+    const all = await Promise.all(models.flatMap((model) => modes.map((m) => api("/api/eval", { method: "POST", json: { model, data, mode: m, rest_start } }))));
+    const results = all.filter((r) => r.mode === mode);
     const table = $("compare-metrics");
     table.innerHTML = `<tr><th>model</th><th>mode</th><th>fit (%)</th><th>RMSE</th><th>R² (1-SSE/SST)</th><th>note</th></tr>`;
-    for (const r of results) {
+    for (const r of all) {
       const m = r.metrics && r.metrics[0];
       const row = table.insertRow();
       const num = (v, f) => (v == null ? "n/a" : f(v));
