@@ -13,7 +13,7 @@ pub fn line(text: std::fmt::Arguments) {
     text_of(format_args!("{text}\n"));
 }
 
-/// Writes text of a command's report, as [`line`] without the line end.
+/// Writes text of a command's report, as [`line()`] without the line end.
 pub fn text(text: std::fmt::Arguments) {
     text_of(text);
 }
