@@ -201,6 +201,17 @@ fn uploads_are_read_before_they_land_and_names_never_reach_the_file_system() {
         (up["samples"].as_u64(), up["fs"].as_f64()),
         (Some(3), Some(2500.0))
     );
+    // Excel and MATLAB files are read by their format.
+    ok(
+        d.path(),
+        &["signal", "chirp", "--duration", "0.2", "-o", "chirp.xlsx"],
+    );
+    let xlsx = std::fs::read(d.path().join("chirp.xlsx")).unwrap();
+    let (status, up) = s.raw("PUT", "/api/files/chirp.xlsx", &[], &xlsx);
+    assert_eq!(status, 200, "{up}");
+    assert!(up.contains("\"samples\":500"), "{up}");
+    let (status, e) = s.raw("PUT", "/api/files/fake.xlsx", &[], good.as_bytes());
+    assert!(status == 400 && e.contains("fake.xlsx"), "{e}");
     // Malformed: the reader's message with the line, and nothing stored.
     let (status, e) = s.raw(
         "PUT",
@@ -236,7 +247,7 @@ fn uploads_are_read_before_they_land_and_names_never_reach_the_file_system() {
         .iter()
         .map(|f| f["name"].as_str().unwrap().to_string())
         .collect();
-    assert_eq!(listed, ["run.csv"]);
+    assert_eq!(listed, ["chirp.xlsx", "run.csv"]);
     let (status, body) = s.get("/api/files/run.csv");
     assert_eq!((status, body.as_str()), (200, good));
     assert_eq!(s.raw("DELETE", "/api/files/run.csv", &[], b"").0, 200);

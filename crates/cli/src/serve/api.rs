@@ -279,8 +279,22 @@ async fn upload_data(
         let path = path.clone();
         tokio::task::spawn_blocking(move || {
             let file = std::path::Path::new(path.file_name().unwrap_or_default());
-            sysid_io::read_dataset_from(&body, file, &ReadOptions::default())
-                .map(|loaded| (loaded, body))
+            // A record (input and output), else an excitation: a column u alone.
+            let record = sysid_io::read_dataset_from(&body, file, &ReadOptions::default());
+            let loaded = record.or_else(|e: sysid_io::IoError| {
+                let u = sysid_io::ColumnSel::Name("u".into());
+                let input = ReadOptions {
+                    inputs: vec![u.clone()],
+                    outputs: vec![u],
+                    ..ReadOptions::default()
+                };
+                let mut loaded = sysid_io::read_dataset_from(&body, file, &input).map_err(|_| e)?;
+                loaded
+                    .notes
+                    .push("an input without an output: an excitation to play".into());
+                Ok::<_, sysid_io::IoError>(loaded)
+            });
+            loaded.map(|loaded| (loaded, body))
         })
         .await
         .map_err(ApiError::internal)?

@@ -116,6 +116,17 @@ fn fresh_token() -> String {
         .collect()
 }
 
+/// The token the server at `addr` asks for: the one given (16 characters at least), else
+/// none on loopback and a fresh one off it.
+fn token_for(addr: SocketAddr, given: Option<&str>) -> Result<Option<String>> {
+    Ok(match given {
+        Some(t) if t.len() < 16 => bail!("--token: at least 16 characters"),
+        Some(t) => Some(t.to_string()),
+        None if addr.ip().is_loopback() => None,
+        None => Some(fresh_token()),
+    })
+}
+
 pub fn run(a: &ServeArgs) -> Result<()> {
     let addr: SocketAddr = a.listen.parse().with_context(|| {
         format!(
@@ -133,13 +144,7 @@ pub fn run(a: &ServeArgs) -> Result<()> {
         "--max-upload-mb {}: must be between 1 and 100000",
         a.max_upload_mb
     );
-    let loopback = addr.ip().is_loopback();
-    let token = match (&a.token, loopback) {
-        (Some(t), _) if t.len() < 16 => bail!("--token: at least 16 characters"),
-        (Some(t), _) => Some(t.clone()),
-        (None, true) => None,
-        (None, false) => Some(fresh_token()),
-    };
+    let token = token_for(addr, a.token.as_deref())?;
     let workspace = workspace::Workspace::open(&a.workspace)
         .with_context(|| format!("--workspace {}", a.workspace.display()))?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -243,4 +248,27 @@ async fn guard(State(app): State<Shared>, request: Request, next: Next) -> Respo
         }
     }
     next.run(request).await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn off_loopback_a_token_is_required_and_made_when_not_given() {
+        let on = "127.0.0.1:8080".parse().unwrap();
+        let off = "0.0.0.0:8080".parse().unwrap();
+        assert_eq!(token_for(on, None).unwrap(), None);
+        let made = token_for(off, None).unwrap().unwrap();
+        assert_eq!(made.len(), 32);
+        assert!(made.chars().all(|c| c.is_ascii_hexdigit()));
+        assert_ne!(
+            token_for(off, None).unwrap().unwrap(),
+            made,
+            "fresh each time"
+        );
+        let given = "0123456789abcdefXYZ";
+        assert_eq!(token_for(off, Some(given)).unwrap().as_deref(), Some(given));
+        assert!(token_for(on, Some("short")).is_err());
+    }
 }
