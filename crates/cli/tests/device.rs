@@ -55,20 +55,6 @@ impl Drop for Device {
     }
 }
 
-fn column(path: &Path, name: &str) -> Vec<String> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let at = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .position(|h| h == name)
-        .unwrap();
-    lines
-        .map(|l| l.split(',').nth(at).unwrap().to_string())
-        .collect()
-}
-
 /// The lab workflow from its start: `signal design` -> `virtual-gimbal` -> `acquire` ->
 /// `train` -> `eval`.
 #[test]
@@ -116,7 +102,7 @@ fn design_then_acquire_from_the_virtual_gimbal_then_train_and_eval() {
     );
     assert!(said.contains("5000 samples at 2500 Hz"), "{said}");
     // The gimbal kept to the envelope the design predicted, to the last digit.
-    let recorded = column(&dir.join("run.csv"), "angle")
+    let recorded = csv_column(&dir.join("run.csv"), "angle")
         .iter()
         .map(|a| a.parse::<f64>().unwrap().abs())
         .fold(0.0f64, f64::max);
@@ -131,8 +117,8 @@ fn design_then_acquire_from_the_virtual_gimbal_then_train_and_eval() {
     );
     for c in ["u", "y", "angle"] {
         assert_eq!(
-            column(&dir.join("run.csv"), c),
-            column(&dir.join("sim.csv"), c),
+            csv_column(&dir.join("run.csv"), c),
+            csv_column(&dir.join("sim.csv"), c),
             "{c}"
         );
     }
@@ -170,7 +156,7 @@ fn a_dropped_link_leaves_only_a_record_named_partial_and_the_device_ramps_down()
         !dir.join("run.csv").exists() && !dir.join("run.manifest.json").exists(),
         "{err}"
     );
-    let rows = column(&dir.join("run.partial.run1.csv"), "y").len();
+    let rows = csv_column(&dir.join("run.partial.run1.csv"), "y").len();
     assert!(rows > 0 && rows <= 1000, "{rows}");
     let manifest = std::fs::read_to_string(dir.join("run.partial.manifest.json")).unwrap();
     assert!(manifest.contains("\"error\""), "{manifest}");
@@ -267,8 +253,8 @@ fn acquire_streams_a_record_longer_than_the_devices_memory() {
     );
     for c in ["u", "y", "angle"] {
         assert_eq!(
-            column(&dir.join("run.csv"), c),
-            column(&dir.join("sim.csv"), c),
+            csv_column(&dir.join("run.csv"), c),
+            csv_column(&dir.join("sim.csv"), c),
             "{c}"
         );
     }
@@ -339,7 +325,10 @@ fn an_underrun_leaves_only_a_record_named_partial_and_the_device_ramps_down() {
         !dir.join("run.csv").exists() && !dir.join("run.manifest.json").exists(),
         "only partial files"
     );
-    assert_eq!(column(&dir.join("run.partial.run1.csv"), "y").len(), 2000);
+    assert_eq!(
+        csv_column(&dir.join("run.partial.run1.csv"), "y").len(),
+        2000
+    );
     let m = manifest(&dir.join("run.partial.manifest.json"));
     assert_eq!(m["mode"], "stream");
     let done = &m["runs"][0]["done"];

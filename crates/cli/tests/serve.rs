@@ -480,21 +480,6 @@ fn two_training_jobs_finish_one_is_cancelled_and_the_model_loads_in_the_cli() {
     assert!(memory["rss_kb"].as_u64().unwrap() > 0, "{memory}");
 }
 
-/// The column `name` of a CSV file, as text.
-fn csv_column(path: &Path, name: &str) -> Vec<String> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let at = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .position(|h| h == name)
-        .unwrap();
-    lines
-        .map(|l| l.split(',').nth(at).unwrap().to_string())
-        .collect()
-}
-
 #[test]
 fn designs_experiments_analyses_and_the_study_through_the_api() {
     let d = tempfile::tempdir().unwrap();
