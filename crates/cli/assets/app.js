@@ -462,7 +462,7 @@ function watchExperiment(job, fs) {
     ended = true;
     const j = JSON.parse(m.data), s = j.status;
     abort.remove();
-    draw();
+    if (y.length) draw();
     say(card.querySelector(".state"), s.state === "done" ? `recorded ${s.result.record}` : `failed: ${s.message}`, s.state !== "done");
     card.querySelector(".report").textContent = j.report;
     card.dataset.state = s.state;
