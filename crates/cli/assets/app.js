@@ -611,7 +611,16 @@ async function loadModels() {
       try { await api(`/api/models/${m.name}/rename`, { method: "POST", json: { to } }); loadModels(); }
       catch (err) { say($("models-message"), err.message, true); }
     };
-    actions.append(get, " ", rename);
+    const c = document.createElement("span");
+    if (m.family && m.family !== "hybrid" && m.family !== "neural-ss") {
+      c.append(" C: ");
+      for (const part of ["h", "c"]) {
+        const a = document.createElement("a");
+        a.textContent = `.${part}`; a.href = withToken(`/api/models/${m.name}/c/${part}`);
+        c.append(a, " ");
+      }
+    }
+    actions.append(get, " ", rename, c);
   }
 }
 

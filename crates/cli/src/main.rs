@@ -22,6 +22,7 @@ mod datasets;
 mod design;
 mod device;
 mod eval;
+mod export;
 mod output;
 mod physics;
 mod physics_fit;
@@ -72,6 +73,9 @@ pub(crate) enum Command {
     Acquire(Box<device::AcquireArgs>),
     /// Serve the digital twin as a gimbal over the device protocol (loopback by default).
     VirtualGimbal(Box<device::VirtualGimbalArgs>),
+    /// A model as C99 for the gimbal's electronics (NAME.h, NAME.c): reset, init, step,
+    /// predict; bit-identical to this program's outputs.
+    Export(Box<export::ExportArgs>),
     /// The web workbench: signals, data, training with live curves, comparison and models
     /// in the browser, over the same code as these commands (loopback by default).
     Serve(Box<serve::ServeArgs>),
@@ -92,6 +96,7 @@ fn main() -> ExitCode {
         Command::Acquire(a) => device::run_acquire(&a),
         Command::VirtualGimbal(a) => device::run_virtual_gimbal(&a),
         Command::Serve(a) => serve::run(&a),
+        Command::Export(a) => export::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -431,6 +431,11 @@ fn two_training_jobs_finish_one_is_cancelled_and_the_model_loads_in_the_cli() {
     let (status, body) = s.get("/api/models/thesis.json");
     assert_eq!(status, 200);
     std::fs::write(dir.join("downloaded.json"), body).unwrap();
+    // Its C export, as `export --lang c` writes it.
+    let (status, h) = s.get("/api/models/thesis.json/c/h");
+    assert!(status == 200 && h.contains("thesis_step"), "{h}");
+    assert_eq!(s.get("/api/models/thesis.json/c/x").0, 404);
+    assert_eq!(s.get("/api/models/hybrid.json/c/c").0, 400);
     let said = ok(
         dir,
         &[

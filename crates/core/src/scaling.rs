@@ -36,7 +36,8 @@ impl MinMax {
         MinMax { min, max }
     }
 
-    fn gain(&self) -> f64 {
+    /// The factor from a physical value less [`MinMax::center`] to a scaled one.
+    pub fn gain(&self) -> f64 {
         if self.max > self.min {
             2.0 / (self.max - self.min)
         } else {
@@ -44,7 +45,8 @@ impl MinMax {
         }
     }
 
-    fn center(&self) -> f64 {
+    /// The physical value that scales to 0.
+    pub fn center(&self) -> f64 {
         0.5 * (self.max + self.min)
     }
 

@@ -65,6 +65,9 @@ impl fmt::Display for Place {
 /// Everything that can go wrong reading or writing a file.
 #[derive(Debug, Error)]
 pub enum IoError {
+    /// A model that cannot be exported as asked.
+    #[error("export: {0}")]
+    Export(String),
     /// The file could not be opened or read.
     #[error("cannot read {}: {source}", file.display())]
     Open {

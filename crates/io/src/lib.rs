@@ -7,6 +7,7 @@
 #![deny(missing_docs)]
 
 mod atomic;
+mod c_export;
 mod delimited;
 mod error;
 mod excel;
@@ -18,6 +19,7 @@ mod table;
 mod units;
 
 pub use atomic::{atomic_write, sha256_file};
+pub use c_export::{c_files, write_c, COptions};
 pub use error::{IoError, Place, RowKind};
 pub use model_file::{ModelFile, FORMAT, FORMAT_VERSION};
 pub use plant_file::{parse_plant, plant_toml, read_plant_file, shown, Key, Kind, Shown, KEYS};

@@ -1,0 +1,98 @@
+//! `gimbal-sysid export`: a model as C99 for the gimbal's electronics
+//! ([`sysid_io::write_c`]).
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+use std::path::PathBuf;
+use sysid_io::{COptions, ModelFile};
+
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    /// The model file.
+    #[arg(long, value_name = "FILE")]
+    pub model: PathBuf,
+    /// The language: c (C99).
+    #[arg(long, value_enum, default_value = "c")]
+    pub lang: Lang,
+    /// The folder to write NAME.h and NAME.c into (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// The prefix of every C name; default the model file's name.
+    #[arg(long, value_name = "NAME")]
+    pub prefix: Option<String>,
+    /// The sample rate (Hz) the model runs at; default the rate of its training data.
+    #[arg(long, value_name = "HZ", value_parser = crate::data_args::hertz, allow_negative_numbers = true)]
+    pub fs: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Lang {
+    C,
+}
+
+/// `name` as a C identifier: other characters become `_`, a leading digit gets `m_`.
+pub fn identifier(name: &str) -> String {
+    let mut id: String = name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    if !id.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_') {
+        id.insert_str(0, "m_");
+    }
+    id
+}
+
+pub fn run(a: &ExportArgs) -> Result<()> {
+    let file = ModelFile::load(&a.model)?;
+    let trained_fs = file
+        .provenance
+        .as_ref()
+        .and_then(|p| p.data.first())
+        .map(|d| d.fs);
+    let sample_rate = match (a.fs, trained_fs) {
+        (Some(fs), _) | (None, Some(fs)) => fs,
+        (None, None) => bail!(
+            "{}: the model file names no training data to take the sample rate from; give --fs",
+            a.model.display()
+        ),
+    };
+    let stem = a
+        .model
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "model".into());
+    let prefix = a.prefix.clone().unwrap_or_else(|| identifier(&stem));
+    let mut provenance = vec![format!(
+        "from {} (written by gimbal-sysid {})",
+        a.model.display(),
+        file.program_version
+    )];
+    if let Some(p) = &file.provenance {
+        for d in &p.data {
+            provenance.push(format!(
+                "trained on {} ({} samples at {} Hz{})",
+                d.file,
+                d.samples,
+                d.fs,
+                d.sha256
+                    .as_deref()
+                    .map(|h| format!(", sha256 {h}"))
+                    .unwrap_or_default()
+            ));
+        }
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("--out {}", a.out.display()))?;
+    let opts = COptions {
+        prefix,
+        sample_rate,
+        provenance,
+    };
+    let (h, c) = sysid_io::write_c(&file.model, &opts, &a.out)?;
+    outln!(
+        "{} model as C99 at {sample_rate} Hz: {} and {}",
+        a.model.display(),
+        h.display(),
+        c.display()
+    );
+    Ok(())
+}

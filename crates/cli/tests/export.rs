@@ -1,0 +1,97 @@
+//! `gimbal-sysid export`: a trained model as C99 that compiles cleanly; the families not
+//! yet exported and bad settings refused in words. (Bit-identity with the Rust inference
+//! is tested in `crates/io/tests/c_export.rs`.)
+
+mod common;
+
+use common::*;
+use std::process::Command;
+
+#[test]
+fn a_trained_model_exports_as_c_that_compiles_without_a_warning() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    ok(dir, &["datasets", "--out", "sets"]);
+    quick_model(dir, "sets/random.csv", "thesis-net.json", &[]);
+    let said = ok(dir, &["export", "--model", "thesis-net.json", "--out", "c"]);
+    assert!(said.contains("at 2500 Hz"), "{said}");
+    // The prefix comes from the file name, made a C identifier.
+    let h = std::fs::read_to_string(dir.join("c/thesis_net.h")).unwrap();
+    for needle in [
+        "thesis_net_step",
+        "thesis_net_predict",
+        "THESIS_NET_WINDOW 2",
+        "sets/random.csv",
+        "sha256",
+    ] {
+        assert!(h.contains(needle), "{needle}:\n{h}");
+    }
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let o = Command::new(cc)
+        .current_dir(dir.join("c"))
+        .args([
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-c",
+            "thesis_net.c",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(
+        dir,
+        &[
+            "export",
+            "--model",
+            "thesis-net.json",
+            "--out",
+            "c",
+            "--prefix",
+            "gimbal_rate",
+        ],
+    );
+    assert!(dir.join("c/gimbal_rate.c").exists());
+    fails(
+        dir,
+        &[
+            "export",
+            "--model",
+            "thesis-net.json",
+            "--out",
+            "c",
+            "--prefix",
+            "9lives",
+        ],
+        &["9lives", "C identifier"],
+    );
+    ok(
+        dir,
+        &[
+            "train",
+            "--data",
+            "sets/random.csv",
+            "--structure",
+            "hybrid",
+            "--hidden",
+            "2",
+            "--epochs",
+            "1",
+            "-o",
+            "h.json",
+        ],
+    );
+    fails(
+        dir,
+        &["export", "--model", "h.json", "--out", "c"],
+        &["hybrid", "not available yet"],
+    );
+    fails(
+        dir,
+        &["export", "--model", "sets/random.csv", "--out", "c"],
+        &["random.csv"],
+    );
+}
