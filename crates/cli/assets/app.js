@@ -612,7 +612,7 @@ async function loadModels() {
       catch (err) { say($("models-message"), err.message, true); }
     };
     const c = document.createElement("span");
-    if (m.family && m.family !== "hybrid" && m.family !== "neural-ss") {
+    if (m.family && m.family !== "neural-ss") {
       c.append(" C: ");
       for (const part of ["h", "c"]) {
         const a = document.createElement("a");

@@ -84,10 +84,32 @@ fn a_trained_model_exports_as_c_that_compiles_without_a_warning() {
             "h.json",
         ],
     );
+    ok(dir, &["export", "--model", "h.json", "--out", "c"]);
+    assert!(std::fs::read_to_string(dir.join("c/h.c"))
+        .unwrap()
+        .contains("TORQUE"));
+    ok(
+        dir,
+        &[
+            "train",
+            "--data",
+            "sets/random.csv",
+            "--structure",
+            "neural-ss",
+            "--states",
+            "2",
+            "--hidden",
+            "2",
+            "--epochs",
+            "1",
+            "-o",
+            "n.json",
+        ],
+    );
     fails(
         dir,
-        &["export", "--model", "h.json", "--out", "c"],
-        &["hybrid", "not available yet"],
+        &["export", "--model", "n.json", "--out", "c"],
+        &["neural state-space", "not available yet"],
     );
     fails(
         dir,

@@ -435,7 +435,8 @@ fn two_training_jobs_finish_one_is_cancelled_and_the_model_loads_in_the_cli() {
     let (status, h) = s.get("/api/models/thesis.json/c/h");
     assert!(status == 200 && h.contains("thesis_step"), "{h}");
     assert_eq!(s.get("/api/models/thesis.json/c/x").0, 404);
-    assert_eq!(s.get("/api/models/hybrid.json/c/c").0, 400);
+    let (status, c) = s.get("/api/models/hybrid.json/c/c");
+    assert!(status == 200 && c.contains("hybrid_step"), "{c}");
     let said = ok(
         dir,
         &[

@@ -1,11 +1,11 @@
 //! The cost of one step of the exported C code, against the 2500 Hz loop's 400 us: the
-//! thesis's NARX-SP 2/2+2, a NARX 5/5+5 and the physics model, each compiled with
+//! thesis's NARX-SP 2/2+2, a NARX 5/5+5, the hybrid and the physics model, each compiled with
 //! `cc -std=c99 -O2` and timed over 10^6 free-run steps by `clock_gettime` in C.
 //!
 //! `cargo bench -p sysid-io --bench c_step`
 
 use std::process::Command;
-use sysid_core::gimbal::{GimbalParams, PhysicsModel};
+use sysid_core::gimbal::{GimbalParams, HybridSettings, PhysicsModel};
 use sysid_core::narx::{StructureKind, TrainSettings};
 use sysid_core::optim::Control;
 use sysid_core::train::{fit, Settings};
@@ -24,6 +24,27 @@ fn narx(kind: StructureKind, hidden: usize, u_lags: Vec<usize>, y_lags: Vec<usiz
     let mut s = TrainSettings::thesis(kind, hidden, u_lags, y_lags);
     s.stop.epochs = 3;
     let checked = Settings::Narx(s).check(1, 1).unwrap();
+    fit(&checked, &[&ds], &[], &mut |_| Control::Continue)
+        .unwrap()
+        .model
+}
+
+fn hybrid() -> Model {
+    let u: Vec<f64> = (0..4000)
+        .map(|n| ((n / 37) as f64 * 1.7).sin() * 0.3)
+        .collect();
+    let twin = sysid_core::gimbal::TwinParams::default();
+    let y = sysid_core::gimbal::simulate(&twin, &u, FS, 1).unwrap().y;
+    let ds = Dataset::siso("bench", FS, u, y).unwrap();
+    let mut settings = HybridSettings::default();
+    settings.stop.epochs = 2;
+    let checked = Settings::Hybrid {
+        start: GimbalParams::thesis_computed(),
+        from: None,
+        settings,
+    }
+    .check(1, 1)
+    .unwrap();
     fit(&checked, &[&ds], &[], &mut |_| Control::Continue)
         .unwrap()
         .model
@@ -67,6 +88,11 @@ fn main() {
             "narx_5_5p5",
             "narx 5 hidden, 5+5 delays",
             narx(StructureKind::Narx, 5, (0..=5).collect(), (1..=5).collect()),
+        ),
+        (
+            "hybrid",
+            "hybrid (5 states, 8-neuron torque network)",
+            hybrid(),
         ),
         (
             "physics",

@@ -12,7 +12,8 @@ use crate::error::IoError;
 use std::fmt::Write as _;
 use std::path::Path;
 use sysid_core::gimbal::linear::{rest_state, Discrete, N_STATES, OUTPUT};
-use sysid_core::net::Activation;
+use sysid_core::gimbal::Hybrid;
+use sysid_core::net::{Activation, Topology};
 use sysid_core::{Model, NeuralModel};
 
 /// What to export.
@@ -53,9 +54,10 @@ pub fn c_files(model: &Model, opts: &COptions) -> Result<(String, String), IoErr
     match model {
         Model::Neural(m) => g.neural(m, opts),
         Model::Physics(m) => g.physics(m.params(), opts),
-        Model::Hybrid(_) | Model::NeuralSs(_) => {
+        Model::Hybrid(h) => g.hybrid(h, opts)?,
+        Model::NeuralSs(_) => {
             return Err(IoError::Export(
-                "C export of hybrid and neural state-space models is not available yet; networks (ff, ftdnn, narx, narx-sp) and physics models export"
+                "C export of neural state-space models is not available yet; networks (ff, ftdnn, narx, narx-sp), physics and hybrid models export"
                     .into(),
             ))
         }
@@ -89,6 +91,103 @@ fn num(v: f64) -> String {
 
 fn list(values: impl IntoIterator<Item = f64>) -> String {
     values.into_iter().map(num).collect::<Vec<_>>().join(", ")
+}
+
+/// The activations a network uses, its weights, and `static void network(x, out)`: the
+/// forward pass of `sysid_core::net::forward`, sums in its order.
+fn network_c(c: &mut String, t: &Topology, params: &[f64]) {
+    // Only the functions used: an unused static function is a warning.
+    let uses = |a: Activation| t.activations().contains(&a);
+    if uses(Activation::Tanh) || uses(Activation::Logsig) {
+        c.push_str(EXP_C);
+    }
+    if uses(Activation::Tanh) {
+        c.push_str(TANH_C);
+    }
+    if uses(Activation::Logsig) {
+        c.push_str(LOGISTIC_C);
+    }
+    let sizes = t.sizes();
+    // Weights, layer by layer: row j holds output j's weights, then the biases.
+    let mut at = 0;
+    for (l, w) in sizes.windows(2).enumerate() {
+        let (n_in, n_out) = (w[0], w[1]);
+        let _ = writeln!(
+            c,
+            "static const double W{l}[{n_out}][{n_in}] = {{\n{}\n}};\nstatic const double B{l}[{n_out}] = {{{}}};",
+            params[at..at + n_in * n_out]
+                .chunks(n_in)
+                .map(|r| format!("    {{{}}}", list(r.iter().copied())))
+                .collect::<Vec<_>>()
+                .join(",\n"),
+            list(params[at + n_in * n_out..at + (n_in + 1) * n_out].iter().copied())
+        );
+        at += (n_in + 1) * n_out;
+    }
+    let _ = writeln!(c, "\n/* The network: x (scaled inputs) to out (scaled outputs). */\nstatic void network(const double *x, double *out) {{");
+    for (l, w) in sizes.windows(2).enumerate() {
+        let _ = writeln!(c, "    double a{l}[{}];", w[1]);
+    }
+    let _ = writeln!(c, "    int i, j;\n    double acc;");
+    for (l, (w, act)) in sizes.windows(2).zip(t.activations()).enumerate() {
+        let input = if l == 0 {
+            "x".to_string()
+        } else {
+            format!("a{}", l - 1)
+        };
+        let f = match act {
+            Activation::Linear => "",
+            Activation::Tanh => "gs_tanh",
+            Activation::Logsig => "gs_logistic",
+        };
+        let _ = writeln!(
+            c,
+            "    for (j = 0; j < {}; j++) {{\n        acc = -0.0;\n        for (i = 0; i < {}; i++) acc += W{l}[j][i] * {input}[i];\n        a{l}[j] = {f}(B{l}[j] + acc);\n    }}",
+            w[1], w[0]
+        );
+    }
+    let last = sizes.len() - 2;
+    let _ = writeln!(
+        c,
+        "    for (j = 0; j < {}; j++) out[j] = a{last}[j];\n}}",
+        sizes[sizes.len() - 1]
+    );
+}
+
+/// `PHI`, `GAMMA`, `REST` and `linear_row`: row `i` of `Phi x + Gamma [u, 1]`, summed as
+/// `Discrete::step` sums it.
+fn linear_c(c: &mut String, d: &Discrete, rest: [f64; N_STATES]) {
+    let rows = |v: &[f64], n: usize| {
+        v.chunks(n)
+            .map(|r| format!("    {{{}}}", list(r.iter().copied())))
+            .collect::<Vec<_>>()
+            .join(",\n")
+    };
+    let _ = writeln!(
+        c,
+        "\nstatic const double PHI[{N_STATES}][{N_STATES}] = {{\n{}\n}};\nstatic const double GAMMA[{N_STATES}][2] = {{\n{}\n}};\nstatic const double REST[{N_STATES}] = {{{}}};\n\nstatic double linear_row(const double *x, int i, double u) {{\n    double acc = -0.0;\n    int k;\n    for (k = 0; k < {N_STATES}; k++) acc += PHI[i][k] * x[k];\n    return acc + GAMMA[i][0] * u + GAMMA[i][1] * 1.0;\n}}",
+        rows(&d.phi, N_STATES),
+        rows(&d.gamma, 2),
+        list(rest)
+    );
+}
+
+/// `init` and `predict` of a model that starts at rest and predicts by simulating.
+fn state_model_tail(p: &str) -> String {
+    format!(
+        r#"
+void {p}_init({p}_state *s, const double *u_window, const double *y_window) {{
+    (void)u_window;
+    (void)y_window;
+    {p}_reset(s);
+}}
+
+/* An output-error model: its prediction is its simulation. */
+void {p}_predict({p}_state *s, const double *u, const double *y_measured, double *y) {{
+    (void)y_measured;
+    {p}_step(s, u, y);
+}}"#
+    )
 }
 
 struct Gen {
@@ -228,17 +327,7 @@ impl Gen {
         );
         self.head(&format!("{} model", s.kind()), &details, opts, &state);
         let c = &mut self.source;
-        // Only the functions used: an unused static function is a warning.
-        let uses = |a: Activation| t.activations().contains(&a);
-        if uses(Activation::Tanh) || uses(Activation::Logsig) {
-            c.push_str(EXP_C);
-        }
-        if uses(Activation::Tanh) {
-            c.push_str(TANH_C);
-        }
-        if uses(Activation::Logsig) {
-            c.push_str(LOGISTIC_C);
-        }
+        network_c(c, t, m.params());
         let scales = |v: &[sysid_core::scaling::MinMax]| {
             (
                 list(v.iter().map(|s| s.center())),
@@ -251,48 +340,6 @@ impl Gen {
             c,
             "\nstatic const double U_CENTER[{ni}] = {{{uc}}}, U_GAIN[{ni}] = {{{ug}}};\nstatic const double Y_CENTER[{no}] = {{{yc}}}, Y_GAIN[{no}] = {{{yg}}};"
         );
-        // Weights, layer by layer: row j holds output j's weights, then the biases.
-        let params = m.params();
-        let mut at = 0;
-        for (l, w) in sizes.windows(2).enumerate() {
-            let (n_in, n_out) = (w[0], w[1]);
-            let _ = writeln!(
-                c,
-                "static const double W{l}[{n_out}][{n_in}] = {{\n{}\n}};\nstatic const double B{l}[{n_out}] = {{{}}};",
-                params[at..at + n_in * n_out]
-                    .chunks(n_in)
-                    .map(|r| format!("    {{{}}}", list(r.iter().copied())))
-                    .collect::<Vec<_>>()
-                    .join(",\n"),
-                list(params[at + n_in * n_out..at + (n_in + 1) * n_out].iter().copied())
-            );
-            at += (n_in + 1) * n_out;
-        }
-        // The network on the regressor.
-        let _ = writeln!(c, "\n/* The network: x (the scaled regressor) to out (scaled outputs). */\nstatic void network(const double *x, double *out) {{");
-        for (l, w) in sizes.windows(2).enumerate() {
-            let _ = writeln!(c, "    double a{l}[{}];", w[1]);
-        }
-        let _ = writeln!(c, "    int i, j;\n    double acc;");
-        for (l, (w, act)) in sizes.windows(2).zip(t.activations()).enumerate() {
-            let input = if l == 0 {
-                "x".to_string()
-            } else {
-                format!("a{}", l - 1)
-            };
-            let f = match act {
-                Activation::Linear => "",
-                Activation::Tanh => "gs_tanh",
-                Activation::Logsig => "gs_logistic",
-            };
-            let _ = writeln!(
-                c,
-                "    for (j = 0; j < {}; j++) {{\n        acc = -0.0;\n        for (i = 0; i < {}; i++) acc += W{l}[j][i] * {input}[i];\n        a{l}[j] = {f}(B{l}[j] + acc);\n    }}",
-                w[1], w[0]
-            );
-        }
-        let last = sizes.len() - 2;
-        let _ = writeln!(c, "    for (j = 0; j < {no}; j++) out[j] = a{last}[j];\n}}");
         // Regressor, pushes, and the API.
         let mut reg = String::new();
         let mut k = 0;
@@ -380,6 +427,95 @@ void {p}_predict({p}_state *s, const double *u, const double *y_measured, double
         );
     }
 
+    fn hybrid(&mut self, h: &Hybrid, opts: &COptions) -> Result<(), IoError> {
+        let (p, up) = (self.p.clone(), self.p.to_ascii_uppercase());
+        let d = h.discretised(opts.sample_rate).ok_or_else(|| {
+            IoError::Export("the hybrid's trained physical parameters are not physical".into())
+        })?;
+        let spec = h.spec();
+        let features: Vec<&str> = spec.features.iter().map(|f| f.name()).collect();
+        let details = vec![
+            "the thesis's physics model with a network torque: x = [I, theta, omega, g, g'],".into(),
+            format!(
+                "x+ = Phi x + Gamma [u, 1] + gamma_T T, T = {} (net(z) - net(z_rest)) N m, z = scaled {}",
+                num(spec.torque_scale),
+                features.join(", ")
+            ),
+            format!("discretised at {} Hz; starts from rest", opts.sample_rate),
+        ];
+        let state = format!(
+            "#define {up}_N_INPUTS 1\n#define {up}_N_OUTPUTS 1\n/* A state model needs no measured window; init starts it at rest. */\n#define {up}_WINDOW 0\n\ntypedef struct {{\n    double x[{N_STATES}];\n}} {p}_state;\n"
+        );
+        self.head("hybrid model", &details, opts, &state);
+        let c = &mut self.source;
+        linear_c(c, &d.model, d.rest);
+        let topology = spec.topology.as_ref();
+        let nf = spec.features.len();
+        match topology {
+            Some(t) => {
+                network_c(c, t, &d.weights);
+                let z: String = spec
+                    .features
+                    .iter()
+                    .zip(&spec.feature_scaling)
+                    .enumerate()
+                    .map(|(i, (f, sc))| {
+                        let value = f
+                            .state()
+                            .map_or("u[0]".to_string(), |k| format!("s->x[{k}]"));
+                        format!(
+                            "    z[{i}] = ({value} - {}) * {};\n",
+                            num(sc.center()),
+                            num(sc.gain())
+                        )
+                    })
+                    .collect();
+                let _ = writeln!(
+                    c,
+                    "static const double TORQUE[{N_STATES}] = {{{}}};\n\n/* The network torque of this sample (N m), from the state and the input. */\nstatic double torque(const {p}_state *s, const double *u) {{\n    double z[{nf}], out[1];\n    (void)s;\n    (void)u;\n{z}    network(z, out);\n    return {} * (out[0] - {});\n}}",
+                    list(d.torque),
+                    num(spec.torque_scale),
+                    num(d.anchor)
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    c,
+                    "static const double TORQUE[{N_STATES}] = {{{}}};\n\n/* No network: the grey-box physics alone. */\nstatic double torque(const {p}_state *s, const double *u) {{\n    (void)s;\n    (void)u;\n    return 0.0;\n}}",
+                    list(d.torque)
+                );
+            }
+        }
+        let no_network = if topology.is_none() {
+            // Without a network the model adds nothing: exactly the linear step.
+            "        next[i] = lin;\n        (void)t;"
+        } else {
+            "        next[i] = lin + TORQUE[i] * t;"
+        };
+        let _ = writeln!(
+            c,
+            r#"
+void {p}_reset({p}_state *s) {{
+    memcpy(s->x, REST, sizeof REST);
+}}
+
+/* The output is the state's, read before the update (as gimbal-sysid simulates). */
+void {p}_step({p}_state *s, const double *u, double *y) {{
+    double next[{N_STATES}], lin, t = torque(s, u);
+    int i;
+    y[0] = s->x[{OUTPUT}];
+    for (i = 0; i < {N_STATES}; i++) {{
+        lin = linear_row(s->x, i, u[0]);
+{no_network}
+    }}
+    memcpy(s->x, next, sizeof next);
+}}
+{tail}"#,
+            tail = state_model_tail(&p)
+        );
+        Ok(())
+    }
+
     fn physics(&mut self, params: &sysid_core::gimbal::GimbalParams, opts: &COptions) {
         let (p, up) = (self.p.clone(), self.p.to_ascii_uppercase());
         let d = Discrete::new(params, opts.sample_rate);
@@ -393,21 +529,7 @@ void {p}_predict({p}_state *s, const double *u, const double *y_measured, double
         );
         self.head("physics model", &details, opts, &state);
         let c = &mut self.source;
-        let _ = writeln!(
-            c,
-            "\nstatic const double PHI[{N_STATES}][{N_STATES}] = {{\n{}\n}};\nstatic const double GAMMA[{N_STATES}][2] = {{\n{}\n}};\nstatic const double REST[{N_STATES}] = {{{}}};",
-            d.phi
-                .chunks(N_STATES)
-                .map(|r| format!("    {{{}}}", list(r.iter().copied())))
-                .collect::<Vec<_>>()
-                .join(",\n"),
-            d.gamma
-                .chunks(2)
-                .map(|r| format!("    {{{}}}", list(r.iter().copied())))
-                .collect::<Vec<_>>()
-                .join(",\n"),
-            list(rest)
-        );
+        linear_c(c, &d, rest);
         let _ = writeln!(
             c,
             r#"
@@ -417,28 +539,14 @@ void {p}_reset({p}_state *s) {{
 
 /* The model's output is the state's, read before the update (as gimbal-sysid simulates). */
 void {p}_step({p}_state *s, const double *u, double *y) {{
-    double next[{N_STATES}], acc;
-    int i, k;
+    double next[{N_STATES}];
+    int i;
     y[0] = s->x[{OUTPUT}];
-    for (i = 0; i < {N_STATES}; i++) {{
-        acc = -0.0;
-        for (k = 0; k < {N_STATES}; k++) acc += PHI[i][k] * s->x[k];
-        next[i] = acc + GAMMA[i][0] * u[0] + GAMMA[i][1] * 1.0;
-    }}
+    for (i = 0; i < {N_STATES}; i++) next[i] = linear_row(s->x, i, u[0]);
     memcpy(s->x, next, sizeof next);
 }}
-
-void {p}_init({p}_state *s, const double *u_window, const double *y_window) {{
-    (void)u_window;
-    (void)y_window;
-    {p}_reset(s);
-}}
-
-/* An output-error model: its prediction is its simulation. */
-void {p}_predict({p}_state *s, const double *u, const double *y_measured, double *y) {{
-    (void)y_measured;
-    {p}_step(s, u, y);
-}}"#
+{tail}"#,
+            tail = state_model_tail(&p)
         );
     }
 }

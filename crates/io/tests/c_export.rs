@@ -5,10 +5,13 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use sysid_core::gimbal::{simulate, PhysicsModel, TwinParams};
+use sysid_core::gimbal::{
+    simulate, Feature, GimbalParams, HybridSettings, PhysicsModel, TwinParams,
+};
 use sysid_core::narx::{StructureKind, TrainSettings};
 use sysid_core::net::Activation;
 use sysid_core::optim::Control;
+use sysid_core::optim::StopRules;
 use sysid_core::signal::{HoldSpacing, RandomSteps, SignalSpec};
 use sysid_core::train::{fit, Settings};
 use sysid_core::{Dataset, Mode, Model};
@@ -228,10 +231,39 @@ fn every_exported_family_gives_the_rust_numbers_bit_for_bit() {
             &rust_one.outputs[0][first..],
         );
     }
+    // The hybrid: physics and a network torque, from rest; and one seeing all four features.
+    for (prefix, features, hidden) in [
+        ("hybrid", Feature::MECHANICAL.to_vec(), vec![6]),
+        ("hybrid_all", Feature::ALL.to_vec(), vec![4, 3]),
+    ] {
+        let settings = HybridSettings {
+            hidden,
+            features,
+            stop: StopRules {
+                epochs: 3,
+                ..StopRules::default()
+            },
+            ..HybridSettings::default()
+        };
+        let checked = Settings::Hybrid {
+            start: GimbalParams::thesis_computed(),
+            from: None,
+            settings,
+        }
+        .check(1, 1)
+        .unwrap();
+        let part = ds.slice(0..5000).unwrap();
+        let model = fit(&checked, &[&part], &[], &mut |_| Control::Continue)
+            .unwrap()
+            .model;
+        let exe = compile(dir.path(), prefix, &model);
+        let (free, one) = run_c(&exe, &ds);
+        let rust = model.predict(&ds, Mode::FreeRun, 0).unwrap();
+        assert_bits(prefix, &free, &rust.outputs[0]);
+        assert_bits(&format!("{prefix} one step"), &one, &rust.outputs[0]);
+    }
     // The physics model, discretised at the record's rate, from rest.
-    let physics = Model::Physics(
-        PhysicsModel::new(sysid_core::gimbal::GimbalParams::thesis_computed()).unwrap(),
-    );
+    let physics = Model::Physics(PhysicsModel::new(GimbalParams::thesis_computed()).unwrap());
     let exe = compile(dir.path(), "physics", &physics);
     let (free, one) = run_c(&exe, &ds);
     let rust = physics.predict(&ds, Mode::FreeRun, 0).unwrap();
@@ -241,9 +273,7 @@ fn every_exported_family_gives_the_rust_numbers_bit_for_bit() {
 
 #[test]
 fn bad_export_settings_are_refused_in_words() {
-    let physics = Model::Physics(
-        PhysicsModel::new(sysid_core::gimbal::GimbalParams::thesis_computed()).unwrap(),
-    );
+    let physics = Model::Physics(PhysicsModel::new(GimbalParams::thesis_computed()).unwrap());
     for (prefix, fs, words) in [
         ("9lives", FS, "C identifier"),
         ("a-b", FS, "C identifier"),

@@ -67,7 +67,7 @@ impl Feature {
     }
 
     /// The state this feature reads, or `None` for the input.
-    fn state(self) -> Option<usize> {
+    pub fn state(self) -> Option<usize> {
         match self {
             Feature::Current => Some(0),
             Feature::Angle => Some(1),
@@ -141,6 +141,21 @@ impl From<Hybrid> for HybridSpec {
     fn from(h: Hybrid) -> Self {
         h.spec
     }
+}
+
+/// A [`Hybrid`] discretised at a sample rate ([`Hybrid::discretised`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Discretised {
+    /// The physics model with the trained parameters.
+    pub model: Discrete,
+    /// The state after one sample of a unit torque from the zero state.
+    pub torque: [f64; N_STATES],
+    /// The rest state.
+    pub rest: [f64; N_STATES],
+    /// The network's output at rest, which the torque is measured from.
+    pub anchor: f64,
+    /// The network's weights.
+    pub weights: Vec<f64>,
 }
 
 /// What one parameter vector gives at one sample rate.
@@ -299,6 +314,21 @@ impl Hybrid {
 
     fn n_free(&self) -> usize {
         self.spec.free.len()
+    }
+
+    /// The model as it steps at `fs`, for runtimes outside this crate (the C export): one
+    /// sample is `x+ = Phi x + Gamma [u, 1] + torque T`, `T = torque_scale (net(z) - anchor)`
+    /// with `z` the scaled features of `x` and `u`; it starts at `rest`. `None` where the
+    /// trained physical parameters are unphysical.
+    pub fn discretised(&self, fs: f64) -> Option<Discretised> {
+        let s = self.setup(&self.spec.params, fs, false)?;
+        Some(Discretised {
+            model: s.model,
+            torque: s.torque,
+            rest: s.rest,
+            anchor: s.anchor,
+            weights: self.spec.params[self.n_free()..].to_vec(),
+        })
     }
 
     /// Scaled features of state `x` and input `u`.

@@ -15,7 +15,7 @@ pub mod twin;
 
 pub use fit_param::FitParam;
 pub use greybox::{CheckedGreyBox, FitSettings};
-pub use hybrid::{Feature, Hybrid, HybridSpec};
+pub use hybrid::{Discretised, Feature, Hybrid, HybridSpec};
 pub use hybrid_fit::{fit as fit_hybrid, CheckedHybrid, HybridSettings, HybridStart};
 pub use linear::PhysicsModel;
 pub use params::{GimbalParams, IN_LB};
