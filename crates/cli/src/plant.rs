@@ -5,7 +5,7 @@ use crate::data_args::check_output_path;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
-use sysid_core::gimbal::{simulate, Twin, TwinParams, TwinRun};
+use sysid_core::gimbal::{simulate_changing, Twin, TwinParams, TwinRun};
 use sysid_io::{read_dataset, read_plant_file, ColumnSel, ReadOptions};
 
 #[derive(Args, Debug)]
@@ -40,6 +40,11 @@ pub struct SimulateArgs {
     /// Sample rate (Hz) the input must have; default: the plant file's sample_rate.
     #[arg(long, value_name = "HZ", allow_negative_numbers = true, value_parser = crate::data_args::hertz)]
     pub fs: Option<f64>,
+    /// A parameter changing during the run, KEY=VALUE@SECONDS: a plant-file key, its new
+    /// value (SI, "value unit" without quotes, or +30% / -10% of the value before), from
+    /// that time on. Repeat for several; e.g. gimbal.inertia=+30%@10.
+    #[arg(long, value_name = "KEY=VALUE@S", allow_hyphen_values = true)]
+    pub change: Vec<String>,
     /// Output file: .csv or .xlsx.
     #[arg(short, long, value_name = "FILE")]
     pub output: PathBuf,
@@ -84,6 +89,19 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
     sysid_io::check_table_path(&a.output)?;
     let params = a.plant.params()?;
     let fs = a.fs.unwrap_or(params.sample_rate);
+    // The changes are checked before the input is read: a typo fails at once.
+    let mut changes: Vec<sysid_io::Change> = a
+        .change
+        .iter()
+        .map(|c| sysid_io::Change::parse(c))
+        .collect::<Result<_, _>>()?;
+    changes.sort_by(|x, y| x.at.total_cmp(&y.at));
+    let mut now = params.clone();
+    let mut schedule = Vec::new();
+    for c in &changes {
+        now = c.apply(&now)?;
+        schedule.push(((c.at * fs).round() as usize, now.clone()));
+    }
     let loaded = read_input(&a.input, &a.column, Some(fs)).map_err(|e| {
         // Only a rate mismatch needs the hint; any other fault leads with its own cause.
         let mismatch = e
@@ -98,7 +116,10 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
         }
     })?;
     let u = &loaded.dataset.inputs()[0].data;
-    let run = simulate(&params, u, fs, a.seed)?;
+    let run = simulate_changing(&params, &schedule, u, fs, a.seed)?;
+    for c in &changes {
+        outln!("from t = {} s: {} = {}", c.at, c.key, c.value);
+    }
     write_run(&a.output, u, &run, fs)?;
     outln!(
         "{} samples at {fs} Hz ({:.1}% by RK4 at {} sub-steps a sample), seed {}, written to {}",

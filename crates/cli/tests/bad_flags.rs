@@ -289,6 +289,34 @@ const CASES: &[(&str, &[&str])] = &[
     ),
     // ---- plant ----
     (
+        "plant simulate --input d.csv --change gimbal.inertia=x@2 -o out.csv",
+        &["--change", "gimbal.inertia", "`x`"],
+    ),
+    (
+        "plant simulate --input d.csv --change gimbal.nope=1@2 -o out.csv",
+        &["--change", "gimbal.nope", "not a plant-file key"],
+    ),
+    (
+        "plant simulate --input d.csv --change gimbal.inertia=-100%@2 -o out.csv",
+        &["--change", "-100%", "above -100"],
+    ),
+    (
+        "plant simulate --input d.csv --change gimbal.inertia=+30% -o out.csv",
+        &["--change", "KEY=VALUE@SECONDS"],
+    ),
+    (
+        "plant simulate --input d.csv --change gimbal.inertia=+30%@-1 -o out.csv",
+        &["--change", "`-1`", "seconds"],
+    ),
+    (
+        "plant simulate --input d.csv --change stops.enabled=+5%@1 -o out.csv",
+        &["--change", "stops.enabled", "no percentage"],
+    ),
+    (
+        "plant simulate --input d.csv --change gimbal.inertia=-2@1 -o out.csv",
+        &["--change", "inertia"],
+    ),
+    (
         "plant simulate --input nothere.csv -o out.csv",
         &["nothere.csv"],
     ),

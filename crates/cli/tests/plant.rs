@@ -160,3 +160,50 @@ fn datasets_writes_the_seven_thesis_sets() {
     std::fs::write(d.path().join("taken"), "x").unwrap();
     fails(d.path(), &["datasets", "--out", "taken"], &["taken"]);
 }
+
+/// `plant simulate --change`: the run is the unchanged one up to the change, another after.
+#[test]
+fn a_change_during_the_run_takes_effect_from_its_time() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    ok(
+        dir,
+        &[
+            "signal",
+            "random-steps",
+            "--amplitude",
+            "0.05",
+            "--duration",
+            "2",
+            "-o",
+            "u.csv",
+        ],
+    );
+    ok(
+        dir,
+        &["plant", "simulate", "--input", "u.csv", "-o", "plain.csv"],
+    );
+    let said = ok(
+        dir,
+        &[
+            "plant",
+            "simulate",
+            "--input",
+            "u.csv",
+            "--change",
+            "gimbal.inertia=+30%@1",
+            "-o",
+            "heavy.csv",
+        ],
+    );
+    assert!(
+        said.contains("from t = 1 s: gimbal.inertia = +30 % of the value before"),
+        "{said}"
+    );
+    let (plain, heavy) = (
+        csv_column(&dir.join("plain.csv"), "angle"),
+        csv_column(&dir.join("heavy.csv"), "angle"),
+    );
+    assert_eq!(plain[..=2500], heavy[..=2500]);
+    assert_ne!(plain[2600], heavy[2600]);
+}

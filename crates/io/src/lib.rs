@@ -22,7 +22,9 @@ pub use atomic::{atomic_write, sha256_file};
 pub use c_export::{c_files, write_c, COptions};
 pub use error::{IoError, Place, RowKind};
 pub use model_file::{ModelFile, FORMAT, FORMAT_VERSION};
-pub use plant_file::{parse_plant, plant_toml, read_plant_file, shown, Key, Kind, Shown, KEYS};
+pub use plant_file::{
+    parse_plant, plant_toml, read_plant_file, shown, Change, ChangeValue, Key, Kind, Shown, KEYS,
+};
 pub use select::{ColumnSel, FsSource, Loaded, ReadOptions, ASSUMED_FS};
 
 use atomic::{sha256_hex, Hashing};

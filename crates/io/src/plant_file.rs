@@ -239,6 +239,132 @@ pub fn parse_plant(text: &str, file: &Path) -> Result<TwinParams, IoError> {
     Ok(params)
 }
 
+/// A parameter that changes during a run: `KEY=VALUE@SECONDS`, the key a plant-file key,
+/// the value as a plant file writes it (SI, or `"value unit"` without the quotes) or
+/// relative to the value before the change (`+30%`, `-10%`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Change {
+    /// The plant-file key, e.g. `gimbal.inertia`.
+    pub key: &'static str,
+    /// The new value.
+    pub value: ChangeValue,
+    /// When (s from the start).
+    pub at: f64,
+}
+
+/// The value of a [`Change`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum ChangeValue {
+    /// As a plant file writes it: a number in SI, a boolean, a count, or "value unit".
+    Set(Value),
+    /// The value before the change times `1 + percent / 100`.
+    Percent(f64),
+}
+
+impl std::fmt::Display for ChangeValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ChangeValue::Set(v) => write!(f, "{v}"),
+            ChangeValue::Percent(p) => write!(f, "{p:+} % of the value before"),
+        }
+    }
+}
+
+impl Change {
+    /// Reads `KEY=VALUE@SECONDS`; the error says which part is wrong.
+    pub fn parse(text: &str) -> Result<Change, IoError> {
+        let bad = |reason: String| {
+            plant_error(Path::new("--change"), None, format!("`{text}`: {reason}"))
+        };
+        let (assignment, at) = text
+            .rsplit_once('@')
+            .ok_or_else(|| bad("write KEY=VALUE@SECONDS, e.g. gimbal.inertia=+30%@10".into()))?;
+        let at: f64 = at
+            .trim()
+            .parse()
+            .ok()
+            .filter(|t: &f64| t.is_finite() && *t >= 0.0)
+            .ok_or_else(|| bad(format!("`{at}` is not a time in seconds (0 or more)")))?;
+        let (key, value) = assignment
+            .split_once('=')
+            .ok_or_else(|| bad("write KEY=VALUE@SECONDS".into()))?;
+        let key = KEYS.iter().find(|k| k.path == key.trim()).ok_or_else(|| {
+            bad(format!(
+                "`{}` is not a plant-file key (see plant show --toml)",
+                key.trim()
+            ))
+        })?;
+        let value = value.trim();
+        let value = match value.strip_suffix('%') {
+            Some(pct) => {
+                let pct: f64 = pct
+                    .trim()
+                    .parse()
+                    .ok()
+                    .filter(|p: &f64| p.is_finite() && *p > -100.0)
+                    .ok_or_else(|| bad(format!("`{value}` is not a percentage above -100 %")))?;
+                if !matches!(key.kind, Kind::Num(..)) {
+                    return Err(bad(format!(
+                        "`{}` is not a number, so it takes no percentage",
+                        key.path
+                    )));
+                }
+                ChangeValue::Percent(pct)
+            }
+            None => ChangeValue::Set(
+                value
+                    .parse::<Value>()
+                    .unwrap_or_else(|_| Value::String(value.to_string())),
+            ),
+        };
+        Ok(Change {
+            key: key.path,
+            value,
+            at,
+        })
+    }
+
+    /// `params` with this change applied, checked as a plant file is.
+    pub fn apply(&self, params: &TwinParams) -> Result<TwinParams, IoError> {
+        let file = Path::new("--change");
+        let key = KEYS
+            .iter()
+            .find(|k| k.path == self.key)
+            .expect("a parsed change names a key");
+        let mut tree = match Value::try_from(params.clone()) {
+            Ok(Value::Table(t)) => t,
+            _ => {
+                return Err(plant_error(
+                    file,
+                    None,
+                    "the parameters do not form a table",
+                ))
+            }
+        };
+        let si = match &self.value {
+            ChangeValue::Set(v) => to_si(key.kind, v.clone()),
+            ChangeValue::Percent(pct) => match get(&tree, self.key) {
+                Some(Value::Float(x)) => Ok(Value::Float(x * (1.0 + pct / 100.0))),
+                _ => Err("not a number".to_string()),
+            },
+        }
+        .map_err(|r| plant_error(file, Some(self.key), r))?;
+        set(&mut tree, self.key, si);
+        let changed: TwinParams = Value::Table(tree)
+            .try_into()
+            .map_err(|e: toml::de::Error| plant_error(file, Some(self.key), e.to_string()))?;
+        changed.validate().map_err(|e| IoError::data(file, e))?;
+        Ok(changed)
+    }
+}
+
+fn get<'a>(tree: &'a Table, path: &str) -> Option<&'a Value> {
+    match path.split_once('.') {
+        Some((section, key)) => tree.get(section)?.as_table()?.get(key),
+        None => tree.get(path),
+    }
+}
+
 /// The defaults as a TOML tree in SI.
 fn defaults_tree(file: &Path) -> Result<Table, IoError> {
     match Value::try_from(TwinParams::default()) {

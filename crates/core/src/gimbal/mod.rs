@@ -19,5 +19,7 @@ pub use hybrid::{Discretised, Feature, Hybrid, HybridSpec};
 pub use hybrid_fit::{fit as fit_hybrid, CheckedHybrid, HybridSettings, HybridStart};
 pub use linear::PhysicsModel;
 pub use params::{GimbalParams, IN_LB};
-pub use sim::{simulate, torque_angle_test, Player, Reading, State, Twin, TwinRun};
+pub use sim::{
+    simulate, simulate_changing, torque_angle_test, Player, Reading, State, Twin, TwinRun,
+};
 pub use twin::{Adc, Cable, Dahl, Sensor, Stops, StructuralMode, Supply, TwinParams};

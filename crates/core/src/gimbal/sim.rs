@@ -149,6 +149,18 @@ impl Twin {
         self.leaves * self.substeps
     }
 
+    /// The same gimbal with `params` from now on (a payload swap, a warm bearing): the state
+    /// and an applied external torque carry over, the dynamics are `params`'.
+    pub fn change(&mut self, params: &TwinParams, fs: f64) -> Result<()> {
+        let mut next = Twin::new(params, fs)?;
+        next.x = self.x;
+        next.c.external = self.c.external;
+        // The RK4 count is kept in the new twin's leaves, so the share stays a share.
+        next.rk4_steps = self.rk4_steps * next.leaves / self.leaves.max(1);
+        *self = next;
+        Ok(())
+    }
+
     /// The share of the `samples` stepped so far that RK4 integrated: 1 with `substeps` set,
     /// else where the supply may clip or a stop may be reached.
     pub fn rk4_share(&self, samples: usize) -> f64 {
@@ -601,6 +613,7 @@ pub struct Reading {
 /// over a whole record, so a sample-by-sample player (the virtual gimbal) records exactly
 /// what a simulation computes.
 pub struct Player {
+    fs: f64,
     twin: Twin,
     rng: Rng,
     sensor: Sensor,
@@ -617,6 +630,7 @@ impl Player {
     pub fn new(params: &TwinParams, fs: f64, seed: u64) -> Result<Player> {
         let s = params.sensor;
         Ok(Player {
+            fs,
             twin: Twin::new(params, fs)?,
             rng: seeded(seed),
             sensor: s,
@@ -667,6 +681,20 @@ impl Player {
         self.twin.substeps()
     }
 
+    /// The gimbal and its sensors with `params` from the next sample on; the state, the
+    /// noise streams, the drift and the sensor's delay line carry over.
+    pub fn change(&mut self, params: &TwinParams) -> Result<()> {
+        self.twin.change(params, self.fs)?;
+        let s = params.sensor;
+        self.sensor = s;
+        self.adc = params
+            .adc
+            .enabled
+            .then_some((params.adc.lsb, params.adc.full_scale));
+        self.drift_step = s.bias_drift * (1.0 / self.fs).sqrt();
+        Ok(())
+    }
+
     /// The share of the samples played so far that RK4 integrated.
     pub fn rk4_share(&self) -> f64 {
         self.twin.rk4_share(self.played)
@@ -676,6 +704,19 @@ impl Player {
 /// Simulates the twin from rest with the input `u` (V) sampled at `fs` Hz and held between
 /// samples. `seed` fixes the noise and drift streams (drawn per sample: white, then drift).
 pub fn simulate(params: &TwinParams, u: &[f64], fs: f64, seed: u64) -> Result<TwinRun> {
+    simulate_changing(params, &[], u, fs, seed)
+}
+
+/// [`simulate`] of a gimbal whose parameters change during the run: `changes` holds, in
+/// order of sample, the sample from which each new parameter set holds. Before the first
+/// change the run is [`simulate`]'s, bit for bit.
+pub fn simulate_changing(
+    params: &TwinParams,
+    changes: &[(usize, TwinParams)],
+    u: &[f64],
+    fs: f64,
+    seed: u64,
+) -> Result<TwinRun> {
     if let Some(n) = u.iter().position(|v| !v.is_finite()) {
         return Err(CoreError::InvalidData(format!(
             "input sample {n} is not finite ({})",
@@ -693,7 +734,11 @@ pub fn simulate(params: &TwinParams, u: &[f64], fs: f64, seed: u64) -> Result<Tw
         substeps: player.substeps(),
         rk4_share: 0.0,
     };
-    for &un in u {
+    let mut pending = changes.iter().peekable();
+    for (n, &un) in u.iter().enumerate() {
+        while let Some((_, p)) = pending.next_if(|(at, _)| *at <= n) {
+            player.change(p)?;
+        }
         let r = player.play(un);
         run.y.push(r.y);
         run.y_true.push(r.y_true);
