@@ -390,14 +390,7 @@ fn guard_check(
     fraction: f64,
     fs: f64,
 ) -> sysid_device::Result<()> {
-    let (n, peak) = angle
-        .iter()
-        .map(|a| a.abs())
-        .enumerate()
-        .fold(
-            (0, 0.0),
-            |best, (n, a)| if a > best.1 { (n, a) } else { best },
-        );
+    let (n, peak) = sysid_core::signal::design::peak(angle);
     if peak > fraction * stop {
         return Err(DeviceError::Limit(format!(
             "the guard {by} predicts |angle| {peak:.4} rad at sample {n} (t = {:.4} s): {:.0} % of the stop angle {stop} rad, over the {:.0} % allowed; lower the input's amplitude by {:.0} % or more",

@@ -172,24 +172,6 @@ fn linear_c(c: &mut String, d: &Discrete, rest: [f64; N_STATES]) {
     );
 }
 
-/// `init` and `predict` of a model that starts at rest and predicts by simulating.
-fn state_model_tail(p: &str) -> String {
-    format!(
-        r#"
-void {p}_init({p}_state *s, const double *u_window, const double *y_window) {{
-    (void)u_window;
-    (void)y_window;
-    {p}_reset(s);
-}}
-
-/* An output-error model: its prediction is its simulation. */
-void {p}_predict({p}_state *s, const double *u, const double *y_measured, double *y) {{
-    (void)y_measured;
-    {p}_step(s, u, y);
-}}"#
-    )
-}
-
 struct Gen {
     p: String,
     header: String,
@@ -428,7 +410,7 @@ void {p}_predict({p}_state *s, const double *u, const double *y_measured, double
     }
 
     fn hybrid(&mut self, h: &Hybrid, opts: &COptions) -> Result<(), IoError> {
-        let (p, up) = (self.p.clone(), self.p.to_ascii_uppercase());
+        let p = self.p.clone();
         let d = h.discretised(opts.sample_rate).ok_or_else(|| {
             IoError::Export("the hybrid's trained physical parameters are not physical".into())
         })?;
@@ -443,54 +425,84 @@ void {p}_predict({p}_state *s, const double *u, const double *y_measured, double
             ),
             format!("discretised at {} Hz; starts from rest", opts.sample_rate),
         ];
+        // Without a network (a grey-box fit) the model is its physics alone.
+        let torque = spec.topology.as_ref().map(|t| {
+            let mut c = String::new();
+            network_c(&mut c, t, &d.weights);
+            let z: String = spec
+                .features
+                .iter()
+                .zip(&spec.feature_scaling)
+                .enumerate()
+                .map(|(i, (f, sc))| {
+                    let value = f
+                        .state()
+                        .map_or("u[0]".to_string(), |k| format!("s->x[{k}]"));
+                    format!(
+                        "    z[{i}] = ({value} - {}) * {};\n",
+                        num(sc.center()),
+                        num(sc.gain())
+                    )
+                })
+                .collect();
+            let _ = writeln!(
+                c,
+                "static const double TORQUE[{N_STATES}] = {{{}}};\n\n/* The network torque of this sample (N m), from the state and the input. */\nstatic double torque(const {p}_state *s, const double *u) {{\n    double z[{}], out[1];\n    (void)s;\n    (void)u;\n{z}    network(z, out);\n    return {} * (out[0] - {});\n}}",
+                list(d.torque),
+                spec.features.len(),
+                num(spec.torque_scale),
+                num(d.anchor)
+            );
+            c
+        });
+        self.gimbal_model("hybrid model", &details, opts, &d.model, d.rest, torque);
+        Ok(())
+    }
+
+    fn physics(&mut self, params: &sysid_core::gimbal::GimbalParams, opts: &COptions) {
+        let details = vec![
+            "the thesis's traditional model: x = [I, theta, omega, g, g'], x+ = Phi x + Gamma [u, 1], y = g".into(),
+            format!("discretised exactly (zero-order hold) at {} Hz; starts from rest (the bias torque's angle)", opts.sample_rate),
+        ];
+        let d = Discrete::new(params, opts.sample_rate);
+        self.gimbal_model(
+            "physics model",
+            &details,
+            opts,
+            &d,
+            rest_state(params),
+            None,
+        );
+    }
+
+    /// A model on the gimbal's five states: `x+ = Phi x + Gamma [u, 1]`, plus
+    /// `TORQUE * torque(s, u)` where `torque` (C defining `TORQUE` and `torque`) is given;
+    /// `y = g`, read before the update (as gimbal-sysid simulates), from rest.
+    fn gimbal_model(
+        &mut self,
+        what: &str,
+        details: &[String],
+        opts: &COptions,
+        d: &Discrete,
+        rest: [f64; N_STATES],
+        torque: Option<String>,
+    ) {
+        let (p, up) = (self.p.clone(), self.p.to_ascii_uppercase());
         let state = format!(
             "#define {up}_N_INPUTS 1\n#define {up}_N_OUTPUTS 1\n/* A state model needs no measured window; init starts it at rest. */\n#define {up}_WINDOW 0\n\ntypedef struct {{\n    double x[{N_STATES}];\n}} {p}_state;\n"
         );
-        self.head("hybrid model", &details, opts, &state);
+        self.head(what, details, opts, &state);
         let c = &mut self.source;
-        linear_c(c, &d.model, d.rest);
-        let topology = spec.topology.as_ref();
-        let nf = spec.features.len();
-        match topology {
-            Some(t) => {
-                network_c(c, t, &d.weights);
-                let z: String = spec
-                    .features
-                    .iter()
-                    .zip(&spec.feature_scaling)
-                    .enumerate()
-                    .map(|(i, (f, sc))| {
-                        let value = f
-                            .state()
-                            .map_or("u[0]".to_string(), |k| format!("s->x[{k}]"));
-                        format!(
-                            "    z[{i}] = ({value} - {}) * {};\n",
-                            num(sc.center()),
-                            num(sc.gain())
-                        )
-                    })
-                    .collect();
-                let _ = writeln!(
-                    c,
-                    "static const double TORQUE[{N_STATES}] = {{{}}};\n\n/* The network torque of this sample (N m), from the state and the input. */\nstatic double torque(const {p}_state *s, const double *u) {{\n    double z[{nf}], out[1];\n    (void)s;\n    (void)u;\n{z}    network(z, out);\n    return {} * (out[0] - {});\n}}",
-                    list(d.torque),
-                    num(spec.torque_scale),
-                    num(d.anchor)
-                );
+        linear_c(c, d, rest);
+        let (declare, update) = match &torque {
+            Some(code) => {
+                c.push_str(code);
+                (
+                    ", t = torque(s, u)",
+                    "linear_row(s->x, i, u[0]) + TORQUE[i] * t",
+                )
             }
-            None => {
-                let _ = writeln!(
-                    c,
-                    "static const double TORQUE[{N_STATES}] = {{{}}};\n\n/* No network: the grey-box physics alone. */\nstatic double torque(const {p}_state *s, const double *u) {{\n    (void)s;\n    (void)u;\n    return 0.0;\n}}",
-                    list(d.torque)
-                );
-            }
-        }
-        let no_network = if topology.is_none() {
-            // Without a network the model adds nothing: exactly the linear step.
-            "        next[i] = lin;\n        (void)t;"
-        } else {
-            "        next[i] = lin + TORQUE[i] * t;"
+            None => ("", "linear_row(s->x, i, u[0])"),
         };
         let _ = writeln!(
             c,
@@ -499,54 +511,25 @@ void {p}_reset({p}_state *s) {{
     memcpy(s->x, REST, sizeof REST);
 }}
 
-/* The output is the state's, read before the update (as gimbal-sysid simulates). */
 void {p}_step({p}_state *s, const double *u, double *y) {{
-    double next[{N_STATES}], lin, t = torque(s, u);
+    double next[{N_STATES}]{declare};
     int i;
     y[0] = s->x[{OUTPUT}];
-    for (i = 0; i < {N_STATES}; i++) {{
-        lin = linear_row(s->x, i, u[0]);
-{no_network}
-    }}
+    for (i = 0; i < {N_STATES}; i++) next[i] = {update};
     memcpy(s->x, next, sizeof next);
 }}
-{tail}"#,
-            tail = state_model_tail(&p)
-        );
-        Ok(())
-    }
 
-    fn physics(&mut self, params: &sysid_core::gimbal::GimbalParams, opts: &COptions) {
-        let (p, up) = (self.p.clone(), self.p.to_ascii_uppercase());
-        let d = Discrete::new(params, opts.sample_rate);
-        let rest = rest_state(params);
-        let details = vec![
-            "the thesis's traditional model: x = [I, theta, omega, g, g'], x+ = Phi x + Gamma [u, 1], y = g".into(),
-            format!("discretised exactly (zero-order hold) at {} Hz; starts from rest (the bias torque's angle)", opts.sample_rate),
-        ];
-        let state = format!(
-            "#define {up}_N_INPUTS 1\n#define {up}_N_OUTPUTS 1\n/* A physics model needs no measured window; init runs the window's inputs from rest. */\n#define {up}_WINDOW 0\n\ntypedef struct {{\n    double x[{N_STATES}];\n}} {p}_state;\n"
-        );
-        self.head("physics model", &details, opts, &state);
-        let c = &mut self.source;
-        linear_c(c, &d, rest);
-        let _ = writeln!(
-            c,
-            r#"
-void {p}_reset({p}_state *s) {{
-    memcpy(s->x, REST, sizeof REST);
+void {p}_init({p}_state *s, const double *u_window, const double *y_window) {{
+    (void)u_window;
+    (void)y_window;
+    {p}_reset(s);
 }}
 
-/* The model's output is the state's, read before the update (as gimbal-sysid simulates). */
-void {p}_step({p}_state *s, const double *u, double *y) {{
-    double next[{N_STATES}];
-    int i;
-    y[0] = s->x[{OUTPUT}];
-    for (i = 0; i < {N_STATES}; i++) next[i] = linear_row(s->x, i, u[0]);
-    memcpy(s->x, next, sizeof next);
-}}
-{tail}"#,
-            tail = state_model_tail(&p)
+/* An output-error model: its prediction is its simulation. */
+void {p}_predict({p}_state *s, const double *u, const double *y_measured, double *y) {{
+    (void)y_measured;
+    {p}_step(s, u, y);
+}}"#
         );
     }
 }

@@ -196,10 +196,10 @@ pub fn design(
 ) -> Result<Design> {
     let n = spec.check(fs)?;
     let mut rng = crate::rng::seeded(spec.seed);
-    let shape = match spec.shape {
+    let (shape, n_lines) = match spec.shape {
         Shape::Holds => {
             let (lo, hi) = spec.band;
-            RandomSteps {
+            let holds = RandomSteps {
                 min: -1.0,
                 max: 1.0,
                 min_hold: (0.5 / hi).max(1.0 / fs),
@@ -207,7 +207,8 @@ pub fn design(
                 hold_spacing: HoldSpacing::Log,
                 duration: spec.duration,
             }
-            .generate(fs, &mut rng)?
+            .generate(fs, &mut rng)?;
+            (holds, 0)
         }
         Shape::Multisine => {
             let (bins, freqs) = lines(n, fs, spec.band);
@@ -239,13 +240,11 @@ pub fn design(
             }
             let psi = angle_phases(n, &bins, &amplitude, &g, phases, spec.iterations);
             let input_phases: Vec<f64> = psi.iter().zip(&g).map(|(p, g)| p - g.arg()).collect();
-            multisine(n, &bins, &amplitude, &input_phases)
+            (multisine(n, &bins, &amplitude, &input_phases), bins.len())
         }
     };
     let mut d = scale_to_envelope(spec, fs, faded(shape, spec.fade, fs), angle)?;
-    if spec.shape == Shape::Multisine {
-        d.lines = lines(n, fs, spec.band).0.len();
-    }
+    d.lines = n_lines;
     Ok(d)
 }
 
@@ -368,8 +367,8 @@ fn faded(mut x: Vec<f64>, seconds: f64, fs: f64) -> Vec<f64> {
     x
 }
 
-/// The largest |u| step from 0 V on, times `fs` (V/s).
-fn slew(x: &[f64], fs: f64) -> f64 {
+/// The largest |u| step from 0 V on, times `fs` (V/s): the slew a device at rest sees.
+pub fn slew(x: &[f64], fs: f64) -> f64 {
     let mut prev = 0.0;
     x.iter().fold(0.0f64, |m, &v| {
         let s = (v - prev).abs();
@@ -378,8 +377,8 @@ fn slew(x: &[f64], fs: f64) -> f64 {
     }) * fs
 }
 
-/// The largest |value| and its index.
-fn peak(x: &[f64]) -> (usize, f64) {
+/// The largest |value| and its index (0 and 0 for an empty slice).
+pub fn peak(x: &[f64]) -> (usize, f64) {
     x.iter()
         .map(|v| v.abs())
         .enumerate()

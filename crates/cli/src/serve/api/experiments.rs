@@ -47,13 +47,8 @@ pub(super) async fn experiment_check(
         let ds = &loaded.dataset;
         let u = &ds.inputs()[0].data;
         let fs = ds.fs();
-        let peak_u = u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let mut prev = 0.0;
-        let slew = u.iter().fold(0.0f64, |m, &v| {
-            let s = (v - prev).abs() * fs;
-            prev = v;
-            m.max(s)
-        });
+        let peak_u = sysid_core::signal::design::peak(u).1;
+        let slew = sysid_core::signal::design::slew(u, fs);
         let twin = sysid_core::gimbal::TwinParams::default();
         let limits = sysid_device::virtual_gimbal::Limits::for_twin(&twin);
         let guard = match &r.guard_plant {
@@ -64,7 +59,7 @@ pub(super) async fn experiment_check(
                 .params()?;
                 let run = sysid_core::gimbal::simulate(&p, u, fs, 0)
                     .map_err(|e| ApiError::bad(e.to_string()))?;
-                let peak = run.angle.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+                let peak = sysid_core::signal::design::peak(&run.angle).1;
                 json!({
                     "plant": plant,
                     "peak_angle": peak,
