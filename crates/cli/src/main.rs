@@ -17,6 +17,7 @@ macro_rules! outln {
     };
 }
 
+mod adapt;
 mod data_args;
 mod datasets;
 mod design;
@@ -76,6 +77,10 @@ pub(crate) enum Command {
     /// A model as C99 for the gimbal's electronics (NAME.h, NAME.c): reset, init, step,
     /// predict; bit-identical to this program's outputs.
     Export(Box<export::ExportArgs>),
+    /// Adapt a model to a record sample by sample, as on the device: RLS on a network's
+    /// output layer, an EKF on a physics or hybrid model's physical parameters, or LM on a
+    /// sliding window.
+    Adapt(Box<adapt::AdaptArgs>),
     /// The web workbench: signals, data, training with live curves, comparison and models
     /// in the browser, over the same code as these commands (loopback by default).
     Serve(Box<serve::ServeArgs>),
@@ -97,6 +102,7 @@ fn main() -> ExitCode {
         Command::VirtualGimbal(a) => device::run_virtual_gimbal(&a),
         Command::Serve(a) => serve::run(&a),
         Command::Export(a) => export::run(&a),
+        Command::Adapt(a) => adapt::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

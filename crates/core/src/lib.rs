@@ -13,6 +13,7 @@
 
 #![deny(missing_docs)]
 
+pub mod adapt;
 pub mod dataset;
 pub mod error;
 pub mod freq;

@@ -4,7 +4,7 @@
 
 mod free_run;
 mod model;
-mod one_step;
+pub(crate) mod one_step;
 pub mod structure;
 mod train;
 
