@@ -112,7 +112,11 @@ pub fn run(a: &AdaptArgs) -> Result<()> {
     let file = ModelFile::load(&a.model)?;
     let record = a.data.load()?.remove(0);
     let ds = &record.dataset;
-    let settings = a.settings();
+    let mut settings = a.settings();
+    let estimated = settings.method == Method::Ekf && settings.noise.is_none();
+    if estimated {
+        settings.noise = Some(adapt::noise_estimate(&file.model, ds, settings.window)?);
+    }
     let mut adapter = adapt::adapter(&file.model, &settings, ds.fs(), ds)
         .with_context(|| a.model.display().to_string())?;
     let stride = ((a.report_every * ds.fs()).round() as usize).max(1);
@@ -193,6 +197,7 @@ pub fn run(a: &AdaptArgs) -> Result<()> {
                 "windows": windows,
                 "trajectory": trajectory,
                 "guard_events": result.guard_events,
+                "noise": settings.noise,
             })
         );
         return Ok(());
@@ -206,6 +211,17 @@ pub fn run(a: &AdaptArgs) -> Result<()> {
         a.report_every,
         horizon
     );
+    if let Some(sd) = settings.noise {
+        let how = if estimated {
+            format!(
+                " (the frozen model's RMS error over the first {} samples)",
+                settings.window
+            )
+        } else {
+            String::new()
+        };
+        outln!("measurement noise sd {sd:.4e}{how}");
+    }
     let shown: Vec<&String> = result.names.iter().take(6).collect();
     outln!(
         "{:>9} {:>11} {:>11} {:>11}  {}",

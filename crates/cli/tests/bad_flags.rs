@@ -428,6 +428,43 @@ const CASES: &[(&str, &[&str])] = &[
     ("plot training --model d.csv -o out.png", &["d.csv"]),
     ("plot spectrum --data empty.csv -o out.png", &["empty.csv"]),
     ("plot sideways --data d.csv -o out.png", &["sideways"]),
+    // ---- adapt ----
+    (
+        "adapt --model m.json --data d.csv --method ekf",
+        &["ekf", "physical parameters", "rls"],
+    ),
+    (
+        "adapt --model m.json --data d.csv --method rls --forgetting 0",
+        &["--forgetting", "(0, 1]"],
+    ),
+    (
+        "adapt --model m.json --data d.csv --method rls --forgetting NaN",
+        &["--forgetting"],
+    ),
+    (
+        "adapt --model m.json --data d.csv --method lm-window --window 3",
+        &["--window", "10 samples"],
+    ),
+    (
+        "adapt --model m.json --data d.csv --method rls --horizon 0",
+        &["--horizon", "at least 1"],
+    ),
+    (
+        "adapt --model m.json --data d.csv --method ekf --params wobble",
+        &["--params", "wobble"],
+    ),
+    (
+        "adapt --model m.json --data d.csv --method rls --predictions d.csv",
+        &["d.csv", "input"],
+    ),
+    (
+        "adapt --model truncated.json --data d.csv --method rls",
+        &["truncated.json"],
+    ),
+    (
+        "adapt --model m.json --data d.csv --method rls --predictions out.xls",
+        &["out.xls"],
+    ),
     // ---- datasets, study ----
     (
         "datasets --out outdir --plant nothere.toml",

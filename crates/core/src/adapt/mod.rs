@@ -208,7 +208,7 @@ fn adaptable(model: &Model, params: &[FitParam]) -> Result<Hybrid> {
 
 /// The RMS of the frozen model's error over the first `window` samples of `ds`: the noise a
 /// filter should expect from the measurement and the model's own mismatch together.
-fn noise_estimate(model: &Model, ds: &Dataset, window: usize) -> Result<f64> {
+pub fn noise_estimate(model: &Model, ds: &Dataset, window: usize) -> Result<f64> {
     let part = ds.slice(0..window.min(ds.len()))?;
     let m = model.evaluate(&part, model.default_mode(), 0)?;
     let rms = m[0].mse.sqrt();
