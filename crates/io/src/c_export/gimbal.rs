@@ -1,0 +1,151 @@
+//! The five-state gimbal models: physics and hybrid.
+
+use super::{list, net::network_c, num, COptions, Gen};
+use crate::error::IoError;
+use std::fmt::Write as _;
+use sysid_core::gimbal::linear::{rest_state, Discrete, N_STATES, OUTPUT};
+use sysid_core::gimbal::Hybrid;
+
+/// `PHI`, `GAMMA`, `REST` and `linear_row`: row `i` of `Phi x + Gamma [u, 1]`, summed as
+/// `Discrete::step` sums it.
+fn linear_c(c: &mut String, d: &Discrete, rest: [f64; N_STATES]) {
+    let rows = |v: &[f64], n: usize| {
+        v.chunks(n)
+            .map(|r| format!("    {{{}}}", list(r.iter().copied())))
+            .collect::<Vec<_>>()
+            .join(",\n")
+    };
+    let _ = writeln!(
+        c,
+        "\nstatic const double PHI[{N_STATES}][{N_STATES}] = {{\n{}\n}};\nstatic const double GAMMA[{N_STATES}][2] = {{\n{}\n}};\nstatic const double REST[{N_STATES}] = {{{}}};\n\nstatic double linear_row(const double *x, int i, double u) {{\n    double acc = -0.0;\n    int k;\n    for (k = 0; k < {N_STATES}; k++) acc += PHI[i][k] * x[k];\n    return acc + GAMMA[i][0] * u + GAMMA[i][1] * 1.0;\n}}",
+        rows(&d.phi, N_STATES),
+        rows(&d.gamma, 2),
+        list(rest)
+    );
+}
+
+impl Gen {
+    pub(super) fn hybrid(&mut self, h: &Hybrid, opts: &COptions) -> Result<(), IoError> {
+        let p = self.p.clone();
+        let d = h.discretised(opts.sample_rate).ok_or_else(|| {
+            IoError::Export("the hybrid's trained physical parameters are not physical".into())
+        })?;
+        let spec = h.spec();
+        let features: Vec<&str> = spec.features.iter().map(|f| f.name()).collect();
+        let details = vec![
+            "the thesis's physics model with a network torque: x = [I, theta, omega, g, g'],".into(),
+            format!(
+                "x+ = Phi x + Gamma [u, 1] + gamma_T T, T = {} (net(z) - net(z_rest)) N m, z = scaled {}",
+                num(spec.torque_scale),
+                features.join(", ")
+            ),
+            format!("discretised at {} Hz; starts from rest", opts.sample_rate),
+        ];
+        // Without a network (a grey-box fit) the model is its physics alone.
+        let torque = spec.topology.as_ref().map(|t| {
+            let mut c = String::new();
+            network_c(&mut c, t, &d.weights);
+            let z: String = spec
+                .features
+                .iter()
+                .zip(&spec.feature_scaling)
+                .enumerate()
+                .map(|(i, (f, sc))| {
+                    let value = f
+                        .state()
+                        .map_or("u[0]".to_string(), |k| format!("s->x[{k}]"));
+                    format!(
+                        "    z[{i}] = ({value} - {}) * {};\n",
+                        num(sc.center()),
+                        num(sc.gain())
+                    )
+                })
+                .collect();
+            let _ = writeln!(
+                c,
+                "static const double TORQUE[{N_STATES}] = {{{}}};\n\n/* The network torque of this sample (N m), from the state and the input. */\nstatic double torque(const {p}_state *s, const double *u) {{\n    double z[{}], out[1];\n    (void)s;\n    (void)u;\n{z}    network(z, out);\n    return {} * (out[0] - {});\n}}",
+                list(d.torque),
+                spec.features.len(),
+                num(spec.torque_scale),
+                num(d.anchor)
+            );
+            c
+        });
+        self.gimbal_model("hybrid model", &details, opts, &d.model, d.rest, torque);
+        Ok(())
+    }
+
+    pub(super) fn physics(&mut self, params: &sysid_core::gimbal::GimbalParams, opts: &COptions) {
+        let details = vec![
+            "the thesis's traditional model: x = [I, theta, omega, g, g'], x+ = Phi x + Gamma [u, 1], y = g".into(),
+            format!("discretised exactly (zero-order hold) at {} Hz; starts from rest (the bias torque's angle)", opts.sample_rate),
+        ];
+        let d = Discrete::new(params, opts.sample_rate);
+        self.gimbal_model(
+            "physics model",
+            &details,
+            opts,
+            &d,
+            rest_state(params),
+            None,
+        );
+    }
+
+    /// A model on the gimbal's five states: `x+ = Phi x + Gamma [u, 1]`, plus
+    /// `TORQUE * torque(s, u)` where `torque` (C defining `TORQUE` and `torque`) is given;
+    /// `y = g`, read before the update (as gimbal-sysid simulates), from rest.
+    fn gimbal_model(
+        &mut self,
+        what: &str,
+        details: &[String],
+        opts: &COptions,
+        d: &Discrete,
+        rest: [f64; N_STATES],
+        torque: Option<String>,
+    ) {
+        let (p, up) = (self.p.clone(), self.p.to_ascii_uppercase());
+        let state = format!(
+            "#define {up}_N_INPUTS 1\n#define {up}_N_OUTPUTS 1\n/* A state model needs no measured window; init starts it at rest. */\n#define {up}_WINDOW 0\n\ntypedef struct {{\n    double x[{N_STATES}];\n}} {p}_state;\n"
+        );
+        self.head(what, details, opts, &state);
+        let c = &mut self.source;
+        linear_c(c, d, rest);
+        let (declare, update) = match &torque {
+            Some(code) => {
+                c.push_str(code);
+                (
+                    ", t = torque(s, u)",
+                    "linear_row(s->x, i, u[0]) + TORQUE[i] * t",
+                )
+            }
+            None => ("", "linear_row(s->x, i, u[0])"),
+        };
+        let _ = writeln!(
+            c,
+            r#"
+void {p}_reset({p}_state *s) {{
+    memcpy(s->x, REST, sizeof REST);
+}}
+
+void {p}_step({p}_state *s, const double *u, double *y) {{
+    double next[{N_STATES}]{declare};
+    int i;
+    y[0] = s->x[{OUTPUT}];
+    for (i = 0; i < {N_STATES}; i++) next[i] = {update};
+    memcpy(s->x, next, sizeof next);
+}}
+
+void {p}_init({p}_state *s, const double *u_window, const double *y_window) {{
+    (void)u_window;
+    (void)y_window;
+    {p}_reset(s);
+}}
+
+/* An output-error model: its prediction is its simulation. */
+void {p}_predict({p}_state *s, const double *u, const double *y_measured, double *y) {{
+    (void)y_measured;
+    {p}_step(s, u, y);
+}}"#
+        );
+    }
+}
