@@ -23,6 +23,16 @@ pub struct ExportArgs {
     /// The sample rate (Hz) the model runs at; default the rate of its training data.
     #[arg(long, value_name = "HZ", value_parser = crate::data_args::hertz, allow_negative_numbers = true)]
     pub fs: Option<f64>,
+    /// The C type of the state, weights and arithmetic: f64 (outputs bit-identical to this
+    /// program's) or f32 (within the tested bound the header states).
+    #[arg(long, value_enum, default_value = "f64")]
+    pub precision: Precision,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Precision {
+    F64,
+    F32,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -82,14 +92,19 @@ pub fn run(a: &ExportArgs) -> Result<()> {
         }
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("--out {}", a.out.display()))?;
+    let (precision, t) = match a.precision {
+        Precision::F64 => (sysid_io::Precision::F64, "double"),
+        Precision::F32 => (sysid_io::Precision::F32, "float"),
+    };
     let opts = COptions {
         prefix,
         sample_rate,
         provenance,
+        precision,
     };
     let (h, c) = sysid_io::write_c(&file.model, &opts, &a.out)?;
     outln!(
-        "{} model as C99 at {sample_rate} Hz: {} and {}",
+        "{} model as C99 in {t} at {sample_rate} Hz: {} and {}",
         a.model.display(),
         h.display(),
         c.display()

@@ -26,22 +26,28 @@ fn a_trained_model_exports_as_c_that_compiles_without_a_warning() {
     ] {
         assert!(h.contains(needle), "{needle}:\n{h}");
     }
-    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
-    let o = Command::new(cc)
-        .current_dir(dir.join("c"))
-        .args([
-            "-std=c99",
-            "-O2",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-pedantic",
-            "-c",
-            "thesis_net.c",
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    compiles(&dir.join("c"), "thesis_net.c");
+    // In float: the state, weights and arithmetic, and the bound it keeps, in the header.
+    let said = ok(
+        dir,
+        &[
+            "export",
+            "--model",
+            "thesis-net.json",
+            "--out",
+            "c",
+            "--prefix",
+            "thesis_f32",
+            "--precision",
+            "f32",
+        ],
+    );
+    assert!(said.contains("in float"), "{said}");
+    let h = std::fs::read_to_string(dir.join("c/thesis_f32.h")).unwrap();
+    for needle in ["computed in float", "const float *u", "float u[1]"] {
+        assert!(h.contains(needle), "{needle}:\n{h}");
+    }
+    compiles(&dir.join("c"), "thesis_f32.c");
     ok(
         dir,
         &[
@@ -115,5 +121,30 @@ fn a_trained_model_exports_as_c_that_compiles_without_a_warning() {
         dir,
         &["export", "--model", "sets/random.csv", "--out", "c"],
         &["random.csv"],
+    );
+}
+
+/// `file` compiles as C99 with every warning an error, float never promoted to double.
+fn compiles(dir: &std::path::Path, file: &str) {
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let o = Command::new(cc)
+        .current_dir(dir)
+        .args([
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-Wdouble-promotion",
+            "-c",
+            file,
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{file}: {}",
+        String::from_utf8_lossy(&o.stderr)
     );
 }

@@ -10,7 +10,7 @@ use sysid_core::narx::{StructureKind, TrainSettings};
 use sysid_core::optim::Control;
 use sysid_core::train::{fit, Settings};
 use sysid_core::{Dataset, Model};
-use sysid_io::{c_files, COptions};
+use sysid_io::{c_files, COptions, Precision};
 
 const FS: f64 = 2500.0;
 const STEPS: u64 = 1_000_000;
@@ -106,6 +106,7 @@ fn main() {
             prefix: (*prefix).into(),
             sample_rate: FS,
             provenance: vec![],
+            precision: Precision::F64,
         };
         let (h, c) = c_files(model, &opts).unwrap();
         std::fs::write(dir.path().join(format!("{prefix}.h")), h).unwrap();

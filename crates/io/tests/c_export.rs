@@ -1,10 +1,12 @@
-//! The C export computes what the Rust inference computes, bit for bit: every exported
-//! family is compiled with `cc -std=c99 -O2 -Wall -Wextra -Werror -pedantic` and run on
-//! 100 000 samples of a twin record, free run and one step ahead, against `Model::predict`.
+//! The C export computes what the Rust inference computes: every exported family is
+//! compiled with `cc -std=c99 -O2 -Wall -Wextra -Werror -pedantic -Wdouble-promotion` and
+//! run on 100 000 samples of a twin record, free run and one step ahead, against
+//! `Model::predict`: in f64 bit for bit, in f32 within its stated bound.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
+use std::sync::OnceLock;
 use sysid_core::gimbal::{
     simulate, Feature, GimbalParams, HybridSettings, PhysicsModel, TwinParams,
 };
@@ -15,17 +17,18 @@ use sysid_core::optim::StopRules;
 use sysid_core::signal::{HoldSpacing, RandomSteps, SignalSpec};
 use sysid_core::train::{fit, Settings};
 use sysid_core::{Dataset, Mode, Model};
-use sysid_io::{c_files, COptions};
+use sysid_io::{c_files, COptions, Precision, F32_FREE_RUN, F32_ONE_STEP};
 
 const FS: f64 = 2500.0;
 const N: usize = 100_000;
-const FLAGS: [&str; 7] = [
+const FLAGS: [&str; 8] = [
     "-std=c99",
     "-O2",
     "-Wall",
     "-Wextra",
     "-Werror",
     "-pedantic",
+    "-Wdouble-promotion",
     "-lm",
 ];
 
@@ -44,37 +47,107 @@ fn record() -> Dataset {
     Dataset::siso("record", FS, u, y).unwrap()
 }
 
-fn network(
-    kind: StructureKind,
-    u_lags: Vec<usize>,
-    y_lags: Vec<usize>,
-    hidden: Vec<usize>,
-    act: Activation,
-    ds: &Dataset,
-) -> Model {
-    let mut s = TrainSettings::thesis(kind, 2, u_lags, y_lags);
-    s.hidden = hidden.clone();
-    s.activations = vec![act; hidden.len()];
-    s.activations.push(Activation::Linear);
-    s.stop.epochs = 4;
-    let checked = Settings::Narx(s).check(1, 1).unwrap();
-    // A slice trains it (the weights need not be good, only not trivial).
-    let part = ds.slice(0..5000).unwrap();
-    fit(&checked, &[&part], &[], &mut |_| Control::Continue)
-        .unwrap()
-        .model
+/// The record and every exported family, trained briefly on a slice of it (the weights
+/// need not be good, only not trivial); once for all tests.
+fn models() -> &'static (Dataset, Vec<(&'static str, Model)>) {
+    static MODELS: OnceLock<(Dataset, Vec<(&'static str, Model)>)> = OnceLock::new();
+    MODELS.get_or_init(|| {
+        let ds = record();
+        let part = ds.slice(0..5000).unwrap();
+        let train = |s: Settings| {
+            fit(&s.check(1, 1).unwrap(), &[&part], &[], &mut |_| {
+                Control::Continue
+            })
+            .unwrap()
+            .model
+        };
+        let network = |kind, u_lags, y_lags, hidden: Vec<usize>, act| {
+            let mut s = TrainSettings::thesis(kind, 2, u_lags, y_lags);
+            s.activations = vec![act; hidden.len()];
+            s.activations.push(Activation::Linear);
+            s.hidden = hidden;
+            s.stop.epochs = 4;
+            train(Settings::Narx(s))
+        };
+        let hybrid = |features: &[Feature], hidden| {
+            train(Settings::Hybrid {
+                start: GimbalParams::thesis_computed(),
+                from: None,
+                settings: HybridSettings {
+                    hidden,
+                    features: features.to_vec(),
+                    stop: StopRules {
+                        epochs: 3,
+                        ..StopRules::default()
+                    },
+                    ..HybridSettings::default()
+                },
+            })
+        };
+        let models = vec![
+            (
+                "ff",
+                network(
+                    StructureKind::Ff,
+                    vec![0],
+                    vec![],
+                    vec![3],
+                    Activation::Tanh,
+                ),
+            ),
+            (
+                "ftdnn",
+                network(
+                    StructureKind::Ftdnn,
+                    vec![0, 1, 2],
+                    vec![],
+                    vec![4],
+                    Activation::Logsig,
+                ),
+            ),
+            (
+                "narx_sp",
+                network(
+                    StructureKind::NarxSp,
+                    vec![0, 1, 2],
+                    vec![1, 2],
+                    vec![2],
+                    Activation::Tanh,
+                ),
+            ),
+            (
+                "narx",
+                network(
+                    StructureKind::Narx,
+                    vec![0, 1, 3],
+                    vec![1, 2, 5],
+                    vec![5, 3],
+                    Activation::Tanh,
+                ),
+            ),
+            // Physics and a network torque; and a torque seeing all four features.
+            ("hybrid", hybrid(&Feature::MECHANICAL, vec![6])),
+            ("hybrid_all", hybrid(&Feature::ALL, vec![4, 3])),
+            // Discretised at the record's rate, from rest.
+            (
+                "physics",
+                Model::Physics(PhysicsModel::new(GimbalParams::thesis_computed()).unwrap()),
+            ),
+        ];
+        (ds, models)
+    })
 }
 
-/// The C harness: reads n, then u and y (f64, native order) from stdin; writes the free
-/// run, then the one-step predictions, for samples window..n.
-fn harness(prefix: &str) -> String {
+/// The C harness: reads n, then u and y (native order, in the export's type) from stdin;
+/// writes the free run, then the one-step predictions, for samples window..n.
+fn harness(prefix: &str, t: &str) -> String {
     format!(
         r#"#include <stdio.h>
 #include <stdlib.h>
 #include "{prefix}.h"
 int main(void) {{
     long n, i, w = {up}_WINDOW;
-    double *u, *y, out;
+    {t} *u, *y, out;
     {prefix}_state s;
     if (fread(&n, sizeof n, 1, stdin) != 1) return 1;
     u = malloc(sizeof *u * (size_t)n);
@@ -91,20 +164,27 @@ int main(void) {{
     )
 }
 
-fn compile(dir: &Path, prefix: &str, model: &Model) -> PathBuf {
-    let (h, c) = c_files(
-        model,
-        &COptions {
-            prefix: prefix.into(),
-            sample_rate: FS,
-            provenance: vec!["a test model".into()],
-        },
-    )
-    .unwrap();
+/// `model` exported in `precision`, compiled and run on `ds`: its free run and one-step
+/// outputs from the model's window on.
+fn run_c(
+    dir: &Path,
+    prefix: &str,
+    model: &Model,
+    precision: Precision,
+    ds: &Dataset,
+) -> (Vec<f64>, Vec<f64>) {
+    let opts = COptions {
+        prefix: prefix.into(),
+        sample_rate: FS,
+        provenance: vec!["a test model".into()],
+        precision,
+    };
+    let (h, c) = c_files(model, &opts).unwrap();
+    let f32 = precision == Precision::F32;
     std::fs::write(dir.join(format!("{prefix}.h")), h).unwrap();
     std::fs::write(dir.join(format!("{prefix}.c")), c).unwrap();
-    std::fs::write(dir.join(format!("{prefix}_main.c")), harness(prefix)).unwrap();
-    let exe = dir.join(prefix);
+    let t = if f32 { "float" } else { "double" };
+    std::fs::write(dir.join(format!("{prefix}_main.c")), harness(prefix, t)).unwrap();
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let o = Command::new(&cc)
         .current_dir(dir)
@@ -122,153 +202,101 @@ fn compile(dir: &Path, prefix: &str, model: &Model) -> PathBuf {
         "{prefix}: {}",
         String::from_utf8_lossy(&o.stderr)
     );
-    exe
-}
-
-/// The C outputs: free run and one step, from the model's window on.
-fn run_c(exe: &Path, ds: &Dataset) -> (Vec<f64>, Vec<f64>) {
-    let mut child = Command::new(exe)
+    let mut child = Command::new(dir.join(prefix))
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
     let mut bytes = (ds.len() as i64).to_ne_bytes().to_vec();
     for ch in [&ds.inputs()[0].data, &ds.outputs()[0].data] {
-        for v in ch.iter() {
-            bytes.extend(v.to_ne_bytes());
+        for &v in ch.iter() {
+            if f32 {
+                bytes.extend((v as f32).to_ne_bytes());
+            } else {
+                bytes.extend(v.to_ne_bytes());
+            }
         }
     }
     child.stdin.take().unwrap().write_all(&bytes).unwrap();
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success());
-    let values: Vec<f64> = out
-        .stdout
-        .chunks_exact(8)
-        .map(|b| f64::from_ne_bytes(b.try_into().unwrap()))
-        .collect();
+    assert!(out.status.success(), "{prefix}: the harness failed");
+    let values: Vec<f64> = if f32 {
+        out.stdout
+            .chunks_exact(4)
+            .map(|b| f32::from_ne_bytes(b.try_into().unwrap()) as f64)
+            .collect()
+    } else {
+        out.stdout
+            .chunks_exact(8)
+            .map(|b| f64::from_ne_bytes(b.try_into().unwrap()))
+            .collect()
+    };
     let half = values.len() / 2;
     (values[..half].to_vec(), values[half..].to_vec())
 }
 
-fn assert_bits(what: &str, c: &[f64], rust: &[f64]) {
-    assert_eq!(c.len(), rust.len(), "{what}: lengths");
-    if let Some(n) = (0..c.len()).find(|&n| c[n].to_bits() != rust[n].to_bits()) {
-        panic!(
-            "{what}: sample {n} differs: C {:e}, Rust {:e}",
-            c[n], rust[n]
-        );
-    }
+/// The Rust outputs, free run and one step, from the model's window on (as the C gives them).
+fn rust(model: &Model, ds: &Dataset) -> [Vec<f64>; 2] {
+    [Mode::FreeRun, Mode::OneStep].map(|mode| {
+        let p = model.predict(ds, mode, 0).unwrap();
+        assert_eq!(p.first, model.state_samples(0));
+        p.outputs[0][p.first..].to_vec()
+    })
 }
 
 #[test]
 fn every_exported_family_gives_the_rust_numbers_bit_for_bit() {
-    let ds = record();
+    let (ds, models) = models();
     let dir = tempfile::tempdir().unwrap();
-    let models = [
-        (
-            "ff",
-            network(
-                StructureKind::Ff,
-                vec![0],
-                vec![],
-                vec![3],
-                Activation::Tanh,
-                &ds,
-            ),
-        ),
-        (
-            "ftdnn",
-            network(
-                StructureKind::Ftdnn,
-                vec![0, 1, 2],
-                vec![],
-                vec![4],
-                Activation::Logsig,
-                &ds,
-            ),
-        ),
-        (
-            "narx_sp",
-            network(
-                StructureKind::NarxSp,
-                vec![0, 1, 2],
-                vec![1, 2],
-                vec![2],
-                Activation::Tanh,
-                &ds,
-            ),
-        ),
-        (
-            "narx",
-            network(
-                StructureKind::Narx,
-                vec![0, 1, 3],
-                vec![1, 2, 5],
-                vec![5, 3],
-                Activation::Tanh,
-                &ds,
-            ),
-        ),
-    ];
-    for (prefix, model) in &models {
-        let exe = compile(dir.path(), prefix, model);
-        let (free, one) = run_c(&exe, &ds);
-        let Model::Neural(m) = model else {
-            unreachable!()
-        };
-        let first = m.structure().max_lag();
-        let rust_free = model.predict(&ds, Mode::FreeRun, 0).unwrap();
-        let rust_one = model.predict(&ds, Mode::OneStep, 0).unwrap();
-        assert_eq!(rust_free.first, first);
-        assert_bits(
-            &format!("{prefix} free run"),
-            &free,
-            &rust_free.outputs[0][first..],
-        );
-        assert_bits(
-            &format!("{prefix} one step"),
-            &one,
-            &rust_one.outputs[0][first..],
-        );
-    }
-    // The hybrid: physics and a network torque, from rest; and one seeing all four features.
-    for (prefix, features, hidden) in [
-        ("hybrid", Feature::MECHANICAL.to_vec(), vec![6]),
-        ("hybrid_all", Feature::ALL.to_vec(), vec![4, 3]),
-    ] {
-        let settings = HybridSettings {
-            hidden,
-            features,
-            stop: StopRules {
-                epochs: 3,
-                ..StopRules::default()
-            },
-            ..HybridSettings::default()
-        };
-        let checked = Settings::Hybrid {
-            start: GimbalParams::thesis_computed(),
-            from: None,
-            settings,
+    for (prefix, model) in models {
+        let (free, one) = run_c(dir.path(), prefix, model, Precision::F64, ds);
+        for ((what, c), rust) in [("free run", free), ("one step", one)]
+            .into_iter()
+            .zip(rust(model, ds))
+        {
+            assert_eq!(c.len(), rust.len(), "{prefix} {what}: lengths");
+            if let Some(n) = (0..c.len()).find(|&n| c[n].to_bits() != rust[n].to_bits()) {
+                panic!(
+                    "{prefix} {what}: sample {n} differs: C {:e}, Rust {:e}",
+                    c[n], rust[n]
+                );
+            }
         }
-        .check(1, 1)
-        .unwrap();
-        let part = ds.slice(0..5000).unwrap();
-        let model = fit(&checked, &[&part], &[], &mut |_| Control::Continue)
-            .unwrap()
-            .model;
-        let exe = compile(dir.path(), prefix, &model);
-        let (free, one) = run_c(&exe, &ds);
-        let rust = model.predict(&ds, Mode::FreeRun, 0).unwrap();
-        assert_bits(prefix, &free, &rust.outputs[0]);
-        assert_bits(&format!("{prefix} one step"), &one, &rust.outputs[0]);
     }
-    // The physics model, discretised at the record's rate, from rest.
-    let physics = Model::Physics(PhysicsModel::new(GimbalParams::thesis_computed()).unwrap());
-    let exe = compile(dir.path(), "physics", &physics);
-    let (free, one) = run_c(&exe, &ds);
-    let rust = physics.predict(&ds, Mode::FreeRun, 0).unwrap();
-    assert_bits("physics", &free, &rust.outputs[0]);
-    assert_bits("physics one step", &one, &rust.outputs[0]);
+}
+
+#[test]
+fn the_f32_export_stays_within_its_bound_of_the_f64_inference() {
+    let (ds, models) = models();
+    let dir = tempfile::tempdir().unwrap();
+    for (prefix, model) in models {
+        let (free, one) = run_c(dir.path(), prefix, model, Precision::F32, ds);
+        for ((what, c), rust) in [("free run", free), ("one step", one)]
+            .into_iter()
+            .zip(rust(model, ds))
+        {
+            assert_eq!(c.len(), rust.len(), "{prefix} {what}: lengths");
+            let rms = (rust.iter().map(|v| v * v).sum::<f64>() / rust.len() as f64).sqrt();
+            let worst = c
+                .iter()
+                .zip(&rust)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            // A physics or hybrid model's prediction is its simulation: fed back.
+            let fed_back =
+                what == "free run" || matches!(model, Model::Physics(_) | Model::Hybrid(_));
+            let bound = if fed_back { F32_FREE_RUN } else { F32_ONE_STEP };
+            // Shown with --nocapture: the figures the bounds were set from.
+            eprintln!(
+                "{prefix} {what}: worst {worst:.2e} rad/s, {:.2e} of the RMS {rms:.3} (bound {bound:e})",
+                worst / rms
+            );
+            assert!(
+                worst <= bound * rms,
+                "{prefix} {what}: f32 differs by {worst:e}, beyond {bound:e} of the RMS {rms:e}"
+            );
+        }
+    }
 }
 
 #[test]
@@ -286,10 +314,29 @@ fn bad_export_settings_are_refused_in_words() {
                 prefix: prefix.into(),
                 sample_rate: fs,
                 provenance: vec![],
+                precision: Precision::F64,
             },
         )
         .unwrap_err()
         .to_string();
         assert!(e.contains(words), "{prefix}: {e}");
     }
+    // A weight beyond float's range exports only in f64.
+    let Model::Neural(ff) = &models().1[0].1 else {
+        unreachable!()
+    };
+    let mut params = ff.params().to_vec();
+    params[0] = 1e39;
+    let huge = Model::Neural(ff.with_params(params).unwrap());
+    let opts = |precision| COptions {
+        prefix: "huge".into(),
+        sample_rate: FS,
+        provenance: vec![],
+        precision,
+    };
+    let e = c_files(&huge, &opts(Precision::F32))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("1e39") && e.contains("range of float"), "{e}");
+    assert!(c_files(&huge, &opts(Precision::F64)).is_ok());
 }

@@ -1,32 +1,44 @@
 //! The five-state gimbal models: physics and hybrid.
 
-use super::{list, net::network_c, num, COptions, Gen};
+use super::net::{activations_c, network_c};
+use super::{COptions, Gen, Precision, Real};
 use crate::error::IoError;
 use std::fmt::Write as _;
 use sysid_core::gimbal::linear::{rest_state, Discrete, N_STATES, OUTPUT};
 use sysid_core::gimbal::Hybrid;
 
 /// `PHI`, `GAMMA`, `REST` and `linear_row`: row `i` of `Phi x + Gamma [u, 1]`, summed as
-/// `Discrete::step` sums it.
-fn linear_c(c: &mut String, d: &Discrete, rest: [f64; N_STATES]) {
+/// `Discrete::step` sums it. In float, `PHI` holds `Phi - I` and the step adds `x` back:
+/// Phi's diagonal lies within about 1e-5 of 1, where float's spacing is 6e-8, so rounding
+/// it would move the lightly damped poles; `Phi - I` keeps their distance to 1 (a free run
+/// of the physics model 37 times closer to the f64 one).
+fn linear_c(c: &mut String, r: &Real, d: &Discrete, rest: [f64; N_STATES]) {
+    let (t, f) = (r.t(), r.f());
+    let mut phi = d.phi;
+    if r.precision == Precision::F32 {
+        for i in 0..N_STATES {
+            phi[i * N_STATES + i] -= 1.0;
+        }
+    }
     let rows = |v: &[f64], n: usize| {
         v.chunks(n)
-            .map(|r| format!("    {{{}}}", list(r.iter().copied())))
+            .map(|row| format!("    {{{}}}", r.list(row.iter().copied())))
             .collect::<Vec<_>>()
             .join(",\n")
     };
     let _ = writeln!(
         c,
-        "\nstatic const double PHI[{N_STATES}][{N_STATES}] = {{\n{}\n}};\nstatic const double GAMMA[{N_STATES}][2] = {{\n{}\n}};\nstatic const double REST[{N_STATES}] = {{{}}};\n\nstatic double linear_row(const double *x, int i, double u) {{\n    double acc = -0.0;\n    int k;\n    for (k = 0; k < {N_STATES}; k++) acc += PHI[i][k] * x[k];\n    return acc + GAMMA[i][0] * u + GAMMA[i][1] * 1.0;\n}}",
-        rows(&d.phi, N_STATES),
+        "\nstatic const {t} PHI[{N_STATES}][{N_STATES}] = {{\n{}\n}};\nstatic const {t} GAMMA[{N_STATES}][2] = {{\n{}\n}};\nstatic const {t} REST[{N_STATES}] = {{{}}};\n\nstatic {t} linear_row(const {t} *x, int i, {t} u) {{\n    {t} acc = -0.0{f};\n    int k;\n    for (k = 0; k < {N_STATES}; k++) acc += PHI[i][k] * x[k];\n    return acc + GAMMA[i][0] * u + GAMMA[i][1] * 1.0{f};\n}}",
+        rows(&phi, N_STATES),
         rows(&d.gamma, 2),
-        list(rest)
+        r.list(rest)
     );
 }
 
 impl Gen {
     pub(super) fn hybrid(&mut self, h: &Hybrid, opts: &COptions) -> Result<(), IoError> {
-        let p = self.p.clone();
+        let (p, r) = (self.p.clone(), &self.r);
+        let t = r.t();
         let d = h.discretised(opts.sample_rate).ok_or_else(|| {
             IoError::Export("the hybrid's trained physical parameters are not physical".into())
         })?;
@@ -36,38 +48,39 @@ impl Gen {
             "the thesis's physics model with a network torque: x = [I, theta, omega, g, g'],".into(),
             format!(
                 "x+ = Phi x + Gamma [u, 1] + gamma_T T, T = {} (net(z) - net(z_rest)) N m, z = scaled {}",
-                num(spec.torque_scale),
+                r.num(spec.torque_scale),
                 features.join(", ")
             ),
             format!("discretised at {} Hz; starts from rest", opts.sample_rate),
         ];
         // Without a network (a grey-box fit) the model is its physics alone.
-        let torque = spec.topology.as_ref().map(|t| {
+        let torque = spec.topology.as_ref().map(|topo| {
             let mut c = String::new();
-            network_c(&mut c, t, &d.weights);
+            activations_c(&mut c, r, &[topo]);
+            network_c(&mut c, r, "network", topo, &d.weights);
             let z: String = spec
                 .features
                 .iter()
                 .zip(&spec.feature_scaling)
                 .enumerate()
-                .map(|(i, (f, sc))| {
-                    let value = f
+                .map(|(i, (feature, sc))| {
+                    let value = feature
                         .state()
                         .map_or("u[0]".to_string(), |k| format!("s->x[{k}]"));
                     format!(
                         "    z[{i}] = ({value} - {}) * {};\n",
-                        num(sc.center()),
-                        num(sc.gain())
+                        r.num(sc.center()),
+                        r.num(sc.gain())
                     )
                 })
                 .collect();
             let _ = writeln!(
                 c,
-                "static const double TORQUE[{N_STATES}] = {{{}}};\n\n/* The network torque of this sample (N m), from the state and the input. */\nstatic double torque(const {p}_state *s, const double *u) {{\n    double z[{}], out[1];\n    (void)s;\n    (void)u;\n{z}    network(z, out);\n    return {} * (out[0] - {});\n}}",
-                list(d.torque),
+                "static const {t} TORQUE[{N_STATES}] = {{{}}};\n\n/* The network torque of this sample (N m), from the state and the input. */\nstatic {t} torque(const {p}_state *s, const {t} *u) {{\n    {t} z[{}], out[1];\n    (void)s;\n    (void)u;\n{z}    network(z, out);\n    return {} * (out[0] - {});\n}}",
+                r.list(d.torque),
                 spec.features.len(),
-                num(spec.torque_scale),
-                num(d.anchor)
+                r.num(spec.torque_scale),
+                r.num(d.anchor)
             );
             c
         });
@@ -104,22 +117,26 @@ impl Gen {
         torque: Option<String>,
     ) {
         let (p, up) = (self.p.clone(), self.p.to_ascii_uppercase());
+        let t = self.r.t();
         let state = format!(
-            "#define {up}_N_INPUTS 1\n#define {up}_N_OUTPUTS 1\n/* A state model needs no measured window; init starts it at rest. */\n#define {up}_WINDOW 0\n\ntypedef struct {{\n    double x[{N_STATES}];\n}} {p}_state;\n"
+            "#define {up}_N_INPUTS 1\n#define {up}_N_OUTPUTS 1\n/* A state model needs no measured window; init starts it at rest. */\n#define {up}_WINDOW 0\n\ntypedef struct {{\n    {t} x[{N_STATES}];\n}} {p}_state;\n"
         );
         self.head(what, details, opts, &state);
         let c = &mut self.source;
-        linear_c(c, d, rest);
-        let (declare, update) = match &torque {
+        linear_c(c, &self.r, d, rest);
+        let (declare, mut update) = match &torque {
             Some(code) => {
                 c.push_str(code);
                 (
                     ", t = torque(s, u)",
-                    "linear_row(s->x, i, u[0]) + TORQUE[i] * t",
+                    "linear_row(s->x, i, u[0]) + TORQUE[i] * t".to_string(),
                 )
             }
-            None => ("", "linear_row(s->x, i, u[0])"),
+            None => ("", "linear_row(s->x, i, u[0])".to_string()),
         };
+        if self.r.precision == Precision::F32 {
+            update = format!("s->x[i] + ({update})");
+        }
         let _ = writeln!(
             c,
             r#"
@@ -127,22 +144,22 @@ void {p}_reset({p}_state *s) {{
     memcpy(s->x, REST, sizeof REST);
 }}
 
-void {p}_step({p}_state *s, const double *u, double *y) {{
-    double next[{N_STATES}]{declare};
+void {p}_step({p}_state *s, const {t} *u, {t} *y) {{
+    {t} next[{N_STATES}]{declare};
     int i;
     y[0] = s->x[{OUTPUT}];
     for (i = 0; i < {N_STATES}; i++) next[i] = {update};
     memcpy(s->x, next, sizeof next);
 }}
 
-void {p}_init({p}_state *s, const double *u_window, const double *y_window) {{
+void {p}_init({p}_state *s, const {t} *u_window, const {t} *y_window) {{
     (void)u_window;
     (void)y_window;
     {p}_reset(s);
 }}
 
 /* An output-error model: its prediction is its simulation. */
-void {p}_predict({p}_state *s, const double *u, const double *y_measured, double *y) {{
+void {p}_predict({p}_state *s, const {t} *u, const {t} *y_measured, {t} *y) {{
     (void)y_measured;
     {p}_step(s, u, y);
 }}"#

@@ -7,12 +7,18 @@
 //! and the activations by the same algorithms as `sysid_core::net` (its branch-free `exp`
 //! and `tanh`, not libm's). Compiled as ISO C99 on x86-64 no multiply-add is contracted, so
 //! the `f64` outputs are bit-identical (tested in `crates/io/tests/c_export.rs`).
+//!
+//! [`Precision::F32`] writes the same operations in `float` (constants the nearest `f32`,
+//! literals with `f`, `fabsf`, the `exp` and `tanh` algorithms in float; a gimbal model's
+//! `Phi` as `Phi - I`, see `gimbal.rs`), for electronics without a double-precision unit;
+//! its outputs keep [`F32_ONE_STEP`] and [`F32_FREE_RUN`].
 
 mod gimbal;
 mod narx;
 mod net;
 
 use crate::error::IoError;
+use std::cell::Cell;
 use std::fmt::Write as _;
 use std::path::Path;
 use sysid_core::Model;
@@ -26,6 +32,32 @@ pub struct COptions {
     pub sample_rate: f64,
     /// Provenance lines for the header (what it was trained on, when, by what).
     pub provenance: Vec<String>,
+    /// The C type of the state, the constants and the arithmetic.
+    pub precision: Precision,
+}
+
+/// The tested accuracy of [`Precision::F32`] one step ahead, where the model is fed the
+/// measured past (a network, a neural state-space model's encoder): the largest difference
+/// from the f64 inference as a fraction of the f64 output's RMS, over 100 000 samples of a
+/// twin record (measured at most 4.7e-7; `crates/io/tests/c_export.rs`). Relative to the
+/// RMS because float rounds relative to the size of what it carries, in whatever unit.
+pub const F32_ONE_STEP: f64 = 2e-6;
+
+/// The tested accuracy of [`Precision::F32`] where the outputs feed back (a free run, and a
+/// physics or hybrid model's prediction, which is its simulation), measured and bounded as
+/// [`F32_ONE_STEP`] (at most 1.1e-5 over the 40 s). Rounding errors ride the lightly damped
+/// poles, so a longer run may drift further.
+pub const F32_FREE_RUN: f64 = 3e-5;
+
+/// The C type the exported code computes in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Precision {
+    /// `double`: the outputs equal gimbal-sysid's own, bit for bit.
+    #[default]
+    F64,
+    /// `float`, for electronics without a double-precision unit: the same operations in
+    /// single precision.
+    F32,
 }
 
 /// The header and the source of `model`.
@@ -51,7 +83,7 @@ pub fn c_files(model: &Model, opts: &COptions) -> Result<(String, String), IoErr
             opts.sample_rate
         )));
     }
-    let mut g = Gen::new(&opts.prefix);
+    let mut g = Gen::new(&opts.prefix, opts.precision);
     match model {
         Model::Neural(m) => g.neural(m, opts),
         Model::Physics(m) => g.physics(m.params(), opts),
@@ -62,6 +94,11 @@ pub fn c_files(model: &Model, opts: &COptions) -> Result<(String, String), IoErr
                     .into(),
             ))
         }
+    }
+    if let Some(v) = g.r.lost.get() {
+        return Err(IoError::Export(format!(
+            "the model holds {v:e}, beyond the range of float: export it in f64"
+        )));
     }
     Ok((g.header, g.source))
 }
@@ -80,30 +117,71 @@ pub fn write_c(
     Ok((hp, cp))
 }
 
-/// A double constant as C reads it back bit for bit: Rust's shortest round-trip form.
-fn num(v: f64) -> String {
-    let s = format!("{v:?}");
-    if s.contains('.') || s.contains('e') || s.contains("inf") || s.contains("NaN") {
-        s
-    } else {
-        format!("{s}.0")
-    }
+/// How the code writes its numbers: the C type, the literals' suffix, the constants.
+struct Real {
+    precision: Precision,
+    /// The first constant that a `float` cannot hold.
+    lost: Cell<Option<f64>>,
 }
 
-fn list(values: impl IntoIterator<Item = f64>) -> String {
-    values.into_iter().map(num).collect::<Vec<_>>().join(", ")
+impl Real {
+    /// The C type.
+    fn t(&self) -> &'static str {
+        match self.precision {
+            Precision::F64 => "double",
+            Precision::F32 => "float",
+        }
+    }
+
+    /// The suffix of a literal and of a math function (`1.0f`, `fabsf`).
+    fn f(&self) -> &'static str {
+        match self.precision {
+            Precision::F64 => "",
+            Precision::F32 => "f",
+        }
+    }
+
+    /// A constant as C reads it back bit for bit: the shortest decimal that round-trips
+    /// the `f64`, or the `f32` nearest to it.
+    fn num(&self, v: f64) -> String {
+        let s = match self.precision {
+            Precision::F64 => format!("{v:?}"),
+            Precision::F32 => {
+                let x = v as f32;
+                if x.is_infinite() && v.is_finite() && self.lost.get().is_none() {
+                    self.lost.set(Some(v));
+                }
+                format!("{x:?}")
+            }
+        };
+        let dot = if s.contains(['.', 'e']) { "" } else { ".0" };
+        format!("{s}{dot}{}", self.f())
+    }
+
+    fn list(&self, values: impl IntoIterator<Item = f64>) -> String {
+        values
+            .into_iter()
+            .map(|v| self.num(v))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
 }
 
 struct Gen {
     p: String,
+    r: Real,
     header: String,
     source: String,
 }
 
 impl Gen {
-    fn new(prefix: &str) -> Gen {
+    fn new(prefix: &str, precision: Precision) -> Gen {
         Gen {
             p: prefix.to_string(),
+            r: Real {
+                precision,
+                lost: Cell::new(None),
+            },
             header: String::new(),
             source: String::new(),
         }
@@ -113,6 +191,11 @@ impl Gen {
     fn head(&mut self, what: &str, details: &[String], opts: &COptions, state: &str) {
         let p = &self.p;
         let up = p.to_ascii_uppercase();
+        let t = self.r.t();
+        let exact = match self.r.precision {
+            Precision::F64 => "the f64 outputs equal gimbal-sysid's own, bit for bit.".to_string(),
+            Precision::F32 => format!("computed in float: the outputs differ from gimbal-sysid's f64 ones by\n * at most {F32_ONE_STEP:e} of their RMS one step ahead, {F32_FREE_RUN:e} where they feed back (a free\n * run; every output of a physics or hybrid model), as tested over 1e5 samples; longer\n * free runs may drift further."),
+        };
         let mut h = String::new();
         let _ = writeln!(
             h,
@@ -124,17 +207,21 @@ impl Gen {
         }
         let _ = writeln!(
             h,
-            " * Sample rate {} Hz ({} us a sample); inputs and outputs in the units of the data it\n * was trained on (the gimbal: input V, output rad/s). C99, no malloc, no globals beyond\n * const data; the f64 outputs equal gimbal-sysid's own, bit for bit.\n *\n * {p}_reset(s)            the rest state (inputs and outputs 0)\n * {p}_init(s, u, y)       from a measured window of {up}_WINDOW samples per channel,\n *                         oldest first, channel after channel: u[c * {up}_WINDOW + i]\n * {p}_step(s, u, y)       free run: y = the model's output for input u; fed back\n * {p}_predict(s, u, ym, y) one step ahead: y from the measured past; then ym (the\n *                         measured output of this sample) enters the past\n */",
+            " * Sample rate {} Hz ({} us a sample); inputs and outputs in the units of the data it\n * was trained on (the gimbal: input V, output rad/s). C99, no malloc, no globals beyond\n * const data; {exact}\n *\n * {p}_reset(s)            the rest state (inputs and outputs 0)\n * {p}_init(s, u, y)       from a measured window of {up}_WINDOW samples per channel,\n *                         oldest first, channel after channel: u[c * {up}_WINDOW + i]\n * {p}_step(s, u, y)       free run: y = the model's output for input u; fed back\n * {p}_predict(s, u, ym, y) one step ahead: y from the measured past; then ym (the\n *                         measured output of this sample) enters the past\n */",
             opts.sample_rate,
             1e6 / opts.sample_rate
         );
         let _ = writeln!(h, "#ifndef {up}_H\n#define {up}_H\n");
-        let _ = writeln!(h, "#define {up}_SAMPLE_RATE {}", num(opts.sample_rate));
+        let _ = writeln!(
+            h,
+            "#define {up}_SAMPLE_RATE {}",
+            self.r.num(opts.sample_rate)
+        );
         self.header = h;
         self.header.push_str(state);
         let _ = writeln!(
             self.header,
-            "\nvoid {p}_reset({p}_state *s);\nvoid {p}_init({p}_state *s, const double *u_window, const double *y_window);\nvoid {p}_step({p}_state *s, const double *u, double *y);\nvoid {p}_predict({p}_state *s, const double *u, const double *y_measured, double *y);\n\n#endif"
+            "\nvoid {p}_reset({p}_state *s);\nvoid {p}_init({p}_state *s, const {t} *u_window, const {t} *y_window);\nvoid {p}_step({p}_state *s, const {t} *u, {t} *y);\nvoid {p}_predict({p}_state *s, const {t} *u, const {t} *y_measured, {t} *y);\n\n#endif"
         );
         self.source = format!(
             "/* {p}.c: see {p}.h. */\n#include \"{p}.h\"\n#include <math.h>\n#include <stdint.h>\n#include <string.h>\n"

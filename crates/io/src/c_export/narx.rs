@@ -1,6 +1,7 @@
 //! The networks with lags: ff, ftdnn, narx and narx-sp.
 
-use super::{list, net::network_c, COptions, Gen};
+use super::net::{activations_c, network_c};
+use super::{COptions, Gen};
 use std::fmt::Write as _;
 use sysid_core::NeuralModel;
 
@@ -8,13 +9,14 @@ impl Gen {
     pub(super) fn neural(&mut self, m: &NeuralModel, opts: &COptions) {
         let (p, up) = (self.p.clone(), self.p.to_ascii_uppercase());
         let s = m.structure();
-        let t = m.topology();
+        let topo = m.topology();
+        let (t, f) = (self.r.t(), self.r.f());
         let (ni, no) = (s.n_inputs(), s.n_outputs());
         let u_lags = s.input_lags();
         let y_lags = s.output_lags();
         let u_depth = u_lags.last().map_or(1, |l| l + 1);
         let y_depth = y_lags.last().copied().unwrap_or(1).max(1);
-        let sizes = t.sizes();
+        let sizes = topo.sizes();
         let details =
             vec![
                 format!(
@@ -28,27 +30,28 @@ impl Gen {
                 ),
                 format!(
                 "activations {}; inputs and outputs scaled to [-1, 1] by the training data's range",
-                t.activations().iter().map(|a| a.name()).collect::<Vec<_>>().join(", ")
+                topo.activations().iter().map(|a| a.name()).collect::<Vec<_>>().join(", ")
             ),
             ];
         let state = format!(
-            "#define {up}_N_INPUTS {ni}\n#define {up}_N_OUTPUTS {no}\n#define {up}_WINDOW {}\n\n/* Scaled past: u[c][k] is input c at lag k (k = 0 this sample), y[c][k] output c at lag k + 1. */\ntypedef struct {{\n    double u[{ni}][{u_depth}];\n    double y[{no}][{y_depth}];\n}} {p}_state;\n",
+            "#define {up}_N_INPUTS {ni}\n#define {up}_N_OUTPUTS {no}\n#define {up}_WINDOW {}\n\n/* Scaled past: u[c][k] is input c at lag k (k = 0 this sample), y[c][k] output c at lag k + 1. */\ntypedef struct {{\n    {t} u[{ni}][{u_depth}];\n    {t} y[{no}][{y_depth}];\n}} {p}_state;\n",
             s.max_lag()
         );
         self.head(&format!("{} model", s.kind()), &details, opts, &state);
-        let c = &mut self.source;
-        network_c(c, t, m.params());
+        let (c, r) = (&mut self.source, &self.r);
+        activations_c(c, r, &[topo]);
+        network_c(c, r, "network", topo, m.params());
         let scales = |v: &[sysid_core::scaling::MinMax]| {
             (
-                list(v.iter().map(|s| s.center())),
-                list(v.iter().map(|s| s.gain())),
+                r.list(v.iter().map(|s| s.center())),
+                r.list(v.iter().map(|s| s.gain())),
             )
         };
         let (uc, ug) = scales(m.input_scaling());
         let (yc, yg) = scales(m.output_scaling());
         let _ = writeln!(
             c,
-            "\nstatic const double U_CENTER[{ni}] = {{{uc}}}, U_GAIN[{ni}] = {{{ug}}};\nstatic const double Y_CENTER[{no}] = {{{yc}}}, Y_GAIN[{no}] = {{{yg}}};"
+            "\nstatic const {t} U_CENTER[{ni}] = {{{uc}}}, U_GAIN[{ni}] = {{{ug}}};\nstatic const {t} Y_CENTER[{no}] = {{{yc}}}, Y_GAIN[{no}] = {{{yg}}};"
         );
         // Regressor, pushes, and the API.
         let mut reg = String::new();
@@ -68,7 +71,7 @@ impl Gen {
         let _ = writeln!(
             c,
             r#"
-static void push_u({p}_state *s, const double *u) {{
+static void push_u({p}_state *s, const {t} *u) {{
     int c, k;
     for (c = 0; c < {ni}; c++) {{
         for (k = {u_depth} - 1; k > 0; k--) s->u[c][k] = s->u[c][k - 1];
@@ -77,7 +80,7 @@ static void push_u({p}_state *s, const double *u) {{
 }}
 
 /* out: scaled outputs of this sample, now the most recent past. */
-static void push_y({p}_state *s, const double *scaled) {{
+static void push_y({p}_state *s, const {t} *scaled) {{
     int c, k;
     for (c = 0; c < {no}; c++) {{
         for (k = {y_depth} - 1; k > 0; k--) s->y[c][k] = s->y[c][k - 1];
@@ -86,23 +89,23 @@ static void push_y({p}_state *s, const double *scaled) {{
 }}
 
 /* The scaled output of this sample from the past (u already pushed). */
-static void output({p}_state *s, double *out) {{
-    double x[{nreg}];
+static void output({p}_state *s, {t} *out) {{
+    {t} x[{nreg}];
 {reg}    network(x, out);
 }}
 
 void {p}_reset({p}_state *s) {{
-    double zero_u[{ni}], zero_y[{no}];
+    {t} zero_u[{ni}], zero_y[{no}];
     int c, k;
-    for (c = 0; c < {ni}; c++) zero_u[c] = 0.0;
-    for (c = 0; c < {no}; c++) zero_y[c] = (0.0 - Y_CENTER[c]) * Y_GAIN[c];
+    for (c = 0; c < {ni}; c++) zero_u[c] = 0.0{f};
+    for (c = 0; c < {no}; c++) zero_y[c] = (0.0{f} - Y_CENTER[c]) * Y_GAIN[c];
     memset(s, 0, sizeof *s);
     for (k = 0; k < {u_depth}; k++) push_u(s, zero_u);
     for (k = 0; k < {y_depth}; k++) push_y(s, zero_y);
 }}
 
-void {p}_init({p}_state *s, const double *u_window, const double *y_window) {{
-    double u[{ni}], y[{no}];
+void {p}_init({p}_state *s, const {t} *u_window, const {t} *y_window) {{
+    {t} u[{ni}], y[{no}];
     int c, i;
     {p}_reset(s);
     for (i = 0; i < {up}_WINDOW; i++) {{
@@ -113,8 +116,8 @@ void {p}_init({p}_state *s, const double *u_window, const double *y_window) {{
     }}
 }}
 
-void {p}_step({p}_state *s, const double *u, double *y) {{
-    double out[{no}];
+void {p}_step({p}_state *s, const {t} *u, {t} *y) {{
+    {t} out[{no}];
     int c;
     push_u(s, u);
     output(s, out);
@@ -122,8 +125,8 @@ void {p}_step({p}_state *s, const double *u, double *y) {{
     push_y(s, out);
 }}
 
-void {p}_predict({p}_state *s, const double *u, const double *y_measured, double *y) {{
-    double out[{no}], meas[{no}];
+void {p}_predict({p}_state *s, const {t} *u, const {t} *y_measured, {t} *y) {{
+    {t} out[{no}], meas[{no}];
     int c;
     push_u(s, u);
     output(s, out);

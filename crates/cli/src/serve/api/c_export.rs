@@ -20,6 +20,7 @@ pub(super) async fn export_c(
         prefix: prefix.clone(),
         sample_rate,
         provenance: vec![format!("from the workbench's model {name}")],
+        precision: sysid_io::Precision::F64,
     };
     let (h, c) = sysid_io::c_files(&file.model, &opts).map_err(|e| ApiError::bad(e.to_string()))?;
     let (text, file_name) = match part.as_str() {
