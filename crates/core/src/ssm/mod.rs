@@ -11,7 +11,7 @@ mod neural_ss;
 mod subspace;
 pub(crate) mod train;
 
-pub use neural_ss::{NeuralSs, NeuralSsSpec};
+pub use neural_ss::{NeuralSs, NeuralSsParts, NeuralSsSpec};
 pub use train::{fit, CheckedNeuralSs, LinearStartKind, NeuralSsSettings};
 
 use crate::dataset::Dataset;

@@ -49,6 +49,28 @@ pub struct NeuralSsSpec {
     pub params: Vec<f64>,
 }
 
+/// A [`NeuralSs`]'s parameters by block, as its inference reads them (matrices row-major).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NeuralSsParts<'a> {
+    /// `A`, states by states.
+    pub a: &'a [f64],
+    /// `B`, states by inputs.
+    pub b: &'a [f64],
+    /// `b`, one per state.
+    pub bias: &'a [f64],
+    /// `C`, outputs by states.
+    pub c: &'a [f64],
+    /// The encoder `E`, states by `lags (outputs + inputs)`: a row reads lags `1..=lags` of
+    /// each output channel, then of each input channel.
+    pub e: &'a [f64],
+    /// The encoder's `e`, one per state.
+    pub e_bias: &'a [f64],
+    /// The state network's weights, laid out as [`Topology`]'s.
+    pub state_net: &'a [f64],
+    /// The output network's weights; empty without one.
+    pub output_net: &'a [f64],
+}
+
 /// Where each block starts in the parameter vector.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Layout {
@@ -204,6 +226,21 @@ impl NeuralSs {
     /// The trained vector, laid out as [`NeuralSsSpec::params`].
     pub fn params(&self) -> &[f64] {
         &self.spec.params
+    }
+
+    /// The parameters by block (for the C export).
+    pub fn parts(&self) -> NeuralSsParts<'_> {
+        let (l, p) = (self.layout, &self.spec.params[..]);
+        NeuralSsParts {
+            a: &p[l.a..l.b],
+            b: &p[l.b..l.bias],
+            bias: &p[l.bias..l.c],
+            c: &p[l.c..l.e],
+            e: &p[l.e..l.e_bias],
+            e_bias: &p[l.e_bias..l.net],
+            state_net: &p[l.net..l.out_net],
+            output_net: &p[l.out_net..],
+        }
     }
 
     /// The same model with other parameters (as training produces); errors as [`NeuralSs::new`].
