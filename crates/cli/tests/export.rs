@@ -1,5 +1,5 @@
-//! `gimbal-sysid export`: a trained model as C99 that compiles cleanly; the families not
-//! yet exported and bad settings refused in words. (Bit-identity with the Rust inference
+//! `gimbal-sysid export`: trained models (a network, in f64 and f32, a hybrid, a neural
+//! state-space model) as C99 that compiles cleanly; bad settings refused in words. (Bit-identity with the Rust inference
 //! is tested in `crates/io/tests/c_export.rs`.)
 
 mod common;
@@ -112,11 +112,10 @@ fn a_trained_model_exports_as_c_that_compiles_without_a_warning() {
             "n.json",
         ],
     );
-    fails(
-        dir,
-        &["export", "--model", "n.json", "--out", "c"],
-        &["neural state-space", "not available yet"],
-    );
+    ok(dir, &["export", "--model", "n.json", "--out", "c"]);
+    let h = std::fs::read_to_string(dir.join("c/n.h")).unwrap();
+    assert!(h.contains("neural state-space model"), "{h}");
+    compiles(&dir.join("c"), "n.c");
     fails(
         dir,
         &["export", "--model", "sets/random.csv", "--out", "c"],

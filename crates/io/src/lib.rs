@@ -19,7 +19,7 @@ mod table;
 mod units;
 
 pub use atomic::{atomic_write, sha256_file};
-pub use c_export::{c_files, write_c, COptions, Precision, F32_FREE_RUN, F32_ONE_STEP};
+pub use c_export::{c_files, write_c, COptions, F32Bound, Precision};
 pub use error::{IoError, Place, RowKind};
 pub use model_file::{ModelFile, FORMAT, FORMAT_VERSION};
 pub use plant_file::{

@@ -15,9 +15,10 @@ use sysid_core::net::Activation;
 use sysid_core::optim::Control;
 use sysid_core::optim::StopRules;
 use sysid_core::signal::{HoldSpacing, RandomSteps, SignalSpec};
+use sysid_core::ssm::NeuralSsSettings;
 use sysid_core::train::{fit, Settings};
 use sysid_core::{Dataset, Mode, Model};
-use sysid_io::{c_files, COptions, Precision, F32_FREE_RUN, F32_ONE_STEP};
+use sysid_io::{c_files, COptions, F32Bound, Precision};
 
 const FS: f64 = 2500.0;
 const N: usize = 100_000;
@@ -84,6 +85,21 @@ fn models() -> &'static (Dataset, Vec<(&'static str, Model)>) {
                 },
             })
         };
+        let neural_ss = |states, hidden, output_hidden, weight_decay| {
+            train(Settings::NeuralSs(NeuralSsSettings {
+                states,
+                encoder_lags: 4,
+                hidden,
+                output_hidden,
+                horizons: vec![200],
+                weight_decay,
+                stop: StopRules {
+                    epochs: 3,
+                    ..NeuralSsSettings::default().stop
+                },
+                ..NeuralSsSettings::default()
+            }))
+        };
         let models = vec![
             (
                 "ff",
@@ -128,6 +144,12 @@ fn models() -> &'static (Dataset, Vec<(&'static str, Model)>) {
             // Physics and a network torque; and a torque seeing all four features.
             ("hybrid", hybrid(&Feature::MECHANICAL, vec![6])),
             ("hybrid_all", hybrid(&Feature::ALL, vec![4, 3])),
+            // The encoder's window sets the state; with and without an output network. A
+            // little weight decay keeps the networks from making the free run over 40 s,
+            // beyond the 2 s they saw, chaotic, as the unregularised one's is.
+            ("neural_ss", neural_ss(3, vec![5], vec![], 1e-2)),
+            ("neural_ss_g", neural_ss(2, vec![4, 3], vec![3], 1e-2)),
+            ("neural_ss_raw", neural_ss(2, vec![4, 3], vec![3], 0.0)),
             // Discretised at the record's rate, from rest.
             (
                 "physics",
@@ -249,11 +271,9 @@ fn every_exported_family_gives_the_rust_numbers_bit_for_bit() {
     let (ds, models) = models();
     let dir = tempfile::tempdir().unwrap();
     for (prefix, model) in models {
-        let (free, one) = run_c(dir.path(), prefix, model, Precision::F64, ds);
-        for ((what, c), rust) in [("free run", free), ("one step", one)]
-            .into_iter()
-            .zip(rust(model, ds))
-        {
+        let (c_free, c_one) = run_c(dir.path(), prefix, model, Precision::F64, ds);
+        let [free, one] = rust(model, ds);
+        for (what, c, rust) in [("free run", c_free, free), ("one step", c_one, one)] {
             assert_eq!(c.len(), rust.len(), "{prefix} {what}: lengths");
             if let Some(n) = (0..c.len()).find(|&n| c[n].to_bits() != rust[n].to_bits()) {
                 panic!(
@@ -268,35 +288,49 @@ fn every_exported_family_gives_the_rust_numbers_bit_for_bit() {
 #[test]
 fn the_f32_export_stays_within_its_bound_of_the_f64_inference() {
     let (ds, models) = models();
+    // The record as the C reads it in f32.
+    let rounded =
+        |chs: &[sysid_core::Channel]| chs[0].data.iter().map(|&v| v as f32 as f64).collect();
+    let ds32 = Dataset::siso("rounded", FS, rounded(ds.inputs()), rounded(ds.outputs())).unwrap();
     let dir = tempfile::tempdir().unwrap();
+    let mut chaotic = vec![];
     for (prefix, model) in models {
-        let (free, one) = run_c(dir.path(), prefix, model, Precision::F32, ds);
-        for ((what, c), rust) in [("free run", free), ("one step", one)]
-            .into_iter()
-            .zip(rust(model, ds))
-        {
+        let (c_free, c_one) = run_c(dir.path(), prefix, model, Precision::F32, ds);
+        let ([free, one], [free32, one32]) = (rust(model, ds), rust(model, &ds32));
+        let bound = F32Bound::of(model);
+        for (what, c, rust, rust32, bound) in [
+            ("free run", c_free, free, free32, bound.free_run),
+            ("one step", c_one, one, one32, bound.one_step),
+        ] {
             assert_eq!(c.len(), rust.len(), "{prefix} {what}: lengths");
             let rms = (rust.iter().map(|v| v * v).sum::<f64>() / rust.len() as f64).sqrt();
-            let worst = c
-                .iter()
-                .zip(&rust)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            // A physics or hybrid model's prediction is its simulation: fed back.
-            let fed_back =
-                what == "free run" || matches!(model, Model::Physics(_) | Model::Hybrid(_));
-            let bound = if fed_back { F32_FREE_RUN } else { F32_ONE_STEP };
+            let worst = |other: &[f64]| {
+                other
+                    .iter()
+                    .zip(&rust)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max)
+            };
+            // How far rounding the inputs alone moves the f64 inference.
+            let moved = worst(&rust32) / rms;
+            let worst = worst(&c);
             // Shown with --nocapture: the figures the bounds were set from.
             eprintln!(
-                "{prefix} {what}: worst {worst:.2e} rad/s, {:.2e} of the RMS {rms:.3} (bound {bound:e})",
+                "{prefix} {what}: worst {worst:.2e} rad/s, {:.2e} of the RMS {rms:.3} (bound {bound:e}; rounded inputs alone {moved:.1e})",
                 worst / rms
             );
+            if moved > bound {
+                chaotic.push(format!("{prefix} {what}"));
+                continue;
+            }
             assert!(
                 worst <= bound * rms,
                 "{prefix} {what}: f32 differs by {worst:e}, beyond {bound:e} of the RMS {rms:e}"
             );
         }
     }
+    // Which no float code can follow: the unregularised neural state-space model's free run.
+    assert_eq!(chaotic, ["neural_ss_raw free run"]);
 }
 
 #[test]

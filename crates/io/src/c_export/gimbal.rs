@@ -1,25 +1,17 @@
 //! The five-state gimbal models: physics and hybrid.
 
 use super::net::{activations_c, network_c};
-use super::{COptions, Gen, Precision, Real};
+use super::{COptions, Gen, Real};
 use crate::error::IoError;
 use std::fmt::Write as _;
 use sysid_core::gimbal::linear::{rest_state, Discrete, N_STATES, OUTPUT};
 use sysid_core::gimbal::Hybrid;
 
 /// `PHI`, `GAMMA`, `REST` and `linear_row`: row `i` of `Phi x + Gamma [u, 1]`, summed as
-/// `Discrete::step` sums it. In float, `PHI` holds `Phi - I` and the step adds `x` back:
-/// Phi's diagonal lies within about 1e-5 of 1, where float's spacing is 6e-8, so rounding
-/// it would move the lightly damped poles; `Phi - I` keeps their distance to 1 (a free run
-/// of the physics model 37 times closer to the f64 one).
+/// `Discrete::step` sums it (in float with `Phi - I`, [`Real::transition`]).
 fn linear_c(c: &mut String, r: &Real, d: &Discrete, rest: [f64; N_STATES]) {
     let (t, f) = (r.t(), r.f());
-    let mut phi = d.phi;
-    if r.precision == Precision::F32 {
-        for i in 0..N_STATES {
-            phi[i * N_STATES + i] -= 1.0;
-        }
-    }
+    let phi = r.transition(&d.phi, N_STATES);
     let rows = |v: &[f64], n: usize| {
         v.chunks(n)
             .map(|row| format!("    {{{}}}", r.list(row.iter().copied())))
@@ -28,7 +20,8 @@ fn linear_c(c: &mut String, r: &Real, d: &Discrete, rest: [f64; N_STATES]) {
     };
     let _ = writeln!(
         c,
-        "\nstatic const {t} PHI[{N_STATES}][{N_STATES}] = {{\n{}\n}};\nstatic const {t} GAMMA[{N_STATES}][2] = {{\n{}\n}};\nstatic const {t} REST[{N_STATES}] = {{{}}};\n\nstatic {t} linear_row(const {t} *x, int i, {t} u) {{\n    {t} acc = -0.0{f};\n    int k;\n    for (k = 0; k < {N_STATES}; k++) acc += PHI[i][k] * x[k];\n    return acc + GAMMA[i][0] * u + GAMMA[i][1] * 1.0{f};\n}}",
+        "\n{}static const {t} PHI[{N_STATES}][{N_STATES}] = {{\n{}\n}};\nstatic const {t} GAMMA[{N_STATES}][2] = {{\n{}\n}};\nstatic const {t} REST[{N_STATES}] = {{{}}};\n\nstatic {t} linear_row(const {t} *x, int i, {t} u) {{\n    {t} acc = -0.0{f};\n    int k;\n    for (k = 0; k < {N_STATES}; k++) acc += PHI[i][k] * x[k];\n    return acc + GAMMA[i][0] * u + GAMMA[i][1] * 1.0{f};\n}}",
+        r.transition_note("PHI"),
         rows(&phi, N_STATES),
         rows(&d.gamma, 2),
         r.list(rest)
@@ -124,7 +117,7 @@ impl Gen {
         self.head(what, details, opts, &state);
         let c = &mut self.source;
         linear_c(c, &self.r, d, rest);
-        let (declare, mut update) = match &torque {
+        let (declare, update) = match &torque {
             Some(code) => {
                 c.push_str(code);
                 (
@@ -134,9 +127,7 @@ impl Gen {
             }
             None => ("", "linear_row(s->x, i, u[0])".to_string()),
         };
-        if self.r.precision == Precision::F32 {
-            update = format!("s->x[i] + ({update})");
-        }
+        let update = self.r.next_state("s->x[i]", &update);
         let _ = writeln!(
             c,
             r#"

@@ -9,13 +9,14 @@
 //! the `f64` outputs are bit-identical (tested in `crates/io/tests/c_export.rs`).
 //!
 //! [`Precision::F32`] writes the same operations in `float` (constants the nearest `f32`,
-//! literals with `f`, `fabsf`, the `exp` and `tanh` algorithms in float; a gimbal model's
-//! `Phi` as `Phi - I`, see `gimbal.rs`), for electronics without a double-precision unit;
-//! its outputs keep [`F32_ONE_STEP`] and [`F32_FREE_RUN`].
+//! literals with `f`, `fabsf`, the `exp` and `tanh` algorithms in float; a state model's
+//! transition matrix as `M - I`, see `Real::transition`), for electronics without a
+//! double-precision unit; its outputs keep their family's [`F32Bound`].
 
 mod gimbal;
 mod narx;
 mod net;
+mod neural_ss;
 
 use crate::error::IoError;
 use std::cell::Cell;
@@ -36,18 +37,38 @@ pub struct COptions {
     pub precision: Precision,
 }
 
-/// The tested accuracy of [`Precision::F32`] one step ahead, where the model is fed the
-/// measured past (a network, a neural state-space model's encoder): the largest difference
-/// from the f64 inference as a fraction of the f64 output's RMS, over 100 000 samples of a
-/// twin record (measured at most 4.7e-7; `crates/io/tests/c_export.rs`). Relative to the
-/// RMS because float rounds relative to the size of what it carries, in whatever unit.
-pub const F32_ONE_STEP: f64 = 2e-6;
+/// The tested accuracy of a [`Precision::F32`] export: the largest difference of its
+/// outputs from the f64 inference's, as a fraction of the f64 output's RMS, over 100 000
+/// samples of a twin record (`crates/io/tests/c_export.rs`). Relative to the RMS because
+/// float rounds relative to the size of what it carries, whatever the unit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct F32Bound {
+    /// One step ahead (`NAME_predict`).
+    pub one_step: f64,
+    /// Free run (`NAME_step`).
+    pub free_run: f64,
+}
 
-/// The tested accuracy of [`Precision::F32`] where the outputs feed back (a free run, and a
-/// physics or hybrid model's prediction, which is its simulation), measured and bounded as
-/// [`F32_ONE_STEP`] (at most 1.1e-5 over the 40 s). Rounding errors ride the lightly damped
-/// poles, so a longer run may drift further.
-pub const F32_FREE_RUN: f64 = 3e-5;
+impl F32Bound {
+    /// The bound of `model`'s family, set above the largest difference measured on the
+    /// test's models (in brackets):
+    /// - networks (ff, ftdnn, narx, narx-sp): one step 2e-6 (4.7e-7), free run 3e-5 (8.8e-6);
+    /// - physics and hybrid, whose prediction is their simulation: 3e-5 (1.0e-5) for both;
+    /// - neural state-space: one step 1e-4 (2.6e-5), free run 1.5e-4 (4.4e-5).
+    ///
+    /// Rounding errors ride the lightly damped poles, so a longer free run may drift
+    /// further; and a free run that rounding the inputs to float already moves beyond the
+    /// bound in f64 (a chaotic model, as the test's unregularised neural state-space model,
+    /// moved by 2.5 times its RMS) cannot be followed in float at all.
+    pub fn of(model: &Model) -> F32Bound {
+        let (one_step, free_run) = match model {
+            Model::Neural(_) => (2e-6, 3e-5),
+            Model::Physics(_) | Model::Hybrid(_) => (3e-5, 3e-5),
+            Model::NeuralSs(_) => (1e-4, 1.5e-4),
+        };
+        F32Bound { one_step, free_run }
+    }
+}
 
 /// The C type the exported code computes in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -83,17 +104,12 @@ pub fn c_files(model: &Model, opts: &COptions) -> Result<(String, String), IoErr
             opts.sample_rate
         )));
     }
-    let mut g = Gen::new(&opts.prefix, opts.precision);
+    let mut g = Gen::new(&opts.prefix, opts.precision, model);
     match model {
         Model::Neural(m) => g.neural(m, opts),
         Model::Physics(m) => g.physics(m.params(), opts),
         Model::Hybrid(h) => g.hybrid(h, opts)?,
-        Model::NeuralSs(_) => {
-            return Err(IoError::Export(
-                "C export of neural state-space models is not available yet; networks (ff, ftdnn, narx, narx-sp), physics and hybrid models export"
-                    .into(),
-            ))
-        }
+        Model::NeuralSs(m) => g.neural_ss(m, opts),
     }
     if let Some(v) = g.r.lost.get() {
         return Err(IoError::Export(format!(
@@ -165,19 +181,64 @@ impl Real {
             .collect::<Vec<_>>()
             .join(", ")
     }
+
+    /// A state-transition matrix (`n x n`, row-major) as the code stores it: in float
+    /// `M - I`, the step adding `x` back ([`Real::next_state`]). A lightly damped pole lies
+    /// near 1, where float's spacing (6e-8) is coarse against its distance to 1 (1e-5 for
+    /// the gimbal's resonance): rounding `M` would move the pole; `M - I` keeps the distance.
+    /// So the f32 free runs of the physics and neural state-space test models come 37 and
+    /// 25 times closer to the f64 ones.
+    fn transition(&self, m: &[f64], n: usize) -> Vec<f64> {
+        let mut m = m.to_vec();
+        if self.precision == Precision::F32 {
+            for i in 0..n {
+                m[i * n + i] -= 1.0;
+            }
+        }
+        m
+    }
+
+    /// A C comment saying so where [`Real::transition`] stored `name - I`.
+    fn transition_note(&self, name: &str) -> String {
+        match self.precision {
+            Precision::F64 => String::new(),
+            Precision::F32 => format!(
+                "/* {name} holds {name} - I, which keeps its poles' distance to 1 in float; the step adds x back. */\n"
+            ),
+        }
+    }
+
+    /// The next state's C expression from the current one, `x`, and `update`, the row of
+    /// `transition(M) x + ...`.
+    fn next_state(&self, x: &str, update: &str) -> String {
+        match self.precision {
+            Precision::F64 => update.to_string(),
+            Precision::F32 => format!("{x} + ({update})"),
+        }
+    }
 }
 
 struct Gen {
     p: String,
+    /// What the header says of the outputs' accuracy.
+    accuracy: String,
     r: Real,
     header: String,
     source: String,
 }
 
 impl Gen {
-    fn new(prefix: &str, precision: Precision) -> Gen {
+    fn new(prefix: &str, precision: Precision, model: &Model) -> Gen {
+        let accuracy = match precision {
+            Precision::F64 => "the f64 outputs equal gimbal-sysid's own, bit for bit.".into(),
+            Precision::F32 => {
+                let b = F32Bound::of(model);
+                format!("computed in float: the outputs differ from gimbal-sysid's f64 ones by\n * at most {:e} of their RMS one step ahead, {:e} in free run, as tested over 1e5\n * samples (a longer free run may drift further; a chaotic model's cannot be followed).", b.one_step, b.free_run)
+            }
+        };
         Gen {
             p: prefix.to_string(),
+            accuracy,
             r: Real {
                 precision,
                 lost: Cell::new(None),
@@ -192,10 +253,6 @@ impl Gen {
         let p = &self.p;
         let up = p.to_ascii_uppercase();
         let t = self.r.t();
-        let exact = match self.r.precision {
-            Precision::F64 => "the f64 outputs equal gimbal-sysid's own, bit for bit.".to_string(),
-            Precision::F32 => format!("computed in float: the outputs differ from gimbal-sysid's f64 ones by\n * at most {F32_ONE_STEP:e} of their RMS one step ahead, {F32_FREE_RUN:e} where they feed back (a free\n * run; every output of a physics or hybrid model), as tested over 1e5 samples; longer\n * free runs may drift further."),
-        };
         let mut h = String::new();
         let _ = writeln!(
             h,
@@ -207,9 +264,10 @@ impl Gen {
         }
         let _ = writeln!(
             h,
-            " * Sample rate {} Hz ({} us a sample); inputs and outputs in the units of the data it\n * was trained on (the gimbal: input V, output rad/s). C99, no malloc, no globals beyond\n * const data; {exact}\n *\n * {p}_reset(s)            the rest state (inputs and outputs 0)\n * {p}_init(s, u, y)       from a measured window of {up}_WINDOW samples per channel,\n *                         oldest first, channel after channel: u[c * {up}_WINDOW + i]\n * {p}_step(s, u, y)       free run: y = the model's output for input u; fed back\n * {p}_predict(s, u, ym, y) one step ahead: y from the measured past; then ym (the\n *                         measured output of this sample) enters the past\n */",
+            " * Sample rate {} Hz ({} us a sample); inputs and outputs in the units of the data it\n * was trained on (the gimbal: input V, output rad/s). C99, no malloc, no globals beyond\n * const data; {}\n *\n * {p}_reset(s)            the rest state (inputs and outputs 0)\n * {p}_init(s, u, y)       from a measured window of {up}_WINDOW samples per channel,\n *                         oldest first, channel after channel: u[c * {up}_WINDOW + i]\n * {p}_step(s, u, y)       free run: y = the model's output for input u; fed back\n * {p}_predict(s, u, ym, y) one step ahead: y from the measured past; then ym (the\n *                         measured output of this sample) enters the past\n */",
             opts.sample_rate,
-            1e6 / opts.sample_rate
+            1e6 / opts.sample_rate,
+            self.accuracy
         );
         let _ = writeln!(h, "#ifndef {up}_H\n#define {up}_H\n");
         let _ = writeln!(
