@@ -12,19 +12,13 @@ use sysid_core::gimbal::Hybrid;
 fn linear_c(c: &mut String, r: &Real, d: &Discrete, rest: [f64; N_STATES]) {
     let (t, f) = (r.t(), r.f());
     let phi = r.transition(&d.phi, N_STATES);
-    let rows = |v: &[f64], n: usize| {
-        v.chunks(n)
-            .map(|row| format!("    {{{}}}", r.list(row.iter().copied())))
-            .collect::<Vec<_>>()
-            .join(",\n")
-    };
     let _ = writeln!(
         c,
-        "\n{}static const {t} PHI[{N_STATES}][{N_STATES}] = {{\n{}\n}};\nstatic const {t} GAMMA[{N_STATES}][2] = {{\n{}\n}};\nstatic const {t} REST[{N_STATES}] = {{{}}};\n\nstatic {t} linear_row(const {t} *x, int i, {t} u) {{\n    {t} acc = -0.0{f};\n    int k;\n    for (k = 0; k < {N_STATES}; k++) acc += PHI[i][k] * x[k];\n    return acc + GAMMA[i][0] * u + GAMMA[i][1] * 1.0{f};\n}}",
+        "\n{}{}{}{}\nstatic {t} linear_row(const {t} *x, int i, {t} u) {{\n    {t} acc = -0.0{f};\n    int k;\n    for (k = 0; k < {N_STATES}; k++) acc += PHI[i][k] * x[k];\n    return acc + GAMMA[i][0] * u + GAMMA[i][1] * 1.0{f};\n}}",
         r.transition_note("PHI"),
-        rows(&phi, N_STATES),
-        rows(&d.gamma, 2),
-        r.list(rest)
+        r.matrix("PHI", &phi, N_STATES),
+        r.matrix("GAMMA", &d.gamma, 2),
+        r.vector("REST", &rest),
     );
 }
 
@@ -69,8 +63,8 @@ impl Gen {
                 .collect();
             let _ = writeln!(
                 c,
-                "static const {t} TORQUE[{N_STATES}] = {{{}}};\n\n/* The network torque of this sample (N m), from the state and the input. */\nstatic {t} torque(const {p}_state *s, const {t} *u) {{\n    {t} z[{}], out[1];\n    (void)s;\n    (void)u;\n{z}    network(z, out);\n    return {} * (out[0] - {});\n}}",
-                r.list(d.torque),
+                "{}\n/* The network torque of this sample (N m), from the state and the input. */\nstatic {t} torque(const {p}_state *s, const {t} *u) {{\n    {t} z[{}], out[1];\n    (void)s;\n    (void)u;\n{z}    network(z, out);\n    return {} * (out[0] - {});\n}}",
+                r.vector("TORQUE", &d.torque),
                 spec.features.len(),
                 r.num(spec.torque_scale),
                 r.num(d.anchor)

@@ -22,6 +22,7 @@ use crate::error::IoError;
 use std::cell::Cell;
 use std::fmt::Write as _;
 use std::path::Path;
+use sysid_core::scaling::MinMax;
 use sysid_core::Model;
 
 /// What to export.
@@ -180,6 +181,43 @@ impl Real {
             .map(|v| self.num(v))
             .collect::<Vec<_>>()
             .join(", ")
+    }
+
+    /// `static const T name[rows][cols] = {...};` from `values`, row-major.
+    fn matrix(&self, name: &str, values: &[f64], cols: usize) -> String {
+        let rows: Vec<String> = values
+            .chunks(cols)
+            .map(|row| format!("    {{{}}}", self.list(row.iter().copied())))
+            .collect();
+        format!(
+            "static const {} {name}[{}][{cols}] = {{\n{}\n}};\n",
+            self.t(),
+            rows.len(),
+            rows.join(",\n")
+        )
+    }
+
+    /// `static const T name[n] = {...};`.
+    fn vector(&self, name: &str, values: &[f64]) -> String {
+        format!(
+            "static const {} {name}[{}] = {{{}}};\n",
+            self.t(),
+            values.len(),
+            self.list(values.iter().copied())
+        )
+    }
+
+    /// `U_CENTER`, `U_GAIN`, `Y_CENTER`, `Y_GAIN`: `scaled = (value - CENTER) * GAIN`.
+    fn scalings(&self, inputs: &[MinMax], outputs: &[MinMax]) -> String {
+        let center = |v: &[MinMax]| v.iter().map(MinMax::center).collect::<Vec<_>>();
+        let gain = |v: &[MinMax]| v.iter().map(MinMax::gain).collect::<Vec<_>>();
+        [
+            self.vector("U_CENTER", &center(inputs)),
+            self.vector("U_GAIN", &gain(inputs)),
+            self.vector("Y_CENTER", &center(outputs)),
+            self.vector("Y_GAIN", &gain(outputs)),
+        ]
+        .concat()
     }
 
     /// A state-transition matrix (`n x n`, row-major) as the code stores it: in float

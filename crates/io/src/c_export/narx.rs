@@ -41,18 +41,7 @@ impl Gen {
         let (c, r) = (&mut self.source, &self.r);
         activations_c(c, r, &[topo]);
         network_c(c, r, "network", topo, m.params());
-        let scales = |v: &[sysid_core::scaling::MinMax]| {
-            (
-                r.list(v.iter().map(|s| s.center())),
-                r.list(v.iter().map(|s| s.gain())),
-            )
-        };
-        let (uc, ug) = scales(m.input_scaling());
-        let (yc, yg) = scales(m.output_scaling());
-        let _ = writeln!(
-            c,
-            "\nstatic const {t} U_CENTER[{ni}] = {{{uc}}}, U_GAIN[{ni}] = {{{ug}}};\nstatic const {t} Y_CENTER[{no}] = {{{yc}}}, Y_GAIN[{no}] = {{{yg}}};"
-        );
+        let _ = write!(c, "\n{}", r.scalings(m.input_scaling(), m.output_scaling()));
         // Regressor, pushes, and the API.
         let mut reg = String::new();
         let mut k = 0;

@@ -122,16 +122,11 @@ pub(super) fn network_c(c: &mut String, r: &Real, name: &str, t: &Topology, para
     let mut at = 0;
     for (l, w) in sizes.windows(2).enumerate() {
         let (n_in, n_out) = (w[0], w[1]);
-        let _ = writeln!(
-            c,
-            "static const {ty} {up}_W{l}[{n_out}][{n_in}] = {{\n{}\n}};\nstatic const {ty} {up}_B{l}[{n_out}] = {{{}}};",
-            params[at..at + n_in * n_out]
-                .chunks(n_in)
-                .map(|row| format!("    {{{}}}", r.list(row.iter().copied())))
-                .collect::<Vec<_>>()
-                .join(",\n"),
-            r.list(params[at + n_in * n_out..at + (n_in + 1) * n_out].iter().copied())
-        );
+        c.push_str(&r.matrix(&format!("{up}_W{l}"), &params[at..at + n_in * n_out], n_in));
+        c.push_str(&r.vector(
+            &format!("{up}_B{l}"),
+            &params[at + n_in * n_out..at + (n_in + 1) * n_out],
+        ));
         at += (n_in + 1) * n_out;
     }
     let _ = writeln!(

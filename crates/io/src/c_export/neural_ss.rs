@@ -15,18 +15,19 @@ impl Gen {
         let parts = m.parts();
         let (nx, lags) = (spec.n_states, spec.encoder_lags);
         let (nu, ny) = (spec.input_scaling.len(), spec.output_scaling.len());
-        let sizes = |t: &Topology| {
-            let s: Vec<String> = t.sizes().iter().map(|n| n.to_string()).collect();
-            s.join("-")
+        let net = |t: &Topology| {
+            let sizes: Vec<String> = t.sizes().iter().map(|n| n.to_string()).collect();
+            let acts: Vec<&str> = t.activations().iter().map(|a| a.name()).collect();
+            format!("{} ({})", sizes.join("-"), acts.join(", "))
         };
         let details = vec![
             format!(
-                "x+ = A x + B u + b + f(x, u), y = C x{}: {nx} states, f a network {} (tanh, linear){}",
+                "x+ = A x + B u + b + f(x, u), y = C x{}: {nx} states, f a network {}{}",
                 if spec.output_topology.is_some() { " + g(x)" } else { "" },
-                sizes(&spec.topology),
+                net(&spec.topology),
                 spec.output_topology
                     .as_ref()
-                    .map(|g| format!(", g a network {}", sizes(g)))
+                    .map(|g| format!(", g a network {}", net(g)))
                     .unwrap_or_default()
             ),
             format!("the state from an encoder of the window: x = E [y(n-1..n-{lags}), u(n-1..n-{lags})] + e"),
@@ -49,41 +50,17 @@ impl Gen {
         if let Some(g) = &spec.output_topology {
             network_c(c, r, "output_net", g, parts.output_net);
         }
-        let matrix = |name: &str, v: &[f64], cols: usize| {
-            format!(
-                "static const {t} {name}[{}][{cols}] = {{\n{}\n}};\n",
-                v.len() / cols,
-                v.chunks(cols)
-                    .map(|row| format!("    {{{}}}", r.list(row.iter().copied())))
-                    .collect::<Vec<_>>()
-                    .join(",\n")
-            )
-        };
-        let vector = |name: &str, v: &[f64]| {
-            format!(
-                "static const {t} {name}[{}] = {{{}}};\n",
-                v.len(),
-                r.list(v.iter().copied())
-            )
-        };
-        let scaling = |v: &[sysid_core::scaling::MinMax]| {
-            (
-                r.list(v.iter().map(|s| s.center())),
-                r.list(v.iter().map(|s| s.gain())),
-            )
-        };
-        let (uc, ug) = scaling(&spec.input_scaling);
-        let (yc, yg) = scaling(&spec.output_scaling);
         let _ = write!(
             c,
-            "\n{}{}{}{}{}{}{}static const {t} U_CENTER[{nu}] = {{{uc}}}, U_GAIN[{nu}] = {{{ug}}};\nstatic const {t} Y_CENTER[{ny}] = {{{yc}}}, Y_GAIN[{ny}] = {{{yg}}};\n",
+            "\n{}{}{}{}{}{}{}{}",
             r.transition_note("A"),
-            matrix("A", &r.transition(parts.a, nx), nx),
-            matrix("B", parts.b, nu),
-            vector("BIAS", parts.bias),
-            matrix("C", parts.c, nx),
-            matrix("E", parts.e, lags * (ny + nu)),
-            vector("E_BIAS", parts.e_bias),
+            r.matrix("A", &r.transition(parts.a, nx), nx),
+            r.matrix("B", parts.b, nu),
+            r.vector("BIAS", parts.bias),
+            r.matrix("C", parts.c, nx),
+            r.matrix("E", parts.e, lags * (ny + nu)),
+            r.vector("E_BIAS", parts.e_bias),
+            r.scalings(&spec.input_scaling, &spec.output_scaling),
         );
         // Without an output network, y = C x alone.
         let (g_declare, g_call, g_add, g_add_doc) = match spec.output_topology {
