@@ -1,5 +1,5 @@
-//! `gimbal-sysid export`: a trained model as C99 that compiles cleanly; the families not
-//! yet exported and bad settings refused in words. (Bit-identity with the Rust inference
+//! `gimbal-sysid export`: trained models (a network, in f64 and f32, a hybrid, a neural
+//! state-space model) as C99 that compiles cleanly; bad settings refused in words. (Bit-identity with the Rust inference
 //! is tested in `crates/io/tests/c_export.rs`.)
 
 mod common;
@@ -26,22 +26,28 @@ fn a_trained_model_exports_as_c_that_compiles_without_a_warning() {
     ] {
         assert!(h.contains(needle), "{needle}:\n{h}");
     }
-    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
-    let o = Command::new(cc)
-        .current_dir(dir.join("c"))
-        .args([
-            "-std=c99",
-            "-O2",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-pedantic",
-            "-c",
-            "thesis_net.c",
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    compiles(&dir.join("c"), "thesis_net.c");
+    // In float: the state, weights and arithmetic, and the bound it keeps, in the header.
+    let said = ok(
+        dir,
+        &[
+            "export",
+            "--model",
+            "thesis-net.json",
+            "--out",
+            "c",
+            "--prefix",
+            "thesis_f32",
+            "--precision",
+            "f32",
+        ],
+    );
+    assert!(said.contains("in float"), "{said}");
+    let h = std::fs::read_to_string(dir.join("c/thesis_f32.h")).unwrap();
+    for needle in ["computed in float", "const float *u", "float u[1]"] {
+        assert!(h.contains(needle), "{needle}:\n{h}");
+    }
+    compiles(&dir.join("c"), "thesis_f32.c");
     ok(
         dir,
         &[
@@ -106,14 +112,38 @@ fn a_trained_model_exports_as_c_that_compiles_without_a_warning() {
             "n.json",
         ],
     );
-    fails(
-        dir,
-        &["export", "--model", "n.json", "--out", "c"],
-        &["neural state-space", "not available yet"],
-    );
+    ok(dir, &["export", "--model", "n.json", "--out", "c"]);
+    let h = std::fs::read_to_string(dir.join("c/n.h")).unwrap();
+    assert!(h.contains("neural state-space model"), "{h}");
+    compiles(&dir.join("c"), "n.c");
     fails(
         dir,
         &["export", "--model", "sets/random.csv", "--out", "c"],
         &["random.csv"],
+    );
+}
+
+/// `file` compiles as C99 with every warning an error, float never promoted to double.
+fn compiles(dir: &std::path::Path, file: &str) {
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let o = Command::new(cc)
+        .current_dir(dir)
+        .args([
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-Wdouble-promotion",
+            "-c",
+            file,
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{file}: {}",
+        String::from_utf8_lossy(&o.stderr)
     );
 }
