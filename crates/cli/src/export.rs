@@ -97,6 +97,7 @@ pub fn run(a: &ExportArgs) -> Result<()> {
         Precision::F32 => (sysid_io::Precision::F32, "float"),
     };
     let opts = COptions {
+        adapt: None,
         prefix,
         sample_rate,
         provenance,

@@ -103,6 +103,7 @@ fn main() {
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     for (prefix, label, model) in &cases {
         let opts = COptions {
+            adapt: None,
             prefix: (*prefix).into(),
             sample_rate: FS,
             provenance: vec![],

@@ -4,9 +4,10 @@
 //! `Model::predict`: in f64 bit for bit, in f32 within its stated bound.
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
+use sysid_core::adapt::{self, AdaptSettings, Method};
 use sysid_core::gimbal::{
     simulate, Feature, GimbalParams, HybridSettings, PhysicsModel, TwinParams,
 };
@@ -196,17 +197,28 @@ fn run_c(
     ds: &Dataset,
 ) -> (Vec<f64>, Vec<f64>) {
     let opts = COptions {
+        adapt: None,
         prefix: prefix.into(),
         sample_rate: FS,
         provenance: vec!["a test model".into()],
         precision,
     };
-    let (h, c) = c_files(model, &opts).unwrap();
     let f32 = precision == Precision::F32;
+    let t = if f32 { "float" } else { "double" };
+    let exe = compile(dir, model, &opts, &harness(prefix, t));
+    let values = feed(&exe, ds, f32);
+    let half = values.len() / 2;
+    (values[..half].to_vec(), values[half..].to_vec())
+}
+
+/// Writes `model` as C with `opts` and the harness `main_c`, and compiles them with the
+/// strict flags; the executable.
+fn compile(dir: &Path, model: &Model, opts: &COptions, main_c: &str) -> PathBuf {
+    let prefix = &opts.prefix;
+    let (h, c) = c_files(model, opts).unwrap();
     std::fs::write(dir.join(format!("{prefix}.h")), h).unwrap();
     std::fs::write(dir.join(format!("{prefix}.c")), c).unwrap();
-    let t = if f32 { "float" } else { "double" };
-    std::fs::write(dir.join(format!("{prefix}_main.c")), harness(prefix, t)).unwrap();
+    std::fs::write(dir.join(format!("{prefix}_main.c")), main_c).unwrap();
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let o = Command::new(&cc)
         .current_dir(dir)
@@ -224,7 +236,13 @@ fn run_c(
         "{prefix}: {}",
         String::from_utf8_lossy(&o.stderr)
     );
-    let mut child = Command::new(dir.join(prefix))
+    dir.join(prefix)
+}
+
+/// Runs a harness on `ds` (n, then u and y, native order; f32 or f64) and reads back the
+/// numbers it writes.
+fn feed(exe: &Path, ds: &Dataset, f32: bool) -> Vec<f64> {
+    let mut child = Command::new(exe)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .spawn()
@@ -241,8 +259,12 @@ fn run_c(
     }
     child.stdin.take().unwrap().write_all(&bytes).unwrap();
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{prefix}: the harness failed");
-    let values: Vec<f64> = if f32 {
+    assert!(
+        out.status.success(),
+        "{}: the harness failed",
+        exe.display()
+    );
+    if f32 {
         out.stdout
             .chunks_exact(4)
             .map(|b| f32::from_ne_bytes(b.try_into().unwrap()) as f64)
@@ -252,9 +274,7 @@ fn run_c(
             .chunks_exact(8)
             .map(|b| f64::from_ne_bytes(b.try_into().unwrap()))
             .collect()
-    };
-    let half = values.len() / 2;
-    (values[..half].to_vec(), values[half..].to_vec())
+    }
 }
 
 /// The Rust outputs, free run and one step, from the model's window on (as the C gives them).
@@ -266,6 +286,16 @@ fn rust(model: &Model, ds: &Dataset) -> [Vec<f64>; 2] {
     })
 }
 
+fn assert_bits(what: &str, c: &[f64], rust: &[f64]) {
+    assert_eq!(c.len(), rust.len(), "{what}: lengths");
+    if let Some(n) = (0..c.len()).find(|&n| c[n].to_bits() != rust[n].to_bits()) {
+        panic!(
+            "{what}: value {n} differs: C {:e}, Rust {:e}",
+            c[n], rust[n]
+        );
+    }
+}
+
 #[test]
 fn every_exported_family_gives_the_rust_numbers_bit_for_bit() {
     let (ds, models) = models();
@@ -274,13 +304,7 @@ fn every_exported_family_gives_the_rust_numbers_bit_for_bit() {
         let (c_free, c_one) = run_c(dir.path(), prefix, model, Precision::F64, ds);
         let [free, one] = rust(model, ds);
         for (what, c, rust) in [("free run", c_free, free), ("one step", c_one, one)] {
-            assert_eq!(c.len(), rust.len(), "{prefix} {what}: lengths");
-            if let Some(n) = (0..c.len()).find(|&n| c[n].to_bits() != rust[n].to_bits()) {
-                panic!(
-                    "{prefix} {what}: sample {n} differs: C {:e}, Rust {:e}",
-                    c[n], rust[n]
-                );
-            }
+            assert_bits(&format!("{prefix} {what}"), &c, &rust);
         }
     }
 }
@@ -333,6 +357,70 @@ fn the_f32_export_stays_within_its_bound_of_the_f64_inference() {
     assert_eq!(chaotic, ["neural_ss_raw free run"]);
 }
 
+/// The C harness of an adaptation update: reads n, u and y; writes each sample's prediction,
+/// then the tracked values at the end.
+fn adapt_harness(prefix: &str, method: &str) -> String {
+    let up = prefix.to_ascii_uppercase();
+    let m_up = method.to_ascii_uppercase();
+    format!(
+        r#"#include <stdio.h>
+#include <stdlib.h>
+#include "{prefix}.h"
+int main(void) {{
+    long n, i;
+    double *u, *y, out, values[{up}_{m_up}_N_VALUES];
+    static {prefix}_{method}_state s;
+    if (fread(&n, sizeof n, 1, stdin) != 1) return 1;
+    u = malloc(sizeof *u * (size_t)n);
+    y = malloc(sizeof *y * (size_t)n);
+    if (!u || !y || fread(u, sizeof *u, (size_t)n, stdin) != (size_t)n || fread(y, sizeof *y, (size_t)n, stdin) != (size_t)n) return 2;
+    {prefix}_{method}_reset(&s);
+    for (i = 0; i < n; i++) {{ {prefix}_{method}_update(&s, &u[i], &y[i], &out); fwrite(&out, sizeof out, 1, stdout); }}
+    {prefix}_{method}_values(&s, values);
+    fwrite(values, sizeof values[0], {up}_{m_up}_N_VALUES, stdout);
+    return 0;
+}}
+"#
+    )
+}
+
+/// The Rust adapter on `ds`: its predictions of every sample and its final values.
+fn rust_adapted(model: &Model, settings: &AdaptSettings, ds: &Dataset) -> (Vec<f64>, Vec<f64>) {
+    let mut adapter = adapt::adapter(model, settings, FS, ds).unwrap();
+    let out = adapt::run(adapter.as_mut(), ds, None, ds.len());
+    (out.one_step[0].clone(), adapter.values())
+}
+
+#[test]
+fn the_rls_update_in_c_gives_the_rust_numbers_bit_for_bit() {
+    let (ds, models) = models();
+    let dir = tempfile::tempdir().unwrap();
+    let settings = AdaptSettings {
+        method: Method::Rls,
+        forgetting: 0.999,
+        ..AdaptSettings::default()
+    };
+    for (name, model) in models.iter().filter(|(_, m)| matches!(m, Model::Neural(_))) {
+        let prefix = format!("{name}_rls");
+        let opts = COptions {
+            adapt: Some(settings.clone()),
+            prefix: prefix.clone(),
+            sample_rate: FS,
+            provenance: vec![],
+            precision: Precision::F64,
+        };
+        let exe = compile(dir.path(), model, &opts, &adapt_harness(&prefix, "rls"));
+        let c = feed(&exe, ds, false);
+        let (predicted, values) = rust_adapted(model, &settings, ds);
+        assert_bits(
+            &format!("{name}: rls predictions"),
+            &c[..ds.len()],
+            &predicted,
+        );
+        assert_bits(&format!("{name}: rls weights"), &c[ds.len()..], &values);
+    }
+}
+
 #[test]
 fn bad_export_settings_are_refused_in_words() {
     let physics = Model::Physics(PhysicsModel::new(GimbalParams::thesis_computed()).unwrap());
@@ -345,6 +433,7 @@ fn bad_export_settings_are_refused_in_words() {
         let e = c_files(
             &physics,
             &COptions {
+                adapt: None,
                 prefix: prefix.into(),
                 sample_rate: fs,
                 provenance: vec![],
@@ -363,6 +452,7 @@ fn bad_export_settings_are_refused_in_words() {
     params[0] = 1e39;
     let huge = Model::Neural(ff.with_params(params).unwrap());
     let opts = |precision| COptions {
+        adapt: None,
         prefix: "huge".into(),
         sample_rate: FS,
         provenance: vec![],

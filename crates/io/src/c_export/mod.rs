@@ -13,6 +13,7 @@
 //! transition matrix as `M - I`, see `Real::transition`), for electronics without a
 //! double-precision unit; its outputs keep their family's [`F32Bound`].
 
+mod adapt;
 mod gimbal;
 mod narx;
 mod net;
@@ -22,6 +23,7 @@ use crate::error::IoError;
 use std::cell::Cell;
 use std::fmt::Write as _;
 use std::path::Path;
+use sysid_core::adapt::{AdaptSettings, Method};
 use sysid_core::scaling::MinMax;
 use sysid_core::Model;
 
@@ -36,6 +38,8 @@ pub struct COptions {
     pub provenance: Vec<String>,
     /// The C type of the state, the constants and the arithmetic.
     pub precision: Precision,
+    /// Also the update of an online adaptation (rls, ekf; f64 only).
+    pub adapt: Option<AdaptSettings>,
 }
 
 /// The tested accuracy of a [`Precision::F32`] export: the largest difference of its
@@ -111,6 +115,34 @@ pub fn c_files(model: &Model, opts: &COptions) -> Result<(String, String), IoErr
         Model::Physics(m) => g.physics(m.params(), opts),
         Model::Hybrid(h) => g.hybrid(h, opts)?,
         Model::NeuralSs(m) => g.neural_ss(m, opts),
+    }
+    if let Some(a) = &opts.adapt {
+        if opts.precision != Precision::F64 {
+            return Err(IoError::Export(
+                "the adaptation updates export in f64 only: a covariance update in float loses its positive definiteness within seconds at 2500 Hz".into(),
+            ));
+        }
+        match (a.method, model) {
+            (Method::Rls, Model::Neural(m)) => g.rls(m, a.forgetting)?,
+            (method, _) => {
+                return Err(IoError::Export(format!(
+                    "{} does not export for this model: rls exports for a network (ff, ftdnn, narx, narx-sp)",
+                    method.name()
+                )))
+            }
+        }
+        let at = g
+            .header
+            .rfind("#endif")
+            .expect("the header closes its guard");
+        g.header.insert_str(
+            at,
+            &format!(
+                "{}
+",
+                g.api
+            ),
+        );
     }
     if let Some(v) = g.r.lost.get() {
         return Err(IoError::Export(format!(
@@ -261,6 +293,8 @@ struct Gen {
     /// What the header says of the outputs' accuracy.
     accuracy: String,
     r: Real,
+    /// Declarations of an adaptation update, for the header.
+    api: String,
     header: String,
     source: String,
 }
@@ -281,6 +315,7 @@ impl Gen {
                 precision,
                 lost: Cell::new(None),
             },
+            api: String::new(),
             header: String::new(),
             source: String::new(),
         }

@@ -77,10 +77,15 @@ static void push_y({p}_state *s, const {t} *scaled) {{
     }}
 }}
 
+/* The regressor of this sample (u already pushed). */
+static void regressor(const {p}_state *s, {t} *x) {{
+{reg}}}
+
 /* The scaled output of this sample from the past (u already pushed). */
 static void output({p}_state *s, {t} *out) {{
     {t} x[{nreg}];
-{reg}    network(x, out);
+    regressor(s, x);
+    network(x, out);
 }}
 
 void {p}_reset({p}_state *s) {{

@@ -17,6 +17,7 @@ pub(super) async fn export_c(
         .map_or(2500.0, |d| d.fs);
     let prefix = crate::export::identifier(name.trim_end_matches(".json"));
     let opts = sysid_io::COptions {
+        adapt: None,
         prefix: prefix.clone(),
         sample_rate,
         provenance: vec![format!("from the workbench's model {name}")],
