@@ -9,6 +9,7 @@ use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 use sysid_core::adapt::{self, AdaptSettings, Method};
 use sysid_core::gimbal::{
+    FitParam,
     simulate, Feature, GimbalParams, HybridSettings, PhysicsModel, TwinParams,
 };
 use sysid_core::narx::{StructureKind, TrainSettings};
@@ -418,6 +419,42 @@ fn the_rls_update_in_c_gives_the_rust_numbers_bit_for_bit() {
             &predicted,
         );
         assert_bits(&format!("{name}: rls weights"), &c[ds.len()..], &values);
+    }
+}
+
+#[test]
+fn the_ekf_update_in_c_gives_the_rust_numbers_bit_for_bit() {
+    let (ds, models) = models();
+    let dir = tempfile::tempdir().unwrap();
+    let gimbal = models
+        .iter()
+        .filter(|(_, m)| matches!(m, Model::Physics(_) | Model::Hybrid(_)));
+    for (name, model) in gimbal {
+        let params: &[&[FitParam]] = match model {
+            Model::Physics(_) => &[&[FitParam::Inertia, FitParam::Damping, FitParam::Bias]],
+            _ => &[&[FitParam::Inertia], &[FitParam::Inertia, FitParam::TorqueConstant]],
+        };
+        for (i, params) in params.iter().enumerate() {
+            let settings = AdaptSettings {
+                method: Method::Ekf,
+                params: params.to_vec(),
+                noise: Some(1e-3),
+                ..AdaptSettings::default()
+            };
+            let prefix = format!("{name}_ekf{i}");
+            let opts = COptions {
+                adapt: Some(settings.clone()),
+                prefix: prefix.clone(),
+                sample_rate: FS,
+                provenance: vec![],
+                precision: Precision::F64,
+            };
+            let exe = compile(dir.path(), model, &opts, &adapt_harness(&prefix, "ekf"));
+            let c = feed(&exe, ds, false);
+            let (predicted, values) = rust_adapted(model, &settings, ds);
+            assert_bits(&format!("{prefix}: predictions"), &c[..ds.len()], &predicted);
+            assert_bits(&format!("{prefix}: parameters"), &c[ds.len()..], &values);
+        }
     }
 }
 

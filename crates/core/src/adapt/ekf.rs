@@ -39,7 +39,7 @@ const PROCESS_SHARE: f64 = 0.1;
 /// A measurement that removes less than this share of what forgetting discards from a
 /// parameter's variance counts as quiet: no forgetting after it. At rest the share is
 /// about 1e-5 of what broadband excitation gives, so the threshold is not critical.
-const QUIET: f64 = 0.01;
+pub const QUIET: f64 = 0.01;
 /// The discretisation (a matrix exponential and its derivatives, most of an update's cost)
 /// is recomputed once a parameter has moved this far (in log ratio; for the bias, in
 /// shares of the torque of one ampere) from where it was last computed: 0.01 %, far below
@@ -47,6 +47,30 @@ const QUIET: f64 = 0.01;
 const RELINEARISE: f64 = 1e-4;
 /// The rate state, which the unmodelled torque's size is set by.
 const RATE: usize = 2;
+/// An [`Ekf`]'s parts ([`Ekf::design`]): the model in adaptation form (its free parameters,
+/// first in its parameters, are the adapted ones) and the filter's constants.
+pub struct EkfDesign<'a> {
+    /// The model; the filter starts at its parameters.
+    pub model: &'a Hybrid,
+    /// Sample rate (Hz).
+    pub fs: f64,
+    /// Process noise on the states, row-major `5 x 5`.
+    pub q: &'a [f64],
+    /// The covariance of `[x, theta]` at the start, row-major.
+    pub p0: &'a [f64],
+    /// Measurement noise variance.
+    pub r: f64,
+    /// Forgetting factor.
+    pub forgetting: f64,
+    /// Per adapted parameter: how far it moves before the discretisation is recomputed,
+    /// its bound and the cap on its variance.
+    pub tolerance: &'a [f64],
+    /// See `tolerance`.
+    pub bound: &'a [f64],
+    /// See `tolerance`.
+    pub cap: &'a [f64],
+}
+
 /// The filter; see the module documentation.
 pub struct Ekf {
     model: Hybrid,
@@ -155,6 +179,21 @@ impl Ekf {
             params,
             model,
         })
+    }
+
+    /// What the filter is made of, for runtimes outside this crate (the C export).
+    pub fn design(&self) -> EkfDesign<'_> {
+        EkfDesign {
+            model: &self.model,
+            fs: self.fs,
+            q: &self.q,
+            p0: &self.p0,
+            r: self.r,
+            forgetting: self.forgetting,
+            tolerance: &self.tolerance,
+            bound: &self.bound,
+            cap: &self.cap,
+        }
     }
 
     fn nz(&self) -> usize {

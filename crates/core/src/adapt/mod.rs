@@ -16,7 +16,7 @@ mod ekf;
 mod rls;
 mod window;
 
-pub use ekf::Ekf;
+pub use ekf::{Ekf, EkfDesign, QUIET};
 pub use rls::Rls;
 pub use window::LmWindow;
 
@@ -151,19 +151,17 @@ pub fn adapter(
     match (settings.method, model) {
         (Method::Rls, Model::Neural(m)) => Ok(Box::new(Rls::new(m, settings.forgetting)?)),
         (Method::LmWindow, Model::Neural(m)) => Ok(Box::new(LmWindow::neural(m, settings)?)),
-        (Method::Ekf | Method::LmWindow, Model::Physics(_) | Model::Hybrid(_)) => {
+        (Method::Ekf, Model::Physics(_) | Model::Hybrid(_)) => {
+            let noise = match settings.noise {
+                Some(s) => s,
+                None => noise_estimate(model, calibration, settings.window)?,
+            };
+            Ok(Box::new(ekf(model, settings, fs, noise)?))
+        }
+        (Method::LmWindow, Model::Physics(_) | Model::Hybrid(_)) => {
             let hybrid = adaptable(model, &settings.params)?;
-            if settings.method == Method::Ekf {
-                let noise = match settings.noise {
-                    Some(s) => s,
-                    None => noise_estimate(model, calibration, settings.window)?,
-                };
-                let physics = matches!(model, Model::Physics(_));
-                Ok(Box::new(Ekf::new(hybrid, settings, fs, noise, physics)?))
-            } else {
-                let physics = matches!(model, Model::Physics(_));
-                Ok(Box::new(LmWindow::hybrid(hybrid, settings, fs, physics)?))
-            }
+            let physics = matches!(model, Model::Physics(_));
+            Ok(Box::new(LmWindow::hybrid(hybrid, settings, fs, physics)?))
         }
         (Method::Rls, _) => refuse(format!(
             "rls adapts a network's output layer (ff, ftdnn, narx, narx-sp), not a {} model; use ekf or lm-window",
@@ -174,6 +172,23 @@ pub fn adapter(
         ),
         _ => refuse(format!("a {} model does not adapt yet", family(model))),
     }
+}
+
+/// The EKF of a physics or hybrid `model` at `fs` with measurement noise `noise` (standard
+/// deviation in the output's units), adapting `settings.params`.
+pub fn ekf(model: &Model, settings: &AdaptSettings, fs: f64, noise: f64) -> Result<Ekf> {
+    settings.check()?;
+    if !matches!(model, Model::Physics(_) | Model::Hybrid(_)) {
+        return Err(CoreError::setting(
+            "method",
+            "ekf adapts a physics or hybrid model's physical parameters",
+        ));
+    }
+    if !(noise.is_finite() && noise > 0.0) {
+        return Err(CoreError::setting("noise", "must be a positive number"));
+    }
+    let physics = matches!(model, Model::Physics(_));
+    Ekf::new(adaptable(model, &settings.params)?, settings, fs, noise, physics)
 }
 
 fn family(model: &Model) -> &'static str {

@@ -140,26 +140,49 @@ pub fn rest_state(p: &GimbalParams) -> [f64; N_STATES] {
 
 /// Matrix exponential by scaling and squaring with a Taylor series: the argument is scaled
 /// below norm 1/2, where 20 terms are exact to rounding, then squared back. Written here
-/// because faer has no matrix exponential; the matrices are 7 x 7.
+/// because faer has no matrix exponential; the matrices are 7 x 7 (14 x 14 for a
+/// derivative). See [`expm_rows`].
 pub(crate) fn expm(m: &Mat<f64>) -> Mat<f64> {
     let n = m.nrows();
+    let rows: Vec<f64> = (0..n * n).map(|i| m[(i / n, i % n)]).collect();
+    let e = expm_rows(&rows, n);
+    Mat::from_fn(n, n, |i, k| e[i * n + k])
+}
+
+/// [`expm`] of a row-major `n x n` matrix, in plain loops (every sum from `-0.0`, left to
+/// right, no fused multiply-add) so that the EKF's C export, which discretises the gimbal
+/// on the device as its parameters move, computes the same bits.
+pub fn expm_rows(m: &[f64], n: usize) -> Vec<f64> {
     let norm = (0..n)
-        .map(|k| (0..n).map(|i| m[(i, k)].abs()).sum::<f64>())
+        .map(|k| (0..n).map(|i| m[i * n + k].abs()).sum::<f64>())
         .fold(0.0, f64::max);
     let squarings = if norm > 0.5 {
         (norm / 0.5).log2().ceil() as i32
     } else {
         0
     };
-    let scaled = m * faer::Scale(0.5f64.powi(squarings));
-    let mut term = Mat::<f64>::identity(n, n);
-    let mut sum = Mat::<f64>::identity(n, n);
+    let scale = 0.5f64.powi(squarings);
+    let scaled: Vec<f64> = m.iter().map(|v| v * scale).collect();
+    let identity: Vec<f64> = (0..n * n)
+        .map(|i| if i % (n + 1) == 0 { 1.0 } else { 0.0 })
+        .collect();
+    let product = |a: &[f64], b: &[f64]| -> Vec<f64> {
+        (0..n * n)
+            .map(|ij| {
+                let (i, j) = (ij / n, ij % n);
+                (0..n).map(|k| a[i * n + k] * b[k * n + j]).sum()
+            })
+            .collect()
+    };
+    let mut term = identity.clone();
+    let mut sum = identity;
     for k in 1..=20 {
-        term = &term * &scaled * faer::Scale(1.0 / k as f64);
-        sum += &term;
+        let inv = 1.0 / k as f64;
+        term = product(&term, &scaled).iter().map(|v| v * inv).collect();
+        sum.iter_mut().zip(&term).for_each(|(s, t)| *s += t);
     }
     for _ in 0..squarings {
-        sum = &sum * &sum;
+        sum = product(&sum, &sum);
     }
     sum
 }

@@ -5,7 +5,7 @@ use super::{COptions, Gen, Real};
 use crate::error::IoError;
 use std::fmt::Write as _;
 use sysid_core::gimbal::linear::{rest_state, Discrete, N_STATES, OUTPUT};
-use sysid_core::gimbal::Hybrid;
+use sysid_core::gimbal::{Hybrid, HybridSpec};
 
 /// `PHI`, `GAMMA`, `REST` and `linear_row`: row `i` of `Phi x + Gamma [u, 1]`, summed as
 /// `Discrete::step` sums it (in float with `Phi - I`, [`Real::transition`]).
@@ -20,6 +20,26 @@ fn linear_c(c: &mut String, r: &Real, d: &Discrete, rest: [f64; N_STATES]) {
         r.matrix("GAMMA", &d.gamma, 2),
         r.vector("REST", &rest),
     );
+}
+
+/// `z[i] = (feature i - center) * gain;` lines: the hybrid's scaled features of the state
+/// `x` and the input `u` (C expressions).
+pub(super) fn features_c(r: &Real, spec: &HybridSpec, x: &str, u: &str) -> String {
+    spec.features
+        .iter()
+        .zip(&spec.feature_scaling)
+        .enumerate()
+        .map(|(i, (feature, sc))| {
+            let value = feature
+                .state()
+                .map_or(u.to_string(), |k| format!("{x}[{k}]"));
+            format!(
+                "    z[{i}] = ({value} - {}) * {};\n",
+                r.num(sc.center()),
+                r.num(sc.gain())
+            )
+        })
+        .collect()
 }
 
 impl Gen {
@@ -45,22 +65,7 @@ impl Gen {
             let mut c = String::new();
             activations_c(&mut c, r, &[topo]);
             network_c(&mut c, r, "network", topo, &d.weights);
-            let z: String = spec
-                .features
-                .iter()
-                .zip(&spec.feature_scaling)
-                .enumerate()
-                .map(|(i, (feature, sc))| {
-                    let value = feature
-                        .state()
-                        .map_or("u[0]".to_string(), |k| format!("s->x[{k}]"));
-                    format!(
-                        "    z[{i}] = ({value} - {}) * {};\n",
-                        r.num(sc.center()),
-                        r.num(sc.gain())
-                    )
-                })
-                .collect();
+            let z = features_c(r, spec, "s->x", "u[0]");
             let _ = writeln!(
                 c,
                 "{}\n/* The network torque of this sample (N m), from the state and the input. */\nstatic {t} torque(const {p}_state *s, const {t} *u) {{\n    {t} z[{}], out[1];\n    (void)s;\n    (void)u;\n{z}    network(z, out);\n    return {} * (out[0] - {});\n}}",

@@ -124,9 +124,17 @@ pub fn c_files(model: &Model, opts: &COptions) -> Result<(String, String), IoErr
         }
         match (a.method, model) {
             (Method::Rls, Model::Neural(m)) => g.rls(m, a.forgetting)?,
+            (Method::Ekf, Model::Physics(_) | Model::Hybrid(_)) => {
+                let noise = a.noise.ok_or_else(|| {
+                    IoError::Export("the ekf export needs the measurement noise (--noise SD; `adapt` prints the estimate it used)".into())
+                })?;
+                let ekf = sysid_core::adapt::ekf(model, a, opts.sample_rate, noise)
+                    .map_err(|e| IoError::Export(e.to_string()))?;
+                g.ekf(&ekf)?
+            }
             (method, _) => {
                 return Err(IoError::Export(format!(
-                    "{} does not export for this model: rls exports for a network (ff, ftdnn, narx, narx-sp)",
+                    "{} does not export for this model: rls exports for a network (ff, ftdnn, narx, narx-sp), ekf for a physics or hybrid model",
                     method.name()
                 )))
             }

@@ -115,7 +115,7 @@ static {t} gs_exp_nonpositive({t} x) {{
 /// The weights of network `name` (`NAME_W0`, `NAME_B0`, ...) and `static void name(x, out)`:
 /// the forward pass of `sysid_core::net::forward`, sums in its order.
 pub(super) fn network_c(c: &mut String, r: &Real, name: &str, t: &Topology, params: &[f64]) {
-    let (ty, f) = (r.t(), r.f());
+    let ty = r.t();
     let up = name.to_ascii_uppercase();
     let sizes = t.sizes();
     // Weights, layer by layer: row j holds output j's weights, then the biases.
@@ -131,8 +131,17 @@ pub(super) fn network_c(c: &mut String, r: &Real, name: &str, t: &Topology, para
     }
     let _ = writeln!(
         c,
-        "\n/* {name}: x (scaled inputs) to out (scaled outputs). */\nstatic void {name}(const {ty} *x, {ty} *out) {{"
+        "\n/* {name}: x (scaled inputs) to out (scaled outputs). */\nstatic void {name}(const {ty} *x, {ty} *out) {{\n{}}}",
+        forward_body(r, &up, t)
     );
+}
+
+/// The forward pass of a network whose weights [`network_c`] wrote as `UP_W0`, ...: the
+/// layers' outputs in `a0`, `a1`, ..., the network's in `out`.
+fn forward_body(r: &Real, up: &str, t: &Topology) -> String {
+    let (ty, f) = (r.t(), r.f());
+    let sizes = t.sizes();
+    let mut c = String::new();
     for (l, w) in sizes.windows(2).enumerate() {
         let _ = writeln!(c, "    {ty} a{l}[{}];", w[1]);
     }
@@ -157,7 +166,54 @@ pub(super) fn network_c(c: &mut String, r: &Real, name: &str, t: &Topology, para
     let last = sizes.len() - 2;
     let _ = writeln!(
         c,
-        "    for (j = 0; j < {}; j++) out[j] = a{last}[j];\n}}",
+        "    for (j = 0; j < {}; j++) out[j] = a{last}[j];",
         sizes[sizes.len() - 1]
+    );
+    c
+}
+
+/// `static void NAME_grad(x, out, dx)` for the network [`network_c`] wrote as `name`: its
+/// forward pass, and the derivatives of its first output with respect to its inputs, as
+/// `sysid_core::net::output_gradient` (the deltas) and `input_gradient` compute them.
+pub(super) fn network_grad_c(c: &mut String, r: &Real, name: &str, t: &Topology) {
+    let ty = r.t();
+    let up = name.to_ascii_uppercase();
+    let sizes = t.sizes();
+    let last = sizes.len() - 2;
+    let mut back = String::new();
+    for (l, w) in sizes.windows(2).enumerate() {
+        let _ = writeln!(back, "    {ty} d{l}[{}];", w[1]);
+    }
+    let _ = writeln!(back, "    int m;");
+    let derivative = |l: usize, v: &str| match t.activations()[l] {
+        Activation::Linear => "1.0".to_string(),
+        Activation::Tanh => format!("(1.0 - {v} * {v})"),
+        Activation::Logsig => format!("({v} * (1.0 - {v}))"),
+    };
+    let _ = writeln!(
+        back,
+        "    for (j = 0; j < {}; j++) d{last}[j] = 0.0;\n    d{last}[0] = {};",
+        sizes[last + 1],
+        derivative(last, &format!("a{last}[0]"))
+    );
+    for l in (0..last).rev() {
+        let (here, next) = (sizes[l + 1], sizes[l + 2]);
+        let _ = writeln!(
+            back,
+            "    for (i = 0; i < {here}; i++) d{l}[i] = 0.0;\n    for (m = 0; m < {next}; m++)\n        if (d{n}[m] != 0.0)\n            for (i = 0; i < {here}; i++) d{l}[i] += d{n}[m] * {up}_W{n}[m][i];\n    for (i = 0; i < {here}; i++) d{l}[i] *= {};",
+            derivative(l, &format!("a{l}[i]")),
+            n = l + 1
+        );
+    }
+    let _ = writeln!(
+        back,
+        "    for (i = 0; i < {n_in}; i++) dx[i] = 0.0;\n    for (j = 0; j < {}; j++)\n        for (i = 0; i < {n_in}; i++) dx[i] += d0[j] * {up}_W0[j][i];",
+        sizes[1],
+        n_in = sizes[0]
+    );
+    let _ = writeln!(
+        c,
+        "\n/* {name}_grad: {name}'s outputs, and d(out[0])/dx. */\nstatic void {name}_grad(const {ty} *x, {ty} *out, {ty} *dx) {{\n{}{back}}}",
+        forward_body(r, &up, t)
     );
 }
