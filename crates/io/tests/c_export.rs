@@ -9,8 +9,7 @@ use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 use sysid_core::adapt::{self, AdaptSettings, Method};
 use sysid_core::gimbal::{
-    FitParam,
-    simulate, Feature, GimbalParams, HybridSettings, PhysicsModel, TwinParams,
+    simulate, Feature, FitParam, GimbalParams, HybridSettings, PhysicsModel, TwinParams,
 };
 use sysid_core::narx::{StructureKind, TrainSettings};
 use sysid_core::net::Activation;
@@ -430,9 +429,11 @@ fn the_ekf_update_in_c_gives_the_rust_numbers_bit_for_bit() {
         .iter()
         .filter(|(_, m)| matches!(m, Model::Physics(_) | Model::Hybrid(_)));
     for (name, model) in gimbal {
-        let params: &[&[FitParam]] = match model {
-            Model::Physics(_) => &[&[FitParam::Inertia, FitParam::Damping, FitParam::Bias]],
-            _ => &[&[FitParam::Inertia], &[FitParam::Inertia, FitParam::TorqueConstant]],
+        // Log ratios and the bias's offset; one parameter and several.
+        let params: &[&[FitParam]] = match (model, *name) {
+            (Model::Physics(_), _) => &[&[FitParam::Inertia, FitParam::Damping, FitParam::Bias]],
+            (_, "hybrid") => &[&[FitParam::Inertia, FitParam::TorqueConstant]],
+            _ => &[&[FitParam::Inertia]],
         };
         for (i, params) in params.iter().enumerate() {
             let settings = AdaptSettings {
@@ -452,7 +453,11 @@ fn the_ekf_update_in_c_gives_the_rust_numbers_bit_for_bit() {
             let exe = compile(dir.path(), model, &opts, &adapt_harness(&prefix, "ekf"));
             let c = feed(&exe, ds, false);
             let (predicted, values) = rust_adapted(model, &settings, ds);
-            assert_bits(&format!("{prefix}: predictions"), &c[..ds.len()], &predicted);
+            assert_bits(
+                &format!("{prefix}: predictions"),
+                &c[..ds.len()],
+                &predicted,
+            );
             assert_bits(&format!("{prefix}: parameters"), &c[ds.len()..], &values);
         }
     }

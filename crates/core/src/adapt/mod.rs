@@ -188,7 +188,13 @@ pub fn ekf(model: &Model, settings: &AdaptSettings, fs: f64, noise: f64) -> Resu
         return Err(CoreError::setting("noise", "must be a positive number"));
     }
     let physics = matches!(model, Model::Physics(_));
-    Ekf::new(adaptable(model, &settings.params)?, settings, fs, noise, physics)
+    Ekf::new(
+        adaptable(model, &settings.params)?,
+        settings,
+        fs,
+        noise,
+        physics,
+    )
 }
 
 fn family(model: &Model) -> &'static str {

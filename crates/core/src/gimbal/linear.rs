@@ -50,25 +50,34 @@ pub struct Discrete {
     pub gamma: [f64; 10],
 }
 
-/// `[[A, B], [0, 0]] Ts`, the matrix whose exponential holds `Phi` and `Gamma`.
-fn augmented((a, b): &([f64; 25], [f64; 10]), ts: f64) -> Mat<f64> {
+/// `[[A, B], [0, 0]] Ts`, the matrix whose exponential holds `Phi` and `Gamma`, row-major
+/// `7 x 7`.
+fn augmented((a, b): &([f64; 25], [f64; 10]), ts: f64) -> Vec<f64> {
     let n = N_STATES + 2;
-    Mat::<f64>::from_fn(n, n, |i, k| match (i < N_STATES, k < N_STATES) {
-        (true, true) => a[i * N_STATES + k] * ts,
-        (true, false) => b[i * 2 + (k - N_STATES)] * ts,
-        _ => 0.0,
-    })
+    (0..n * n)
+        .map(|ik| {
+            let (i, k) = (ik / n, ik % n);
+            match (i < N_STATES, k < N_STATES) {
+                (true, true) => a[i * N_STATES + k] * ts,
+                (true, false) => b[i * 2 + (k - N_STATES)] * ts,
+                _ => 0.0,
+            }
+        })
+        .collect()
 }
 
 impl Discrete {
     /// `exp([[A, B], [0, 0]] Ts)` holds `Phi` and `Gamma` in its top rows.
     pub fn new(p: &GimbalParams, fs: f64) -> Self {
-        Self::from_exp(&expm(&augmented(&continuous(p), 1.0 / fs)), 0, 0)
+        Self::from_exp(&expm_rows(
+            &augmented(&continuous(p), 1.0 / fs),
+            N_STATES + 2,
+        ))
     }
 
     /// The discretisation and its exact derivatives along the directions `d_ab` (each a
-    /// derivative of `(A, B)`), by Van Loan's block exponential: the top-right block of
-    /// `exp([[M, dM], [0, M]])` is the derivative of `exp(M)` along `dM`.
+    /// derivative of `(A, B)`): the derivative of `exp(M)` along `dM` is the top-right block
+    /// of Van Loan's `exp([[M, dM], [0, M]])` ([`expm_derivatives`]).
     pub fn with_derivatives(
         p: &GimbalParams,
         fs: f64,
@@ -76,33 +85,23 @@ impl Discrete {
     ) -> (Self, Vec<Self>) {
         let ts = 1.0 / fs;
         let m = augmented(&continuous(p), ts);
-        let n = m.nrows();
-        let derivatives = d_ab
+        let dms: Vec<Vec<f64>> = d_ab.iter().map(|d| augmented(d, ts)).collect();
+        let derivatives = expm_derivatives(&m, &dms, N_STATES + 2)
             .iter()
-            .map(|d| {
-                let dm = augmented(d, ts);
-                let block = Mat::<f64>::from_fn(2 * n, 2 * n, |i, k| match (i < n, k < n) {
-                    (true, true) => m[(i, k)],
-                    (true, false) => dm[(i, k - n)],
-                    (false, false) => m[(i - n, k - n)],
-                    (false, true) => 0.0,
-                });
-                Self::from_exp(&expm(&block), 0, n)
-            })
+            .map(|e| Self::from_exp(e))
             .collect();
         (Self::new(p, fs), derivatives)
     }
 
-    /// `Phi` and `Gamma` from the block of `e` whose top-left corner is `(row, col)`.
-    fn from_exp(e: &Mat<f64>, row: usize, col: usize) -> Self {
+    /// `Phi` and `Gamma` from the top rows of a row-major `7 x 7` exponential.
+    fn from_exp(e: &[f64]) -> Self {
+        let n = N_STATES + 2;
         let mut phi = [0.0; 25];
         let mut gamma = [0.0; 10];
         for i in 0..N_STATES {
-            for k in 0..N_STATES {
-                phi[i * N_STATES + k] = e[(row + i, col + k)];
-            }
-            gamma[i * 2] = e[(row + i, col + N_STATES)];
-            gamma[i * 2 + 1] = e[(row + i, col + N_STATES + 1)];
+            phi[i * N_STATES..(i + 1) * N_STATES].copy_from_slice(&e[i * n..i * n + N_STATES]);
+            gamma[i * 2] = e[i * n + N_STATES];
+            gamma[i * 2 + 1] = e[i * n + N_STATES + 1];
         }
         Discrete { phi, gamma }
     }
@@ -166,25 +165,94 @@ pub fn expm_rows(m: &[f64], n: usize) -> Vec<f64> {
     let identity: Vec<f64> = (0..n * n)
         .map(|i| if i % (n + 1) == 0 { 1.0 } else { 0.0 })
         .collect();
-    let product = |a: &[f64], b: &[f64]| -> Vec<f64> {
-        (0..n * n)
-            .map(|ij| {
-                let (i, j) = (ij / n, ij % n);
-                (0..n).map(|k| a[i * n + k] * b[k * n + j]).sum()
-            })
-            .collect()
-    };
     let mut term = identity.clone();
     let mut sum = identity;
     for k in 1..=20 {
         let inv = 1.0 / k as f64;
-        term = product(&term, &scaled).iter().map(|v| v * inv).collect();
+        term = product(&term, &scaled, n).iter().map(|v| v * inv).collect();
         sum.iter_mut().zip(&term).for_each(|(s, t)| *s += t);
     }
     for _ in 0..squarings {
-        sum = product(&sum, &sum);
+        sum = product(&sum, &sum, n);
     }
     sum
+}
+
+/// `a b` of row-major `n x n` matrices, each entry one sum from `-0.0`, left to right.
+fn product(a: &[f64], b: &[f64], n: usize) -> Vec<f64> {
+    (0..n * n)
+        .map(|ij| {
+            let (i, j) = (ij / n, ij % n);
+            (0..n).map(|k| a[i * n + k] * b[k * n + j]).sum()
+        })
+        .collect()
+}
+
+/// `a b + c d` of row-major `n x n` matrices, each entry one sum from `-0.0` over the terms
+/// of `a b`, then those of `c d` (the order of the full block product it replaces).
+fn product_sum(a: &[f64], b: &[f64], c: &[f64], d: &[f64], n: usize) -> Vec<f64> {
+    (0..n * n)
+        .map(|ij| {
+            let (i, j) = (ij / n, ij % n);
+            (0..n)
+                .map(|k| a[i * n + k] * b[k * n + j])
+                .chain((0..n).map(|k| c[i * n + k] * d[k * n + j]))
+                .sum()
+        })
+        .collect()
+}
+
+/// The derivatives of `exp(m)` along each of `dms` (row-major `n x n`): the top-right
+/// blocks of `exp([[m, dm], [0, m]])`, by [`expm_rows`]'s algorithm on the block matrices
+/// without their zero block, and with the diagonal blocks (the same `exp(m)` series for
+/// every direction) computed once. A product of two such blocks is
+/// `[[A, B], [0, A]] [[C, D], [0, C]] = [[A C, A D + B C], [0, A C]]`; the scaling is the one
+/// the largest block's norm needs, common to all. Hand-written: the EKF discretises the
+/// gimbal at every parameter move, on the device too (in C, the same loops), and this is
+/// most of its cost.
+pub fn expm_derivatives(m: &[f64], dms: &[Vec<f64>], n: usize) -> Vec<Vec<f64>> {
+    let column = |x: &[f64], k: usize| (0..n).map(|i| x[i * n + k].abs()).sum::<f64>();
+    let norm = (0..n)
+        .map(|k| {
+            let widest = dms.iter().map(|d| column(d, k)).fold(0.0, f64::max);
+            column(m, k) + widest
+        })
+        .fold(0.0, f64::max);
+    let squarings = if norm > 0.5 {
+        (norm / 0.5).log2().ceil() as i32
+    } else {
+        0
+    };
+    let scale = 0.5f64.powi(squarings);
+    let scaled = |x: &[f64]| x.iter().map(|v| v * scale).collect::<Vec<f64>>();
+    let ms = scaled(m);
+    let dss: Vec<Vec<f64>> = dms.iter().map(|d| scaled(d)).collect();
+    let zero = vec![0.0; n * n];
+    let mut term: Vec<f64> = (0..n * n)
+        .map(|i| if i % (n + 1) == 0 { 1.0 } else { 0.0 })
+        .collect();
+    let mut sum = term.clone();
+    let mut d_term = vec![zero.clone(); dms.len()];
+    let mut d_sum = vec![zero.clone(); dms.len()];
+    for k in 1..=20 {
+        let inv = 1.0 / k as f64;
+        for ((dt, ds), dm) in d_term.iter_mut().zip(&mut d_sum).zip(&dss) {
+            *dt = product_sum(&term, dm, dt, &ms, n)
+                .iter()
+                .map(|v| v * inv)
+                .collect();
+            ds.iter_mut().zip(dt.iter()).for_each(|(s, t)| *s += t);
+        }
+        term = product(&term, &ms, n).iter().map(|v| v * inv).collect();
+        sum.iter_mut().zip(&term).for_each(|(s, t)| *s += t);
+    }
+    for _ in 0..squarings {
+        for ds in &mut d_sum {
+            *ds = product_sum(&sum, ds, ds, &sum, n);
+        }
+        sum = product(&sum, &sum, n);
+    }
+    d_sum
 }
 
 /// Checks that `ds` is a gimbal record (one input, one output) with samples to score after

@@ -218,7 +218,10 @@ impl Gen {
         let r = &self.r;
         let base = d.model.physics();
         let mut c = String::new();
-        let _ = writeln!(c, "\n/* ---- EKF on the state and the physical parameters ---- */");
+        let _ = writeln!(
+            c,
+            "\n/* ---- EKF on the state and the physical parameters ---- */\n#define NC {nc}\n#define NZ {nz}"
+        );
         let fields = [
             ("amp_gain", base.amp_gain),
             ("current_scale", base.current_scale),
@@ -320,64 +323,127 @@ static void product(const double *a, const double *b, int n, double *c) {{
         }}
 }}
 
-/* linear::expm_rows: scaling and squaring with 20 Taylor terms (n <= 14). */
-static void expm(const double *m, int n, double *e) {{
-    double scaled[196], term[196], next[196], norm = 0.0, acc, scale, inv;
+/* linear::expm_rows: scaling and squaring with 20 Taylor terms, 7 x 7. */
+static void expm(const double *m, double *e) {{
+    double scaled[49], term[49], next[49], norm = 0.0, acc, scale, inv;
     int i, k, squarings = 0;
-    for (k = 0; k < n; k++) {{
+    for (k = 0; k < 7; k++) {{
         acc = -0.0;
-        for (i = 0; i < n; i++) acc += fabs(m[i * n + k]);
+        for (i = 0; i < 7; i++) acc += fabs(m[i * 7 + k]);
         norm = fmax(norm, acc);
     }}
     if (norm > 0.5) squarings = (int)ceil(log2(norm / 0.5));
     scale = ldexp(1.0, -squarings);
-    for (i = 0; i < n * n; i++) {{
+    for (i = 0; i < 49; i++) {{
         scaled[i] = m[i] * scale;
-        term[i] = i % (n + 1) == 0 ? 1.0 : 0.0;
+        term[i] = i % 8 == 0 ? 1.0 : 0.0;
         e[i] = term[i];
     }}
     for (k = 1; k <= 20; k++) {{
         inv = 1.0 / (double)k;
-        product(term, scaled, n, next);
-        for (i = 0; i < n * n; i++) {{
+        product(term, scaled, 7, next);
+        for (i = 0; i < 49; i++) {{
             term[i] = next[i] * inv;
             e[i] += term[i];
         }}
     }}
     for (k = 0; k < squarings; k++) {{
-        product(e, e, n, next);
-        memcpy(e, next, sizeof(double) * (size_t)(n * n));
+        product(e, e, 7, next);
+        memcpy(e, next, sizeof next);
     }}
 }}
 
-/* Phi and Gamma from the block of e (n columns) whose top-left corner is (0, col). */
-static void from_exp(const double *e, int n, int col, double *phi, double *gamma) {{
+/* e = a b + c d (7 x 7): each entry one sum over the terms of a b, then of c d. */
+static void product_sum(const double *a, const double *b, const double *c, const double *d, double *e) {{
+    int i, j, k;
+    double acc;
+    for (i = 0; i < 7; i++)
+        for (j = 0; j < 7; j++) {{
+            acc = -0.0;
+            for (k = 0; k < 7; k++) acc += a[i * 7 + k] * b[k * 7 + j];
+            for (k = 0; k < 7; k++) acc += c[i * 7 + k] * d[k * 7 + j];
+            e[i * 7 + j] = acc;
+        }}
+}}
+
+/* linear::expm_derivatives: the derivatives of exp(m) along each dms[i]. */
+static void expm_derivatives(const double *m, double dms[NC][49], double de[NC][49]) {{
+    double ms[49], dss[NC][49], term[49], dterm[NC][49], sum[49], next[49];
+    double norm = 0.0, widest, col, scale, inv;
+    int i, k, d, squarings = 0;
+    for (k = 0; k < 7; k++) {{
+        widest = 0.0;
+        for (d = 0; d < NC; d++) {{
+            col = -0.0;
+            for (i = 0; i < 7; i++) col += fabs(dms[d][i * 7 + k]);
+            widest = fmax(widest, col);
+        }}
+        col = -0.0;
+        for (i = 0; i < 7; i++) col += fabs(m[i * 7 + k]);
+        norm = fmax(norm, col + widest);
+    }}
+    if (norm > 0.5) squarings = (int)ceil(log2(norm / 0.5));
+    scale = ldexp(1.0, -squarings);
+    for (i = 0; i < 49; i++) {{
+        ms[i] = m[i] * scale;
+        for (d = 0; d < NC; d++) {{
+            dss[d][i] = dms[d][i] * scale;
+            dterm[d][i] = 0.0;
+            de[d][i] = 0.0;
+        }}
+        term[i] = i % 8 == 0 ? 1.0 : 0.0;
+        sum[i] = term[i];
+    }}
+    for (k = 1; k <= 20; k++) {{
+        inv = 1.0 / (double)k;
+        for (d = 0; d < NC; d++) {{
+            product_sum(term, dss[d], dterm[d], ms, next);
+            for (i = 0; i < 49; i++) {{
+                dterm[d][i] = next[i] * inv;
+                de[d][i] += dterm[d][i];
+            }}
+        }}
+        product(term, ms, 7, next);
+        for (i = 0; i < 49; i++) {{
+            term[i] = next[i] * inv;
+            sum[i] += term[i];
+        }}
+    }}
+    for (k = 0; k < squarings; k++) {{
+        for (d = 0; d < NC; d++) {{
+            product_sum(sum, de[d], de[d], sum, next);
+            memcpy(de[d], next, sizeof next);
+        }}
+        product(sum, sum, 7, next);
+        memcpy(sum, next, sizeof next);
+    }}
+}}
+
+/* Phi and Gamma from the top rows of a 7 x 7 exponential. */
+static void from_exp(const double *e, double *phi, double *gamma) {{
     int i, k;
     for (i = 0; i < 5; i++) {{
-        for (k = 0; k < 5; k++) phi[i * 5 + k] = e[i * n + col + k];
-        gamma[i * 2] = e[i * n + col + 5];
-        gamma[i * 2 + 1] = e[i * n + col + 6];
+        for (k = 0; k < 5; k++) phi[i * 5 + k] = e[i * 7 + k];
+        gamma[i * 2] = e[i * 7 + 5];
+        gamma[i * 2 + 1] = e[i * 7 + 6];
     }}
 }}
 
-/* Discrete::with_derivatives: Phi, Gamma and their derivatives in each free parameter
-   (Van Loan's block exponential). */
+/* Discrete::with_derivatives: Phi, Gamma and their derivatives in each free parameter. */
 static void discretise(const ekf_gimbal *p, double *phi, double *gamma, double dphi[][25], double dgamma[][10]) {{
-    double a[25], b[10], da[25], db[10], m[49], dm[49], block[196], e[196], ts = 1.0 / EKF_FS;
-    int i, r, k;
+    double a[25], b[10], da[25], db[10], m[49], dms[NC][49], de[NC][49], e[49], ts = 1.0 / EKF_FS;
+    int i;
     continuous(p, a, b);
     augmented(a, b, ts, m);
-    for (i = 0; i < {nc}; i++) {{
-{derivative_calls}        augmented(da, db, ts, dm);
-        for (r = 0; r < 14; r++)
-            for (k = 0; k < 14; k++)
-                block[r * 14 + k] = r < 7 ? (k < 7 ? m[r * 7 + k] : dm[r * 7 + k - 7])
-                                          : (k < 7 ? 0.0 : m[(r - 7) * 7 + k - 7]);
-        expm(block, 14, e);
-        from_exp(e, 14, 7, dphi[i], dgamma[i]);
+    for (i = 0; i < NC; i++) {{
+{derivative_calls}        augmented(da, db, ts, dms[i]);
     }}
-    expm(m, 7, e);
-    from_exp(e, 7, 0, phi, gamma);
+    expm_derivatives(m, dms, de);
+    for (i = 0; i < NC; i++) from_exp(de[i], dphi[i], dgamma[i]);
+    continuous(p, a, b);
+    augmented(a, b, ts, m);
+    expm(m, e);
+    from_exp(e, phi, gamma);
 }}
 "#
         );
@@ -425,9 +491,6 @@ static void discretise(const ekf_gimbal *p, double *phi, double *gamma, double d
         let _ = write!(
             c,
             r#"
-#define NC {nc}
-#define NZ {nz}
-
 /* The model at parameters theta (HybridSetup): false where they are unphysical. */
 static int setup({p}_ekf_state *s, const double *theta) {{
     ekf_gimbal params = EKF_BASE, unit, *p = &params;
