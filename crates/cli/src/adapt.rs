@@ -21,17 +21,8 @@ pub struct AdaptArgs {
     /// parameters) or lm-window (Levenberg-Marquardt on a sliding window, any of them).
     #[arg(long, value_enum)]
     pub method: MethodArg,
-    /// Forgetting factor in (0, 1]: information older than 1/(1-F) samples fades (rls, ekf).
-    #[arg(long, value_name = "F", default_value_t = AdaptSettings::default().forgetting)]
-    pub forgetting: f64,
-    /// The physical parameters to adapt (ekf, lm-window): inertia (j), damping (c),
-    /// torque-constant (k), spring (ks), bias, gyro-wn (wn), gyro-q (q); default j.
-    #[arg(long, value_delimiter = ',', value_name = "LIST")]
-    pub params: Vec<FitParam>,
-    /// Measurement noise standard deviation in the output's units (ekf); default the frozen
-    /// model's RMS error over the first window.
-    #[arg(long, value_name = "SD")]
-    pub noise: Option<f64>,
+    #[command(flatten)]
+    pub filter: FilterArgs,
     /// Samples of the sliding window (lm-window) and of the noise estimate (ekf).
     #[arg(long, value_name = "N", default_value_t = AdaptSettings::default().window)]
     pub window: usize,
@@ -60,6 +51,22 @@ pub struct AdaptArgs {
     pub json: bool,
 }
 
+/// The settings the on-device update carries (`adapt` and `export --adapt` share them).
+#[derive(Args, Debug)]
+pub struct FilterArgs {
+    /// Forgetting factor in (0, 1]: information older than 1/(1-F) samples fades (rls, ekf).
+    #[arg(long, value_name = "F", default_value_t = AdaptSettings::default().forgetting)]
+    pub forgetting: f64,
+    /// The physical parameters to adapt (ekf, lm-window): inertia (j), damping (c),
+    /// torque-constant (k), spring (ks), bias, gyro-wn (wn), gyro-q (q); default j.
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    pub params: Vec<FitParam>,
+    /// Measurement noise standard deviation in the output's units (ekf); default the frozen
+    /// model's RMS error over the first window.
+    #[arg(long, value_name = "SD")]
+    pub noise: Option<f64>,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum MethodArg {
     Rls,
@@ -77,11 +84,12 @@ impl From<MethodArg> for Method {
     }
 }
 
-impl AdaptArgs {
-    fn settings(&self) -> AdaptSettings {
+impl FilterArgs {
+    /// The settings of `method` with these flags (the sliding window's at their defaults).
+    pub fn settings(&self, method: MethodArg) -> AdaptSettings {
         let defaults = AdaptSettings::default();
         AdaptSettings {
-            method: self.method.into(),
+            method: method.into(),
             forgetting: self.forgetting,
             params: if self.params.is_empty() {
                 defaults.params
@@ -89,9 +97,18 @@ impl AdaptArgs {
                 self.params.clone()
             },
             noise: self.noise,
+            ..defaults
+        }
+    }
+}
+
+impl AdaptArgs {
+    fn settings(&self) -> AdaptSettings {
+        AdaptSettings {
             window: self.window,
             every: self.every,
             iterations: self.iterations,
+            ..self.filter.settings(self.method)
         }
     }
 }

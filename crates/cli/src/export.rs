@@ -27,6 +27,13 @@ pub struct ExportArgs {
     /// program's) or f32 (within the tested bound the header states).
     #[arg(long, value_enum, default_value = "f64")]
     pub precision: Precision,
+    /// Also export an online adaptation's update, as `adapt` runs it: rls (a network's
+    /// output layer) or ekf (a physics or hybrid model's state and physical parameters;
+    /// needs --noise). f64 only.
+    #[arg(long, value_enum, value_name = "METHOD")]
+    pub adapt: Option<crate::adapt::MethodArg>,
+    #[command(flatten)]
+    pub filter: crate::adapt::FilterArgs,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -97,15 +104,20 @@ pub fn run(a: &ExportArgs) -> Result<()> {
         Precision::F32 => (sysid_io::Precision::F32, "float"),
     };
     let opts = COptions {
-        adapt: None,
+        adapt: a.adapt.map(|m| a.filter.settings(m)),
         prefix,
         sample_rate,
         provenance,
         precision,
     };
     let (h, c) = sysid_io::write_c(&file.model, &opts, &a.out)?;
+    let adapting = opts
+        .adapt
+        .as_ref()
+        .map(|s| format!(", with the {} update", s.method.name()))
+        .unwrap_or_default();
     outln!(
-        "{} model as C99 in {t} at {sample_rate} Hz: {} and {}",
+        "{} model as C99 in {t} at {sample_rate} Hz{adapting}: {} and {}",
         a.model.display(),
         h.display(),
         c.display()

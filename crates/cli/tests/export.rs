@@ -121,6 +121,83 @@ fn a_trained_model_exports_as_c_that_compiles_without_a_warning() {
         &["export", "--model", "sets/random.csv", "--out", "c"],
         &["random.csv"],
     );
+    // The adaptation updates beside their models.
+    ok(
+        dir,
+        &[
+            "export", "--model", "h.json", "--out", "c", "--prefix", "h_ekf", "--adapt", "ekf",
+            "--params", "j,k", "--noise", "1e-3",
+        ],
+    );
+    let h = std::fs::read_to_string(dir.join("c/h_ekf.h")).unwrap();
+    assert!(
+        h.contains("h_ekf_ekf_update") && h.contains("inertia, torque-constant"),
+        "{h}"
+    );
+    compiles(&dir.join("c"), "h_ekf.c");
+    ok(
+        dir,
+        &[
+            "export",
+            "--model",
+            "thesis-net.json",
+            "--out",
+            "c",
+            "--prefix",
+            "net_rls",
+            "--adapt",
+            "rls",
+            "--forgetting",
+            "0.999",
+        ],
+    );
+    compiles(&dir.join("c"), "net_rls.c");
+    for (args, words) in [
+        (
+            &["--model", "h.json", "--adapt", "ekf"][..],
+            &["--noise"][..],
+        ),
+        (
+            &["--model", "h.json", "--adapt", "rls"],
+            &["rls", "network"],
+        ),
+        (
+            &[
+                "--model", "h.json", "--adapt", "ekf", "--params", "ks", "--noise", "1e-3",
+            ],
+            &["spring"],
+        ),
+        (
+            &[
+                "--model",
+                "thesis-net.json",
+                "--adapt",
+                "rls",
+                "--precision",
+                "f32",
+            ],
+            &["f64 only"],
+        ),
+        (
+            &["--model", "thesis-net.json", "--adapt", "lm-window"],
+            &["lm-window"],
+        ),
+        (
+            &[
+                "--model",
+                "thesis-net.json",
+                "--adapt",
+                "rls",
+                "--forgetting",
+                "2",
+            ],
+            &["forgetting"],
+        ),
+    ] {
+        let mut all = vec!["export", "--out", "c"];
+        all.extend_from_slice(args);
+        fails(dir, &all, words);
+    }
 }
 
 /// `file` compiles as C99 with every warning an error, float never promoted to double.

@@ -93,7 +93,8 @@ impl Default for AdaptSettings {
 }
 
 impl AdaptSettings {
-    fn check(&self) -> Result<()> {
+    /// Refuses settings no adaptation can run with; errors name the field.
+    pub fn check(&self) -> Result<()> {
         let bad = |f: &str, why: &str| Err(CoreError::setting(f, why.to_string()));
         if !(self.forgetting > 0.0 && self.forgetting <= 1.0) {
             return bad("forgetting", "must be in (0, 1]");

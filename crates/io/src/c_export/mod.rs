@@ -117,6 +117,7 @@ pub fn c_files(model: &Model, opts: &COptions) -> Result<(String, String), IoErr
         Model::NeuralSs(m) => g.neural_ss(m, opts),
     }
     if let Some(a) = &opts.adapt {
+        a.check().map_err(|e| IoError::Export(e.to_string()))?;
         if opts.precision != Precision::F64 {
             return Err(IoError::Export(
                 "the adaptation updates export in f64 only: a covariance update in float loses its positive definiteness within seconds at 2500 Hz".into(),
