@@ -2,9 +2,16 @@
 //! thesis's NARX-SP 2/2+2, a NARX 5/5+5, the hybrid and the physics model, each compiled with
 //! `cc -std=c99 -O2` and timed over 10^6 free-run steps by `clock_gettime` in C.
 //!
+//! Then the cost of one adaptation update in C (RLS on the two networks, the EKF on the
+//! hybrid and the physics model adapting the inertia), each update timed over 40 s of the
+//! twin whose inertia steps up 30 % at 10 s: the mean, the 99.9th percentile and the worst.
+//!
 //! `cargo bench -p sysid-io --bench c_step`
 
-use std::process::Command;
+use std::io::Write;
+use std::process::{Command, Stdio};
+use sysid_core::adapt::{AdaptSettings, Method};
+use sysid_core::gimbal::FitParam;
 use sysid_core::gimbal::{GimbalParams, HybridSettings, PhysicsModel};
 use sysid_core::narx::{StructureKind, TrainSettings};
 use sysid_core::optim::Control;
@@ -76,6 +83,74 @@ int main(void) {{
     )
 }
 
+/// Times every adaptation update over the record on stdin (n, u, y): mean, 99.9th
+/// percentile and worst, in ns.
+fn adapt_timing_main(prefix: &str, method: &str) -> String {
+    format!(
+        r#"#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "{prefix}.h"
+static int by_value(const void *a, const void *b) {{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}}
+int main(void) {{
+    static {prefix}_{method}_state s;
+    double *u, *y, *t, out, sum = 0.0, total = 0.0;
+    struct timespec a, b;
+    long n, i;
+    if (fread(&n, sizeof n, 1, stdin) != 1) return 1;
+    u = malloc(sizeof *u * (size_t)n);
+    y = malloc(sizeof *y * (size_t)n);
+    t = malloc(sizeof *t * (size_t)n);
+    if (!u || !y || !t || fread(u, sizeof *u, (size_t)n, stdin) != (size_t)n || fread(y, sizeof *y, (size_t)n, stdin) != (size_t)n) return 2;
+    {prefix}_{method}_reset(&s);
+    for (i = 0; i < n; i++) {{
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        {prefix}_{method}_update(&s, &u[i], &y[i], &out);
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        t[i] = (b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec);
+        total += t[i];
+        sum += out;
+    }}
+    qsort(t, (size_t)n, sizeof *t, by_value);
+    printf("%.1f %.1f %.1f %g\n", total / (double)n, t[n * 999 / 1000], t[n - 1], sum);
+    return 0;
+}}
+"#
+    )
+}
+
+/// 40 s of log-spaced random steps through the twin whose inertia steps up 30 % at 10 s,
+/// as the native bytes the timing harness reads.
+fn changing_record() -> Vec<u8> {
+    use sysid_core::gimbal::{simulate_changing, TwinParams};
+    use sysid_core::signal::{HoldSpacing, RandomSteps, SignalSpec};
+    let u = SignalSpec::RandomSteps(RandomSteps {
+        min: -0.2,
+        max: 0.2,
+        min_hold: 0.0004,
+        max_hold: 0.05,
+        hold_spacing: HoldSpacing::Log,
+        duration: 40.0,
+    })
+    .generate(FS, 42)
+    .unwrap();
+    let twin = TwinParams::default();
+    let mut heavier = twin.clone();
+    heavier.gimbal.inertia *= 1.3;
+    let y = simulate_changing(&twin, &[(25_000, heavier)], &u, FS, 5)
+        .unwrap()
+        .y;
+    let mut bytes = (u.len() as i64).to_ne_bytes().to_vec();
+    for v in u.iter().chain(&y) {
+        bytes.extend(v.to_ne_bytes());
+    }
+    bytes
+}
+
 fn main() {
     let dir = tempfile::tempdir().unwrap();
     let cases = [
@@ -101,10 +176,10 @@ fn main() {
         ),
     ];
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
-    for (prefix, label, model) in &cases {
+    let build = |prefix: &str, model: &Model, adapt: Option<AdaptSettings>, main_c: String| {
         let opts = COptions {
-            adapt: None,
-            prefix: (*prefix).into(),
+            adapt,
+            prefix: prefix.into(),
             sample_rate: FS,
             provenance: vec![],
             precision: Precision::F64,
@@ -112,7 +187,7 @@ fn main() {
         let (h, c) = c_files(model, &opts).unwrap();
         std::fs::write(dir.path().join(format!("{prefix}.h")), h).unwrap();
         std::fs::write(dir.path().join(format!("{prefix}.c")), c).unwrap();
-        std::fs::write(dir.path().join("main.c"), timing_main(prefix)).unwrap();
+        std::fs::write(dir.path().join("main.c"), main_c).unwrap();
         let o = Command::new(&cc)
             .current_dir(dir.path())
             .args([
@@ -127,12 +202,58 @@ fn main() {
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let out = Command::new(dir.path().join(prefix)).output().unwrap();
+        dir.path().join(prefix)
+    };
+    for (prefix, label, model) in &cases {
+        let exe = build(prefix, model, None, timing_main(prefix));
+        let out = Command::new(exe).output().unwrap();
         let text = String::from_utf8_lossy(&out.stdout);
         let ns: f64 = text.split_whitespace().next().unwrap().parse().unwrap();
         println!(
             "{label}: {ns:.1} ns a step ({:.4} % of the 400 us budget at 2500 Hz), {STEPS} free-run steps",
             ns / 400_000.0 * 100.0
+        );
+    }
+    let record = changing_record();
+    let with = |method, params: Vec<FitParam>| AdaptSettings {
+        method,
+        params,
+        noise: Some(1e-3),
+        ..AdaptSettings::default()
+    };
+    let updates = [
+        ("rls", &cases[0], with(Method::Rls, vec![])),
+        ("rls", &cases[1], with(Method::Rls, vec![])),
+        ("ekf", &cases[2], with(Method::Ekf, vec![FitParam::Inertia])),
+        ("ekf", &cases[3], with(Method::Ekf, vec![FitParam::Inertia])),
+    ];
+    for (method, (prefix, label, model), settings) in updates {
+        let name = format!("{prefix}_{method}");
+        let exe = build(
+            &name,
+            model,
+            Some(settings),
+            adapt_timing_main(&name, method),
+        );
+        let mut child = Command::new(exe)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        child.stdin.take().unwrap().write_all(&record).unwrap();
+        let out = child.wait_with_output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        let ns: Vec<f64> = text
+            .split_whitespace()
+            .take(3)
+            .map(|v| v.parse().unwrap())
+            .collect();
+        println!(
+            "{method} update, {label}: mean {:.2} us, 99.9 % {:.2} us, worst {:.1} us ({:.2} % of 400 us at the mean), 100000 updates on the twin whose inertia steps up 30 %",
+            ns[0] / 1e3,
+            ns[1] / 1e3,
+            ns[2] / 1e3,
+            ns[0] / 400_000.0 * 100.0
         );
     }
 }
