@@ -1,6 +1,6 @@
 //! Model files of format version 1, written by the code before the one training contract
-//! (`tests/data/v1/`), still load: each predicts exactly what it predicted when it was
-//! written, its one training record becomes the provenance, and `plot training` draws it.
+//! (`tests/data/v1/`), still load: each predicts what it predicted when it was written (to
+//! rounding), its one training record becomes the provenance, and `plot training` draws it.
 
 mod common;
 
@@ -79,7 +79,14 @@ fn version_1_files_load_predict_as_written_and_keep_their_training() {
             ],
         );
         let m: serde_json::Value = serde_json::from_str(&out).unwrap();
-        assert_eq!(m["mse"].as_f64(), Some(mse), "{name}: {m}");
+        // Equal to rounding: since issue 17 the gimbal's discretisation multiplies its
+        // matrices in plain loops (so that the EKF's C export computes the same bits on
+        // the device), which moved the physics and hybrid fixtures' MSE by about 1e-13.
+        let now = m["mse"].as_f64().unwrap();
+        assert!(
+            (now - mse).abs() <= 1e-12 * mse,
+            "{name}: {now:e}, written {mse:e}: {m}"
+        );
         let png = format!("{name}.png");
         ok(
             d.path(),

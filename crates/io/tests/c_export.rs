@@ -384,11 +384,41 @@ int main(void) {{
     )
 }
 
-/// The Rust adapter on `ds`: its predictions of every sample and its final values.
-fn rust_adapted(model: &Model, settings: &AdaptSettings, ds: &Dataset) -> (Vec<f64>, Vec<f64>) {
+/// The adaptation update of `settings` exported beside `model` as `prefix`, compiled and run
+/// on `ds`: its predictions of every sample and its final values equal the Rust adapter's
+/// bit for bit.
+fn assert_adaptation_bits(
+    dir: &Path,
+    prefix: &str,
+    model: &Model,
+    settings: &AdaptSettings,
+    ds: &Dataset,
+) {
+    let method = settings.method.name();
+    let opts = COptions {
+        adapt: Some(settings.clone()),
+        prefix: prefix.into(),
+        sample_rate: FS,
+        provenance: vec![],
+        precision: Precision::F64,
+    };
+    let c = feed(
+        &compile(dir, model, &opts, &adapt_harness(prefix, method)),
+        ds,
+        false,
+    );
     let mut adapter = adapt::adapter(model, settings, FS, ds).unwrap();
     let out = adapt::run(adapter.as_mut(), ds, None, ds.len());
-    (out.one_step[0].clone(), adapter.values())
+    assert_bits(
+        &format!("{prefix}: predictions"),
+        &c[..ds.len()],
+        &out.one_step[0],
+    );
+    assert_bits(
+        &format!("{prefix}: values"),
+        &c[ds.len()..],
+        &adapter.values(),
+    );
 }
 
 #[test]
@@ -401,23 +431,7 @@ fn the_rls_update_in_c_gives_the_rust_numbers_bit_for_bit() {
         ..AdaptSettings::default()
     };
     for (name, model) in models.iter().filter(|(_, m)| matches!(m, Model::Neural(_))) {
-        let prefix = format!("{name}_rls");
-        let opts = COptions {
-            adapt: Some(settings.clone()),
-            prefix: prefix.clone(),
-            sample_rate: FS,
-            provenance: vec![],
-            precision: Precision::F64,
-        };
-        let exe = compile(dir.path(), model, &opts, &adapt_harness(&prefix, "rls"));
-        let c = feed(&exe, ds, false);
-        let (predicted, values) = rust_adapted(model, &settings, ds);
-        assert_bits(
-            &format!("{name}: rls predictions"),
-            &c[..ds.len()],
-            &predicted,
-        );
-        assert_bits(&format!("{name}: rls weights"), &c[ds.len()..], &values);
+        assert_adaptation_bits(dir.path(), &format!("{name}_rls"), model, &settings, ds);
     }
 }
 
@@ -430,36 +444,18 @@ fn the_ekf_update_in_c_gives_the_rust_numbers_bit_for_bit() {
         .filter(|(_, m)| matches!(m, Model::Physics(_) | Model::Hybrid(_)));
     for (name, model) in gimbal {
         // Log ratios and the bias's offset; one parameter and several.
-        let params: &[&[FitParam]] = match (model, *name) {
-            (Model::Physics(_), _) => &[&[FitParam::Inertia, FitParam::Damping, FitParam::Bias]],
-            (_, "hybrid") => &[&[FitParam::Inertia, FitParam::TorqueConstant]],
-            _ => &[&[FitParam::Inertia]],
+        let params = match (model, *name) {
+            (Model::Physics(_), _) => vec![FitParam::Inertia, FitParam::Damping, FitParam::Bias],
+            (_, "hybrid") => vec![FitParam::Inertia, FitParam::TorqueConstant],
+            _ => vec![FitParam::Inertia],
         };
-        for (i, params) in params.iter().enumerate() {
-            let settings = AdaptSettings {
-                method: Method::Ekf,
-                params: params.to_vec(),
-                noise: Some(1e-3),
-                ..AdaptSettings::default()
-            };
-            let prefix = format!("{name}_ekf{i}");
-            let opts = COptions {
-                adapt: Some(settings.clone()),
-                prefix: prefix.clone(),
-                sample_rate: FS,
-                provenance: vec![],
-                precision: Precision::F64,
-            };
-            let exe = compile(dir.path(), model, &opts, &adapt_harness(&prefix, "ekf"));
-            let c = feed(&exe, ds, false);
-            let (predicted, values) = rust_adapted(model, &settings, ds);
-            assert_bits(
-                &format!("{prefix}: predictions"),
-                &c[..ds.len()],
-                &predicted,
-            );
-            assert_bits(&format!("{prefix}: parameters"), &c[ds.len()..], &values);
-        }
+        let settings = AdaptSettings {
+            method: Method::Ekf,
+            params,
+            noise: Some(1e-3),
+            ..AdaptSettings::default()
+        };
+        assert_adaptation_bits(dir.path(), &format!("{name}_ekf"), model, &settings, ds);
     }
 }
 
