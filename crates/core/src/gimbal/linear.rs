@@ -148,7 +148,7 @@ pub(crate) fn expm(m: &Mat<f64>) -> Mat<f64> {
     Mat::from_fn(n, n, |i, k| e[i * n + k])
 }
 
-/// [`expm`] of a row-major `n x n` matrix, in plain loops (every sum from `-0.0`, left to
+/// The matrix exponential of a row-major `n x n` matrix, in plain loops (every sum from `-0.0`, left to
 /// right, no fused multiply-add) so that the EKF's C export, which discretises the gimbal
 /// on the device as its parameters move, computes the same bits.
 pub fn expm_rows(m: &[f64], n: usize) -> Vec<f64> {

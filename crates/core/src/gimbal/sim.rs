@@ -582,12 +582,14 @@ pub struct TwinRun {
     pub y: Vec<f64>,
     /// Noise-free gyro output (rad/s), delayed as `y` but not quantised.
     pub y_true: Vec<f64>,
-    /// True gimbal rate `omega` (rad/s).
+    /// True gimbal rate relative to the base `omega` (rad/s).
     pub rate: Vec<f64>,
-    /// True gimbal angle (rad).
+    /// True gimbal angle relative to the base (rad).
     pub angle: Vec<f64>,
     /// Coil current (A).
     pub current: Vec<f64>,
+    /// True inertial rate (rad/s): `rate` plus the base's.
+    pub inertial_rate: Vec<f64>,
     /// RK4 sub-steps per sample where RK4 is used.
     pub substeps: usize,
     /// The share of the run RK4 integrated (see [`Twin::rk4_share`]).
@@ -601,12 +603,57 @@ pub struct Reading {
     pub y: f64,
     /// Noise-free gyro output (rad/s), as `TwinRun::y_true`.
     pub y_true: f64,
-    /// True gimbal rate (rad/s).
+    /// True gimbal rate relative to the base (rad/s).
     pub rate: f64,
-    /// True gimbal angle (rad).
+    /// True gimbal angle relative to the base (rad).
     pub angle: f64,
     /// Coil current (A).
     pub current: f64,
+    /// True inertial rate (rad/s): the relative rate plus the base's; what the line of
+    /// sight turns at.
+    pub inertial_rate: f64,
+}
+
+/// The gyro's response to the base's rate. The twin's own gyro state senses the rate
+/// relative to the base; the gyro is linear and feeds nothing back, so the two responses
+/// add up to its reading of the inertial rate. The base rate is held over each sample, so
+/// this 2-state filter is discretised exactly by zero-order hold.
+#[derive(Debug, Clone)]
+struct BaseGyro {
+    /// `exp(A Ts)` (2 x 2) and the response to a held rad/s, for `[g, g']`.
+    phi: [f64; 4],
+    gamma: [f64; 2],
+    x: [f64; 2],
+    /// The base rate (rad/s) held over the last sample.
+    rate: f64,
+}
+
+impl BaseGyro {
+    fn new(wn: f64, q: f64, fs: f64) -> BaseGyro {
+        let h = 1.0 / fs;
+        // g'' = wn^2 (rate - g) - (wn / q) g'.
+        let e = expm(&Mat::from_fn(3, 3, |i, k| match (i, k) {
+            (0, 1) => h,
+            (1, 0) => -wn * wn * h,
+            (1, 1) => -wn / q * h,
+            (1, 2) => wn * wn * h,
+            _ => 0.0,
+        }));
+        BaseGyro {
+            phi: [e[(0, 0)], e[(0, 1)], e[(1, 0)], e[(1, 1)]],
+            gamma: [e[(0, 2)], e[(1, 2)]],
+            x: [0.0; 2],
+            rate: 0.0,
+        }
+    }
+
+    fn step(&mut self) {
+        let [g, gd] = self.x;
+        self.x = [
+            self.phi[0] * g + self.phi[1] * gd + self.gamma[0] * self.rate,
+            self.phi[2] * g + self.phi[3] * gd + self.gamma[1] * self.rate,
+        ];
+    }
 }
 
 /// The twin played one sample at a time, as a device plays its input: [`simulate`] is this
@@ -623,6 +670,12 @@ pub struct Player {
     played: usize,
     /// The previous sample's gyro readings, for a one-sample sensor delay.
     delayed: Option<(f64, f64)>,
+    /// Once the base has moved: the gyro's response to its rate.
+    base: Option<BaseGyro>,
+    /// The gyro's natural frequency and quality factor, for [`BaseGyro`].
+    gyro: (f64, f64),
+    /// Whether the structural mode is on (it is not modelled on a moving base).
+    mode: bool,
 }
 
 impl Player {
@@ -642,30 +695,78 @@ impl Player {
             bias: 0.0,
             played: 0,
             delayed: None,
+            base: None,
+            gyro: (params.gimbal.gyro_wn, params.gimbal.gyro_q),
+            mode: params.mode.enabled,
         })
     }
 
-    /// Reads the sensors at the present sample, then holds `u` (V) over the sample period.
+    /// Reads the sensors at the present sample, then holds `u` (V) over the sample period:
+    /// the gimbal on a still base.
     pub fn play(&mut self, u: f64) -> Reading {
+        self.read_and_step(u)
+    }
+
+    /// [`Player::play`] on a base turning at `base_rate` (rad/s, inertial) from this sample
+    /// on, held over the sample. The spring, damping, friction, cable and stops act on the
+    /// angle and rate relative to the base, the motor between base and gimbal, and the
+    /// gyro senses the inertial rate. A step in the base rate leaves the inertial rate
+    /// (the gimbal's momentum) as it was: the relative rate steps the other way. A base
+    /// that never moves plays as [`Player::play`], bit for bit.
+    pub fn play_on(&mut self, u: f64, base_rate: f64) -> Result<Reading> {
+        if !base_rate.is_finite() {
+            return Err(CoreError::InvalidData(format!(
+                "base rate at sample {} is not finite ({base_rate})",
+                self.played
+            )));
+        }
+        if self.base.is_none() && base_rate == 0.0 {
+            return Ok(self.read_and_step(u));
+        }
+        if self.mode {
+            return Err(CoreError::setting(
+                "mode.enabled",
+                "the structural mode is not modelled on a moving base; turn it off",
+            ));
+        }
+        let (wn, q) = self.gyro;
+        let fs = self.fs;
+        let base = self.base.get_or_insert_with(|| BaseGyro::new(wn, q, fs));
+        let jump = base_rate - base.rate;
+        base.rate = base_rate;
+        if jump != 0.0 {
+            let mut x = self.twin.state();
+            x.rate -= jump;
+            self.twin.set_state(x);
+        }
+        Ok(self.read_and_step(u))
+    }
+
+    fn read_and_step(&mut self, u: f64) -> Reading {
         let x = self.twin.state();
+        let (base_gyro, base_rate) = self.base.as_ref().map_or((0.0, 0.0), |b| (b.x[0], b.rate));
+        let sensed = x.gyro + base_gyro;
         let s = &self.sensor;
         if s.bias_drift > 0.0 && self.played > 0 {
             self.bias += self.drift_step * gaussian(&mut self.rng);
         }
-        let mut y = x.gyro + self.bias;
+        let mut y = sensed + self.bias;
         if s.noise_std > 0.0 {
             y += s.noise_std * gaussian(&mut self.rng);
         }
         if let Some((lsb, full_scale)) = self.adc {
             y = ((y / lsb).round() * lsb).clamp(-full_scale, full_scale);
         }
-        let (mut y, mut y_true) = (y, x.gyro);
+        let (mut y, mut y_true) = (y, sensed);
         if s.delay_samples == 1 {
             // The sensor reports the previous sample's reading (the first one twice).
             let now = (y, y_true);
             (y, y_true) = self.delayed.replace(now).unwrap_or(now);
         }
         self.twin.step(u);
+        if let Some(b) = &mut self.base {
+            b.step();
+        }
         self.played += 1;
         Reading {
             y,
@@ -673,6 +774,7 @@ impl Player {
             rate: x.rate,
             angle: x.angle,
             current: x.current,
+            inertial_rate: x.rate + base_rate,
         }
     }
 
@@ -692,6 +794,15 @@ impl Player {
             .enabled
             .then_some((params.adc.lsb, params.adc.full_scale));
         self.drift_step = s.bias_drift * (1.0 / self.fs).sqrt();
+        self.mode = params.mode.enabled;
+        let gyro = (params.gimbal.gyro_wn, params.gimbal.gyro_q);
+        if gyro != self.gyro {
+            self.gyro = gyro;
+            if let Some(b) = &mut self.base {
+                let fresh = BaseGyro::new(gyro.0, gyro.1, self.fs);
+                (b.phi, b.gamma) = (fresh.phi, fresh.gamma);
+            }
+        }
         Ok(())
     }
 
@@ -717,10 +828,30 @@ pub fn simulate_changing(
     fs: f64,
     seed: u64,
 ) -> Result<TwinRun> {
+    simulate_moving(params, changes, u, &[], fs, seed)
+}
+
+/// [`simulate_changing`] on a moving base: `base_rate` (rad/s, inertial, held over each
+/// sample; see [`Player::play_on`]) as long as `u`, or empty for a still base.
+pub fn simulate_moving(
+    params: &TwinParams,
+    changes: &[(usize, TwinParams)],
+    u: &[f64],
+    base_rate: &[f64],
+    fs: f64,
+    seed: u64,
+) -> Result<TwinRun> {
     if let Some(n) = u.iter().position(|v| !v.is_finite()) {
         return Err(CoreError::InvalidData(format!(
             "input sample {n} is not finite ({})",
             u[n]
+        )));
+    }
+    if !base_rate.is_empty() && base_rate.len() != u.len() {
+        return Err(CoreError::InvalidData(format!(
+            "the base motion has {} samples and the input {}; they must match",
+            base_rate.len(),
+            u.len()
         )));
     }
     let mut player = Player::new(params, fs, seed)?;
@@ -731,6 +862,7 @@ pub fn simulate_changing(
         rate: Vec::with_capacity(len),
         angle: Vec::with_capacity(len),
         current: Vec::with_capacity(len),
+        inertial_rate: Vec::with_capacity(len),
         substeps: player.substeps(),
         rk4_share: 0.0,
     };
@@ -739,12 +871,16 @@ pub fn simulate_changing(
         while let Some((_, p)) = pending.next_if(|(at, _)| *at <= n) {
             player.change(p)?;
         }
-        let r = player.play(un);
+        let r = match base_rate.get(n) {
+            Some(&b) => player.play_on(un, b)?,
+            None => player.play(un),
+        };
         run.y.push(r.y);
         run.y_true.push(r.y_true);
         run.rate.push(r.rate);
         run.angle.push(r.angle);
         run.current.push(r.current);
+        run.inertial_rate.push(r.inertial_rate);
     }
     run.rk4_share = player.rk4_share();
     if run.y.iter().any(|v| !v.is_finite()) {
