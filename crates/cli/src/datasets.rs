@@ -26,7 +26,7 @@ pub fn run(args: &DatasetsArgs) -> Result<()> {
         .with_context(|| format!("--out {}: cannot create the folder", args.out.display()))?;
     for set in sets {
         let path = args.out.join(format!("{}.csv", set.name));
-        write_run(&path, &set.u, &set.run, FS)?;
+        write_run(&path, &set.u, &set.run, FS, &[])?;
         outln!(
             "{:<12} {:>6} samples  {}",
             set.name,

@@ -2,10 +2,10 @@
 //! its parameters.
 
 use crate::data_args::check_output_path;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
-use sysid_core::gimbal::{simulate_changing, Twin, TwinParams, TwinRun};
+use sysid_core::gimbal::{simulate_moving, Twin, TwinParams, TwinRun};
 use sysid_io::{read_dataset, read_plant_file, ColumnSel, ReadOptions};
 
 #[derive(Args, Debug)]
@@ -45,6 +45,13 @@ pub struct SimulateArgs {
     /// that time on. Repeat for several; e.g. gimbal.inertia=+30%@10.
     #[arg(long, value_name = "KEY=VALUE@S", allow_hyphen_values = true)]
     pub change: Vec<String>,
+    /// The base the gimbal is mounted on turns: `helicopter` (the built-in spectrum: main
+    /// rotor 1/rev, 4/rev and 8/rev, tail-rotor passage, broadband 0.2-10 Hz; see
+    /// sysid_core::gimbal::base_motion) or a file whose column `base_rate` (else its second
+    /// column) is the inertial base rate in rad/s, one value per input sample. The output
+    /// then also holds base_rate and inertial_rate; angle and rate are relative to the base.
+    #[arg(long, value_name = "helicopter|FILE")]
+    pub base_motion: Option<String>,
     /// Output file: .csv or .xlsx.
     #[arg(short, long, value_name = "FILE")]
     pub output: PathBuf,
@@ -116,11 +123,15 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
         }
     })?;
     let u = &loaded.dataset.inputs()[0].data;
-    let run = simulate_changing(&params, &schedule, u, fs, a.seed)?;
+    let base = match a.base_motion.as_deref() {
+        None => Vec::new(),
+        Some(spec) => base_motion(spec, u.len(), fs, a.seed)?,
+    };
+    let run = simulate_moving(&params, &schedule, u, &base, fs, a.seed)?;
     for c in &changes {
         outln!("from t = {} s: {} = {}", c.at, c.key, c.value);
     }
-    write_run(&a.output, u, &run, fs)?;
+    write_run(&a.output, u, &run, fs, &base)?;
     outln!(
         "{} samples at {fs} Hz ({:.1}% by RK4 at {} sub-steps a sample), seed {}, written to {}",
         u.len(),
@@ -130,6 +141,32 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
         a.output.display()
     );
     Ok(())
+}
+
+/// The base rate (rad/s) of `--base-motion`: the built-in helicopter spectrum over `n`
+/// samples, or a file's column `base_rate` (else its second), which must have `n` samples.
+pub fn base_motion(spec: &str, n: usize, fs: f64, seed: u64) -> Result<Vec<f64>> {
+    if spec == "helicopter" {
+        return Ok(sysid_core::gimbal::base_motion::helicopter(
+            n as f64 / fs,
+            fs,
+            seed,
+        )?);
+    }
+    let path = Path::new(spec);
+    let column = match read_input(path, "base_rate", Some(fs)) {
+        Ok(loaded) => loaded,
+        Err(_) => read_input(path, "2", Some(fs)).with_context(|| {
+            format!("--base-motion {spec}: helicopter, or a file with a base_rate column")
+        })?,
+    };
+    let rate = column.dataset.inputs()[0].data.to_vec();
+    anyhow::ensure!(
+        rate.len() == n,
+        "--base-motion {spec}: {} samples of base rate for {n} input samples; they must match",
+        rate.len()
+    );
+    Ok(rate)
 }
 
 /// One column of an input file (an excitation), at `fs` where given (checked against its
@@ -149,19 +186,22 @@ pub fn read_input(path: &Path, column: &str, fs: Option<f64>) -> Result<sysid_io
     Ok(loaded)
 }
 
-/// Writes t, u, y, y_true, angle: plain names, so the data readers pick u and y by default.
-pub fn write_run(path: &Path, u: &[f64], run: &TwinRun, fs: f64) -> Result<()> {
+/// Writes t, u, y, y_true, angle: plain names, so the data readers pick u and y by default;
+/// on a moving base (`base` not empty) also base_rate and inertial_rate.
+pub fn write_run(path: &Path, u: &[f64], run: &TwinRun, fs: f64, base: &[f64]) -> Result<()> {
     let t: Vec<f64> = (0..u.len()).map(|n| n as f64 / fs).collect();
-    sysid_io::write_table(
-        path,
-        &[
-            ("t", &t),
-            ("u", u),
-            ("y", &run.y),
-            ("y_true", &run.y_true),
-            ("angle", &run.angle),
-        ],
-    )?;
+    let mut columns: Vec<(&str, &[f64])> = vec![
+        ("t", &t),
+        ("u", u),
+        ("y", &run.y),
+        ("y_true", &run.y_true),
+        ("angle", &run.angle),
+    ];
+    if !base.is_empty() {
+        columns.push(("base_rate", base));
+        columns.push(("inertial_rate", &run.inertial_rate));
+    }
+    sysid_io::write_table(path, &columns)?;
     Ok(())
 }
 

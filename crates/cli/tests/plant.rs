@@ -207,3 +207,52 @@ fn a_change_during_the_run_takes_effect_from_its_time() {
     assert_eq!(plain[..=2500], heavy[..=2500]);
     assert_ne!(plain[2600], heavy[2600]);
 }
+
+/// `plant simulate --base-motion`: the built-in helicopter spectrum or a file; the output
+/// gains base_rate and inertial_rate, and a base of the wrong length is refused.
+#[test]
+fn a_moving_base_adds_its_rate_and_the_inertial_rate() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let u = input(dir, "u.csv", 5000, 2500.0);
+    ok(
+        dir,
+        &[
+            "plant",
+            "simulate",
+            "--input",
+            &u,
+            "--base-motion",
+            "helicopter",
+            "-o",
+            "heli.csv",
+        ],
+    );
+    let base = csv_column(&dir.join("heli.csv"), "base_rate");
+    let inertial = csv_column(&dir.join("heli.csv"), "inertial_rate");
+    assert_eq!((base.len(), inertial.len()), (5000, 5000));
+    let rms = (base
+        .iter()
+        .map(|v| v.parse::<f64>().unwrap().powi(2))
+        .sum::<f64>()
+        / 5000.0)
+        .sqrt();
+    assert!(rms > 5e-3 && rms < 3e-2, "helicopter base rate RMS {rms}");
+    write_rows(dir, "short.csv", "t,base_rate", 100, |i| {
+        format!("{},0.01", i as f64 / 2500.0)
+    });
+    fails(
+        dir,
+        &[
+            "plant",
+            "simulate",
+            "--input",
+            &u,
+            "--base-motion",
+            "short.csv",
+            "-o",
+            "out.csv",
+        ],
+        &["short.csv", "100", "5000"],
+    );
+}

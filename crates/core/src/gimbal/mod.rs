@@ -2,6 +2,7 @@
 //! sets measured on it, the traditional linear model with its classical identification and
 //! grey-box fit, and the hybrid physics + network model.
 
+pub mod base_motion;
 pub mod datasets;
 mod fit_param;
 pub mod greybox;
