@@ -14,6 +14,7 @@
 #![deny(missing_docs)]
 
 pub mod adapt;
+pub mod control;
 pub mod dataset;
 pub mod error;
 pub mod freq;

@@ -704,7 +704,9 @@ impl Player {
     /// Reads the sensors at the present sample, then holds `u` (V) over the sample period:
     /// the gimbal on a still base.
     pub fn play(&mut self, u: f64) -> Reading {
-        self.read_and_step(u)
+        let r = self.read();
+        self.hold(u);
+        r
     }
 
     /// [`Player::play`] on a base turning at `base_rate` (rad/s, inertial) from this sample
@@ -714,6 +716,16 @@ impl Player {
     /// (the gimbal's momentum) as it was: the relative rate steps the other way. A base
     /// that never moves plays as [`Player::play`], bit for bit.
     pub fn play_on(&mut self, u: f64, base_rate: f64) -> Result<Reading> {
+        let r = self.read_on(base_rate)?;
+        self.hold(u);
+        Ok(r)
+    }
+
+    /// The first half of [`Player::play_on`]: the base turns at `base_rate` from now on and
+    /// the sensors are read, so that a controller can choose this sample's input from them
+    /// before [`Player::hold`]. A zero base rate on a base that never moved reads as
+    /// [`Player::play`] does.
+    pub fn read_on(&mut self, base_rate: f64) -> Result<Reading> {
         if !base_rate.is_finite() {
             return Err(CoreError::InvalidData(format!(
                 "base rate at sample {} is not finite ({base_rate})",
@@ -721,7 +733,7 @@ impl Player {
             )));
         }
         if self.base.is_none() && base_rate == 0.0 {
-            return Ok(self.read_and_step(u));
+            return Ok(self.read());
         }
         if self.mode {
             return Err(CoreError::setting(
@@ -739,10 +751,20 @@ impl Player {
             x.rate -= jump;
             self.twin.set_state(x);
         }
-        Ok(self.read_and_step(u))
+        Ok(self.read())
     }
 
-    fn read_and_step(&mut self, u: f64) -> Reading {
+    /// Holds `u` (V) over the present sample period: the second half of a play.
+    pub fn hold(&mut self, u: f64) {
+        self.twin.step(u);
+        if let Some(b) = &mut self.base {
+            b.step();
+        }
+        self.played += 1;
+    }
+
+    /// The sensors at the present sample (drawing its noise).
+    fn read(&mut self) -> Reading {
         let x = self.twin.state();
         let (base_gyro, base_rate) = self.base.as_ref().map_or((0.0, 0.0), |b| (b.x[0], b.rate));
         let sensed = x.gyro + base_gyro;
@@ -763,11 +785,6 @@ impl Player {
             let now = (y, y_true);
             (y, y_true) = self.delayed.replace(now).unwrap_or(now);
         }
-        self.twin.step(u);
-        if let Some(b) = &mut self.base {
-            b.step();
-        }
-        self.played += 1;
         Reading {
             y,
             y_true,

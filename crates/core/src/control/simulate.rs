@@ -1,0 +1,199 @@
+//! The rate loop closed on the twin at its sample rate, and its margins measured there.
+
+use super::{margins_of, Margins, Pi, PiState};
+use crate::error::{CoreError, Result};
+use crate::gimbal::{Player, TwinParams};
+use crate::rng::seeded;
+use faer::c64;
+use rand::RngExt;
+use std::f64::consts::TAU;
+
+/// What the closed loop runs with. `base_rate`, `command` and `injection` are per sample
+/// (an empty one is zero); the run is as long as the longest.
+#[derive(Debug, Clone)]
+pub struct LoopSpec<'a> {
+    /// The plant the loop is judged on.
+    pub twin: &'a TwinParams,
+    /// The controller.
+    pub pi: Pi,
+    /// The base's inertial rate (rad/s).
+    pub base_rate: &'a [f64],
+    /// The commanded inertial rate (rad/s).
+    pub command: &'a [f64],
+    /// A signal added to the controller's output (V): an excitation for measuring the loop.
+    pub injection: &'a [f64],
+    /// Seed of the twin's sensor noise.
+    pub seed: u64,
+}
+
+/// A closed-loop run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopRun {
+    /// The measured gyro rate (rad/s).
+    pub y: Vec<f64>,
+    /// The true inertial rate (rad/s).
+    pub inertial_rate: Vec<f64>,
+    /// The controller's output (V).
+    pub control: Vec<f64>,
+    /// The amplifier's input, the controller's output plus the injection (V).
+    pub input: Vec<f64>,
+    /// RMS of the true inertial rate less the command (rad/s).
+    pub rate_error_rms: f64,
+    /// Line-of-sight jitter: RMS of the inertial angle about its straight-line trend (rad).
+    pub jitter_rad: f64,
+    /// Share of the samples whose input is past what the amplifier passes unclipped.
+    pub saturation_share: f64,
+}
+
+/// Runs the loop: at each sample the gyro is read, the controller's output for the error
+/// `command - y` (plus the injection) is held over the sample.
+pub fn closed_loop(spec: &LoopSpec) -> Result<LoopRun> {
+    let fs = spec.pi.fs;
+    let n = spec
+        .base_rate
+        .len()
+        .max(spec.command.len())
+        .max(spec.injection.len());
+    if n == 0 {
+        return Err(CoreError::setting(
+            "duration",
+            "the loop needs at least one sample",
+        ));
+    }
+    let at = |v: &[f64], i: usize| v.get(i).copied().unwrap_or(0.0);
+    let mut player = Player::new(spec.twin, fs, spec.seed)?;
+    let mut pi = PiState::new(spec.pi);
+    let limit = spec.twin.unclipped_input().unwrap_or(f64::INFINITY);
+    let mut run = LoopRun {
+        y: Vec::with_capacity(n),
+        inertial_rate: Vec::with_capacity(n),
+        control: Vec::with_capacity(n),
+        input: Vec::with_capacity(n),
+        rate_error_rms: 0.0,
+        jitter_rad: 0.0,
+        saturation_share: 0.0,
+    };
+    let (mut sse, mut saturated) = (0.0, 0usize);
+    for i in 0..n {
+        let r = player.read_on(at(spec.base_rate, i))?;
+        let v = pi.step(at(spec.command, i) - r.y);
+        let u = v + at(spec.injection, i);
+        if !u.is_finite() {
+            return Err(CoreError::Numerical(format!(
+                "the loop diverged at sample {i}: the controller's output is {u}"
+            )));
+        }
+        saturated += usize::from(u.abs() > limit);
+        player.hold(u);
+        sse += (r.inertial_rate - at(spec.command, i)).powi(2);
+        run.y.push(r.y);
+        run.inertial_rate.push(r.inertial_rate);
+        run.control.push(v);
+        run.input.push(u);
+    }
+    run.rate_error_rms = (sse / n as f64).sqrt();
+    run.saturation_share = saturated as f64 / n as f64;
+    run.jitter_rad = detrended_rms(&integrate(&run.inertial_rate, fs));
+    Ok(run)
+}
+
+/// The running integral of `rate` sampled at `fs` (rectangle rule: the rate held over each
+/// sample, as the twin holds the base's).
+fn integrate(rate: &[f64], fs: f64) -> Vec<f64> {
+    rate.iter()
+        .scan(0.0, |angle, &w| {
+            *angle += w / fs;
+            Some(*angle)
+        })
+        .collect()
+}
+
+/// The RMS of `x` about its least-squares straight line.
+fn detrended_rms(x: &[f64]) -> f64 {
+    let n = x.len() as f64;
+    let t_mean = (n - 1.0) / 2.0;
+    let x_mean = x.iter().sum::<f64>() / n;
+    let (mut stt, mut stx) = (0.0, 0.0);
+    for (i, &v) in x.iter().enumerate() {
+        let dt = i as f64 - t_mean;
+        stt += dt * dt;
+        stx += dt * (v - x_mean);
+    }
+    let slope = if stt > 0.0 { stx / stt } else { 0.0 };
+    let sse: f64 = x
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| (v - x_mean - slope * (i as f64 - t_mean)).powi(2))
+        .sum();
+    (sse / n).sqrt()
+}
+
+/// Seconds the loop settles before it is measured, and seconds it is measured over (their
+/// inverse is the frequency resolution).
+const SETTLE_S: f64 = 1.0;
+const MEASURE_S: f64 = 4.0;
+/// RMS of the injected excitation (V): well above the gyro's noise in the loop's response,
+/// well inside the amplifier's unclipped range.
+const INJECTION_RMS: f64 = 0.1;
+
+/// The loop's margins measured on the twin: a multisine injected at the plant's input, its
+/// lines spread around the predicted gain crossover `near.0` and, where there is one, the
+/// phase crossover `near.1` (Hz); at each line `L = -V / U`, `V` the controller's output and
+/// `U` the amplifier's input (the command is zero), over whole periods after a settling
+/// second; the crossings interpolated between lines.
+pub fn measured_margins(
+    twin: &TwinParams,
+    pi: Pi,
+    near: (f64, Option<f64>),
+    seed: u64,
+) -> Result<Margins> {
+    let fs = pi.fs;
+    let df = 1.0 / MEASURE_S;
+    let nyquist = 0.5 * fs;
+    let spread = |centre: f64, lo: f64, hi: f64, count: usize| {
+        (0..count).map(move |i| centre * lo * (hi / lo).powf(i as f64 / (count - 1) as f64))
+    };
+    let mut lines: Vec<f64> = spread(near.0, 0.4, 2.5, 30)
+        .chain(near.1.into_iter().flat_map(|f| spread(f, 0.6, 1.6, 20)))
+        .map(|f| ((f / df).round().max(1.0)) * df)
+        .filter(|&f| f < 0.95 * nyquist)
+        .collect();
+    lines.sort_by(f64::total_cmp);
+    lines.dedup();
+    let mut rng = seeded(seed);
+    let amplitude = INJECTION_RMS * (2.0 / lines.len() as f64).sqrt();
+    let phases: Vec<f64> = lines.iter().map(|_| rng.random_range(0.0..TAU)).collect();
+    let settle = (SETTLE_S * fs).round() as usize;
+    let measure = (MEASURE_S * fs).round() as usize;
+    let injection: Vec<f64> = (0..settle + measure)
+        .map(|i| {
+            let t = i as f64 / fs;
+            lines
+                .iter()
+                .zip(&phases)
+                .map(|(f, p)| amplitude * (TAU * f * t + p).sin())
+                .sum()
+        })
+        .collect();
+    let run = closed_loop(&LoopSpec {
+        twin,
+        pi,
+        base_rate: &[],
+        command: &[],
+        injection: &injection,
+        seed,
+    })?;
+    let dft = |x: &[f64], f: f64| {
+        x[settle..]
+            .iter()
+            .enumerate()
+            .fold(c64::new(0.0, 0.0), |acc, (i, &v)| {
+                acc + c64::from_polar(v, -TAU * f * i as f64 / fs)
+            })
+    };
+    let l: Vec<c64> = lines
+        .iter()
+        .map(|&f| -dft(&run.control, f) / dft(&run.input, f))
+        .collect();
+    Ok(margins_of(&lines, &l))
+}
