@@ -18,6 +18,7 @@ macro_rules! outln {
 }
 
 mod adapt;
+mod control;
 mod data_args;
 mod datasets;
 mod design;
@@ -81,6 +82,9 @@ pub(crate) enum Command {
     /// output layer, an EKF on a physics or hybrid model's physical parameters, or LM on a
     /// sliding window.
     Adapt(Box<adapt::AdaptArgs>),
+    /// The rate loop's controller: design it on a model, judge it in closed loop on the
+    /// twin (base motion, saturation, measured margins).
+    Control(Box<control::ControlArgs>),
     /// The web workbench: signals, data, training with live curves, comparison and models
     /// in the browser, over the same code as these commands (loopback by default).
     Serve(Box<serve::ServeArgs>),
@@ -103,6 +107,7 @@ fn main() -> ExitCode {
         Command::Serve(a) => serve::run(&a),
         Command::Export(a) => export::run(&a),
         Command::Adapt(a) => adapt::run(&a),
+        Command::Control(a) => control::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

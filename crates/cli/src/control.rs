@@ -1,0 +1,291 @@
+//! `gimbal-sysid control design | simulate`: the rate loop's controller designed on a model
+//! and judged in closed loop on the twin ([`sysid_core::control`]).
+
+use crate::data_args::check_output_path;
+use crate::plant::{base_motion, read_input, PlantSel};
+use anyhow::{bail, ensure, Context, Result};
+use clap::{Args, Subcommand, ValueEnum};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use sysid_core::control::{
+    self, closed_loop, measured_margins, Design, DesignSpec, LoopSpec, Pi, Plant,
+};
+use sysid_io::ModelFile;
+
+/// What a controller file says it is.
+const FORMAT: &str = "gimbal-sysid-controller";
+const FORMAT_VERSION: u32 = 1;
+
+#[derive(Args, Debug)]
+pub struct ControlArgs {
+    #[command(subcommand)]
+    pub command: ControlCommand,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum ControlCommand {
+    /// Design the rate-loop controller on a model (linearised at rest) and report its
+    /// crossover, margins, closed-loop bandwidth and disturbance rejection.
+    Design(DesignArgs),
+    /// Close the loop on the twin at its sample rate, with the amplifier's saturation: rate
+    /// error, line-of-sight jitter, time in saturation, and the margins measured there.
+    Simulate(SimulateArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct DesignArgs {
+    /// The model file (physics or hybrid).
+    #[arg(long, value_name = "FILE")]
+    pub model: PathBuf,
+    /// The controller's structure.
+    #[arg(long, value_enum, default_value = "pi")]
+    pub structure: Structure,
+    /// The crossover (Hz); default the highest that keeps both margins.
+    #[arg(long, value_name = "HZ")]
+    pub crossover: Option<f64>,
+    /// Phase margin (degrees).
+    #[arg(long, value_name = "DEG", default_value_t = DesignSpec::default().phase_margin_deg)]
+    pub phase_margin: f64,
+    /// Gain margin (dB).
+    #[arg(long, value_name = "DB", default_value_t = DesignSpec::default().gain_margin_db)]
+    pub gain_margin: f64,
+    /// The loop's sample rate (Hz); default the rate of the model's training data.
+    #[arg(long, value_name = "HZ", value_parser = crate::data_args::hertz, allow_negative_numbers = true)]
+    pub fs: Option<f64>,
+    /// The controller file to write.
+    #[arg(short = 'o', long = "out", value_name = "FILE")]
+    pub out: PathBuf,
+    /// Print the design as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Structure {
+    /// Proportional-integral.
+    Pi,
+}
+
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// The controller file `control design` wrote.
+    #[arg(long, value_name = "FILE")]
+    pub controller: PathBuf,
+    #[command(flatten)]
+    pub plant: PlantSel,
+    /// The base's motion: helicopter (the built-in spectrum) or a file with a base_rate
+    /// column (rad/s); default a still base.
+    #[arg(long, value_name = "helicopter|FILE")]
+    pub base_motion: Option<String>,
+    /// A file whose column `command` (else its second) is the commanded inertial rate
+    /// (rad/s); default zero: stabilise.
+    #[arg(long, value_name = "FILE")]
+    pub command: Option<PathBuf>,
+    /// Seconds to run (with --command, its length by default).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Seed of the sensor noise and of the built-in base motion.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Also measure the loop's margins on the plant by an injected multisine.
+    #[arg(long)]
+    pub measure_margins: bool,
+    /// Print the figures as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A controller file.
+#[derive(Debug, Serialize, Deserialize)]
+struct ControllerFile {
+    format: String,
+    format_version: u32,
+    /// The model it was designed on.
+    model: String,
+    pi: Pi,
+    /// What the model predicted of the loop.
+    design: Design,
+}
+
+impl ControllerFile {
+    fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read", path.display()))?;
+        let file: ControllerFile = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a controller file", path.display()))?;
+        ensure!(
+            file.format == FORMAT && file.format_version == FORMAT_VERSION,
+            "{}: a {} file of version {}, not a {FORMAT} file of version {FORMAT_VERSION}",
+            path.display(),
+            file.format,
+            file.format_version
+        );
+        let p = file.pi;
+        ensure!(
+            p.kp.is_finite() && p.ki.is_finite() && p.fs.is_finite() && p.fs > 0.0,
+            "{}: field pi: gains must be finite and the rate positive",
+            path.display()
+        );
+        Ok(file)
+    }
+}
+
+pub fn run(a: &ControlArgs) -> Result<()> {
+    match &a.command {
+        ControlCommand::Design(d) => run_design(d),
+        ControlCommand::Simulate(s) => run_simulate(s),
+    }
+}
+
+fn run_design(a: &DesignArgs) -> Result<()> {
+    check_output_path(&a.out, &[&a.model])?;
+    let file = ModelFile::load(&a.model)?;
+    let fs = match (a.fs, file.provenance.as_ref().and_then(|p| p.data.first())) {
+        (Some(fs), _) => fs,
+        (None, Some(d)) => d.fs,
+        (None, None) => bail!(
+            "{}: names no training data to take the rate from; give --fs",
+            a.model.display()
+        ),
+    };
+    let plant = Plant::of(&file.model, fs).with_context(|| a.model.display().to_string())?;
+    let spec = DesignSpec {
+        crossover_hz: a.crossover,
+        phase_margin_deg: a.phase_margin,
+        gain_margin_db: a.gain_margin,
+    };
+    let design = control::design(&plant, &spec)?;
+    let out = ControllerFile {
+        format: FORMAT.into(),
+        format_version: FORMAT_VERSION,
+        model: a.model.display().to_string(),
+        pi: design.pi,
+        design: design.clone(),
+    };
+    let text = serde_json::to_string_pretty(&out)?;
+    sysid_io::atomic_write(&a.out, |w| w.write_all(text.as_bytes()))?;
+    let m = &design.margins;
+    if a.json {
+        outln!("{}", serde_json::to_string(&design)?);
+        return Ok(());
+    }
+    outln!(
+        "PI on {} at {fs} Hz: Kp {:.5e} V per rad/s, Ki {:.5e} V per rad",
+        a.model.display(),
+        design.pi.kp,
+        design.pi.ki
+    );
+    outln!(
+        "crossover {:.3} Hz, phase margin {:.2} deg, gain margin {:.2} dB{}; closed-loop bandwidth {:.2} Hz; closed-loop poles within {:.7} of the origin",
+        m.crossover_hz,
+        m.phase_margin_deg,
+        m.gain_margin_db,
+        m.phase_crossover_hz
+            .map(|f| format!(" (at {f:.1} Hz)"))
+            .unwrap_or_default(),
+        design.bandwidth_hz,
+        design.pole_radius
+    );
+    let rejection: Vec<String> = design
+        .rejection_db
+        .iter()
+        .map(|(f, db)| format!("{f} Hz {db:.1} dB"))
+        .collect();
+    outln!("disturbance rejection |S|: {}", rejection.join(", "));
+    outln!("controller written to {}", a.out.display());
+    Ok(())
+}
+
+fn run_simulate(a: &SimulateArgs) -> Result<()> {
+    let file = ControllerFile::load(&a.controller)?;
+    let twin = a.plant.params()?;
+    let fs = file.pi.fs;
+    let command = match &a.command {
+        None => Vec::new(),
+        Some(path) => {
+            let loaded = read_input(path, "command", Some(fs))
+                .or_else(|_| read_input(path, "2", Some(fs)))
+                .with_context(|| format!("--command {}", path.display()))?;
+            loaded.dataset.inputs()[0].data.to_vec()
+        }
+    };
+    let n = match a.duration {
+        Some(s) => {
+            ensure!(
+                s.is_finite() && s > 0.0,
+                "--duration: must be a positive number of seconds, got {s}"
+            );
+            (s * fs).round() as usize
+        }
+        None if !command.is_empty() => command.len(),
+        None => bail!("--duration: how long to run (or give --command)"),
+    };
+    ensure!(
+        command.is_empty() || command.len() >= n,
+        "--command has {} samples, fewer than the {n} of --duration",
+        command.len()
+    );
+    let base = match a.base_motion.as_deref() {
+        None => Vec::new(),
+        Some(spec) => base_motion(spec, n, fs, a.seed)?,
+    };
+    let run = closed_loop(&LoopSpec {
+        twin: &twin,
+        pi: file.pi,
+        base_rate: &base,
+        command: &command[..command.len().min(n)],
+        injection: &vec![0.0; n],
+        seed: a.seed,
+    })?;
+    let predicted = &file.design.margins;
+    let measured = if a.measure_margins {
+        Some(measured_margins(
+            &twin,
+            file.pi,
+            (predicted.crossover_hz, predicted.phase_crossover_hz),
+            a.seed,
+        )?)
+    } else {
+        None
+    };
+    if a.json {
+        outln!(
+            "{}",
+            json!({
+                "samples": n,
+                "rate_error_rms": run.rate_error_rms,
+                "jitter_urad": run.jitter_rad * 1e6,
+                "saturation_share": run.saturation_share,
+                "predicted_margins": predicted,
+                "measured_margins": measured,
+            })
+        );
+        return Ok(());
+    }
+    outln!(
+        "{} on {} for {} s{}: rate error RMS {:.4e} rad/s, line-of-sight jitter {:.2} urad RMS, {:.2} % of the time in saturation",
+        a.controller.display(),
+        a.plant.plant,
+        n as f64 / fs,
+        a.base_motion
+            .as_ref()
+            .map(|b| format!(" on a {b} base"))
+            .unwrap_or_default(),
+        run.rate_error_rms,
+        run.jitter_rad * 1e6,
+        run.saturation_share * 100.0
+    );
+    if let Some(m) = measured {
+        outln!(
+            "margins measured on the plant: crossover {:.3} Hz, phase {:.2} deg, gain {:.2} dB (predicted {:.3} Hz, {:.2} deg, {:.2} dB)",
+            m.crossover_hz,
+            m.phase_margin_deg,
+            m.gain_margin_db,
+            predicted.crossover_hz,
+            predicted.phase_margin_deg,
+            predicted.gain_margin_db
+        );
+    }
+    Ok(())
+}

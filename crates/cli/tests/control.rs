@@ -1,0 +1,156 @@
+//! `gimbal-sysid control design | simulate` end to end: a PI controller designed on a hybrid
+//! trained on the twin, then judged on the twin on a helicopter's base, its margins
+//! measured there as predicted; bad settings and files refused in words.
+
+mod common;
+
+use common::*;
+
+#[test]
+fn a_pi_designed_on_the_hybrid_holds_the_twin_on_a_helicopter() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    ok(
+        dir,
+        &[
+            "signal",
+            "random-steps",
+            "--hold-spacing",
+            "log",
+            "--min-hold",
+            "0.0004",
+            "--max-hold",
+            "0.05",
+            "--amplitude",
+            "0.2",
+            "--duration",
+            "10",
+            "--seed",
+            "777",
+            "-o",
+            "u.csv",
+        ],
+    );
+    ok(
+        dir,
+        &["plant", "simulate", "--input", "u.csv", "-o", "train.csv"],
+    );
+    ok(
+        dir,
+        &[
+            "train",
+            "--data",
+            "train.csv",
+            "--structure",
+            "hybrid",
+            "--hidden",
+            "8",
+            "--epochs",
+            "30",
+            "--quiet",
+            "-o",
+            "hybrid.json",
+        ],
+    );
+    let said = ok(
+        dir,
+        &[
+            "control",
+            "design",
+            "--model",
+            "hybrid.json",
+            "-o",
+            "pi.json",
+        ],
+    );
+    assert!(said.contains("phase margin 45.0"), "{said}");
+    let design: serde_json::Value = serde_json::from_str(&ok(
+        dir,
+        &[
+            "control",
+            "design",
+            "--model",
+            "hybrid.json",
+            "--json",
+            "-o",
+            "pi.json",
+        ],
+    ))
+    .unwrap();
+    let json: serde_json::Value = serde_json::from_str(&ok(
+        dir,
+        &[
+            "control",
+            "simulate",
+            "--controller",
+            "pi.json",
+            "--base-motion",
+            "helicopter",
+            "--duration",
+            "4",
+            "--measure-margins",
+            "--json",
+        ],
+    ))
+    .unwrap();
+    let (p, m) = (&design["margins"], &json["measured_margins"]);
+    let diff = |k: &str| (p[k].as_f64().unwrap() - m[k].as_f64().unwrap()).abs();
+    assert!(
+        diff("phase_margin_deg") < 3.0 && diff("gain_margin_db") < 1.0,
+        "{p} vs {m}"
+    );
+    assert!(json["jitter_urad"].as_f64().unwrap() < 500.0, "{json}");
+    assert_eq!(json["saturation_share"], 0.0);
+    // Refused in words.
+    fails(
+        dir,
+        &[
+            "control",
+            "design",
+            "--model",
+            "hybrid.json",
+            "--crossover",
+            "30",
+            "-o",
+            "x.json",
+        ],
+        &["--crossover", "unstable"],
+    );
+    fails(
+        dir,
+        &[
+            "control",
+            "design",
+            "--model",
+            "hybrid.json",
+            "--phase-margin",
+            "0",
+            "-o",
+            "x.json",
+        ],
+        &["--phase-margin"],
+    );
+    fails(
+        dir,
+        &[
+            "control",
+            "simulate",
+            "--controller",
+            "hybrid.json",
+            "--duration",
+            "1",
+        ],
+        &["hybrid.json", "not a controller file"],
+    );
+    fails(
+        dir,
+        &["control", "simulate", "--controller", "pi.json"],
+        &["--duration"],
+    );
+    quick_model(dir, "train.csv", "net.json", &[]);
+    fails(
+        dir,
+        &["control", "design", "--model", "net.json", "-o", "x.json"],
+        &["net.json", "physics or hybrid"],
+    );
+}
