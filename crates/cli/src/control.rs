@@ -31,6 +31,34 @@ pub enum ControlCommand {
     /// Close the loop on the twin at its sample rate, with the amplifier's saturation: rate
     /// error, line-of-sight jitter, time in saturation, and the margins measured there.
     Simulate(SimulateArgs),
+    /// Design a controller on each model and judge them all on the twin with the same base
+    /// motion: does the model that fits better give the better loop?
+    Compare(CompareArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    /// A model file (physics or hybrid), or `thesis-computed` / `hand-tuned` for the
+    /// thesis's physics parameters; repeat.
+    #[arg(long, required = true, value_name = "FILE|thesis-computed|hand-tuned")]
+    pub model: Vec<String>,
+    #[command(flatten)]
+    pub plant: PlantSel,
+    /// The base's motion (helicopter or a file with a base_rate column).
+    #[arg(long, default_value = "helicopter", value_name = "helicopter|FILE")]
+    pub base_motion: String,
+    /// Seconds each loop runs on the base.
+    #[arg(long, value_name = "S", default_value_t = 4.0)]
+    pub duration: f64,
+    /// The loop's sample rate (Hz).
+    #[arg(long, value_name = "HZ", default_value_t = 2500.0, value_parser = crate::data_args::hertz, allow_negative_numbers = true)]
+    pub fs: f64,
+    /// Seed of the sensor noise and of the built-in base motion.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print the table as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -135,7 +163,100 @@ pub fn run(a: &ControlArgs) -> Result<()> {
     match &a.command {
         ControlCommand::Design(d) => run_design(d),
         ControlCommand::Simulate(s) => run_simulate(s),
+        ControlCommand::Compare(c) => run_compare(c),
     }
+}
+
+/// A model named on the command line: a file, or one of the thesis's physics parameter sets.
+fn named_model(name: &str) -> Result<sysid_core::Model> {
+    use sysid_core::gimbal::{GimbalParams, PhysicsModel};
+    let params = match name {
+        "thesis-computed" => GimbalParams::thesis_computed(),
+        "hand-tuned" => GimbalParams::thesis_hand_tuned(),
+        path => return Ok(ModelFile::load(Path::new(path))?.model),
+    };
+    Ok(sysid_core::Model::Physics(PhysicsModel::new(params)?))
+}
+
+fn run_compare(a: &CompareArgs) -> Result<()> {
+    ensure!(
+        a.duration.is_finite() && a.duration > 0.0,
+        "--duration: must be a positive number of seconds, got {}",
+        a.duration
+    );
+    let twin = a.plant.params()?;
+    let n = (a.duration * a.fs).round() as usize;
+    let base = base_motion(&a.base_motion, n, a.fs, a.seed)?;
+    let mut rows = Vec::new();
+    for name in &a.model {
+        let model = named_model(name)?;
+        let plant = Plant::of(&model, a.fs).with_context(|| name.clone())?;
+        let design =
+            control::design(&plant, &DesignSpec::default()).with_context(|| name.clone())?;
+        let p = design.margins;
+        let m = measured_margins(
+            &twin,
+            design.pi,
+            (p.crossover_hz, p.phase_crossover_hz),
+            a.seed,
+        )?;
+        let run = closed_loop(&LoopSpec {
+            twin: &twin,
+            pi: design.pi,
+            base_rate: &base,
+            command: &[],
+            injection: &[],
+            seed: a.seed,
+        })?;
+        rows.push(json!({
+            "model": name,
+            "kp": design.pi.kp,
+            "ki": design.pi.ki,
+            "predicted": p,
+            "measured": m,
+            "bandwidth_hz": design.bandwidth_hz,
+            "rate_error_rms": run.rate_error_rms,
+            "jitter_urad": run.jitter_rad * 1e6,
+            "saturation_share": run.saturation_share,
+        }));
+    }
+    if a.json {
+        outln!(
+            "{}",
+            json!({ "base_motion": a.base_motion, "duration_s": a.duration, "rows": rows })
+        );
+        return Ok(());
+    }
+    outln!(
+        "PI designed on each model (45 deg, 6 dB, the highest such crossover), judged on {} with a {} base for {} s:",
+        a.plant.plant, a.base_motion, a.duration
+    );
+    outln!(
+        "{:<22} {:>9} {:>9} {:>9} {:>8} {:>8} {:>11} {:>11}",
+        "model",
+        "fc (Hz)",
+        "PM pred",
+        "PM twin",
+        "GM pred",
+        "GM twin",
+        "rate RMS",
+        "jitter urad"
+    );
+    for r in &rows {
+        let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+        outln!(
+            "{:<22} {:>9.3} {:>9.2} {:>9.2} {:>8.2} {:>8.2} {:>11.4e} {:>11.2}",
+            r["model"].as_str().unwrap_or(""),
+            f(&r["predicted"]["crossover_hz"]),
+            f(&r["predicted"]["phase_margin_deg"]),
+            f(&r["measured"]["phase_margin_deg"]),
+            f(&r["predicted"]["gain_margin_db"]),
+            f(&r["measured"]["gain_margin_db"]),
+            f(&r["rate_error_rms"]),
+            f(&r["jitter_urad"])
+        );
+    }
+    Ok(())
 }
 
 fn run_design(a: &DesignArgs) -> Result<()> {

@@ -101,6 +101,33 @@ fn a_pi_designed_on_the_hybrid_holds_the_twin_on_a_helicopter() {
     );
     assert!(json["jitter_urad"].as_f64().unwrap() < 500.0, "{json}");
     assert_eq!(json["saturation_share"], 0.0);
+    // Each model's controller judged on the same base.
+    let table: serde_json::Value = serde_json::from_str(&ok(
+        dir,
+        &[
+            "control",
+            "compare",
+            "--model",
+            "thesis-computed",
+            "--model",
+            "hand-tuned",
+            "--model",
+            "hybrid.json",
+            "--duration",
+            "2",
+            "--json",
+        ],
+    ))
+    .unwrap();
+    let rows = table["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    for r in rows {
+        assert!(r["jitter_urad"].as_f64().unwrap() > 0.0, "{r}");
+        assert!(
+            r["measured"]["phase_margin_deg"].as_f64().unwrap() > 30.0,
+            "{r}"
+        );
+    }
     // Refused in words.
     fails(
         dir,

@@ -56,23 +56,31 @@ impl Plant {
         Ok(Plant { a, b, fs })
     }
 
-    /// The largest pole modulus of this plant in the loop with `pi` (the command at zero):
-    /// with the integrator's state `q(n) = sum_{k<n} e(k) / fs`, `e = -y`,
-    /// `[x, q]+ = [[A - b (Kp + Ki/fs) c, b Ki], [-c / fs, 1]] [x, q]`.
+    /// The largest pole modulus of this plant in the loop with `pi` (the command at zero),
+    /// but for a pole at `z = 1`: with the integrator's state `q(n) = sum_{k<n} e(k) / fs`,
+    /// `e = -y`, `[x, q]+ = [[A - b (Kp + Ki/fs) c, b Ki], [-c / fs, 1]] [x, q]`. A gimbal
+    /// held by a spring has no rate at DC, so its zero at `z = 1` cancels the integrator's
+    /// pole and leaves a closed-loop pole at 1: the line of sight held by its rate alone
+    /// keeps whatever angle offset it has (there is no reference angle), which is no
+    /// instability. Every other pole counts.
     pub fn closed_loop_radius(&self, pi: Pi) -> f64 {
         let n = N_STATES + 1;
         let k = pi.kp + pi.ki / pi.fs;
-        let mut m = vec![0.0; n * n];
-        for i in 0..N_STATES {
-            for j in 0..N_STATES {
-                m[i * n + j] = self.a[i * N_STATES + j];
+        let m = Mat::<f64>::from_fn(n, n, |i, j| match (i < N_STATES, j) {
+            (true, j) if j < N_STATES => {
+                self.a[i * N_STATES + j] - if j == OUTPUT { self.b[i] * k } else { 0.0 }
             }
-            m[i * n + OUTPUT] -= self.b[i] * k;
-            m[i * n + N_STATES] = self.b[i] * pi.ki;
-        }
-        m[N_STATES * n + OUTPUT] = -1.0 / pi.fs;
-        m[N_STATES * n + N_STATES] = 1.0;
-        crate::stability::spectral_radius(n, &m)
+            (true, _) => self.b[i] * pi.ki,
+            (false, j) if j == OUTPUT => -1.0 / pi.fs,
+            (false, j) if j == N_STATES => 1.0,
+            _ => 0.0,
+        });
+        m.eigenvalues().map_or(f64::NAN, |ev| {
+            ev.iter()
+                .filter(|z| (**z - c64::new(1.0, 0.0)).norm() > 1e-6)
+                .map(|z| z.norm())
+                .fold(0.0, f64::max)
+        })
     }
 
     /// `G(e^(j 2 pi f / fs))`.
@@ -224,8 +232,9 @@ impl Default for DesignSpec {
 pub struct Design {
     /// The controller.
     pub pi: Pi,
-    /// The largest modulus of the closed loop's poles on the model: below 1 where the loop
-    /// is stable (margins alone do not say so where the gain stays above 1 to Nyquist).
+    /// The largest modulus of the closed loop's poles on the model, but for the one at
+    /// `z = 1` ([`Plant::closed_loop_radius`]): below 1 where the loop is stable (margins
+    /// alone do not say so where the gain stays above 1 to Nyquist).
     pub pole_radius: f64,
     /// The loop's margins on the model.
     pub margins: Margins,
