@@ -359,6 +359,31 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
         injection: &vec![0.0; n],
         seed: a.seed,
     })?;
+    // The stabilisation ratio: the inertial rate's response to the base's, per frequency.
+    let ratio = if base.is_empty() {
+        None
+    } else {
+        let segment = (4.0 * fs) as usize;
+        Some(sysid_core::freq::empirical_tf(
+            &base,
+            &run.inertial_rate,
+            fs,
+            segment.min(n),
+        )?)
+    };
+    let ratio_at = |f: f64| {
+        ratio.as_ref().and_then(|r| {
+            r.freq_hz
+                .iter()
+                .zip(&r.magnitude_db)
+                .min_by(|x, y| (x.0 - f).abs().total_cmp(&(y.0 - f).abs()))
+                .map(|(&bin, &db)| (bin, db))
+        })
+    };
+    let shown: Vec<(f64, f64)> = [1.0, 5.5, 10.0, 22.0, 44.0, 80.0]
+        .into_iter()
+        .filter_map(ratio_at)
+        .collect();
     let predicted = &file.design.margins;
     let measured = if a.measure_margins {
         Some(measured_margins(
@@ -380,6 +405,10 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
                 "saturation_share": run.saturation_share,
                 "predicted_margins": predicted,
                 "measured_margins": measured,
+                "stabilisation_ratio": ratio.as_ref().map(|r| json!({
+                    "freq_hz": r.freq_hz,
+                    "db": r.magnitude_db,
+                })),
             })
         );
         return Ok(());
@@ -397,6 +426,16 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
         run.jitter_rad * 1e6,
         run.saturation_share * 100.0
     );
+    if !shown.is_empty() {
+        let cells: Vec<String> = shown
+            .iter()
+            .map(|(f, db)| format!("{f:.2} Hz {db:.1} dB"))
+            .collect();
+        outln!(
+            "stabilisation ratio (inertial rate over base rate): {}",
+            cells.join(", ")
+        );
+    }
     if let Some(m) = measured {
         outln!(
             "margins measured on the plant: crossover {:.3} Hz, phase {:.2} deg, gain {:.2} dB (predicted {:.3} Hz, {:.2} deg, {:.2} dB)",

@@ -101,6 +101,17 @@ fn a_pi_designed_on_the_hybrid_holds_the_twin_on_a_helicopter() {
     );
     assert!(json["jitter_urad"].as_f64().unwrap() < 500.0, "{json}");
     assert_eq!(json["saturation_share"], 0.0);
+    // The inertial rate's response to the base: well below 0 dB at the rotor's lines.
+    let ratio = &json["stabilisation_ratio"];
+    let (f, db) = (
+        ratio["freq_hz"].as_array().unwrap(),
+        ratio["db"].as_array().unwrap(),
+    );
+    let at_22 = f
+        .iter()
+        .position(|v| (v.as_f64().unwrap() - 22.0).abs() < 0.2)
+        .unwrap();
+    assert!(db[at_22].as_f64().unwrap() < -20.0, "{}", db[at_22]);
     // Each model's controller judged on the same base.
     let table: serde_json::Value = serde_json::from_str(&ok(
         dir,
