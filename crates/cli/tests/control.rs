@@ -185,10 +185,21 @@ fn a_pi_designed_on_the_hybrid_holds_the_twin_on_a_helicopter() {
         &["control", "simulate", "--controller", "pi.json"],
         &["--duration"],
     );
-    quick_model(dir, "train.csv", "net.json", &[]);
+    write(
+        dir,
+        "broken.json",
+        "{\"format\": \"gimbal-sysid-controller\"",
+    );
     fails(
         dir,
-        &["control", "design", "--model", "net.json", "-o", "x.json"],
-        &["net.json", "physics or hybrid"],
+        &[
+            "control",
+            "simulate",
+            "--controller",
+            "broken.json",
+            "--duration",
+            "1",
+        ],
+        &["broken.json"],
     );
 }

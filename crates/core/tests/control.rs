@@ -148,3 +148,58 @@ fn designs_the_loop_cannot_hold_are_refused_in_words() {
         assert!(e.contains(words), "{spec:?}: {e}");
     }
 }
+
+#[test]
+fn a_linear_network_linearises_to_itself() {
+    use sysid_core::narx::{StructureKind, TrainSettings};
+    use sysid_core::net::Activation;
+    use sysid_core::Mode;
+    // An ARX model with a direct input term, trained on a known ARX system.
+    let u = SignalSpec::RandomSteps(RandomSteps {
+        min: -1.0,
+        max: 1.0,
+        min_hold: 0.001,
+        max_hold: 0.01,
+        hold_spacing: HoldSpacing::Log,
+        duration: 0.4,
+    })
+    .generate(FS, 3)
+    .unwrap();
+    let mut y = vec![0.0; u.len()];
+    for n in 2..u.len() {
+        y[n] = 1.5 * y[n - 1] - 0.7 * y[n - 2] + 0.2 * u[n] + 0.3 * u[n - 1] + 0.01;
+    }
+    let ds = Dataset::siso("arx", FS, u, y).unwrap();
+    let mut s = TrainSettings::thesis(StructureKind::NarxSp, 1, vec![0, 1], vec![1, 2]);
+    s.hidden = vec![];
+    s.activations = vec![Activation::Linear];
+    s.stop.epochs = 3;
+    let checked = Settings::Narx(s).check(1, 1).unwrap();
+    let model = fit(&checked, &[&ds], &[], &mut |_| Control::Continue)
+        .unwrap()
+        .model;
+    let plant = Plant::of(&model, FS).unwrap();
+    // Its impulse response: the free run with an impulse less the free run without.
+    let n = 400;
+    let at = 50;
+    let impulse: Vec<f64> = (0..n).map(|i| f64::from(u8::from(i == at))).collect();
+    let free = |u: Vec<f64>| {
+        let ds = Dataset::siso("i", FS, u, vec![0.0; n]).unwrap();
+        model.predict(&ds, Mode::FreeRun, 0).unwrap().outputs[0].clone()
+    };
+    let (with, without) = (free(impulse), free(vec![0.0; n]));
+    let mut x = vec![0.0; plant.b.len()];
+    for k in 0..n - at {
+        let u = f64::from(u8::from(k == 0));
+        let y: f64 = plant.c.iter().zip(&x).map(|(c, x)| c * x).sum::<f64>() + plant.d * u;
+        let model_y = with[at + k] - without[at + k];
+        assert!(
+            (y - model_y).abs() < 1e-9 * (1.0 + model_y.abs()),
+            "sample {k}: {y} vs {model_y}"
+        );
+        let nx = plant.b.len();
+        x = (0..nx)
+            .map(|i| (0..nx).map(|j| plant.a[i * nx + j] * x[j]).sum::<f64>() + plant.b[i] * u)
+            .collect();
+    }
+}

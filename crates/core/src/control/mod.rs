@@ -1,7 +1,8 @@
 //! The rate loop's controller, designed on a model and judged in closed loop on the twin.
 //!
 //! A model is linearised at rest ([`Plant::of`]): the physics model is linear already, the
-//! hybrid by its exact Jacobians ([`crate::gimbal::Hybrid::linearised`]). The loop is the one
+//! hybrid by its exact Jacobians ([`crate::gimbal::Hybrid::linearised`]), a network by its
+//! Jacobian at the rest its free run settles at ([`narx_plant`]). The loop is the one
 //! the electronics close at the sample rate: `u(n) = C(e(n))` with `e = r - y`, held over the
 //! sample, so the loop gain is `L(z) = C(z) G(z)` with `G` the zero-order-hold model (its
 //! one-sample delay from input to gyro is inside `G`).
@@ -17,6 +18,8 @@ pub use simulate::{closed_loop, measured_margins, LoopRun, LoopSpec};
 use crate::error::{CoreError, Result};
 use crate::gimbal::linear::{Discrete, N_STATES, OUTPUT};
 use crate::model::Model;
+use crate::narx::NeuralModel;
+use crate::net;
 use faer::c64;
 use faer::linalg::solvers::SolveCore;
 use faer::{Conj, Mat};
@@ -24,56 +27,77 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 
 /// A SISO discrete model from the amplifier input (V) to the gyro rate (rad/s):
-/// `x+ = A x + b u`, `y = x_OUTPUT`.
+/// `x+ = A x + b u`, `y = c x + d u`, in deviations from the model's rest.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plant {
-    /// Row-major `5 x 5`.
-    pub a: [f64; 25],
+    /// Row-major `n x n`.
+    pub a: Vec<f64>,
     /// The input's column.
-    pub b: [f64; N_STATES],
+    pub b: Vec<f64>,
+    /// The output's row.
+    pub c: Vec<f64>,
+    /// The feedthrough (a network that reads `u(n)` for `y(n)`).
+    pub d: f64,
     /// Sample rate (Hz).
     pub fs: f64,
 }
 
 impl Plant {
-    /// `model` linearised at rest at `fs` (physics and hybrid models).
+    /// `model` linearised at rest at `fs`: physics, hybrid (its exact Jacobians) and the
+    /// networks ([`narx_plant`]: by the network's Jacobian at its rest with zero input).
     pub fn of(model: &Model, fs: f64) -> Result<Plant> {
-        let (a, b) = match model {
+        let gimbal = |a: [f64; 25], b: [f64; N_STATES]| Plant {
+            a: a.to_vec(),
+            b: b.to_vec(),
+            c: (0..N_STATES)
+                .map(|k| f64::from(u8::from(k == OUTPUT)))
+                .collect(),
+            d: 0.0,
+            fs,
+        };
+        match model {
             Model::Physics(m) => {
                 let d = Discrete::new(m.params(), fs);
-                (d.phi, std::array::from_fn(|k| d.gamma[k * 2]))
+                Ok(gimbal(d.phi, std::array::from_fn(|k| d.gamma[k * 2])))
             }
-            Model::Hybrid(h) => h.linearised(fs).ok_or_else(|| {
-                CoreError::setting("model", "its physical parameters are unphysical")
-            })?,
-            _ => {
-                return Err(CoreError::setting(
-                    "model",
-                    "the controller is designed on a physics or hybrid model so far (networks and neural-ss are not linearised yet)",
-                ))
+            Model::Hybrid(h) => {
+                let (a, b) = h.linearised(fs).ok_or_else(|| {
+                    CoreError::setting("model", "its physical parameters are unphysical")
+                })?;
+                Ok(gimbal(a, b))
             }
-        };
-        Ok(Plant { a, b, fs })
+            Model::Neural(m) => narx_plant(m, fs),
+            Model::NeuralSs(_) => Err(CoreError::setting(
+                "model",
+                "a neural state-space model is not linearised yet; design on a physics, hybrid or network model",
+            )),
+        }
+    }
+
+    fn n(&self) -> usize {
+        self.b.len()
     }
 
     /// The largest pole modulus of this plant in the loop with `pi` (the command at zero),
-    /// but for a pole at `z = 1`: with the integrator's state `q(n) = sum_{k<n} e(k) / fs`,
-    /// `e = -y`, `[x, q]+ = [[A - b (Kp + Ki/fs) c, b Ki], [-c / fs, 1]] [x, q]`. A gimbal
-    /// held by a spring has no rate at DC, so its zero at `z = 1` cancels the integrator's
-    /// pole and leaves a closed-loop pole at 1: the line of sight held by its rate alone
-    /// keeps whatever angle offset it has (there is no reference angle), which is no
-    /// instability. Every other pole counts.
+    /// but for a pole at `z = 1`. With the integrator's state `q(n) = sum_{k<n} e(k) / fs`
+    /// and `e = -y`, the controller gives `u = (Ki q - K c x) / (1 + K d)`, `K = Kp + Ki/fs`;
+    /// then `x+ = A x + b u`, `q+ = q - (c x + d u) / fs`. A gimbal held by a spring has no
+    /// rate at DC, so its zero at `z = 1` cancels the integrator's pole and leaves a
+    /// closed-loop pole at 1: the line of sight held by its rate alone keeps whatever angle
+    /// offset it has (there is no reference angle), which is no instability. Every other
+    /// pole counts.
     pub fn closed_loop_radius(&self, pi: Pi) -> f64 {
-        let n = N_STATES + 1;
+        let n = self.n();
         let k = pi.kp + pi.ki / pi.fs;
-        let m = Mat::<f64>::from_fn(n, n, |i, j| match (i < N_STATES, j) {
-            (true, j) if j < N_STATES => {
-                self.a[i * N_STATES + j] - if j == OUTPUT { self.b[i] * k } else { 0.0 }
-            }
-            (true, _) => self.b[i] * pi.ki,
-            (false, j) if j == OUTPUT => -1.0 / pi.fs,
-            (false, j) if j == N_STATES => 1.0,
-            _ => 0.0,
+        let div = 1.0 + k * self.d;
+        // u = ux . x + uq q.
+        let ux: Vec<f64> = self.c.iter().map(|c| -k * c / div).collect();
+        let uq = pi.ki / div;
+        let m = Mat::<f64>::from_fn(n + 1, n + 1, |i, j| match (i < n, j < n) {
+            (true, true) => self.a[i * n + j] + self.b[i] * ux[j],
+            (true, false) => self.b[i] * uq,
+            (false, true) => -(self.c[j] + self.d * ux[j]) / pi.fs,
+            (false, false) => 1.0 - self.d * uq / pi.fs,
         });
         m.eigenvalues().map_or(f64::NAN, |ev| {
             ev.iter()
@@ -85,16 +109,102 @@ impl Plant {
 
     /// `G(e^(j 2 pi f / fs))`.
     pub fn response(&self, f_hz: f64) -> c64 {
+        let n = self.n();
         let z = c64::from_polar(1.0, TAU * f_hz / self.fs);
-        let m = Mat::<c64>::from_fn(N_STATES, N_STATES, |i, k| {
+        let m = Mat::<c64>::from_fn(n, n, |i, k| {
             let eye = if i == k { z } else { c64::new(0.0, 0.0) };
-            eye - c64::new(self.a[i * N_STATES + k], 0.0)
+            eye - c64::new(self.a[i * n + k], 0.0)
         });
-        let mut x = Mat::<c64>::from_fn(N_STATES, 1, |i, _| c64::new(self.b[i], 0.0));
+        let mut x = Mat::<c64>::from_fn(n, 1, |i, _| c64::new(self.b[i], 0.0));
         m.partial_piv_lu()
             .solve_in_place_with_conj(Conj::No, x.as_mut());
-        x[(OUTPUT, 0)]
+        (0..n).fold(c64::new(self.d, 0.0), |acc, i| acc + x[(i, 0)] * self.c[i])
     }
+}
+
+/// Samples of zero input a network's free run is given to settle at its rest.
+const SETTLE: usize = 50_000;
+
+/// A network (SISO) linearised at its rest with zero input: the free run from zero settles
+/// there, then `y(n) = sum a_l u(n-l) + sum c_m y(n-m)` with the network's exact
+/// derivatives in each regressor (physical units), as a state model whose states are the
+/// past outputs and inputs.
+pub fn narx_plant(m: &NeuralModel, fs: f64) -> Result<Plant> {
+    let s = m.structure();
+    if s.n_inputs() != 1 || s.n_outputs() != 1 {
+        return Err(CoreError::setting(
+            "model",
+            "the rate loop needs a model of one input and one output",
+        ));
+    }
+    let (su, sy) = (m.input_scaling()[0], m.output_scaling()[0]);
+    let lag = s.max_lag();
+    // The rest: the free run with zero input.
+    let u0 = su.apply(0.0);
+    let topo = m.topology();
+    let mut reg = vec![0.0; s.n_regressors()];
+    let mut acts = vec![0.0; topo.n_neurons()];
+    let u_line = vec![u0; lag + 1];
+    let mut y_line = vec![sy.apply(0.0); lag + 1];
+    let (mut last, mut before) = (f64::NAN, f64::NAN);
+    for _ in 0..SETTLE {
+        y_line.rotate_left(1);
+        s.regressor(&[&u_line[..]], &[&y_line[..]], lag, &mut reg);
+        net::forward(topo, m.params(), &reg, &mut acts);
+        (before, last) = (last, acts[topo.n_neurons() - 1]);
+        y_line[lag] = last;
+    }
+    if !((last - before).abs() < 1e-9 && last.is_finite()) {
+        return Err(CoreError::setting(
+            "model",
+            "the network's free run with zero input settles nowhere: it has no rest to linearise at",
+        ));
+    }
+    let mut delta = vec![0.0; topo.n_neurons()];
+    let mut d_net = vec![0.0; topo.n_params()];
+    net::output_gradient(topo, m.params(), &reg, &acts, 0, &mut delta, &mut d_net);
+    let mut g = vec![0.0; reg.len()];
+    net::input_gradient(topo, m.params(), &delta, &mut g);
+    let (u_lags, y_lags) = (s.input_lags(), s.output_lags());
+    let ly = y_lags.iter().copied().max().unwrap_or(0);
+    let lu = u_lags.iter().copied().max().unwrap_or(0);
+    // States: y(n-1) .. y(n-ly), then u(n-1) .. u(n-lu).
+    let n = ly + lu;
+    let mut c = vec![0.0; n];
+    let mut d = 0.0;
+    for (&l, gl) in u_lags.iter().zip(&g) {
+        let a = gl * su.gain() / sy.gain();
+        if l == 0 {
+            d += a;
+        } else {
+            c[ly + l - 1] += a;
+        }
+    }
+    for (&l, gl) in y_lags.iter().zip(&g[u_lags.len()..]) {
+        c[l - 1] += gl;
+    }
+    let mut a = vec![0.0; n * n];
+    let mut b = vec![0.0; n];
+    if ly > 0 {
+        a[..n].copy_from_slice(&c);
+        b[0] = d;
+        for i in 1..ly {
+            a[i * n + i - 1] = 1.0;
+        }
+    }
+    if lu > 0 {
+        b[ly] = 1.0;
+        for i in ly + 1..n {
+            a[i * n + i - 1] = 1.0;
+        }
+    }
+    if n == 0 {
+        return Err(CoreError::setting(
+            "model",
+            "a network without lags has no dynamics to control",
+        ));
+    }
+    Ok(Plant { a, b, c, d, fs })
 }
 
 /// A discrete PI controller: `u(n) = Kp e(n) + Ki Ts sum_{k <= n} e(k)`.
