@@ -194,12 +194,14 @@ fn run_compare(a: &CompareArgs) -> Result<()> {
         let design =
             control::design(&plant, &DesignSpec::default()).with_context(|| name.clone())?;
         let p = design.margins;
+        // An unstable loop has no margins: the row says so.
         let m = measured_margins(
             &twin,
             design.pi,
             (p.crossover_hz, p.phase_crossover_hz),
             a.seed,
-        )?;
+        )
+        .map_err(|e| e.to_string());
         let run = closed_loop(&LoopSpec {
             twin: &twin,
             pi: design.pi,
@@ -213,7 +215,8 @@ fn run_compare(a: &CompareArgs) -> Result<()> {
             "kp": design.pi.kp,
             "ki": design.pi.ki,
             "predicted": p,
-            "measured": m,
+            "measured": m.as_ref().ok(),
+            "unmeasured": m.as_ref().err(),
             "bandwidth_hz": design.bandwidth_hz,
             "rate_error_rms": run.rate_error_rms,
             "jitter_urad": run.jitter_rad * 1e6,
@@ -242,7 +245,11 @@ fn run_compare(a: &CompareArgs) -> Result<()> {
         "rate RMS",
         "jitter urad"
     );
+    let mut unmeasured = Vec::new();
     for r in &rows {
+        if let Some(why) = r["unmeasured"].as_str() {
+            unmeasured.push(format!("{}: {why}", r["model"].as_str().unwrap_or("")));
+        }
         let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
         outln!(
             "{:<22} {:>9.3} {:>9.2} {:>9.2} {:>8.2} {:>8.2} {:>11.4e} {:>11.2}",
@@ -255,6 +262,9 @@ fn run_compare(a: &CompareArgs) -> Result<()> {
             f(&r["rate_error_rms"]),
             f(&r["jitter_urad"])
         );
+    }
+    for line in unmeasured {
+        outln!("no margins measured on the plant for {line}");
     }
     Ok(())
 }

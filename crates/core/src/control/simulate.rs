@@ -140,7 +140,8 @@ const INJECTION_RMS: f64 = 0.1;
 /// lines spread around the predicted gain crossover `near.0` and, where there is one, the
 /// phase crossover `near.1` (Hz); at each line `L = -V / U`, `V` the controller's output and
 /// `U` the amplifier's input (the command is zero), over whole periods after a settling
-/// second; the crossings interpolated between lines.
+/// second; the crossings interpolated between lines. A loop that saturates the amplifier
+/// meanwhile (an unstable one) has no margins to measure: an error says so.
 pub fn measured_margins(
     twin: &TwinParams,
     pi: Pi,
@@ -183,6 +184,12 @@ pub fn measured_margins(
         injection: &injection,
         seed,
     })?;
+    if run.saturation_share > 0.0 {
+        return Err(CoreError::Numerical(format!(
+            "the loop saturated the amplifier in {:.1} % of the measurement: it is unstable on this plant, or too close to be measured",
+            100.0 * run.saturation_share
+        )));
+    }
     let dft = |x: &[f64], f: f64| {
         x[settle..]
             .iter()
