@@ -3,31 +3,17 @@
 //! the guards on an input that does not excite; bad settings refused in words.
 
 use sysid_core::adapt::{self, window_rms, AdaptSettings, Method};
-use sysid_core::gimbal::{simulate_changing, FitParam, GimbalParams, HybridSettings, TwinParams};
+use sysid_core::gimbal::{simulate_changing, FitParam, TwinParams};
 use sysid_core::narx::{StructureKind, TrainSettings};
 use sysid_core::net::Activation;
-use sysid_core::optim::{Control, StopRules};
-use sysid_core::signal::{HoldSpacing, RandomSteps, SignalSpec};
+use sysid_core::optim::Control;
 use sysid_core::train::{fit, Settings};
 use sysid_core::{Dataset, Mode, Model};
 
-const FS: f64 = 2500.0;
-const SECOND: usize = 2500;
+mod common;
 
-/// Log-spaced random steps of `+-amplitude` V, holds 0.4 ms to 50 ms: broadband, with holds
-/// short enough that the angle stays inside the stops.
-fn steps(amplitude: f64, seconds: f64, seed: u64) -> Vec<f64> {
-    SignalSpec::RandomSteps(RandomSteps {
-        min: -amplitude,
-        max: amplitude,
-        min_hold: 0.0004,
-        max_hold: 0.05,
-        hold_spacing: HoldSpacing::Log,
-        duration: seconds,
-    })
-    .generate(FS, seed)
-    .unwrap()
-}
+use common::{steps, twin_hybrid, GIMBAL_FS as FS};
+const SECOND: usize = 2500;
 
 /// The identification level, 0.2 V.
 fn broadband(seconds: f64, seed: u64) -> Vec<f64> {
@@ -47,28 +33,6 @@ fn twin_record(u: Vec<f64>, change: Option<(usize, TwinParams)>) -> Dataset {
     Dataset::siso("twin", FS, u, run.y).unwrap()
 }
 
-/// The default hybrid (8 tanh, J, c and K trained) on 20 s of the unchanged twin.
-fn hybrid() -> Model {
-    let train = twin_record(broadband(20.0, 777), None);
-    let settings = HybridSettings {
-        stop: StopRules {
-            epochs: 30,
-            ..StopRules::default()
-        },
-        ..HybridSettings::default()
-    };
-    let checked = Settings::Hybrid {
-        start: GimbalParams::thesis_computed(),
-        from: None,
-        settings,
-    }
-    .check(1, 1)
-    .unwrap();
-    fit(&checked, &[&train], &[], &mut |_| Control::Continue)
-        .unwrap()
-        .model
-}
-
 fn mean(v: &[(usize, f64)]) -> f64 {
     v.iter().map(|w| w.1).sum::<f64>() / v.len() as f64
 }
@@ -81,7 +45,7 @@ fn value_at(out: &adapt::Adaptation, sample: usize) -> f64 {
 
 #[test]
 fn the_adapted_hybrid_follows_an_inertia_step_and_the_frozen_one_does_not() {
-    let model = hybrid();
+    let model = twin_hybrid();
     let j = TwinParams::default().gimbal.inertia;
     let mut heavier = TwinParams::default();
     heavier.gimbal.inertia *= 1.3;
@@ -134,7 +98,7 @@ fn the_adapted_hybrid_follows_an_inertia_step_and_the_frozen_one_does_not() {
 
 #[test]
 fn ten_minutes_on_the_unchanged_twin_move_the_inertia_by_under_one_percent() {
-    let model = hybrid();
+    let model = twin_hybrid();
     // 0.15 V: over 10 minutes the angle of 0.2 V steps wanders to the stops.
     let ds = twin_record(steps(0.15, 600.0, 9), None);
     let mut adapter = adapt::adapter(&model, &AdaptSettings::default(), FS, &ds).unwrap();
@@ -233,7 +197,7 @@ fn solve4(a: [[f64; 4]; 4], b: [f64; 4]) -> [f64; 4] {
 
 #[test]
 fn an_input_that_does_not_excite_moves_nothing_and_winds_nothing_up() {
-    let model = hybrid();
+    let model = twin_hybrid();
     // 5 s of broadband, 20 s at rest, 5 s of broadband again: the parameters hold at rest,
     // and the excitation after the long quiet spell does not throw them (no covariance
     // wound up meanwhile).
@@ -274,7 +238,7 @@ fn an_input_that_does_not_excite_moves_nothing_and_winds_nothing_up() {
 
 #[test]
 fn bad_adaptation_settings_are_refused_in_words() {
-    let hybrid = hybrid();
+    let hybrid = twin_hybrid();
     let (narx, ds) = linear_arx(&broadband(1.0, 1));
     let with = |method, f: fn(&mut AdaptSettings)| {
         let mut s = AdaptSettings {

@@ -4,51 +4,20 @@
 
 use sysid_core::control::{self, closed_loop, measured_margins, DesignSpec, LoopSpec, Plant};
 use sysid_core::gimbal::base_motion::helicopter;
-use sysid_core::gimbal::{simulate, GimbalParams, HybridSettings, PhysicsModel, TwinParams};
-use sysid_core::optim::{Control, StopRules};
+use sysid_core::gimbal::{GimbalParams, PhysicsModel, TwinParams};
+use sysid_core::optim::Control;
 use sysid_core::signal::{HoldSpacing, RandomSteps, SignalSpec};
 use sysid_core::train::{fit, Settings};
 use sysid_core::{Dataset, Model};
 
-const FS: f64 = 2500.0;
+mod common;
 
-/// The default hybrid trained 30 epochs on 20 s of the twin (log random steps, 0.2 V).
-fn hybrid() -> Model {
-    let u = SignalSpec::RandomSteps(RandomSteps {
-        min: -0.2,
-        max: 0.2,
-        min_hold: 0.0004,
-        max_hold: 0.05,
-        hold_spacing: HoldSpacing::Log,
-        duration: 20.0,
-    })
-    .generate(FS, 777)
-    .unwrap();
-    let y = simulate(&TwinParams::default(), &u, FS, 5).unwrap().y;
-    let train = Dataset::siso("train", FS, u, y).unwrap();
-    let settings = HybridSettings {
-        stop: StopRules {
-            epochs: 30,
-            ..StopRules::default()
-        },
-        ..HybridSettings::default()
-    };
-    let checked = Settings::Hybrid {
-        start: GimbalParams::thesis_computed(),
-        from: None,
-        settings,
-    }
-    .check(1, 1)
-    .unwrap();
-    fit(&checked, &[&train], &[], &mut |_| Control::Continue)
-        .unwrap()
-        .model
-}
+use common::{twin_hybrid, GIMBAL_FS as FS};
 
 #[test]
 fn the_hybrid_designed_pi_has_on_the_twin_the_margins_its_design_predicted() {
     let twin = TwinParams::default();
-    let plant = Plant::of(&hybrid(), FS).unwrap();
+    let plant = Plant::of(&twin_hybrid(), FS).unwrap();
     // The highest crossover keeping 45 degrees and 6 dB, and a fixed 4 Hz one.
     for spec in [
         DesignSpec::default(),

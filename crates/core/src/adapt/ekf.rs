@@ -217,7 +217,7 @@ impl Ekf {
                 p[i * nz + j] += -k[i] * row[j] - row[i] * k[j] + s * k[i] * k[j];
             }
         }
-        symmetrise(p, nz);
+        super::symmetrise(p, nz);
         for (xi, ki) in self.x.iter_mut().zip(&k) {
             *xi += ki * innovation;
         }
@@ -300,7 +300,7 @@ impl Ekf {
                 }
             }
         }
-        symmetrise(&mut self.p, nz);
+        super::symmetrise(&mut self.p, nz);
     }
 
     fn adapted(&self) -> Result<Hybrid> {
@@ -328,16 +328,6 @@ fn multiply(a: &[f64], b: &[f64], n: usize, transpose_b: bool) -> Vec<f64> {
     c
 }
 
-fn symmetrise(p: &mut [f64], n: usize) {
-    for i in 0..n {
-        for j in 0..i {
-            let m = 0.5 * (p[i * n + j] + p[j * n + i]);
-            p[i * n + j] = m;
-            p[j * n + i] = m;
-        }
-    }
-}
-
 impl Adapter for Ekf {
     fn first(&self) -> usize {
         0
@@ -351,22 +341,7 @@ impl Adapter for Ekf {
     }
 
     fn ahead(&self, inputs: &[&[f64]]) -> Vec<f64> {
-        let mut x = self.x.clone();
-        let mut next = vec![0.0; N_STATES];
-        let mut scratch = Scratch::default();
-        for u in &inputs[..inputs.len().saturating_sub(1)] {
-            self.model.step(
-                &self.setup,
-                &self.params,
-                &x,
-                u,
-                &mut next,
-                None,
-                &mut scratch,
-            );
-            std::mem::swap(&mut x, &mut next);
-        }
-        vec![x[OUTPUT]]
+        super::state_ahead(&self.model, &self.setup, &self.params, &self.x, inputs)
     }
 
     fn names(&self) -> Vec<String> {

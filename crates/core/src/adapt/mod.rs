@@ -22,16 +22,48 @@ pub use window::LmWindow;
 
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
+use crate::gimbal::hybrid::HybridSetup;
+use crate::gimbal::linear::OUTPUT;
 use crate::gimbal::{FitParam, Hybrid};
 use crate::model::Model;
+use crate::ssm::{Scratch, StateModel};
 use serde::{Deserialize, Serialize};
 
-/// A state beyond this magnitude (in the model's units) has diverged.
-const DIVERGED: f64 = 1e6;
-
-/// Whether a state has diverged (or is not a number).
+/// Whether a state has diverged: not finite, or past what a simulation counts as bounded.
 fn diverged(state: &[f64]) -> bool {
-    state.iter().any(|v| v.is_nan() || v.abs() >= DIVERGED)
+    !crate::ssm::bounded(state)
+}
+
+/// Makes the `n x n` row-major `p` exactly symmetric (the mean of each pair), as a
+/// covariance update's rounding leaves it not quite.
+fn symmetrise(p: &mut [f64], n: usize) {
+    for i in 0..n {
+        for j in 0..i {
+            let m = 0.5 * (p[i * n + j] + p[j * n + i]);
+            p[i * n + j] = m;
+            p[j * n + i] = m;
+        }
+    }
+}
+
+/// A state model's prediction `inputs.len()` samples past its present state `x` (the state
+/// of the next sample), stepping with each input but the last: [`Adapter::ahead`] of the
+/// physics and hybrid adapters.
+fn state_ahead(
+    model: &Hybrid,
+    setup: &HybridSetup,
+    params: &[f64],
+    x: &[f64],
+    inputs: &[&[f64]],
+) -> Vec<f64> {
+    let mut x = x.to_vec();
+    let mut next = vec![0.0; x.len()];
+    let mut scratch = Scratch::default();
+    for u in &inputs[..inputs.len().saturating_sub(1)] {
+        model.step(setup, params, &x, u, &mut next, None, &mut scratch);
+        std::mem::swap(&mut x, &mut next);
+    }
+    vec![x[OUTPUT]]
 }
 
 /// How the model adapts.

@@ -202,13 +202,7 @@ impl Rls {
                 p[i * dim + j] = (p[i * dim + j] - gain[i] * pphi[j]) / fade;
             }
         }
-        for i in 0..dim {
-            for j in 0..i {
-                let m = 0.5 * (p[i * dim + j] + p[j * dim + i]);
-                p[i * dim + j] = m;
-                p[j * dim + i] = m;
-            }
-        }
+        super::symmetrise(p, dim);
         let before = self.params.clone();
         for (k, e) in errors.iter().enumerate() {
             let w = &mut self.params[self.layer + k * self.n_in..][..self.n_in];

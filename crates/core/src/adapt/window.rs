@@ -12,6 +12,7 @@
 use super::rls::{unscaled, History};
 use super::{AdaptSettings, Adapter};
 use crate::error::Result;
+use crate::gimbal::hybrid::HybridSetup;
 use crate::gimbal::linear::{N_STATES, OUTPUT};
 use crate::gimbal::{Hybrid, PhysicsModel};
 use crate::model::Model;
@@ -45,6 +46,8 @@ enum Kind {
         params: Vec<f64>,
         nc: usize,
         fs: f64,
+        /// The model at `params`, recomputed only when a fit moves them.
+        setup: Box<HybridSetup>,
         /// The free-run state at the next sample.
         x: Vec<f64>,
         /// `(u, y, state)` of the last `window` samples.
@@ -87,6 +90,7 @@ impl LmWindow {
                 physics_source,
                 params,
                 fs,
+                setup: Box::new(setup),
                 x,
                 buffer: VecDeque::new(),
             },
@@ -144,6 +148,7 @@ impl LmWindow {
                 params,
                 nc,
                 fs,
+                setup,
                 x,
                 buffer,
                 ..
@@ -167,25 +172,19 @@ impl LmWindow {
                 if !fit_with(&problem, &mut theta, &lm, &rules) {
                     return false;
                 }
-                params[..*nc].copy_from_slice(&theta);
-                // The window again with the new parameters: the present state follows.
-                let Some(setup) = model.setup(params, *fs, false) else {
+                let mut moved = params.clone();
+                moved[..*nc].copy_from_slice(&theta);
+                let Some(fitted) = model.setup(&moved, *fs, false) else {
                     return false;
                 };
+                (*params, **setup) = (moved, fitted);
+                // The window again with the new parameters: the present state follows.
                 let mut state = buffer[0].2.clone();
                 let mut scratch = Scratch::default();
                 for b in buffer.iter_mut() {
                     b.2.copy_from_slice(&state);
                     let mut next = vec![0.0; N_STATES];
-                    model.step(
-                        &setup,
-                        params,
-                        &state,
-                        &[b.0],
-                        &mut next,
-                        None,
-                        &mut scratch,
-                    );
+                    model.step(setup, params, &state, &[b.0], &mut next, None, &mut scratch);
                     state = next;
                 }
                 *x = state;
@@ -255,7 +254,7 @@ impl Adapter for LmWindow {
             Kind::State {
                 model,
                 params,
-                fs,
+                setup,
                 x,
                 buffer,
                 ..
@@ -266,16 +265,10 @@ impl Adapter for LmWindow {
                     buffer.pop_front();
                 }
                 let mut next = vec![0.0; N_STATES];
-                match model.setup(params, *fs, false) {
-                    Some(setup) => {
-                        let mut scratch = Scratch::default();
-                        model.step(&setup, params, x, u, &mut next, None, &mut scratch);
-                    }
-                    None => next.fill(f64::NAN),
-                }
+                let mut scratch = Scratch::default();
+                model.step(setup, params, x, u, &mut next, None, &mut scratch);
                 if super::diverged(&next) {
-                    let setup = model.setup(params, *fs, false).expect("checked at start");
-                    model.initial(&setup, params, &[], &[], 0, &mut next, None);
+                    model.initial(setup, params, &[], &[], 0, &mut next, None);
                     self.guard_events += 1;
                 }
                 *x = next;
@@ -299,22 +292,10 @@ impl Adapter for LmWindow {
             Kind::State {
                 model,
                 params,
-                fs,
+                setup,
                 x,
                 ..
-            } => {
-                let Some(setup) = model.setup(params, *fs, false) else {
-                    return vec![f64::NAN];
-                };
-                let mut x = x.clone();
-                let mut next = vec![0.0; N_STATES];
-                let mut scratch = Scratch::default();
-                for u in &inputs[..inputs.len().saturating_sub(1)] {
-                    model.step(&setup, params, &x, u, &mut next, None, &mut scratch);
-                    std::mem::swap(&mut x, &mut next);
-                }
-                vec![x[OUTPUT]]
-            }
+            } => super::state_ahead(model, setup, params, x, inputs),
         }
     }
 

@@ -249,7 +249,7 @@ pub(crate) fn recursion_moduli<M: StateModel>(
 }
 
 /// Whether a simulated state is still finite and inside [`DIVERGED`].
-fn bounded(x: &[f64]) -> bool {
+pub(crate) fn bounded(x: &[f64]) -> bool {
     x.iter().all(|v| v.is_finite() && v.abs() < DIVERGED)
 }
 

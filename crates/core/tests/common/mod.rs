@@ -34,3 +34,52 @@ pub fn fit_greybox(
     })?;
     Ok((*out.model.params(), out.trials.into_iter().next().unwrap()))
 }
+
+/// Sample rate of the gimbal tests (Hz).
+pub const GIMBAL_FS: f64 = 2500.0;
+
+/// Log-spaced random steps of `+-amplitude` V, holds 0.4 ms to 50 ms at 2500 Hz: broadband,
+/// with holds short enough that the twin's angle stays inside its stops.
+pub fn steps(amplitude: f64, seconds: f64, seed: u64) -> Vec<f64> {
+    use sysid_core::signal::{HoldSpacing, RandomSteps, SignalSpec};
+    SignalSpec::RandomSteps(RandomSteps {
+        min: -amplitude,
+        max: amplitude,
+        min_hold: 0.0004,
+        max_hold: 0.05,
+        hold_spacing: HoldSpacing::Log,
+        duration: seconds,
+    })
+    .generate(GIMBAL_FS, seed)
+    .unwrap()
+}
+
+/// The default hybrid (8 tanh, J, c and K trained) trained 30 epochs on 20 s of 0.2 V steps
+/// through the unchanged twin (noise seed 5).
+pub fn twin_hybrid() -> sysid_core::Model {
+    use sysid_core::gimbal::{simulate, GimbalParams, HybridSettings, TwinParams};
+    use sysid_core::optim::{Control, StopRules};
+    use sysid_core::train::{fit, Settings};
+    let u = steps(0.2, 20.0, 777);
+    let y = simulate(&TwinParams::default(), &u, GIMBAL_FS, 5)
+        .unwrap()
+        .y;
+    let train = sysid_core::Dataset::siso("train", GIMBAL_FS, u, y).unwrap();
+    let settings = HybridSettings {
+        stop: StopRules {
+            epochs: 30,
+            ..StopRules::default()
+        },
+        ..HybridSettings::default()
+    };
+    let checked = Settings::Hybrid {
+        start: GimbalParams::thesis_computed(),
+        from: None,
+        settings,
+    }
+    .check(1, 1)
+    .unwrap();
+    fit(&checked, &[&train], &[], &mut |_| Control::Continue)
+        .unwrap()
+        .model
+}
