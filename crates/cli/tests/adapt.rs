@@ -6,35 +6,6 @@ mod common;
 
 use common::*;
 
-/// The twin on log-spaced random steps (holds 0.4 to 50 ms), optionally with a change.
-fn twin_record(dir: &std::path::Path, name: &str, seconds: &str, seed: &str, change: &[&str]) {
-    let input = format!("{name}_u.csv");
-    ok(
-        dir,
-        &[
-            "signal",
-            "random-steps",
-            "--hold-spacing",
-            "log",
-            "--min-hold",
-            "0.0004",
-            "--max-hold",
-            "0.05",
-            "--amplitude",
-            "0.2",
-            "--duration",
-            seconds,
-            "--seed",
-            seed,
-            "-o",
-            &input,
-        ],
-    );
-    let mut args = vec!["plant", "simulate", "--input", &input, "-o", name];
-    args.extend_from_slice(change);
-    ok(dir, &args);
-}
-
 #[test]
 fn a_hybrid_follows_a_payload_swap_by_ekf() {
     let d = tempfile::tempdir().unwrap();

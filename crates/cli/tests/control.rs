@@ -10,31 +10,7 @@ use common::*;
 fn a_pi_designed_on_the_hybrid_holds_the_twin_on_a_helicopter() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
-    ok(
-        dir,
-        &[
-            "signal",
-            "random-steps",
-            "--hold-spacing",
-            "log",
-            "--min-hold",
-            "0.0004",
-            "--max-hold",
-            "0.05",
-            "--amplitude",
-            "0.2",
-            "--duration",
-            "10",
-            "--seed",
-            "777",
-            "-o",
-            "u.csv",
-        ],
-    );
-    ok(
-        dir,
-        &["plant", "simulate", "--input", "u.csv", "-o", "train.csv"],
-    );
+    twin_record(dir, "train.csv", "10", "777", &[]);
     ok(
         dir,
         &[

@@ -228,3 +228,32 @@ pub fn csv_column(path: &Path, name: &str) -> Vec<String> {
         .map(|l| l.split(',').nth(at).unwrap().to_string())
         .collect()
 }
+
+/// The twin on log-spaced random steps (holds 0.4 to 50 ms), optionally with a change.
+pub fn twin_record(dir: &std::path::Path, name: &str, seconds: &str, seed: &str, change: &[&str]) {
+    let input = format!("{name}_u.csv");
+    ok(
+        dir,
+        &[
+            "signal",
+            "random-steps",
+            "--hold-spacing",
+            "log",
+            "--min-hold",
+            "0.0004",
+            "--max-hold",
+            "0.05",
+            "--amplitude",
+            "0.2",
+            "--duration",
+            seconds,
+            "--seed",
+            seed,
+            "-o",
+            &input,
+        ],
+    );
+    let mut args = vec!["plant", "simulate", "--input", &input, "-o", name];
+    args.extend_from_slice(change);
+    ok(dir, &args);
+}
