@@ -163,6 +163,35 @@ impl StateModel for NarxState {
         }
     }
 
+    fn input_jacobian(
+        &self,
+        _: &(),
+        params: &[f64],
+        x: &[f64],
+        u: &[f64],
+        fu: &mut [f64],
+        _: &mut Scratch,
+    ) {
+        // u(n+1) enters the shift register; u(n) the network's first regressor.
+        let t = &self.topology;
+        let mut z = [0.0; 64];
+        let z = &mut z[..t.sizes()[0]];
+        self.regressor(x, u[1], z);
+        let (mut acts, mut delta, mut dz) = ([0.0; 64], [0.0; 64], [0.0; 64]);
+        let (acts, delta, dz) = (
+            &mut acts[..t.n_neurons()],
+            &mut delta[..t.n_neurons()],
+            &mut dz[..z.len()],
+        );
+        net::forward(t, params, z, acts);
+        let mut row = vec![0.0; params.len()];
+        net::output_gradient(t, params, z, acts, 0, delta, &mut row);
+        net::input_gradient(t, params, delta, dz);
+        fu.fill(0.0);
+        fu[1] = dz[0];
+        fu[2 + 1] = 1.0;
+    }
+
     fn output(
         &self,
         _: &[f64],

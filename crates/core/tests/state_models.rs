@@ -415,3 +415,54 @@ fn bad_state_model_settings_are_refused() {
         .to_string();
     assert!(e.contains("spring"), "{e}");
 }
+
+/// `F_u` against central differences of `step` in the input, at a few states and inputs.
+fn check_input_jacobian<M: StateModel>(model: &M, params: &[f64], states: &[Vec<f64>], fs: f64) {
+    let setup = model.setup(params, fs, false).unwrap();
+    let (nx, nu) = (model.n_states(), model.n_inputs());
+    let mut scratch = ssm::Scratch::default();
+    let next = |x: &[f64], u: &[f64], scratch: &mut ssm::Scratch| {
+        let mut out = vec![0.0; nx];
+        model.step(&setup, params, x, u, &mut out, None, scratch);
+        out
+    };
+    for (i, x) in states.iter().enumerate() {
+        let u: Vec<f64> = (0..nu).map(|k| 0.1 * (i + k) as f64 - 0.2).collect();
+        let mut fu = vec![0.0; nx * nu];
+        model.input_jacobian(&setup, params, x, &u, &mut fu, &mut scratch);
+        for k in 0..nu {
+            let h = 1e-5;
+            let (mut up, mut um) = (u.clone(), u.clone());
+            up[k] += h;
+            um[k] -= h;
+            let (p, m) = (next(x, &up, &mut scratch), next(x, &um, &mut scratch));
+            // Relative to the column's largest entry: rounding limits the small ones.
+            let scale = (0..nx).map(|j| fu[j * nu + k].abs()).fold(1e-12, f64::max);
+            for j in 0..nx {
+                let fd = (p[j] - m[j]) / (2.0 * h);
+                let exact = fu[j * nu + k];
+                assert!(
+                    (fd - exact).abs() <= 1e-7 * scale,
+                    "state {i}, F_u[{j}][{k}]: {exact:e} vs {fd:e}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn input_jacobians_match_finite_differences() {
+    let hybrid = hybrid([0.03, -0.2, 0.05], &Feature::ALL, 4, 5, 1.0);
+    let states = vec![
+        vec![0.0; 5],
+        vec![0.1, -0.01, 0.2, 0.05, 0.3],
+        vec![-0.2, 0.02, -0.1, -0.3, 0.1],
+    ];
+    check_input_jacobian(&hybrid, hybrid.params(), &states, FS);
+    let mut nss = nss_teacher(true);
+    let mut p = nss.params().to_vec();
+    let mut rng = seeded(4);
+    p.iter_mut().for_each(|v| *v += 0.05 * gaussian(&mut rng));
+    nss = nss.with_params(p).unwrap();
+    check_input_jacobian(&nss, nss.params(), &[vec![0.0, 0.0], vec![0.3, -0.5]], 1.0);
+}

@@ -1,6 +1,6 @@
 //! The rate loop closed on the twin at its sample rate, and its margins measured there.
 
-use super::{margins_of, Margins, Pi, PiState};
+use super::{margins_of, Controller, ControllerState, Margins};
 use crate::error::{CoreError, Result};
 use crate::gimbal::{Player, TwinParams};
 use crate::rng::seeded;
@@ -8,14 +8,30 @@ use faer::c64;
 use rand::RngExt;
 use std::f64::consts::TAU;
 
+/// What closes the loop: each sample, from the command and the gyro's reading, the
+/// amplifier input to hold over the sample.
+pub trait Regulator {
+    /// The sample rate it runs at (Hz).
+    fn fs(&self) -> f64;
+    /// The output for this sample's command `r` and measurement `y`.
+    fn control(&mut self, r: f64, y: f64) -> f64;
+}
+
+impl Regulator for ControllerState {
+    fn fs(&self) -> f64 {
+        self.controller().fs()
+    }
+    fn control(&mut self, r: f64, y: f64) -> f64 {
+        self.step(r - y)
+    }
+}
+
 /// What the closed loop runs with. `base_rate`, `command` and `injection` are per sample
 /// (an empty one is zero); the run is as long as the longest.
 #[derive(Debug, Clone)]
 pub struct LoopSpec<'a> {
     /// The plant the loop is judged on.
     pub twin: &'a TwinParams,
-    /// The controller.
-    pub pi: Pi,
     /// The base's inertial rate (rad/s).
     pub base_rate: &'a [f64],
     /// The commanded inertial rate (rad/s).
@@ -45,10 +61,10 @@ pub struct LoopRun {
     pub saturation_share: f64,
 }
 
-/// Runs the loop: at each sample the gyro is read, the controller's output for the error
-/// `command - y` (plus the injection) is held over the sample.
-pub fn closed_loop(spec: &LoopSpec) -> Result<LoopRun> {
-    let fs = spec.pi.fs;
+/// Runs the loop: at each sample the gyro is read, the regulator's output for the command
+/// and the reading (plus the injection) is held over the sample.
+pub fn closed_loop(spec: &LoopSpec, regulator: &mut dyn Regulator) -> Result<LoopRun> {
+    let fs = regulator.fs();
     let n = spec
         .base_rate
         .len()
@@ -62,7 +78,6 @@ pub fn closed_loop(spec: &LoopSpec) -> Result<LoopRun> {
     }
     let at = |v: &[f64], i: usize| v.get(i).copied().unwrap_or(0.0);
     let mut player = Player::new(spec.twin, fs, spec.seed)?;
-    let mut pi = PiState::new(spec.pi);
     let limit = spec.twin.unclipped_input().unwrap_or(f64::INFINITY);
     let mut run = LoopRun {
         y: Vec::with_capacity(n),
@@ -76,7 +91,7 @@ pub fn closed_loop(spec: &LoopSpec) -> Result<LoopRun> {
     let (mut sse, mut saturated) = (0.0, 0usize);
     for i in 0..n {
         let r = player.read_on(at(spec.base_rate, i))?;
-        let v = pi.step(at(spec.command, i) - r.y);
+        let v = regulator.control(at(spec.command, i), r.y);
         let u = v + at(spec.injection, i);
         if !u.is_finite() {
             return Err(CoreError::Numerical(format!(
@@ -144,11 +159,11 @@ const INJECTION_RMS: f64 = 0.1;
 /// meanwhile (an unstable one) has no margins to measure: an error says so.
 pub fn measured_margins(
     twin: &TwinParams,
-    pi: Pi,
+    controller: &Controller,
     near: (f64, Option<f64>),
     seed: u64,
 ) -> Result<Margins> {
-    let fs = pi.fs;
+    let fs = controller.fs();
     let df = 1.0 / MEASURE_S;
     let nyquist = 0.5 * fs;
     let spread = |centre: f64, lo: f64, hi: f64, count: usize| {
@@ -176,14 +191,16 @@ pub fn measured_margins(
                 .sum()
         })
         .collect();
-    let run = closed_loop(&LoopSpec {
-        twin,
-        pi,
-        base_rate: &[],
-        command: &[],
-        injection: &injection,
-        seed,
-    })?;
+    let run = closed_loop(
+        &LoopSpec {
+            twin,
+            base_rate: &[],
+            command: &[],
+            injection: &injection,
+            seed,
+        },
+        &mut ControllerState::new(controller),
+    )?;
     if run.saturation_share > 0.0 {
         return Err(CoreError::Numerical(format!(
             "the loop saturated the amplifier in {:.1} % of the measurement: it is unstable on this plant, or too close to be measured",

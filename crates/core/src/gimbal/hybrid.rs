@@ -130,6 +130,13 @@ pub struct HybridSpec {
     pub params: Vec<f64>,
 }
 
+impl HybridSetup {
+    /// The state at rest with zero input, where the network's torque is anchored at zero.
+    pub fn rest(&self) -> &[f64; N_STATES] {
+        &self.rest
+    }
+}
+
 impl TryFrom<HybridSpec> for Hybrid {
     type Error = CoreError;
     fn try_from(spec: HybridSpec) -> Result<Self> {
@@ -329,52 +336,6 @@ impl Hybrid {
             anchor: s.anchor,
             weights: self.spec.params[self.n_free()..].to_vec(),
         })
-    }
-
-    /// The model linearised about its rest state with zero input, at `fs`: `x+ = A x + b u`
-    /// (deviations from rest; `A` row-major `5 x 5`), output the gyro state. `A` is the step's
-    /// exact state Jacobian; `b` adds to the input's column of `Gamma` the network torque's
-    /// derivative in the input through the `input` feature. `None` where the trained physical
-    /// parameters are unphysical.
-    pub fn linearised(&self, fs: f64) -> Option<([f64; 25], [f64; N_STATES])> {
-        let params = &self.spec.params;
-        let setup = self.setup(params, fs, false)?;
-        let (mut next, mut a, mut fp) = (
-            [0.0; N_STATES],
-            [0.0; N_STATES * N_STATES],
-            vec![0.0; N_STATES * params.len()],
-        );
-        let mut scratch = Scratch::default();
-        let rest = setup.rest;
-        self.step(
-            &setup,
-            params,
-            &rest,
-            &[0.0],
-            &mut next,
-            Some((&mut a, &mut fp)),
-            &mut scratch,
-        );
-        let mut b: [f64; N_STATES] = std::array::from_fn(|k| setup.model.gamma[k * 2]);
-        if let (Some(topo), Some(f)) = (
-            &self.spec.topology,
-            self.spec.features.iter().position(|f| f.state().is_none()),
-        ) {
-            let weights = &params[self.n_free()..];
-            let mut z = vec![0.0; self.spec.features.len()];
-            self.features(&rest, 0.0, &mut z);
-            let (mut acts, mut delta) = (vec![0.0; topo.n_neurons()], vec![0.0; topo.n_neurons()]);
-            let mut d_net = vec![0.0; topo.n_params()];
-            net::forward(topo, weights, &z, &mut acts);
-            net::output_gradient(topo, weights, &z, &acts, 0, &mut delta, &mut d_net);
-            let mut dz = vec![0.0; z.len()];
-            net::input_gradient(topo, weights, &delta, &mut dz);
-            let dt_du = self.spec.torque_scale * dz[f] * self.spec.feature_scaling[f].gain();
-            for (bk, tk) in b.iter_mut().zip(&setup.torque) {
-                *bk += tk * dt_du;
-            }
-        }
-        Some((a, b))
     }
 
     /// Scaled features of state `x` and input `u`.
@@ -632,6 +593,40 @@ impl StateModel for Hybrid {
             for ((r, &dn), &da) in row[nf..].iter_mut().zip(d_net.iter()).zip(&setup.d_anchor) {
                 *r = g * (dn - da);
             }
+        }
+    }
+
+    /// `F_u = gamma_u + gamma_T dT/du`, through the feature that reads the input.
+    fn input_jacobian(
+        &self,
+        setup: &HybridSetup,
+        params: &[f64],
+        x: &[f64],
+        u: &[f64],
+        fu: &mut [f64],
+        scratch: &mut Scratch,
+    ) {
+        for (k, f) in fu.iter_mut().enumerate() {
+            *f = setup.model.gamma[k * 2];
+        }
+        let (Some(topo), Some(f)) = (
+            &self.spec.topology,
+            self.spec.features.iter().position(|f| f.state().is_none()),
+        ) else {
+            return;
+        };
+        let weights = &params[self.n_free()..];
+        let mut z = [0.0; Feature::ALL.len()];
+        let z = &mut z[..self.spec.features.len()];
+        self.features(x, u[0], z);
+        let n = topo.n_neurons();
+        let [acts, delta, d_net, dz] = scratch.take([n, n, topo.n_params(), z.len()]);
+        net::forward(topo, weights, z, acts);
+        net::output_gradient(topo, weights, z, acts, 0, delta, d_net);
+        net::input_gradient(topo, weights, delta, dz);
+        let dt_du = self.spec.torque_scale * dz[f] * self.spec.feature_scaling[f].gain();
+        for (fk, tk) in fu.iter_mut().zip(&setup.torque) {
+            *fk += tk * dt_du;
         }
     }
 

@@ -34,22 +34,22 @@ type Normal = (f64, Vec<f64>, Vec<f64>);
 /// nothing.
 #[derive(Debug, Default)]
 pub struct Scratch {
-    bufs: [Vec<f64>; 4],
+    bufs: Vec<Vec<f64>>,
 }
 
 impl Scratch {
-    /// Four zeroed buffers of the given lengths.
-    pub(crate) fn take(&mut self, lens: [usize; 4]) -> [&mut [f64]; 4] {
-        let [a, b, c, d] = &mut self.bufs;
-        let get = |v: &mut Vec<f64>, n: usize| {
+    /// `N` zeroed buffers of the given lengths.
+    pub(crate) fn take<const N: usize>(&mut self, lens: [usize; N]) -> [&mut [f64]; N] {
+        if self.bufs.len() < N {
+            self.bufs.resize_with(N, Vec::new);
+        }
+        let mut bufs = self.bufs.iter_mut();
+        std::array::from_fn(|i| {
+            let v = bufs.next().expect("as many buffers as asked for");
             v.clear();
-            v.resize(n, 0.0);
-        };
-        get(a, lens[0]);
-        get(b, lens[1]);
-        get(c, lens[2]);
-        get(d, lens[3]);
-        [&mut a[..], &mut b[..], &mut c[..], &mut d[..]]
+            v.resize(lens[i], 0.0);
+            &mut v[..]
+        })
     }
 }
 
@@ -94,6 +94,18 @@ pub trait StateModel: Sync {
         u: &[f64],
         next: &mut [f64],
         jac: Option<(&mut [f64], &mut [f64])>,
+        scratch: &mut Scratch,
+    );
+    /// `F_u` (`nx x nu`, row-major) at `(x, u)`: how the next state moves with the input
+    /// (linearisation and model predictive control; training needs only `F_x` and `F_p`).
+    #[allow(clippy::too_many_arguments)]
+    fn input_jacobian(
+        &self,
+        setup: &Self::Setup,
+        params: &[f64],
+        x: &[f64],
+        u: &[f64],
+        fu: &mut [f64],
         scratch: &mut Scratch,
     );
     /// `y = h(x)`; with `jac`, also `h_x` (`ny x nx`) and `h_p` (`ny x np`), row-major.

@@ -533,6 +533,34 @@ impl StateModel for NeuralSs {
         }
     }
 
+    fn input_jacobian(
+        &self,
+        _setup: &(),
+        params: &[f64],
+        x: &[f64],
+        u: &[f64],
+        fu: &mut [f64],
+        scratch: &mut Scratch,
+    ) {
+        let l = self.layout;
+        let topo = &self.spec.topology;
+        let weights = &params[l.net..l.out_net];
+        let width = l.nx + l.nu;
+        let n = topo.n_neurons();
+        let [z, acts, delta, dz, d_net] = scratch.take([width, n, n, width, topo.n_params()]);
+        z[..l.nx].copy_from_slice(x);
+        z[l.nx..].copy_from_slice(u);
+        net::forward(topo, weights, z, acts);
+        fu.copy_from_slice(&params[l.b..l.b + l.nx * l.nu]);
+        for j in 0..l.nx {
+            net::output_gradient(topo, weights, z, acts, j, delta, d_net);
+            net::input_gradient(topo, weights, delta, dz);
+            for (f, &d) in fu[j * l.nu..(j + 1) * l.nu].iter_mut().zip(&dz[l.nx..]) {
+                *f += d;
+            }
+        }
+    }
+
     fn output(
         &self,
         params: &[f64],
