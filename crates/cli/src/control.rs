@@ -9,13 +9,14 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use sysid_core::control::{
-    self, closed_loop, measured_margins, Design, DesignSpec, LoopSpec, Pi, Plant,
+    self, closed_loop, measured_margins, ControllerState, Design, DesignPlant, DesignSpec,
+    FrequencyData, LoopSpec, Notch, Plant, Structure,
 };
 use sysid_io::ModelFile;
 
 /// What a controller file says it is.
 const FORMAT: &str = "gimbal-sysid-controller";
-const FORMAT_VERSION: u32 = 1;
+const FORMAT_VERSION: u32 = 2;
 
 #[derive(Args, Debug)]
 pub struct ControlArgs {
@@ -43,6 +44,8 @@ pub struct CompareArgs {
     #[arg(long, required = true, value_name = "FILE|thesis-computed|hand-tuned")]
     pub model: Vec<String>,
     #[command(flatten)]
+    pub design: DesignOpts,
+    #[command(flatten)]
     pub plant: PlantSel,
     /// The base's motion (helicopter or a file with a base_rate column).
     #[arg(long, default_value = "helicopter", value_name = "helicopter|FILE")]
@@ -63,21 +66,11 @@ pub struct CompareArgs {
 
 #[derive(Args, Debug)]
 pub struct DesignArgs {
-    /// The model file (physics or hybrid).
+    /// The model file (physics, hybrid, neural-ss or a network).
     #[arg(long, value_name = "FILE")]
     pub model: PathBuf,
-    /// The controller's structure.
-    #[arg(long, value_enum, default_value = "pi")]
-    pub structure: Structure,
-    /// The crossover (Hz); default the highest that keeps both margins.
-    #[arg(long, value_name = "HZ")]
-    pub crossover: Option<f64>,
-    /// Phase margin (degrees).
-    #[arg(long, value_name = "DEG", default_value_t = DesignSpec::default().phase_margin_deg)]
-    pub phase_margin: f64,
-    /// Gain margin (dB).
-    #[arg(long, value_name = "DB", default_value_t = DesignSpec::default().gain_margin_db)]
-    pub gain_margin: f64,
+    #[command(flatten)]
+    pub design: DesignOpts,
     /// The loop's sample rate (Hz); default the rate of the model's training data.
     #[arg(long, value_name = "HZ", value_parser = crate::data_args::hertz, allow_negative_numbers = true)]
     pub fs: Option<f64>,
@@ -89,10 +82,144 @@ pub struct DesignArgs {
     pub json: bool,
 }
 
+/// What the controller is designed as, and on what.
+#[derive(Args, Debug, Clone)]
+pub struct DesignOpts {
+    /// The controller's structure.
+    #[arg(long, value_enum, default_value = "pi")]
+    pub structure: StructureArg,
+    /// The crossover (Hz); default the highest that keeps both margins.
+    #[arg(long, value_name = "HZ", conflicts_with = "optimise")]
+    pub crossover: Option<f64>,
+    /// Search the crossover and the integrator's corner for the most disturbance rejection
+    /// (the mean |S| in dB at 1, 5.5, 10, 22, 44 and 80 Hz) that keeps both margins.
+    #[arg(long)]
+    pub optimise: bool,
+    /// A notch: `auto` at the model's most prominent resonance above the crossover reached
+    /// without one (the gyro's), or at a frequency in Hz.
+    #[arg(long, value_name = "auto|HZ", value_parser = notch, allow_negative_numbers = true)]
+    pub notch: Option<Notch>,
+    /// Phase margin (degrees).
+    #[arg(long, value_name = "DEG", default_value_t = DesignSpec::default().phase_margin_deg)]
+    pub phase_margin: f64,
+    /// Gain margin (dB).
+    #[arg(long, value_name = "DB", default_value_t = DesignSpec::default().gain_margin_db)]
+    pub gain_margin: f64,
+    /// What the design reads the model by: its linearisation at rest, or its simulated
+    /// frequency response to a small multisine (--response-amplitude).
+    #[arg(long, value_enum, default_value = "linearisation")]
+    pub from: FromArg,
+    /// RMS of the multisine (V) of --from response.
+    #[arg(long, value_name = "V", default_value_t = 0.05)]
+    pub response_amplitude: f64,
+}
+
+fn notch(text: &str) -> std::result::Result<Notch, String> {
+    match text.trim() {
+        "auto" => Ok(Notch::Auto),
+        "none" => Ok(Notch::None),
+        f => match f.parse::<f64>() {
+            Ok(f) if f.is_finite() && f > 0.0 => Ok(Notch::At(f)),
+            _ => Err("must be auto, none or a positive number of Hz".into()),
+        },
+    }
+}
+
+impl DesignOpts {
+    fn spec(&self) -> DesignSpec {
+        DesignSpec {
+            structure: self.structure.into(),
+            crossover_hz: self.crossover,
+            optimise: self.optimise,
+            phase_margin_deg: self.phase_margin,
+            gain_margin_db: self.gain_margin,
+            notch: self.notch.unwrap_or_default(),
+        }
+    }
+
+    /// The plant `model` is designed on at `fs`.
+    fn plant(&self, model: &sysid_core::Model, fs: f64) -> Result<Box<dyn DesignPlant>> {
+        Ok(match self.from {
+            FromArg::Linearisation => Box::new(Plant::of(model, fs)?),
+            FromArg::Response => Box::new(FrequencyData::simulated(
+                model,
+                fs,
+                self.response_amplitude,
+                1,
+            )?),
+        })
+    }
+
+    /// The design on `model` at `fs`.
+    fn design(&self, model: &sysid_core::Model, fs: f64) -> Result<Design> {
+        Ok(control::design(
+            self.plant(model, fs)?.as_ref(),
+            &self.spec(),
+        )?)
+    }
+
+    /// What the design is, in words.
+    fn describe(&self) -> String {
+        let spec = self.spec();
+        let notch = match spec.notch {
+            Notch::None => String::new(),
+            Notch::Auto => " with a notch at the resonance".into(),
+            Notch::At(f) => format!(" with a notch at {f} Hz"),
+        };
+        let how = match (spec.crossover_hz, spec.optimise) {
+            (Some(fc), _) => format!("crossing at {fc} Hz"),
+            (None, true) => "the most rejection".into(),
+            (None, false) => "the highest such crossover".into(),
+        };
+        format!(
+            "{}{notch} ({} deg, {} dB, {how}, from the {})",
+            self.structure.name(),
+            spec.phase_margin_deg,
+            spec.gain_margin_db,
+            match self.from {
+                FromArg::Linearisation => "linearisation",
+                FromArg::Response => "simulated response",
+            }
+        )
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Structure {
+pub enum StructureArg {
     /// Proportional-integral.
     Pi,
+    /// PI with a filtered derivative (a lead at the crossover).
+    Pid,
+    /// A lag (no integrator: 20 dB more gain at DC) and a lead.
+    LeadLag,
+}
+
+impl StructureArg {
+    fn name(self) -> &'static str {
+        match self {
+            StructureArg::Pi => "PI",
+            StructureArg::Pid => "PID",
+            StructureArg::LeadLag => "lead-lag",
+        }
+    }
+}
+
+impl From<StructureArg> for Structure {
+    fn from(s: StructureArg) -> Structure {
+        match s {
+            StructureArg::Pi => Structure::Pi,
+            StructureArg::Pid => Structure::Pid,
+            StructureArg::LeadLag => Structure::LeadLag,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FromArg {
+    /// The model linearised at rest.
+    Linearisation,
+    /// The model's simulated frequency response.
+    Response,
 }
 
 #[derive(Args, Debug)]
@@ -131,8 +258,7 @@ struct ControllerFile {
     format_version: u32,
     /// The model it was designed on.
     model: String,
-    pi: Pi,
-    /// What the model predicted of the loop.
+    /// The controller and what the model predicted of its loop.
     design: Design,
 }
 
@@ -140,22 +266,22 @@ impl ControllerFile {
     fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("{}: cannot read", path.display()))?;
-        let file: ControllerFile = serde_json::from_str(&text)
+        let head: serde_json::Value = serde_json::from_str(&text)
             .with_context(|| format!("{}: not a controller file", path.display()))?;
+        let (format, version) = (head["format"].as_str(), head["format_version"].as_u64());
         ensure!(
-            file.format == FORMAT && file.format_version == FORMAT_VERSION,
-            "{}: a {} file of version {}, not a {FORMAT} file of version {FORMAT_VERSION}",
+            format == Some(FORMAT) && version == Some(u64::from(FORMAT_VERSION)),
+            "{}: a {} file of version {}, not a {FORMAT} file of version {FORMAT_VERSION}{}",
             path.display(),
-            file.format,
-            file.format_version
+            format.unwrap_or("unnamed"),
+            version.map_or("none".into(), |v| v.to_string()),
+            if format == Some(FORMAT) {
+                "; design it again with `control design`"
+            } else {
+                ""
+            }
         );
-        let p = file.pi;
-        ensure!(
-            p.kp.is_finite() && p.ki.is_finite() && p.fs.is_finite() && p.fs > 0.0,
-            "{}: field pi: gains must be finite and the rate positive",
-            path.display()
-        );
-        Ok(file)
+        serde_json::from_value(head).with_context(|| format!("{}: field design", path.display()))
     }
 }
 
@@ -190,30 +316,34 @@ fn run_compare(a: &CompareArgs) -> Result<()> {
     let mut rows = Vec::new();
     for name in &a.model {
         let model = named_model(name)?;
-        let plant = Plant::of(&model, a.fs).with_context(|| name.clone())?;
-        let design =
-            control::design(&plant, &DesignSpec::default()).with_context(|| name.clone())?;
+        let design = a
+            .design
+            .design(&model, a.fs)
+            .with_context(|| name.clone())?;
         let p = design.margins;
+        let controller = &design.controller;
         // An unstable loop has no margins: the row says so.
         let m = measured_margins(
             &twin,
-            design.pi,
+            controller,
             (p.crossover_hz, p.phase_crossover_hz),
             a.seed,
         )
         .map_err(|e| e.to_string());
-        let run = closed_loop(&LoopSpec {
-            twin: &twin,
-            pi: design.pi,
-            base_rate: &base,
-            command: &[],
-            injection: &[],
-            seed: a.seed,
-        })?;
+        let run = closed_loop(
+            &LoopSpec {
+                twin: &twin,
+                base_rate: &base,
+                command: &[],
+                injection: &[],
+                seed: a.seed,
+            },
+            &mut ControllerState::new(controller),
+        )?;
         rows.push(json!({
             "model": name,
-            "kp": design.pi.kp,
-            "ki": design.pi.ki,
+            "controller": controller,
+            "parallel_gains": controller.parallel_gains(),
             "predicted": p,
             "measured": m.as_ref().ok(),
             "unmeasured": m.as_ref().err(),
@@ -231,8 +361,11 @@ fn run_compare(a: &CompareArgs) -> Result<()> {
         return Ok(());
     }
     outln!(
-        "PI designed on each model (45 deg, 6 dB, the highest such crossover), judged on {} with a {} base for {} s:",
-        a.plant.plant, a.base_motion, a.duration
+        "{} designed on each model, judged on {} with a {} base for {} s:",
+        a.design.describe(),
+        a.plant.plant,
+        a.base_motion,
+        a.duration
     );
     outln!(
         "{:<22} {:>9} {:>9} {:>9} {:>8} {:>8} {:>11} {:>11}",
@@ -280,18 +413,14 @@ fn run_design(a: &DesignArgs) -> Result<()> {
             a.model.display()
         ),
     };
-    let plant = Plant::of(&file.model, fs).with_context(|| a.model.display().to_string())?;
-    let spec = DesignSpec {
-        crossover_hz: a.crossover,
-        phase_margin_deg: a.phase_margin,
-        gain_margin_db: a.gain_margin,
-    };
-    let design = control::design(&plant, &spec)?;
+    let design = a
+        .design
+        .design(&file.model, fs)
+        .with_context(|| a.model.display().to_string())?;
     let out = ControllerFile {
         format: FORMAT.into(),
         format_version: FORMAT_VERSION,
         model: a.model.display().to_string(),
-        pi: design.pi,
         design: design.clone(),
     };
     let text = serde_json::to_string_pretty(&out)?;
@@ -301,14 +430,32 @@ fn run_design(a: &DesignArgs) -> Result<()> {
         outln!("{}", serde_json::to_string(&design)?);
         return Ok(());
     }
+    let c = design.controller.spec();
+    let gains = design
+        .controller
+        .parallel_gains()
+        .map(|[kp, ki, kd, tf]| {
+            format!(": Kp {kp:.5e} V per rad/s, Ki {ki:.5e} V per rad, Kd {kd:.5e} V s/rad, Tf {tf:.4e} s")
+        })
+        .unwrap_or_default();
     outln!(
-        "PI on {} at {fs} Hz: Kp {:.5e} V per rad/s, Ki {:.5e} V per rad",
-        a.model.display(),
-        design.pi.kp,
-        design.pi.ki
+        "{} on {} at {fs} Hz{gains}",
+        a.design.describe(),
+        a.model.display()
     );
     outln!(
-        "crossover {:.3} Hz, phase margin {:.2} deg, gain margin {:.2} dB{}; closed-loop bandwidth {:.2} Hz; closed-loop poles within {:.7} of the origin",
+        "shape: gain {:.5e}, corner {:.3} Hz, lead {:.1} deg at {:.3} Hz{}",
+        c.gain,
+        c.shape.corner_hz,
+        c.shape.lead_deg,
+        c.shape.centre_hz,
+        c.shape
+            .notch_hz
+            .map(|f| format!(", notch at {f:.2} Hz"))
+            .unwrap_or_default()
+    );
+    outln!(
+        "crossover {:.3} Hz, phase margin {:.2} deg, gain margin {:.2} dB{}; closed-loop bandwidth {:.2} Hz; {}",
         m.crossover_hz,
         m.phase_margin_deg,
         m.gain_margin_db,
@@ -316,7 +463,10 @@ fn run_design(a: &DesignArgs) -> Result<()> {
             .map(|f| format!(" (at {f:.1} Hz)"))
             .unwrap_or_default(),
         design.bandwidth_hz,
-        design.pole_radius
+        design.pole_radius.map_or(
+            "stability from the margins alone (a response has no poles)".into(),
+            |r| format!("closed-loop poles within {r:.7} of the origin")
+        )
     );
     let rejection: Vec<String> = design
         .rejection_db
@@ -331,7 +481,8 @@ fn run_design(a: &DesignArgs) -> Result<()> {
 fn run_simulate(a: &SimulateArgs) -> Result<()> {
     let file = ControllerFile::load(&a.controller)?;
     let twin = a.plant.params()?;
-    let fs = file.pi.fs;
+    let controller = &file.design.controller;
+    let fs = controller.fs();
     let command = match &a.command {
         None => Vec::new(),
         Some(path) => {
@@ -361,14 +512,16 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
         None => Vec::new(),
         Some(spec) => base_motion(spec, n, fs, a.seed)?,
     };
-    let run = closed_loop(&LoopSpec {
-        twin: &twin,
-        pi: file.pi,
-        base_rate: &base,
-        command: &command[..command.len().min(n)],
-        injection: &vec![0.0; n],
-        seed: a.seed,
-    })?;
+    let run = closed_loop(
+        &LoopSpec {
+            twin: &twin,
+            base_rate: &base,
+            command: &command[..command.len().min(n)],
+            injection: &vec![0.0; n],
+            seed: a.seed,
+        },
+        &mut ControllerState::new(controller),
+    )?;
     // The stabilisation ratio: the inertial rate's response to the base's, per frequency.
     let ratio = if base.is_empty() {
         None
@@ -398,7 +551,7 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
     let measured = if a.measure_margins {
         Some(measured_margins(
             &twin,
-            file.pi,
+            controller,
             (predicted.crossover_hz, predicted.phase_crossover_hz),
             a.seed,
         )?)

@@ -1,6 +1,7 @@
 //! `gimbal-sysid control design | simulate` end to end: a PI controller designed on a hybrid
 //! trained on the twin, then judged on the twin on a helicopter's base, its margins
-//! measured there as predicted; bad settings and files refused in words.
+//! measured there as predicted; a notched PID from the linearisation and from the simulated
+//! response; bad settings and files refused in words.
 
 mod common;
 
@@ -88,6 +89,48 @@ fn a_pi_designed_on_the_hybrid_holds_the_twin_on_a_helicopter() {
         .position(|v| (v.as_f64().unwrap() - 22.0).abs() < 0.2)
         .unwrap();
     assert!(db[at_22].as_f64().unwrap() < -20.0, "{}", db[at_22]);
+    // A notched PID on the same model, designed from its linearisation and from its
+    // simulated response: both cross far above the PI and hold the line of sight better.
+    let pi_jitter = json["jitter_urad"].as_f64().unwrap();
+    for from in ["linearisation", "response"] {
+        let said = ok(
+            dir,
+            &[
+                "control",
+                "design",
+                "--model",
+                "hybrid.json",
+                "--structure",
+                "pid",
+                "--notch",
+                "auto",
+                "--from",
+                from,
+                "-o",
+                "pid.json",
+            ],
+        );
+        assert!(said.contains("notch at 9"), "{said}");
+        let run: serde_json::Value = serde_json::from_str(&ok(
+            dir,
+            &[
+                "control",
+                "simulate",
+                "--controller",
+                "pid.json",
+                "--base-motion",
+                "helicopter",
+                "--duration",
+                "4",
+                "--json",
+            ],
+        ))
+        .unwrap();
+        assert!(
+            run["jitter_urad"].as_f64().unwrap() < 0.5 * pi_jitter,
+            "{from}: {run} vs PI {pi_jitter}"
+        );
+    }
     // Each model's controller judged on the same base.
     let table: serde_json::Value = serde_json::from_str(&ok(
         dir,
@@ -116,6 +159,51 @@ fn a_pi_designed_on_the_hybrid_holds_the_twin_on_a_helicopter() {
         );
     }
     // Refused in words.
+    fails(
+        dir,
+        &[
+            "control",
+            "design",
+            "--model",
+            "hybrid.json",
+            "--notch",
+            "-3",
+            "-o",
+            "x.json",
+        ],
+        &["--notch"],
+    );
+    fails(
+        dir,
+        &[
+            "control",
+            "design",
+            "--model",
+            "hybrid.json",
+            "--crossover",
+            "5",
+            "--optimise",
+            "-o",
+            "x.json",
+        ],
+        &["--optimise"],
+    );
+    fails(
+        dir,
+        &[
+            "control",
+            "design",
+            "--model",
+            "hybrid.json",
+            "--from",
+            "response",
+            "--response-amplitude",
+            "0",
+            "-o",
+            "x.json",
+        ],
+        &["response-amplitude"],
+    );
     fails(
         dir,
         &[
@@ -154,7 +242,7 @@ fn a_pi_designed_on_the_hybrid_holds_the_twin_on_a_helicopter() {
             "--duration",
             "1",
         ],
-        &["hybrid.json", "not a controller file"],
+        &["hybrid.json", "not a gimbal-sysid-controller file"],
     );
     fails(
         dir,

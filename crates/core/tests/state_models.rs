@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{normal_from_columns, rel_err};
+use common::{normal_from_columns, nss_teacher, rel_err};
 use sysid_core::gimbal::FitParam;
 use sysid_core::gimbal::{fit_hybrid, Feature, Hybrid, HybridSettings, HybridSpec, HybridStart};
 use sysid_core::gimbal::{GimbalParams, PhysicsModel};
@@ -14,8 +14,7 @@ use sysid_core::rng::{gaussian, seeded};
 use sysid_core::scaling::MinMax;
 use sysid_core::signal::{RandomSteps, SignalSpec};
 use sysid_core::ssm::{
-    self, LinearStartKind, NeuralSs, NeuralSsSettings, NeuralSsSpec, SimRecord, Simulation,
-    StateModel,
+    self, LinearStartKind, NeuralSs, NeuralSsSettings, SimRecord, Simulation, StateModel,
 };
 use sysid_core::Dataset;
 
@@ -241,46 +240,6 @@ fn hybrid_student_recovers_teacher_physics_and_torque() {
     ] {
         assert!((got / want - 1.0).abs() < 0.005, "{got} vs {want}");
     }
-}
-
-/// A neural state-space teacher: a second-order lightly damped linear part, a network
-/// residual, one input; with `output_net`, also an output network of 3 units (output
-/// weights zero).
-fn nss_teacher(output_net: bool) -> NeuralSs {
-    let topology = Topology::new(3, &[4], 2, &[Activation::Tanh, Activation::Linear]).unwrap();
-    let output_topology = output_net
-        .then(|| Topology::new(2, &[3], 1, &[Activation::Tanh, Activation::Linear]).unwrap());
-    let scaling = vec![MinMax {
-        min: -1.0,
-        max: 1.0,
-    }];
-    let n_linear = NeuralSs::linear_len(2, 1, 1, 2);
-    let mut params = vec![0.0; n_linear];
-    let mut w = topology.init_params(&mut seeded(8));
-    let n = w.len();
-    w[n - 10..].iter_mut().for_each(|v| *v *= 0.005);
-    params.extend(w);
-    if let Some(t) = &output_topology {
-        let mut g = t.init_params(&mut seeded(9));
-        let m = g.len();
-        g[m - 4..].fill(0.0);
-        params.extend(g);
-    }
-    let shell = NeuralSs::new(NeuralSsSpec {
-        n_states: 2,
-        encoder_lags: 2,
-        topology,
-        output_topology,
-        input_scaling: scaling.clone(),
-        output_scaling: scaling,
-        params: params.clone(),
-    })
-    .unwrap();
-    // y(n) = 1.9 y(n-1) - 0.95 y(n-2) + 0.02 u(n-1) + 0.01 u(n-2): poles at 0.975 radius.
-    shell
-        .write_canonical(&[1.9, -0.95], &[vec![0.02, 0.01]], 0.0, &mut params)
-        .unwrap();
-    shell.with_params(params).unwrap()
 }
 
 #[test]

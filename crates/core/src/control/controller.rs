@@ -133,8 +133,7 @@ impl Controller {
                 "its gain must be finite and its sample rate positive",
             ));
         }
-        if !(below(shape.corner_hz) && below(shape.centre_hz)) || !shape.notch_hz.is_none_or(below)
-        {
+        if !(below(shape.corner_hz) && below(shape.centre_hz) && shape.notch_hz.is_none_or(below)) {
             return Err(CoreError::setting(
                 "controller",
                 format!(
@@ -193,8 +192,8 @@ impl Controller {
         self.spec.fs
     }
 
-    /// This controller with gain `gain`.
-    pub(crate) fn with_gain(&self, gain: f64) -> Controller {
+    /// This controller with gain `gain` (0: the loop open).
+    pub fn with_gain(&self, gain: f64) -> Controller {
         Controller {
             spec: ControllerSpec { gain, ..self.spec },
             sections: self.sections.clone(),

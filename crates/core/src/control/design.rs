@@ -2,7 +2,7 @@
 //! crossover that keeps both margins, or (`optimise`) at the crossover and integrator corner
 //! that reject the disturbance best while keeping them.
 
-use super::controller::{Controller, ControllerSpec, Shape, Structure};
+use super::controller::{Controller, ControllerSpec, Shape, Structure, LAG_RATIO};
 use super::plant::DesignPlant;
 use super::{margins_of, Margins};
 use crate::error::{CoreError, Result};
@@ -106,7 +106,8 @@ impl Grid {
 /// The controller of `structure` at path position `p` in `[0, 2]`, unit gain, its phase at
 /// `fc` falling as `p` grows: on `[0, 1)` a lead from [`MAX_LEAD_DEG`] to none with the
 /// corner at `fc / ratio`; on `[1, 2]` no lead and the corner rising to `10 fc` (a PI
-/// starts at `fc / 1000`).
+/// starts at `fc / 1000`), or for a lag to `fc sqrt(LAG_RATIO)`, where its phase at `fc` is
+/// the most it lags.
 fn shaped(
     structure: Structure,
     fc: f64,
@@ -117,10 +118,14 @@ fn shaped(
 ) -> Option<Controller> {
     let lead = structure.has_lead();
     let start = if lead { fc / ratio } else { fc * 1e-3 };
+    let end = match structure {
+        Structure::LeadLag => fc * LAG_RATIO.sqrt(),
+        Structure::Pi | Structure::Pid => 10.0 * fc,
+    };
     let (lead_deg, corner_hz) = if p < 1.0 {
         (MAX_LEAD_DEG * (1.0 - p), fc / ratio)
     } else {
-        (0.0, start * (10.0 * fc / start).powf(p - 1.0))
+        (0.0, start * (end / start).powf(p - 1.0))
     };
     Controller::new(ControllerSpec {
         structure,

@@ -11,7 +11,7 @@
 //! [`design`] places a PI, PID or lead-lag controller ([`Controller`]), with an optional
 //! notch, at a crossover with a phase margin, or searches the crossover that keeps both
 //! margins; [`margins`] reads the margins off any loop gain. [`closed_loop`] runs any
-//! [`Regulator`] (a linear controller, or the model predictive controller [`Mpc`]) on the
+//! [`Regulator`] (a linear controller, or a model predictive one) on the
 //! twin.
 
 mod controller;
@@ -32,7 +32,9 @@ use serde::{Deserialize, Serialize};
 pub struct Margins {
     /// The (highest) gain crossover, `|L| = 1` (Hz).
     pub crossover_hz: f64,
-    /// `180 + arg L` there (degrees), the least over all gain crossovers.
+    /// `180 + arg L` there (degrees), the least over all gain crossovers; where `|L|` rises
+    /// through 1 (a loop without an integrator, below its crossover), the least change of
+    /// phase that would put `L` on -1.
     pub phase_margin_deg: f64,
     /// `-20 log10 |L|` where `arg L = -180` (dB), the least over those crossings; infinite
     /// where the phase never crosses below the Nyquist frequency.
@@ -65,11 +67,19 @@ pub fn margins_of(f: &[f64], l: &[c64]) -> Margins {
     for i in 0..f.len() - 1 {
         if (mag[i] > 0.0) != (mag[i + 1] > 0.0) {
             let t = mag[i] / (mag[i] - mag[i + 1]);
-            let margin = (at(i, t, &phase) + 180.0).rem_euclid(360.0);
-            let margin = if margin > 180.0 {
-                margin - 360.0
+            let phase = at(i, t, &phase);
+            let margin = if mag[i] > 0.0 {
+                // Falling through 1: the lag that would put L on -1.
+                let m = (phase + 180.0).rem_euclid(360.0);
+                if m > 180.0 {
+                    m - 360.0
+                } else {
+                    m
+                }
             } else {
-                margin
+                // Rising through 1 (below the crossover of a loop without an integrator on
+                // a plant with no gain at DC): the least phase change that would.
+                180.0 - ((phase + 180.0).rem_euclid(360.0) - 180.0).abs()
             };
             pm = pm.min(margin);
             crossover = log_f(i, t);

@@ -15,7 +15,7 @@ use faer::c64;
 use faer::linalg::solvers::SolveCore;
 use faer::{Conj, Mat};
 use rand::RngExt;
-use std::f64::consts::TAU;
+use std::f64::consts::{PI, TAU};
 
 /// What a controller is designed on.
 pub trait DesignPlant {
@@ -191,44 +191,49 @@ fn state_plant<M: StateModel>(
     }
 }
 
-/// The state where `x = F(x, u)`, by Newton's method from zero.
+/// The state where `x = F(x, u)`, by Newton's method from zero, each step halved until
+/// the residual falls (with poles near 1, `F_x - I` is nearly singular and a full step
+/// overshoots).
 fn fixed_point<M: StateModel<Setup = ()>>(m: &M, params: &[f64], u: f64) -> Result<Vec<f64>> {
     let (nx, np) = (m.n_states(), params.len());
     let mut scratch = Scratch::default();
-    let (mut x, mut next, mut fx, mut fp) = (
-        vec![0.0; nx],
-        vec![0.0; nx],
-        vec![0.0; nx * nx],
-        vec![0.0; nx * np],
-    );
-    for _ in 0..100 {
-        m.step(
-            &(),
-            params,
-            &x,
-            &[u],
-            &mut next,
-            Some((&mut fx, &mut fp)),
-            &mut scratch,
-        );
+    let (mut fx, mut fp) = (vec![0.0; nx * nx], vec![0.0; nx * np]);
+    let mut residual = |x: &[f64], jac: Option<(&mut [f64], &mut [f64])>| {
+        let mut next = vec![0.0; nx];
+        m.step(&(), params, x, &[u], &mut next, jac, &mut scratch);
+        let r: Vec<f64> = next.iter().zip(x).map(|(n, x)| n - x).collect();
+        let norm = r.iter().fold(0.0, |s: f64, v| s.max(v.abs()));
+        (r, norm)
+    };
+    let mut x = vec![0.0; nx];
+    for _ in 0..200 {
+        let (r, norm) = residual(&x, Some((&mut fx, &mut fp)));
         let scale = x.iter().fold(1.0, |s: f64, v| s.max(v.abs()));
-        let residual = x
-            .iter()
-            .zip(&next)
-            .fold(0.0, |r: f64, (a, b)| r.max((a - b).abs()));
-        if !residual.is_finite() {
+        if !norm.is_finite() {
             break;
         }
-        if residual <= 1e-13 * scale {
+        if norm <= 1e-13 * scale {
             return Ok(x);
         }
-        // (F_x - I) dx = x - F(x).
+        // (F_x - I) dx = -(F(x) - x).
         let j = Mat::<f64>::from_fn(nx, nx, |i, k| fx[i * nx + k] - f64::from(u8::from(i == k)));
-        let mut dx = Mat::<f64>::from_fn(nx, 1, |i, _| x[i] - next[i]);
+        let mut dx = Mat::<f64>::from_fn(nx, 1, |i, _| -r[i]);
         j.partial_piv_lu()
             .solve_in_place_with_conj(Conj::No, dx.as_mut());
-        for (xi, i) in x.iter_mut().zip(0..) {
-            *xi += dx[(i, 0)];
+        let mut t = 1.0;
+        let moved = loop {
+            let trial: Vec<f64> = (0..nx).map(|i| x[i] + t * dx[(i, 0)]).collect();
+            if residual(&trial, None).1 < norm {
+                break Some(trial);
+            }
+            t *= 0.5;
+            if t < 1e-9 {
+                break None;
+            }
+        };
+        match moved {
+            Some(next) => x = next,
+            None => break,
         }
     }
     Err(CoreError::setting(
@@ -322,7 +327,11 @@ pub fn narx_plant(m: &NeuralModel, fs: f64) -> Result<Plant> {
 /// A model known by its simulated frequency response: its free run's answer to a small
 /// multisine about rest, less its free run at rest, at the multisine's lines. Between lines
 /// the response is interpolated in log frequency (magnitude in dB and unwrapped phase);
-/// outside them it is held at the end lines'.
+/// outside them it is held at the end lines'. The lines are 0.125 Hz apart at least: a
+/// resonance narrower than that (the gimbal's spring mode at 1.8 Hz is 0.02 Hz wide, far
+/// below any crossover) is seen only where a line falls on it; and where `|G|` is 70 dB or
+/// more below its peak (above 300 Hz on the gimbal), what is left of the start-up
+/// transient leaks into the lines by some tenths of a dB.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrequencyData {
     /// The lines (Hz), ascending.
@@ -336,12 +345,15 @@ pub struct FrequencyData {
     phase: Vec<f64>,
 }
 
-/// Seconds the model settles before the multisine is read, and seconds it is read over (one
-/// period of every line: their inverse is the resolution).
-const RESPONSE_SETTLE_S: f64 = 2.0;
+/// One period of the multisine (s): every line is a whole number of cycles in it, and its
+/// inverse is the resolution.
 const RESPONSE_PERIOD_S: f64 = 8.0;
+/// Periods played before the last is read, the first with the amplitude ramped in: the
+/// gimbal's spring mode decays with a time constant of about 17 s, and what is left of its
+/// start-up transient leaks into the lines near it.
+const RESPONSE_PERIODS: usize = 9;
 /// Multisine lines, log-spaced from the resolution to just below Nyquist.
-const RESPONSE_LINES: usize = 240;
+const RESPONSE_LINES: usize = 600;
 
 impl FrequencyData {
     /// `model`'s response at `fs` to a multisine of `rms` volts (seeded phases).
@@ -362,9 +374,8 @@ impl FrequencyData {
         let mut rng = seeded(seed);
         let amplitude = rms * (2.0 / lines.len() as f64).sqrt();
         let phases: Vec<f64> = lines.iter().map(|_| rng.random_range(0.0..TAU)).collect();
-        let settle = (RESPONSE_SETTLE_S * fs).round() as usize;
-        let n = settle + (RESPONSE_PERIOD_S * fs).round() as usize;
-        let u: Vec<f64> = (0..n)
+        let period = (RESPONSE_PERIOD_S * fs).round() as usize;
+        let one: Vec<f64> = (0..period)
             .map(|i| {
                 let t = i as f64 / fs;
                 lines
@@ -372,6 +383,14 @@ impl FrequencyData {
                     .zip(&phases)
                     .map(|(f, p)| amplitude * (TAU * f * t + p).sin())
                     .sum()
+            })
+            .collect();
+        let n = period * RESPONSE_PERIODS;
+        let settle = n - period;
+        let u: Vec<f64> = (0..n)
+            .map(|i| {
+                let ramp = (i as f64 / period as f64).min(1.0);
+                one[i % period] * 0.5 * (1.0 - (PI * ramp).cos())
             })
             .collect();
         let free = |u: Vec<f64>| -> Result<Vec<f64>> {
