@@ -35,6 +35,31 @@ pub enum ControlCommand {
     /// Design a controller on each model and judge them all on the twin with the same base
     /// motion: does the model that fits better give the better loop?
     Compare(CompareArgs),
+    /// The control study: models of every family trained on one twin record, a PI and a
+    /// notched PID designed on each, all judged on the twin on a helicopter base; a report
+    /// with the table, Bode and jitter figures and the reading.
+    Study(ControlStudyArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ControlStudyArgs {
+    #[command(flatten)]
+    pub plant: PlantSel,
+    /// Seed of the twin's sensor noise, the base motion and the margin measurement.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Seconds each loop runs on the helicopter base.
+    #[arg(long, value_name = "S", default_value_t = 4.0)]
+    pub duration: f64,
+    /// Shorter records and a quarter of the epochs, for a quick look and the tests.
+    #[arg(long)]
+    pub quick: bool,
+    /// Folder (created if missing) for control.md, control.html, control.json and figures/.
+    #[arg(long, default_value = "control-study", value_name = "DIR")]
+    pub out: PathBuf,
+    /// Say nothing while it runs.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Args, Debug)]
@@ -290,7 +315,49 @@ pub fn run(a: &ControlArgs) -> Result<()> {
         ControlCommand::Design(d) => run_design(d),
         ControlCommand::Simulate(s) => run_simulate(s),
         ControlCommand::Compare(c) => run_compare(c),
+        ControlCommand::Study(s) => run_study(s),
     }
+}
+
+fn run_study(a: &ControlStudyArgs) -> Result<()> {
+    ensure!(
+        a.duration.is_finite() && a.duration >= 2.0,
+        "--duration: must be at least 2 seconds (the jitter figure shows 1 to 1.5 s), got {}",
+        a.duration
+    );
+    let cfg = sysid_study::control::ControlStudyConfig {
+        twin: a.plant.params()?,
+        plant: a.plant.plant.clone(),
+        seed: a.seed,
+        duration_s: a.duration,
+        quick: a.quick,
+    };
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("{}: cannot create", a.out.display()))?;
+    let quiet = a.quiet;
+    let study = sysid_study::control::run(&cfg, &a.out, &|m| {
+        if !quiet {
+            eprintln!("{m}");
+        }
+    })?;
+    for r in &study.rows {
+        outln!(
+            "{:<16} {:<12} fc {:>8} Hz  PM {:>6} / {:>6} deg  GM {:>5} / {:>5} dB  jitter {:>7} urad{}",
+            r.model,
+            r.controller,
+            r.predicted.map_or("-".into(), |p| format!("{:.2}", p.crossover_hz)),
+            r.predicted.map_or("-".into(), |p| format!("{:.2}", p.phase_margin_deg)),
+            r.measured.map_or("-".into(), |m| format!("{:.2}", m.phase_margin_deg)),
+            r.predicted.map_or("-".into(), |p| format!("{:.2}", p.gain_margin_db)),
+            r.measured.map_or("-".into(), |m| format!("{:.2}", m.gain_margin_db)),
+            r.jitter_urad.map_or("-".into(), |j| format!("{j:.1}")),
+            r.note.as_ref().map(|n| format!("  ({n})")).unwrap_or_default()
+        );
+    }
+    for f in &study.files {
+        outln!("wrote {}", f.display());
+    }
+    Ok(())
 }
 
 /// A model named on the command line: a file, or one of the thesis's physics parameter sets.

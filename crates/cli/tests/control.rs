@@ -267,3 +267,64 @@ fn a_pi_designed_on_the_hybrid_holds_the_twin_on_a_helicopter() {
         &["broken.json"],
     );
 }
+
+#[test]
+fn the_control_study_writes_its_table_figures_and_reading() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    ok(
+        dir,
+        &[
+            "control",
+            "study",
+            "--quick",
+            "--quiet",
+            "--duration",
+            "2",
+            "--out",
+            "cs",
+        ],
+    );
+    let md = std::fs::read_to_string(dir.join("cs/control.md")).unwrap();
+    for words in [
+        "| model | free-run R^2",
+        "hybrid | ",
+        "NARX-SP 2/2+2",
+        "neural-ss",
+        "## Reading",
+        "The PI designed on the hybrid crosses at",
+    ] {
+        assert!(md.contains(words), "control.md lacks `{words}`:\n{md}");
+    }
+    for stem in ["control_plants", "control_loops", "control_jitter"] {
+        for ext in ["png", "svg"] {
+            let f = dir.join(format!("cs/figures/{stem}.{ext}"));
+            assert!(
+                std::fs::metadata(&f).unwrap().len() > 1000,
+                "{}",
+                f.display()
+            );
+        }
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("cs/control.json")).unwrap())
+            .unwrap();
+    let rows = json["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 12);
+    // The hybrid's PI: its margins measured on the twin as predicted.
+    let pi = rows
+        .iter()
+        .find(|r| r["model"] == "hybrid" && r["controller"] == "PI")
+        .unwrap();
+    let (p, m) = (&pi["predicted"], &pi["measured"]);
+    let diff = |k: &str| (p[k].as_f64().unwrap() - m[k].as_f64().unwrap()).abs();
+    assert!(
+        diff("phase_margin_deg") < 3.0 && diff("gain_margin_db") < 1.0,
+        "{pi}"
+    );
+    fails(
+        dir,
+        &["control", "study", "--duration", "1", "--out", "x"],
+        &["--duration"],
+    );
+}

@@ -8,6 +8,7 @@
 
 #![deny(missing_docs)]
 
+pub mod control;
 pub mod figures;
 mod plan;
 mod plots;

@@ -22,7 +22,7 @@ mod simulate;
 pub use controller::{Controller, ControllerSpec, ControllerState, Shape, Structure, LAG_RATIO};
 pub use design::{design, predict, Design, DesignSpec, Notch, REJECTION_HZ};
 pub use plant::{narx_plant, DesignPlant, FrequencyData, Plant};
-pub use simulate::{closed_loop, measured_margins, LoopRun, LoopSpec, Regulator};
+pub use simulate::{closed_loop, line_of_sight, measured_margins, LoopRun, LoopSpec, Regulator};
 
 use faer::c64;
 use serde::{Deserialize, Serialize};

@@ -108,39 +108,37 @@ pub fn closed_loop(spec: &LoopSpec, regulator: &mut dyn Regulator) -> Result<Loo
     }
     run.rate_error_rms = (sse / n as f64).sqrt();
     run.saturation_share = saturated as f64 / n as f64;
-    run.jitter_rad = detrended_rms(&integrate(&run.inertial_rate, fs));
+    let los = line_of_sight(&run.inertial_rate, fs);
+    run.jitter_rad = (los.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
     Ok(run)
 }
 
-/// The running integral of `rate` sampled at `fs` (rectangle rule: the rate held over each
-/// sample, as the twin holds the base's).
-fn integrate(rate: &[f64], fs: f64) -> Vec<f64> {
-    rate.iter()
+/// The line of sight's inertial angle (rad) from the inertial `rate` sampled at `fs`, about
+/// its least-squares straight line (a steady drift is no jitter): the running integral by
+/// the rectangle rule (the rate held over each sample, as the twin holds the base's).
+pub fn line_of_sight(rate: &[f64], fs: f64) -> Vec<f64> {
+    let angle: Vec<f64> = rate
+        .iter()
         .scan(0.0, |angle, &w| {
             *angle += w / fs;
             Some(*angle)
         })
-        .collect()
-}
-
-/// The RMS of `x` about its least-squares straight line.
-fn detrended_rms(x: &[f64]) -> f64 {
-    let n = x.len() as f64;
+        .collect();
+    let n = angle.len() as f64;
     let t_mean = (n - 1.0) / 2.0;
-    let x_mean = x.iter().sum::<f64>() / n;
+    let x_mean = angle.iter().sum::<f64>() / n;
     let (mut stt, mut stx) = (0.0, 0.0);
-    for (i, &v) in x.iter().enumerate() {
+    for (i, &v) in angle.iter().enumerate() {
         let dt = i as f64 - t_mean;
         stt += dt * dt;
         stx += dt * (v - x_mean);
     }
     let slope = if stt > 0.0 { stx / stt } else { 0.0 };
-    let sse: f64 = x
+    angle
         .iter()
         .enumerate()
-        .map(|(i, &v)| (v - x_mean - slope * (i as f64 - t_mean)).powi(2))
-        .sum();
-    (sse / n).sqrt()
+        .map(|(i, &v)| v - x_mean - slope * (i as f64 - t_mean))
+        .collect()
 }
 
 /// Seconds the loop settles before it is measured, and seconds it is measured over (their
