@@ -16,11 +16,13 @@
 
 mod controller;
 mod design;
+mod mpc;
 mod plant;
 mod simulate;
 
 pub use controller::{Controller, ControllerSpec, ControllerState, Shape, Structure, LAG_RATIO};
 pub use design::{design, predict, Design, DesignSpec, Notch, REJECTION_HZ};
+pub use mpc::{ModelMpc, Mpc, MpcSettings, DISTURBANCE_LEAK_HZ, MAX_HORIZON, MAX_MOVES};
 pub use plant::{narx_plant, DesignPlant, FrequencyData, Plant};
 pub use simulate::{closed_loop, measured_margins, LoopRun, LoopSpec, Regulator};
 

@@ -192,7 +192,11 @@ fn state_plant<M: StateModel>(
 }
 
 /// The state where `x = F(x, u)`, by Newton's method from zero.
-fn fixed_point<M: StateModel<Setup = ()>>(m: &M, params: &[f64], u: f64) -> Result<Vec<f64>> {
+pub(super) fn fixed_point<M: StateModel<Setup = ()>>(
+    m: &M,
+    params: &[f64],
+    u: f64,
+) -> Result<Vec<f64>> {
     let (nx, np) = (m.n_states(), params.len());
     let mut scratch = Scratch::default();
     let (mut x, mut next, mut fx, mut fp) = (
