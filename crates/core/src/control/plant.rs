@@ -194,7 +194,11 @@ fn state_plant<M: StateModel>(
 /// The state where `x = F(x, u)`, by Newton's method from zero, each step halved until
 /// the residual falls (with poles near 1, `F_x - I` is nearly singular and a full step
 /// overshoots).
-fn fixed_point<M: StateModel<Setup = ()>>(m: &M, params: &[f64], u: f64) -> Result<Vec<f64>> {
+pub(super) fn fixed_point<M: StateModel<Setup = ()>>(
+    m: &M,
+    params: &[f64],
+    u: f64,
+) -> Result<Vec<f64>> {
     let (nx, np) = (m.n_states(), params.len());
     let mut scratch = Scratch::default();
     let (mut fx, mut fp) = (vec![0.0; nx * nx], vec![0.0; nx * np]);
