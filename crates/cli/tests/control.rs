@@ -310,7 +310,7 @@ fn the_control_study_writes_its_table_figures_and_reading() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("cs/control.json")).unwrap())
             .unwrap();
     let rows = json["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 12);
+    assert_eq!(rows.len(), 14);
     // The hybrid's PI: its margins measured on the twin as predicted.
     let pi = rows
         .iter()

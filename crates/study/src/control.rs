@@ -11,7 +11,7 @@ use serde_json::json;
 use std::path::{Path, PathBuf};
 use sysid_core::control::{
     self, closed_loop, line_of_sight, measured_margins, ControllerState, Design, DesignPlant,
-    DesignSpec, LoopRun, LoopSpec, Margins, Notch, Plant, Structure,
+    DesignSpec, LoopRun, LoopSpec, Margins, ModelMpc, MpcSettings, Notch, Plant, Structure,
 };
 use sysid_core::gimbal::base_motion::helicopter;
 use sysid_core::gimbal::TwinParams;
@@ -67,8 +67,32 @@ pub struct ControlRow {
     pub jitter_urad: Option<f64>,
     /// Share of the samples the amplifier saturated.
     pub saturation_share: Option<f64>,
+    /// The regulator's mean cost of one control step on this machine (us), for the model
+    /// predictive controller (the bench `cargo bench -p sysid-core --bench mpc` is the
+    /// careful figure).
+    pub step_cost_us: Option<f64>,
     /// Why a figure is missing.
     pub note: Option<String>,
+}
+
+/// A regulator with the time its steps take.
+struct Timed<'a> {
+    inner: &'a mut dyn control::Regulator,
+    spent: std::time::Duration,
+    steps: usize,
+}
+
+impl control::Regulator for Timed<'_> {
+    fn fs(&self) -> f64 {
+        self.inner.fs()
+    }
+    fn control(&mut self, r: f64, y: f64) -> f64 {
+        let started = std::time::Instant::now();
+        let u = self.inner.control(r, y);
+        self.spent += started.elapsed();
+        self.steps += 1;
+        u
+    }
 }
 
 /// The models the study designs on, trained on `train` as each family's CLI defaults do.
@@ -85,7 +109,10 @@ fn models(train: &Dataset, quick: bool) -> Result<Vec<(String, Model)>> {
     };
     let mut narx = TrainSettings::thesis(StructureKind::NarxSp, 2, vec![1, 2], vec![1, 2]);
     narx.stop = stop(200);
+    // 25 encoder lags (10 ms): at 2500 Hz fewer amplify the gyro's noise into the state
+    // (docs/state-models.md); with the default 3 its free run scored R^2 0.37 here.
     let neural_ss = NeuralSsSettings {
+        encoder_lags: 25,
         stop: stop(NeuralSsSettings::default().stop.epochs),
         ..NeuralSsSettings::default()
     };
@@ -195,8 +222,10 @@ pub fn run(cfg: &ControlStudyConfig, out: &Path, say: &dyn Fn(&str)) -> Result<C
             Ok(model.evaluate(&ds, mode, 0)?[0].r2)
         };
         let (fit_free_run, fit_one_step) = (r2(Mode::FreeRun)?, r2(Mode::OneStep)?);
-        let plant = Plant::of(model, FS).with_context(|| name.clone())?;
-        plants.push((name.clone(), plant.clone()));
+        let plant = Plant::of(model, FS);
+        if let Ok(p) = &plant {
+            plants.push((name.clone(), p.clone()));
+        }
         for (label, spec) in designs() {
             let mut row = ControlRow {
                 model: name.clone(),
@@ -208,10 +237,15 @@ pub fn run(cfg: &ControlStudyConfig, out: &Path, say: &dyn Fn(&str)) -> Result<C
                 rate_error_rms: None,
                 jitter_urad: None,
                 saturation_share: None,
+                step_cost_us: None,
                 note: None,
             };
-            match control::design(&plant, &spec) {
-                Err(e) => row.note = Some(e.to_string()),
+            match plant
+                .as_ref()
+                .map_err(|e| e.to_string())
+                .and_then(|p| control::design(p, &spec).map_err(|e| e.to_string()))
+            {
+                Err(e) => row.note = Some(e),
                 Ok(d) => {
                     judge(cfg, &base, &d, &mut row)?;
                     if name == "hybrid" {
@@ -221,10 +255,61 @@ pub fn run(cfg: &ControlStudyConfig, out: &Path, say: &dyn Fn(&str)) -> Result<C
             }
             rows.push(row);
         }
+        if matches!(model, Model::Hybrid(_) | Model::NeuralSs(_)) {
+            rows.push(mpc_row(
+                cfg,
+                &base,
+                name,
+                model,
+                (fit_free_run, fit_one_step),
+            )?);
+        }
     }
     say("drawing the figures");
     let files = write(cfg, out, &rows, &plants, &hybrid_runs, &base)?;
     Ok(ControlStudy { rows, files })
+}
+
+/// The model predictive controller on `model` (default settings), run on the base. Its
+/// margins are not measured: the injected multisine measures a linear controller's loop.
+fn mpc_row(
+    cfg: &ControlStudyConfig,
+    base: &[f64],
+    name: &str,
+    model: &Model,
+    (fit_free_run, fit_one_step): (f64, f64),
+) -> Result<ControlRow> {
+    let mut row = ControlRow {
+        model: name.into(),
+        fit_free_run,
+        fit_one_step,
+        controller: "MPC".into(),
+        predicted: None,
+        measured: None,
+        rate_error_rms: None,
+        jitter_urad: None,
+        saturation_share: None,
+        step_cost_us: None,
+        note: None,
+    };
+    let mut mpc = match ModelMpc::of(model, FS, &MpcSettings::default()) {
+        Ok(m) => m,
+        Err(e) => {
+            row.note = Some(e.to_string());
+            return Ok(row);
+        }
+    };
+    let mut timed = Timed {
+        inner: &mut mpc,
+        spent: std::time::Duration::ZERO,
+        steps: 0,
+    };
+    let run = on_base(cfg, base, &mut timed)?;
+    row.step_cost_us = Some(timed.spent.as_secs_f64() * 1e6 / timed.steps.max(1) as f64);
+    row.rate_error_rms = Some(run.rate_error_rms);
+    row.jitter_urad = Some(run.jitter_rad * 1e6);
+    row.saturation_share = Some(run.saturation_share);
+    Ok(row)
 }
 
 /// Fills `row` with the loop of `d` measured and run on the twin.
@@ -300,15 +385,9 @@ fn write(
                 .collect()
         })
         .unwrap_or_default();
-    // The line of sight on the base: open, and each hybrid-designed loop.
-    let mut los = vec![(
-        "open loop".to_string(),
-        on_base(
-            cfg,
-            base,
-            &mut ControllerState::new(&hybrid[0].1.controller.with_gain(0.0)),
-        )?,
-    )];
+    // The line of sight on the base with each hybrid-designed loop (the open loop's, some
+    // hundred times larger, would flatten them).
+    let mut los = Vec::new();
     for (label, d) in hybrid {
         los.push((
             label.to_string(),
@@ -430,6 +509,7 @@ fn write(
                     },
                     r.rate_error_rms.map_or("-".into(), |v| format!("{v:.3e}")),
                     cell(r.jitter_urad, 1),
+                    cell(r.step_cost_us, 1),
                 ]
             })
             .collect(),
@@ -515,6 +595,15 @@ fn reading(doc: &mut Document, rows: &[ControlRow]) {
             lines.push(format!(
                 "The thesis's hand-tuned parameters are not the twin's: the PI designed on them is predicted {:.2} deg and {:.2} dB and measured {:.2} deg and {:.2} dB on the twin. A model off in its parameters gives margins that are off by as much, and nobody knows it until the loop is measured.",
                 p.phase_margin_deg, p.gain_margin_db, m.phase_margin_deg, m.gain_margin_db
+            ));
+        }
+    }
+    if let (Some(mpc), Some(pid)) = (find("hybrid", "MPC"), find("hybrid", "PID + notch")) {
+        if let (Some(jm), Some(jp), Some(cost)) =
+            (mpc.jitter_urad, pid.jitter_urad, mpc.step_cost_us)
+        {
+            lines.push(format!(
+                "The model predictive controller on the hybrid (60 samples ahead in 6 moves, a Kalman estimator with an input-disturbance state, one Gauss-Newton step of the nonlinear model per sample) holds the line of sight to {jm:.1} urad against the notched PID's {jp:.1}, at {cost:.1} us a step here, inside the 400 us of the 2500 Hz loop. It needs no notch: the gyro's resonance is in its model, which it inverts over its horizon instead of staying away from it."
             ));
         }
     }
