@@ -392,7 +392,7 @@ fn run_compare(a: &CompareArgs) -> Result<()> {
         // An unstable loop has no margins: the row says so.
         let m = measured_margins(
             &twin,
-            controller,
+            &mut ControllerState::new(controller),
             (p.crossover_hz, p.phase_crossover_hz),
             a.seed,
         )
@@ -618,7 +618,7 @@ fn run_simulate(a: &SimulateArgs) -> Result<()> {
     let measured = if a.measure_margins {
         Some(measured_margins(
             &twin,
-            controller,
+            &mut ControllerState::new(controller),
             (predicted.crossover_hz, predicted.phase_crossover_hz),
             a.seed,
         )?)

@@ -38,7 +38,7 @@ fn the_hybrid_designed_pi_has_on_the_twin_the_margins_its_design_predicted() {
         );
         assert!(d.margins.gain_margin_db >= 6.0, "{:?}", d.margins);
         let near = (d.margins.crossover_hz, d.margins.phase_crossover_hz);
-        let m = measured_margins(&twin, &d.controller, near, 3).unwrap();
+        let m = measured_margins(&twin, &mut ControllerState::new(&d.controller), near, 3).unwrap();
         assert!(
             (m.phase_margin_deg - d.margins.phase_margin_deg).abs() < 3.0,
             "phase margin: predicted {:?}, measured {:?}",
@@ -298,7 +298,7 @@ fn a_notch_at_the_gyro_resonance_raises_the_crossover_and_the_twin_confirms_the_
         assert!((notch - 100.0).abs() < 2.0, "notch at {notch} Hz");
         assert!(d.margins.crossover_hz > 5.0 * plain.margins.crossover_hz);
         let near = (d.margins.crossover_hz, d.margins.phase_crossover_hz);
-        let m = measured_margins(&twin, &d.controller, near, 3).unwrap();
+        let m = measured_margins(&twin, &mut ControllerState::new(&d.controller), near, 3).unwrap();
         // Above 100 Hz the hybrid knows the twin less well than at 7 Hz: the gain margin
         // (read near 160 Hz for the PID) is predicted within 1.5 dB, not 1.
         assert!(

@@ -215,6 +215,7 @@ pub fn run(cfg: &ControlStudyConfig, out: &Path, say: &dyn Fn(&str)) -> Result<C
     let mut rows = Vec::new();
     let mut plants = Vec::new();
     let mut hybrid_runs = Vec::new();
+    let mut hybrid_mpc = None;
     for (name, model) in &models {
         say(&format!("designing on {name}"));
         let r2 = |mode| -> Result<f64> {
@@ -256,29 +257,27 @@ pub fn run(cfg: &ControlStudyConfig, out: &Path, say: &dyn Fn(&str)) -> Result<C
             rows.push(row);
         }
         if matches!(model, Model::Hybrid(_) | Model::NeuralSs(_)) {
-            rows.push(mpc_row(
-                cfg,
-                &base,
-                name,
-                model,
-                (fit_free_run, fit_one_step),
-            )?);
+            let (row, run) = mpc_row(cfg, &base, name, model, (fit_free_run, fit_one_step))?;
+            rows.push(row);
+            if name == "hybrid" {
+                hybrid_mpc = run;
+            }
         }
     }
     say("drawing the figures");
-    let files = write(cfg, out, &rows, &plants, &hybrid_runs, &base)?;
+    let files = write(cfg, out, &rows, &plants, (&hybrid_runs, hybrid_mpc), &base)?;
     Ok(ControlStudy { rows, files })
 }
 
-/// The model predictive controller on `model` (default settings), run on the base. Its
-/// margins are not measured: the injected multisine measures a linear controller's loop.
+/// The model predictive controller on `model` (default settings), run on the base, and its
+/// loop's margins measured on the twin (it has no predicted ones).
 fn mpc_row(
     cfg: &ControlStudyConfig,
     base: &[f64],
     name: &str,
     model: &Model,
     (fit_free_run, fit_one_step): (f64, f64),
-) -> Result<ControlRow> {
+) -> Result<(ControlRow, Option<LoopRun>)> {
     let mut row = ControlRow {
         model: name.into(),
         fit_free_run,
@@ -296,9 +295,16 @@ fn mpc_row(
         Ok(m) => m,
         Err(e) => {
             row.note = Some(e.to_string());
-            return Ok(row);
+            return Ok((row, None));
         }
     };
+    // Its loop gain at the injection's amplitude, measured near the hybrid PI's crossover
+    // and the gyro's resonance, from rest.
+    let fresh = || ModelMpc::of(model, FS, &MpcSettings::default());
+    match measured_margins(&cfg.twin, &mut fresh()?, (20.0, Some(150.0)), cfg.seed) {
+        Ok(m) => row.measured = Some(m),
+        Err(e) => row.note = Some(e.to_string()),
+    }
     let mut timed = Timed {
         inner: &mut mpc,
         spent: std::time::Duration::ZERO,
@@ -309,7 +315,7 @@ fn mpc_row(
     row.rate_error_rms = Some(run.rate_error_rms);
     row.jitter_urad = Some(run.jitter_rad * 1e6);
     row.saturation_share = Some(run.saturation_share);
-    Ok(row)
+    Ok((row, Some(run)))
 }
 
 /// Fills `row` with the loop of `d` measured and run on the twin.
@@ -318,7 +324,7 @@ fn judge(cfg: &ControlStudyConfig, base: &[f64], d: &Design, row: &mut ControlRo
     row.predicted = Some(p);
     match measured_margins(
         &cfg.twin,
-        &d.controller,
+        &mut ControllerState::new(&d.controller),
         (p.crossover_hz, p.phase_crossover_hz),
         cfg.seed,
     ) {
@@ -364,7 +370,7 @@ fn write(
     out: &Path,
     rows: &[ControlRow],
     plants: &[(String, Plant)],
-    hybrid: &[(&str, Design)],
+    (hybrid, hybrid_mpc): (&[(&str, Design)], Option<LoopRun>),
     base: &[f64],
 ) -> Result<Vec<PathBuf>> {
     let dir = out.join("figures");
@@ -385,8 +391,8 @@ fn write(
                 .collect()
         })
         .unwrap_or_default();
-    // The line of sight on the base with each hybrid-designed loop (the open loop's, some
-    // hundred times larger, would flatten them).
+    // The line of sight on the base with each hybrid-designed loop and the MPC (the open
+    // loop's, some hundred times larger, would flatten them).
     let mut los = Vec::new();
     for (label, d) in hybrid {
         los.push((
@@ -394,6 +400,7 @@ fn write(
             on_base(cfg, base, &mut ControllerState::new(&d.controller))?,
         ));
     }
+    los.extend(hybrid_mpc.map(|run| ("MPC".to_string(), run)));
     let t: Vec<f64> = (0..base.len()).map(|i| i as f64 / FS).collect();
     let jitter: Vec<Series> = los
         .iter()
@@ -494,7 +501,11 @@ fn write(
                     format!("{:.4}", r.fit_free_run),
                     format!("{:.4}", r.fit_one_step),
                     r.controller.clone(),
-                    cell(p.map(|p| p.crossover_hz), 2),
+                    match (p, m) {
+                        (Some(p), _) => format!("{:.2}", p.crossover_hz),
+                        (None, Some(m)) => format!("{:.2} (twin)", m.crossover_hz),
+                        (None, None) => "-".into(),
+                    },
                     cell(p.map(|p| p.phase_margin_deg), 2),
                     if unmeasured {
                         "unstable".into()

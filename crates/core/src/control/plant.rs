@@ -206,12 +206,15 @@ pub(super) fn fixed_point<M: StateModel<Setup = ()>>(
         let mut next = vec![0.0; nx];
         m.step(&(), params, x, &[u], &mut next, jac, &mut scratch);
         let r: Vec<f64> = next.iter().zip(x).map(|(n, x)| n - x).collect();
-        let norm = r.iter().fold(0.0, |s: f64, v| s.max(v.abs()));
+        // The Euclidean norm: the Newton step descends it (not the largest entry).
+        let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
         (r, norm)
     };
     let mut x = vec![0.0; nx];
+    let mut least = f64::INFINITY;
     for _ in 0..200 {
         let (r, norm) = residual(&x, Some((&mut fx, &mut fp)));
+        least = least.min(norm);
         let scale = x.iter().fold(1.0, |s: f64, v| s.max(v.abs()));
         if !norm.is_finite() {
             break;
@@ -242,7 +245,7 @@ pub(super) fn fixed_point<M: StateModel<Setup = ()>>(
     }
     Err(CoreError::setting(
         "model",
-        "its state equation with zero input has no rest that Newton's method finds: there is no rest to linearise at",
+        format!("its state equation with zero input has no rest that Newton's method finds (it stalls where x and F(x) still differ by {least:.1e}, in scaled units): there is no rest to linearise or control about"),
     ))
 }
 

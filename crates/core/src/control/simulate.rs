@@ -1,6 +1,6 @@
 //! The rate loop closed on the twin at its sample rate, and its margins measured there.
 
-use super::{margins_of, Controller, ControllerState, Margins};
+use super::{margins_of, ControllerState, Margins};
 use crate::error::{CoreError, Result};
 use crate::gimbal::{Player, TwinParams};
 use crate::rng::seeded;
@@ -153,15 +153,18 @@ const INJECTION_RMS: f64 = 0.1;
 /// lines spread around the predicted gain crossover `near.0` and, where there is one, the
 /// phase crossover `near.1` (Hz); at each line `L = -V / U`, `V` the controller's output and
 /// `U` the amplifier's input (the command is zero), over whole periods after a settling
-/// second; the crossings interpolated between lines. A loop that saturates the amplifier
-/// meanwhile (an unstable one) has no margins to measure: an error says so.
+/// second; the crossings interpolated between lines. `regulator` starts at rest; for a
+/// nonlinear one (the model predictive controller) this is its loop gain at the
+/// injection's amplitude. A loop that saturates the amplifier meanwhile (an unstable one),
+/// or whose gain does not cross 1 among the lines, has no margins to measure: an error says
+/// so.
 pub fn measured_margins(
     twin: &TwinParams,
-    controller: &Controller,
+    regulator: &mut dyn Regulator,
     near: (f64, Option<f64>),
     seed: u64,
 ) -> Result<Margins> {
-    let fs = controller.fs();
+    let fs = regulator.fs();
     let df = 1.0 / MEASURE_S;
     let nyquist = 0.5 * fs;
     let spread = |centre: f64, lo: f64, hi: f64, count: usize| {
@@ -197,7 +200,7 @@ pub fn measured_margins(
             injection: &injection,
             seed,
         },
-        &mut ControllerState::new(controller),
+        regulator,
     )?;
     if run.saturation_share > 0.0 {
         return Err(CoreError::Numerical(format!(
@@ -217,5 +220,13 @@ pub fn measured_margins(
         .iter()
         .map(|&f| -dft(&run.control, f) / dft(&run.input, f))
         .collect();
-    Ok(margins_of(&lines, &l))
+    let m = margins_of(&lines, &l);
+    if !m.crossover_hz.is_finite() {
+        return Err(CoreError::Numerical(format!(
+            "the loop gain measured on the plant does not cross 1 between {:.2} and {:.2} Hz, where the design put its crossover",
+            lines[0],
+            lines[lines.len() - 1]
+        )));
+    }
+    Ok(m)
 }
