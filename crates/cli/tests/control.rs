@@ -296,6 +296,10 @@ fn the_control_study_writes_its_table_figures_and_reading() {
     ] {
         assert!(md.contains(words), "control.md lacks `{words}`:\n{md}");
     }
+    // Every row of the table has the header's cells.
+    let table: Vec<&str> = md.lines().filter(|l| l.starts_with("| ")).collect();
+    let cells = |l: &str| l.matches(" | ").count();
+    assert!(table.iter().all(|l| cells(l) == cells(table[0])), "{md}");
     for stem in ["control_plants", "control_loops", "control_jitter"] {
         for ext in ["png", "svg"] {
             let f = dir.join(format!("cs/figures/{stem}.{ext}"));

@@ -487,6 +487,7 @@ fn write(
         "GM twin",
         "rate RMS (rad/s)",
         "jitter (urad)",
+        "step (us)",
     ];
     doc.table(Table {
         header: header.iter().map(|h| h.to_string()).collect(),
