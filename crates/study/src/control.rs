@@ -602,6 +602,14 @@ fn reading(doc: &mut Document, rows: &[ControlRow]) {
             r.fit_one_step, r.fit_free_run
         ));
     }
+    if let Some(r) = find("hand-tuned", "PID + notch") {
+        if let (Some(p), Some(m)) = (r.predicted, r.measured) {
+            lines.push(format!(
+                "The notched PID pays for its bandwidth in robustness to the model: its loop gain stays within a few dB of 1 from about 30 Hz to its crossover (the second figure), so a gain error moves the crossover far. Designed on the hand-tuned parameters it is predicted {:.1} deg and measured {:.1} deg on the twin.",
+                p.phase_margin_deg, m.phase_margin_deg
+            ));
+        }
+    }
     if let Some(r) = find("hand-tuned", "PI") {
         if let (Some(p), Some(m)) = (r.predicted, r.measured) {
             lines.push(format!(
@@ -615,7 +623,11 @@ fn reading(doc: &mut Document, rows: &[ControlRow]) {
             (mpc.jitter_urad, pid.jitter_urad, mpc.step_cost_us)
         {
             lines.push(format!(
-                "The model predictive controller on the hybrid (60 samples ahead in 6 moves, a Kalman estimator with an input-disturbance state, one Gauss-Newton step of the nonlinear model per sample) holds the line of sight to {jm:.1} urad against the notched PID's {jp:.1}, at {cost:.1} us a step here, inside the 400 us of the 2500 Hz loop. It needs no notch: the gyro's resonance is in its model, which it inverts over its horizon instead of staying away from it."
+                "The model predictive controller on the hybrid (60 samples ahead in 6 moves, a Kalman estimator with an input-disturbance state, one Gauss-Newton step of the nonlinear model per sample) holds the line of sight to {jm:.1} urad against the notched PID's {jp:.1}, at {cost:.1} us a step here, inside the 400 us of the 2500 Hz loop, and without a notch: the gyro's resonance is in the model its plan is made with.{}",
+                mpc.measured.map_or(String::new(), |m| format!(
+                    " Its loop, measured on the twin at the injection's amplitude, crosses at {:.1} Hz with {:.1} deg and {:.2} dB.",
+                    m.crossover_hz, m.phase_margin_deg, m.gain_margin_db
+                ))
             ));
         }
     }
