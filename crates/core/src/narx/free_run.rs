@@ -10,12 +10,16 @@ use super::structure::Structure;
 use super::ScaledRecord;
 use crate::error::{CoreError, Result};
 use crate::net::{self, Topology};
+use crate::optim::normal::{fold_rows, mirror_lower};
 use crate::optim::LeastSquares;
 use rayon::prelude::*;
 
 /// A scaled simulated output beyond this bound means the simulation diverged; the error is
 /// then infinite, so Levenberg-Marquardt rejects the step.
 const DIVERGED: f64 = 1e3;
+
+/// Jacobian rows gathered before they are folded into `J^T J` by one matrix product.
+const BLOCK: usize = 256;
 
 /// Free-run (parallel) training problem: the simulation error of a NARX network over scaled
 /// records, each started from its first `max_lag` measured outputs.
@@ -132,12 +136,14 @@ impl FreeRun {
         } else {
             Vec::new()
         };
-        let mut now = vec![0.0; if normal { p } else { 0 }];
         let (mut jtj, mut jte) = if normal {
             (vec![0.0; p * p], vec![0.0; p])
         } else {
             (Vec::new(), Vec::new())
         };
+        // This block's rows (column-major `p x BLOCK`): the newest is the one being built.
+        let mut rows = vec![0.0; if normal { p * BLOCK } else { 0 }];
+        let mut filled = 0;
         let out_at = topo.n_neurons() - n_out;
         let mut sse = 0.0;
         for n in lag..len {
@@ -156,6 +162,7 @@ impl FreeRun {
                 }
                 net::output_gradient(topo, params, &reg, &acts, k, &mut delta, &mut row);
                 net::input_gradient(topo, params, &delta, &mut dx);
+                let now = &mut rows[filled * p..(filled + 1) * p];
                 now.copy_from_slice(&row);
                 for (j, chunk) in dx[first_y..].chunks(lags.len()).enumerate() {
                     for (&l, &g) in lags.iter().zip(chunk) {
@@ -166,21 +173,20 @@ impl FreeRun {
                         }
                     }
                 }
-                // Upper triangle only; mirrored once per record.
-                for i in 0..p {
-                    jte[i] += now[i] * e;
-                    let si = now[i];
-                    for (a, b) in jtj[i * p + i..(i + 1) * p].iter_mut().zip(&now[i..]) {
-                        *a += si * b;
-                    }
+                for (g, &r) in jte.iter_mut().zip(now.iter()) {
+                    *g += r * e;
                 }
-                ring[((n % span) * n_out + k) * p..][..p].copy_from_slice(&now);
+                ring[((n % span) * n_out + k) * p..][..p].copy_from_slice(now);
+                filled += 1;
+                if filled == BLOCK {
+                    fold_rows(&mut jtj, &rows, p, filled);
+                    filled = 0;
+                }
             }
         }
-        for i in 0..jte.len() {
-            for j in 0..i {
-                jtj[i * p + j] = jtj[j * p + i];
-            }
+        if normal {
+            fold_rows(&mut jtj, &rows, p, filled);
+            mirror_lower(&mut jtj, p);
         }
         Some((sse, jtj, jte))
     }

@@ -4,6 +4,7 @@
 //! networks or plants.
 
 mod algorithm;
+pub(crate) mod normal;
 mod problem;
 mod trials;
 

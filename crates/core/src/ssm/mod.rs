@@ -15,9 +15,8 @@ pub use neural_ss::{NeuralSs, NeuralSsParts, NeuralSsSpec};
 pub use train::{fit, CheckedNeuralSs, LinearStartKind, NeuralSsSettings};
 
 use crate::dataset::Dataset;
+use crate::optim::normal::{fold_rows, mirror_lower};
 use crate::optim::LeastSquares;
-use faer::linalg::matmul::triangular::{self, BlockStructure};
-use faer::{Accum, MatMut, MatRef, Par};
 use rayon::prelude::*;
 
 /// A simulated state beyond this magnitude (in the model's units) means the simulation
@@ -401,7 +400,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
                 }
                 filled += 1;
                 if filled == block {
-                    fold(&mut jtj, &rows, np, filled);
+                    fold_rows(&mut jtj, &rows, np, filled);
                     filled = 0;
                 }
             }
@@ -433,7 +432,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
             std::mem::swap(&mut s, &mut s_next);
             std::mem::swap(&mut x, &mut next);
         }
-        fold(&mut jtj, &rows, np, filled);
+        fold_rows(&mut jtj, &rows, np, filled);
         (sse.is_finite() && jte.iter().all(|v| v.is_finite())).then_some((sse, jtj, jte))
     }
 
@@ -443,37 +442,6 @@ impl<'a, M: StateModel> Simulation<'a, M> {
             .par_iter()
             .map(|&w| self.window(params, w, normal))
             .collect()
-    }
-}
-
-/// `jtj += R R^T` for the first `filled` columns of `rows` (`np x filled`, column-major),
-/// the lower triangle only (column-major; [`mirror`] completes it once at the end).
-fn fold(jtj: &mut [f64], rows: &[f64], np: usize, filled: usize) {
-    if filled == 0 {
-        return;
-    }
-    let r = MatRef::from_column_major_slice(&rows[..np * filled], np, filled);
-    let dst = MatMut::from_column_major_slice_mut(jtj, np, np);
-    triangular::matmul(
-        dst,
-        BlockStructure::TriangularLower,
-        Accum::Add,
-        r,
-        BlockStructure::Rectangular,
-        r.transpose(),
-        BlockStructure::Rectangular,
-        1.0,
-        Par::Seq,
-    );
-}
-
-/// Copies the lower triangle of a column-major `np x np` matrix to its upper triangle,
-/// which makes it the row-major symmetric matrix the optimisers take.
-fn mirror(jtj: &mut [f64], np: usize) {
-    for col in 0..np {
-        for row in col + 1..np {
-            jtj[row * np + col] = jtj[col * np + row];
-        }
     }
 }
 
@@ -503,7 +471,7 @@ impl<M: StateModel> LeastSquares for Simulation<'_, M> {
             jtj.iter_mut().zip(&a).for_each(|(t, v)| *t += v);
             jte.iter_mut().zip(&g).for_each(|(t, v)| *t += v);
         }
-        mirror(jtj, self.model.n_params());
+        mirror_lower(jtj, self.model.n_params());
         sse
     }
 }
