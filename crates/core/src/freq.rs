@@ -150,12 +150,21 @@ fn welch_segments(len: usize, segment: usize) -> usize {
 /// of `freq_hz`. Frequencies at or above Nyquist alias, as the sampled model does. A frequency
 /// on a pole (a singular solve) gives non-finite values, which plot as a gap.
 pub fn physics_response(params: &GimbalParams, fs: f64, freq_hz: &[f64]) -> FrequencyResponse {
-    let h = state_response(params, fs, freq_hz, OUTPUT);
-    FrequencyResponse {
-        freq_hz: freq_hz.to_vec(),
-        magnitude_db: h.iter().map(|z| 20.0 * z.norm().log10()).collect(),
-        phase_deg: unwrapped_deg(&h),
-        coherence: None,
+    FrequencyResponse::exact(
+        freq_hz.to_vec(),
+        &state_response(params, fs, freq_hz, OUTPUT),
+    )
+}
+
+impl FrequencyResponse {
+    /// The exact response `h` at `freq_hz` (increasing), in dB and unwrapped degrees.
+    pub fn exact(freq_hz: Vec<f64>, h: &[c64]) -> Self {
+        FrequencyResponse {
+            freq_hz,
+            magnitude_db: h.iter().map(|z| 20.0 * z.norm().log10()).collect(),
+            phase_deg: unwrapped_deg(h),
+            coherence: None,
+        }
     }
 }
 
@@ -179,8 +188,8 @@ pub fn state_response(params: &GimbalParams, fs: f64, freq_hz: &[f64], state: us
         .collect()
 }
 
-/// The phases of `h` in degrees, unwrapped.
-fn unwrapped_deg(h: &[c64]) -> Vec<f64> {
+/// The phases of `h` in degrees, unwrapped (see [`unwrap_deg`]).
+pub fn unwrapped_deg(h: &[c64]) -> Vec<f64> {
     let mut phase: Vec<f64> = h.iter().map(|z| z.arg().to_degrees()).collect();
     unwrap_deg(&mut phase);
     phase

@@ -13,6 +13,7 @@ use sysid_core::control::{
     self, closed_loop, line_of_sight, measured_margins, ControllerState, Design, DesignPlant,
     DesignSpec, LoopRun, LoopSpec, Margins, ModelMpc, MpcSettings, Notch, Plant, Structure,
 };
+use sysid_core::freq::FrequencyResponse;
 use sysid_core::gimbal::base_motion::helicopter;
 use sysid_core::gimbal::TwinParams;
 use sysid_core::gimbal::{simulate, FitSettings, GimbalParams, HybridSettings, PhysicsModel};
@@ -73,6 +74,32 @@ pub struct ControlRow {
     pub step_cost_us: Option<f64>,
     /// Why a figure is missing.
     pub note: Option<String>,
+}
+
+impl ControlRow {
+    /// The row of `controller` on `model` (with its fits), before it is judged.
+    fn new(model: &str, (fit_free_run, fit_one_step): (f64, f64), controller: &str) -> Self {
+        ControlRow {
+            model: model.into(),
+            fit_free_run,
+            fit_one_step,
+            controller: controller.into(),
+            predicted: None,
+            measured: None,
+            rate_error_rms: None,
+            jitter_urad: None,
+            saturation_share: None,
+            step_cost_us: None,
+            note: None,
+        }
+    }
+
+    /// The figures of its run on the base.
+    fn ran(&mut self, run: &LoopRun) {
+        self.rate_error_rms = Some(run.rate_error_rms);
+        self.jitter_urad = Some(run.jitter_rad * 1e6);
+        self.saturation_share = Some(run.saturation_share);
+    }
 }
 
 /// A regulator with the time its steps take.
@@ -228,19 +255,7 @@ pub fn run(cfg: &ControlStudyConfig, out: &Path, say: &dyn Fn(&str)) -> Result<C
             plants.push((name.clone(), p.clone()));
         }
         for (label, spec) in designs() {
-            let mut row = ControlRow {
-                model: name.clone(),
-                fit_free_run,
-                fit_one_step,
-                controller: label.into(),
-                predicted: None,
-                measured: None,
-                rate_error_rms: None,
-                jitter_urad: None,
-                saturation_share: None,
-                step_cost_us: None,
-                note: None,
-            };
+            let mut row = ControlRow::new(name, (fit_free_run, fit_one_step), label);
             match plant
                 .as_ref()
                 .map_err(|e| e.to_string())
@@ -278,19 +293,7 @@ fn mpc_row(
     model: &Model,
     (fit_free_run, fit_one_step): (f64, f64),
 ) -> Result<(ControlRow, Option<LoopRun>)> {
-    let mut row = ControlRow {
-        model: name.into(),
-        fit_free_run,
-        fit_one_step,
-        controller: "MPC".into(),
-        predicted: None,
-        measured: None,
-        rate_error_rms: None,
-        jitter_urad: None,
-        saturation_share: None,
-        step_cost_us: None,
-        note: None,
-    };
+    let mut row = ControlRow::new(name, (fit_free_run, fit_one_step), "MPC");
     let mut mpc = match ModelMpc::of(model, FS, &MpcSettings::default()) {
         Ok(m) => m,
         Err(e) => {
@@ -312,9 +315,7 @@ fn mpc_row(
     };
     let run = on_base(cfg, base, &mut timed)?;
     row.step_cost_us = Some(timed.spent.as_secs_f64() * 1e6 / timed.steps.max(1) as f64);
-    row.rate_error_rms = Some(run.rate_error_rms);
-    row.jitter_urad = Some(run.jitter_rad * 1e6);
-    row.saturation_share = Some(run.saturation_share);
+    row.ran(&run);
     Ok((row, Some(run)))
 }
 
@@ -332,9 +333,7 @@ fn judge(cfg: &ControlStudyConfig, base: &[f64], d: &Design, row: &mut ControlRo
         Err(e) => row.note = Some(e.to_string()),
     }
     let run = on_base(cfg, base, &mut ControllerState::new(&d.controller))?;
-    row.rate_error_rms = Some(run.rate_error_rms);
-    row.jitter_urad = Some(run.jitter_rad * 1e6);
-    row.saturation_share = Some(run.saturation_share);
+    row.ran(&run);
     Ok(())
 }
 
@@ -351,18 +350,8 @@ fn bode_grid() -> Vec<f64> {
 }
 
 fn bode_series(label: &str, f: &[f64], g: impl Fn(f64) -> faer::c64) -> BodeSeries {
-    let values: Vec<faer::c64> = f.iter().map(|&f| g(f)).collect();
-    let mut phase: Vec<f64> = values.iter().map(|v| v.arg().to_degrees()).collect();
-    for i in 1..phase.len() {
-        phase[i] += 360.0 * ((phase[i - 1] - phase[i]) / 360.0).round();
-    }
-    BodeSeries {
-        label: label.into(),
-        freq_hz: f.to_vec(),
-        magnitude_db: values.iter().map(|v| 20.0 * v.norm().log10()).collect(),
-        phase_deg: phase,
-        measured: false,
-    }
+    let h: Vec<faer::c64> = f.iter().map(|&f| g(f)).collect();
+    crate::figures::bode_series(label, FrequencyResponse::exact(f.to_vec(), &h))
 }
 
 fn write(

@@ -391,7 +391,7 @@ pub fn default_segment(len: usize) -> usize {
     1 << (usize::BITS - 1 - quarter.leading_zeros())
 }
 
-fn bode_series(label: &str, r: FrequencyResponse) -> BodeSeries {
+pub(crate) fn bode_series(label: &str, r: FrequencyResponse) -> BodeSeries {
     BodeSeries {
         label: label.into(),
         freq_hz: r.freq_hz,

@@ -48,6 +48,15 @@ pub struct Shape {
     pub notch_hz: Option<f64>,
 }
 
+/// The lead's zero and pole (rad/s): geometric about the centre, `wp / wz` set by the phase
+/// it adds there.
+fn lead_corners(shape: &Shape) -> (f64, f64) {
+    let sin = shape.lead_deg.to_radians().sin();
+    let alpha = ((1.0 + sin) / (1.0 - sin)).sqrt();
+    let wc = TAU * shape.centre_hz;
+    (wc / alpha, wc * alpha)
+}
+
 /// A discrete second-order section `(b0 + b1 q + b2 q^2) / (1 + a1 q + a2 q^2)`, `q = z^-1`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Section {
@@ -159,9 +168,7 @@ impl Controller {
             }
         }];
         if structure.has_lead() && shape.lead_deg > 0.0 {
-            let sin = shape.lead_deg.to_radians().sin();
-            let alpha = ((1.0 + sin) / (1.0 - sin)).sqrt();
-            let (wz, wp) = (wc / alpha, wc * alpha);
+            let (wz, wp) = lead_corners(&shape);
             // (1 + s/wz) / (1 + s/wp), unity gain at DC.
             sections.push(Section::tustin(
                 [1.0, 1.0 / wz, 0.0],
@@ -223,10 +230,8 @@ impl Controller {
                 if shape.lead_deg == 0.0 {
                     return Some([k, k * wi, 0.0, 0.0]);
                 }
-                let sin = shape.lead_deg.to_radians().sin();
-                let alpha = ((1.0 + sin) / (1.0 - sin)).sqrt();
-                let wc = TAU * shape.centre_hz;
-                let (wz, tf) = (wc / alpha, 1.0 / (wc * alpha));
+                let (wz, wp) = lead_corners(&shape);
+                let tf = 1.0 / wp;
                 let ki = k * wi;
                 let kp = k * (1.0 + wi / wz) - ki * tf;
                 Some([kp, ki, k / wz - kp * tf, tf])

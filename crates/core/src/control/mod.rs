@@ -58,10 +58,7 @@ pub fn margins(l: &dyn Fn(f64) -> c64, lo: f64, hi: f64, points: usize) -> Margi
 /// [`margins`] of a loop gain known at frequencies `f` (ascending).
 pub fn margins_of(f: &[f64], l: &[c64]) -> Margins {
     let mag: Vec<f64> = l.iter().map(|v| 20.0 * v.norm().log10()).collect();
-    let mut phase: Vec<f64> = l.iter().map(|v| v.arg().to_degrees()).collect();
-    for i in 1..phase.len() {
-        phase[i] += 360.0 * ((phase[i - 1] - phase[i]) / 360.0).round();
-    }
+    let phase = crate::freq::unwrapped_deg(l);
     let at = |i: usize, t: f64, v: &[f64]| v[i] + t * (v[i + 1] - v[i]);
     let log_f = |i: usize, t: f64| (f[i].ln() + t * (f[i + 1].ln() - f[i].ln())).exp();
     let (mut crossover, mut pm) = (f64::NAN, f64::INFINITY);

@@ -2,6 +2,7 @@
 //! simulated frequency response ([`FrequencyData`]).
 
 use super::controller::Controller;
+use super::simulate::{line, multisine};
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
 use crate::gimbal::Hybrid;
@@ -9,12 +10,10 @@ use crate::model::Model;
 use crate::narx::NeuralModel;
 use crate::net;
 use crate::prediction::Mode;
-use crate::rng::seeded;
 use crate::ssm::{Scratch, StateModel};
 use faer::c64;
 use faer::linalg::solvers::SolveCore;
 use faer::{Conj, Mat};
-use rand::RngExt;
 use std::f64::consts::{PI, TAU};
 
 /// What a controller is designed on.
@@ -347,9 +346,9 @@ pub struct FrequencyData {
     pub response: Vec<c64>,
     /// The loop's sample rate (Hz).
     pub fs: f64,
-    /// `ln |G|` and the unwrapped phase at each line.
+    /// `ln |G|` and the unwrapped phase (degrees) at each line.
     log_mag: Vec<f64>,
-    phase: Vec<f64>,
+    phase_deg: Vec<f64>,
 }
 
 /// One period of the multisine (s): every line is a whole number of cycles in it, and its
@@ -378,20 +377,8 @@ impl FrequencyData {
             .map(|f| (f / df).round().max(1.0) * df)
             .collect();
         lines.dedup();
-        let mut rng = seeded(seed);
-        let amplitude = rms * (2.0 / lines.len() as f64).sqrt();
-        let phases: Vec<f64> = lines.iter().map(|_| rng.random_range(0.0..TAU)).collect();
         let period = (RESPONSE_PERIOD_S * fs).round() as usize;
-        let one: Vec<f64> = (0..period)
-            .map(|i| {
-                let t = i as f64 / fs;
-                lines
-                    .iter()
-                    .zip(&phases)
-                    .map(|(f, p)| amplitude * (TAU * f * t + p).sin())
-                    .sum()
-            })
-            .collect();
+        let one = multisine(&lines, rms, seed, period, fs);
         let n = period * RESPONSE_PERIODS;
         let settle = n - period;
         let u: Vec<f64> = (0..n)
@@ -411,26 +398,18 @@ impl FrequencyData {
                 "the model's free run diverged under the multisine: it has no frequency response to design on".into(),
             ));
         }
-        let dft = |x: &[f64], f: f64| {
-            x[settle..]
-                .iter()
-                .enumerate()
-                .fold(c64::new(0.0, 0.0), |acc, (i, &v)| {
-                    acc + c64::from_polar(v, -TAU * f * i as f64 / fs)
-                })
-        };
-        let response: Vec<c64> = lines.iter().map(|&f| dft(&dy, f) / dft(&u, f)).collect();
+        let response: Vec<c64> = lines
+            .iter()
+            .map(|&f| line(&dy[settle..], f, fs) / line(&u[settle..], f, fs))
+            .collect();
         let log_mag = response.iter().map(|g| g.norm().ln()).collect();
-        let mut phase: Vec<f64> = response.iter().map(|g| g.arg()).collect();
-        for i in 1..phase.len() {
-            phase[i] += TAU * ((phase[i - 1] - phase[i]) / TAU).round();
-        }
+        let phase_deg = crate::freq::unwrapped_deg(&response);
         Ok(FrequencyData {
             freq_hz: lines,
             response,
             fs,
             log_mag,
-            phase,
+            phase_deg,
         })
     }
 }
@@ -452,7 +431,7 @@ impl DesignPlant for FrequencyData {
             (i, (f_hz / f[i]).ln() / (f[i + 1] / f[i]).ln())
         };
         let at = |v: &[f64]| v[i] + t * (v[i + 1] - v[i]);
-        c64::from_polar(at(&self.log_mag).exp(), at(&self.phase))
+        c64::from_polar(at(&self.log_mag).exp(), at(&self.phase_deg).to_radians())
     }
 
     fn closed_loop_radius(&self, _controller: &Controller) -> Option<f64> {

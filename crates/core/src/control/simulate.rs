@@ -177,21 +177,9 @@ pub fn measured_margins(
         .collect();
     lines.sort_by(f64::total_cmp);
     lines.dedup();
-    let mut rng = seeded(seed);
-    let amplitude = INJECTION_RMS * (2.0 / lines.len() as f64).sqrt();
-    let phases: Vec<f64> = lines.iter().map(|_| rng.random_range(0.0..TAU)).collect();
     let settle = (SETTLE_S * fs).round() as usize;
     let measure = (MEASURE_S * fs).round() as usize;
-    let injection: Vec<f64> = (0..settle + measure)
-        .map(|i| {
-            let t = i as f64 / fs;
-            lines
-                .iter()
-                .zip(&phases)
-                .map(|(f, p)| amplitude * (TAU * f * t + p).sin())
-                .sum()
-        })
-        .collect();
+    let injection = multisine(&lines, INJECTION_RMS, seed, settle + measure, fs);
     let run = closed_loop(
         &LoopSpec {
             twin,
@@ -208,17 +196,9 @@ pub fn measured_margins(
             100.0 * run.saturation_share
         )));
     }
-    let dft = |x: &[f64], f: f64| {
-        x[settle..]
-            .iter()
-            .enumerate()
-            .fold(c64::new(0.0, 0.0), |acc, (i, &v)| {
-                acc + c64::from_polar(v, -TAU * f * i as f64 / fs)
-            })
-    };
     let l: Vec<c64> = lines
         .iter()
-        .map(|&f| -dft(&run.control, f) / dft(&run.input, f))
+        .map(|&f| -line(&run.control[settle..], f, fs) / line(&run.input[settle..], f, fs))
         .collect();
     let m = margins_of(&lines, &l);
     if !m.crossover_hz.is_finite() {
@@ -229,4 +209,32 @@ pub fn measured_margins(
         )));
     }
     Ok(m)
+}
+
+/// `n` samples at `fs` of a multisine of `rms` over `lines` (Hz), each line of the same
+/// amplitude at a phase drawn from `seed`.
+pub(crate) fn multisine(lines: &[f64], rms: f64, seed: u64, n: usize, fs: f64) -> Vec<f64> {
+    let mut rng = seeded(seed);
+    let amplitude = rms * (2.0 / lines.len() as f64).sqrt();
+    let phases: Vec<f64> = lines.iter().map(|_| rng.random_range(0.0..TAU)).collect();
+    (0..n)
+        .map(|i| {
+            let t = i as f64 / fs;
+            lines
+                .iter()
+                .zip(&phases)
+                .map(|(f, p)| amplitude * (TAU * f * t + p).sin())
+                .sum()
+        })
+        .collect()
+}
+
+/// The Fourier coefficient of `x` (sampled at `fs`) at `f` Hz: over whole periods of a
+/// multisine's line, the line alone.
+pub(crate) fn line(x: &[f64], f: f64, fs: f64) -> c64 {
+    x.iter()
+        .enumerate()
+        .fold(c64::new(0.0, 0.0), |acc, (i, &v)| {
+            acc + c64::from_polar(v, -TAU * f * i as f64 / fs)
+        })
 }
