@@ -188,7 +188,8 @@ pub fn state_response(params: &GimbalParams, fs: f64, freq_hz: &[f64], state: us
         .collect()
 }
 
-/// The phases of `h` in degrees, unwrapped (see [`unwrap_deg`]).
+/// The phases of `h` in degrees, unwrapped: each moved by whole turns to within half a
+/// turn of the finite one before.
 pub fn unwrapped_deg(h: &[c64]) -> Vec<f64> {
     let mut phase: Vec<f64> = h.iter().map(|z| z.arg().to_degrees()).collect();
     unwrap_deg(&mut phase);
