@@ -40,12 +40,33 @@ mod validate;
 
 use clap::{CommandFactory, Parser, Subcommand};
 use std::process::ExitCode;
+use sysid_core::kernels::KernelChoice;
 
 #[derive(Parser)]
 #[command(name = "gimbal-sysid", version, about, long_about = None)]
 pub(crate) struct Cli {
     #[command(subcommand)]
     pub(crate) command: Command,
+    /// Arithmetic kernels for training: `native` fuses multiply-adds where the CPU has AVX2
+    /// and FMA (fastest); `portable` gives the same bits on every x86-64 CPU; `sse2` is
+    /// `portable` on SSE2 vectors only (the same bits, slower). Model files record which
+    /// variant trained them.
+    #[arg(
+        long,
+        global = true,
+        value_enum,
+        env = "GIMBAL_SYSID_KERNELS",
+        default_value = "native"
+    )]
+    pub(crate) kernels: Kernels,
+}
+
+/// The choices of `--kernels` ([`sysid_core::kernels::KernelChoice`]).
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub(crate) enum Kernels {
+    Native,
+    Portable,
+    Sse2,
 }
 
 #[derive(Subcommand)]
@@ -92,6 +113,11 @@ pub(crate) enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    sysid_core::kernels::select(match cli.kernels {
+        Kernels::Native => KernelChoice::Native,
+        Kernels::Portable => KernelChoice::Portable,
+        Kernels::Sse2 => KernelChoice::Sse2,
+    });
     let result = match cli.command {
         Command::Study(a) => study::run(&a),
         Command::Signal(a) => signal::run(&a),

@@ -16,6 +16,7 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 use sysid_core::gimbal::{datasets::FS, simulate, TwinParams};
+use sysid_core::kernels::{self, KernelChoice, KernelVariant};
 use sysid_core::narx::{self, TrainSettings};
 use sysid_core::net;
 use sysid_core::optim::{
@@ -644,30 +645,31 @@ fn main() {
         })
         .collect::<Vec<_>>()
         .join(", ");
-    println!("compiled for: {simd} (training kernels also have an AVX2 copy chosen at run time)");
+    println!("compiled for: {simd} (training kernels chosen at run time, both variants below)");
     let mut t = Table(Vec::new());
     let peaks = peaks(&mut t);
-    lm_rows(
-        &mut t,
-        "sp 2/2+2 30k",
-        &series_parallel_case(&[2], 2, 30_000),
-        false,
-        &peaks,
-    );
-    lm_rows(
-        &mut t,
-        "sp 10/10+10 30k",
-        &series_parallel_case(&[10], 10, 30_000),
-        false,
-        &peaks,
-    );
-    lm_rows(
-        &mut t,
-        "free-run 5/5+5 3500",
-        &free_run_case(&[5], 5, 3500),
-        true,
-        &peaks,
-    );
+    // Side by side in one run: the fused kernels (the default where the CPU has AVX2 and
+    // FMA) and the portable ones.
+    for choice in [KernelChoice::Native, KernelChoice::Portable] {
+        kernels::select(choice);
+        let tag = match kernels::variant() {
+            KernelVariant::Avx2Fma => "avx2-fma",
+            KernelVariant::Portable => "portable",
+        };
+        let cases = [
+            ("sp 2/2+2 30k", series_parallel_case(&[2], 2, 30_000), false),
+            (
+                "sp 10/10+10 30k",
+                series_parallel_case(&[10], 10, 30_000),
+                false,
+            ),
+            ("free-run 5/5+5 3500", free_run_case(&[5], 5, 3500), true),
+        ];
+        for (name, case, free_run) in &cases {
+            lm_rows(&mut t, &format!("{name} [{tag}]"), case, *free_run, &peaks);
+        }
+    }
+    kernels::select(KernelChoice::Native);
     twin_row(&mut t);
     inference_rows(&mut t);
     scale_row(&mut t);

@@ -19,6 +19,7 @@ pub mod dataset;
 pub mod error;
 pub mod freq;
 pub mod gimbal;
+pub mod kernels;
 pub mod metrics;
 pub mod model;
 pub mod narx;

@@ -26,6 +26,7 @@ use crate::dataset::{DataRef, Dataset};
 use crate::error::{CoreError, Result};
 use crate::gimbal::greybox::{self, CheckedGreyBox, FitSettings};
 use crate::gimbal::{fit_hybrid, CheckedHybrid, GimbalParams, Hybrid, HybridSettings, HybridStart};
+use crate::kernels::{self, KernelVariant};
 use crate::model::Model;
 use crate::narx::{self, CheckedSettings, TrainSettings};
 use crate::optim::{Observer, TrialReport};
@@ -154,6 +155,10 @@ pub struct Provenance {
     pub trials: Vec<TrialReport>,
     /// Index of the trial whose parameters the model holds.
     pub best: usize,
+    /// The arithmetic kernels that trained it ([`crate::kernels`]); absent in files
+    /// written before they were recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kernels: Option<KernelVariant>,
 }
 
 impl Provenance {
@@ -202,6 +207,7 @@ pub fn fit(
             validation: refs(validation),
             trials,
             best,
+            kernels: Some(kernels::variant()),
         },
     })
 }

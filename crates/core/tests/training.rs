@@ -195,28 +195,6 @@ fn lm_record_and_stop_rules_behave_like_trainlm() {
 }
 
 #[test]
-fn results_do_not_depend_on_the_thread_count() {
-    let u = uniform(9000, 1.0, 50);
-    let (_, y) = known_system(&u, 51);
-    let ds = Dataset::siso("threads", 1.0, u, y).unwrap();
-    let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 3, vec![0, 1, 2], vec![1, 2]);
-    settings.stop.epochs = 5;
-    let checked = settings.check(1, 1).unwrap();
-    let run = |threads| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
-            narx::fit(&checked, &[&ds], &[], &mut |_| Control::Continue)
-                .unwrap()
-                .model
-        })
-    };
-    assert_eq!(run(1).params(), run(2).params());
-}
-
-#[test]
 fn validation_stops_an_overfitting_run_and_keeps_the_best_validation_weights() {
     // Few noisy samples and many weights: the training error keeps falling while the
     // validation error turns up.

@@ -92,6 +92,7 @@ impl ModelFileV1 {
             validation: Vec::new(),
             trials,
             best,
+            kernels: None,
         };
         let provenance = if let Some(t) = self.training {
             Some(provenance(

@@ -9,6 +9,7 @@
 use super::structure::Structure;
 use super::ScaledRecord;
 use crate::error::{CoreError, Result};
+use crate::kernels::{self, Level, MulAdd, Unfused};
 use crate::net::{self, Topology};
 use crate::optim::normal::{fold_rows, mirror_lower};
 use crate::optim::LeastSquares;
@@ -90,16 +91,31 @@ impl FreeRun {
     }
 
     /// Simulates one record; with `normal`, also accumulates the normal equations. Returns
-    /// `None` when the simulation diverges. Compiled for AVX2 where the CPU has it, as the
-    /// series-parallel kernels are: the sensitivity and J^T J updates are element-wise, so
-    /// only the vector width differs and the bits are the same.
+    /// `None` when the simulation diverges. Compiled as [`kernels::level`] says, as the
+    /// series-parallel kernels are: the sensitivity and `J^T e` updates fuse their
+    /// multiply-adds under FMA; unfused, they are element-wise, so AVX2 and the baseline
+    /// differ only in vector width and give the same bits.
     fn record(&self, params: &[f64], record: &ScaledRecord, normal: bool) -> Option<Normal> {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2.
-            return unsafe { self.record_avx2(params, record, normal) };
+        match kernels::level() {
+            // SAFETY: `level` says the CPU has AVX2 and FMA.
+            #[cfg(target_arch = "x86_64")]
+            Level::Fma => unsafe { self.record_fma(params, record, normal) },
+            // SAFETY: `level` says the CPU has AVX2.
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx2 => unsafe { self.record_avx2(params, record, normal) },
+            _ => self.record_impl::<Unfused>(params, record, normal),
         }
-        self.record_impl(params, record, normal)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn record_fma(
+        &self,
+        params: &[f64],
+        record: &ScaledRecord,
+        normal: bool,
+    ) -> Option<Normal> {
+        self.record_impl::<kernels::Fused>(params, record, normal)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -110,11 +126,16 @@ impl FreeRun {
         record: &ScaledRecord,
         normal: bool,
     ) -> Option<Normal> {
-        self.record_impl(params, record, normal)
+        self.record_impl::<Unfused>(params, record, normal)
     }
 
     #[inline(always)]
-    fn record_impl(&self, params: &[f64], (u, y): &ScaledRecord, normal: bool) -> Option<Normal> {
+    fn record_impl<M: MulAdd>(
+        &self,
+        params: &[f64],
+        (u, y): &ScaledRecord,
+        normal: bool,
+    ) -> Option<Normal> {
         let s = &self.structure;
         let topo = &self.topology;
         let (p, n_out) = (topo.n_params(), topo.n_outputs());
@@ -169,12 +190,14 @@ impl FreeRun {
                         // Outputs before `lag` are measured: their sensitivity is zero.
                         if n - l >= lag && g != 0.0 {
                             let from = &ring[(((n - l) % span) * n_out + j) * p..][..p];
-                            now.iter_mut().zip(from).for_each(|(a, b)| *a += g * b);
+                            now.iter_mut()
+                                .zip(from)
+                                .for_each(|(a, b)| *a = M::mul_add(g, *b, *a));
                         }
                     }
                 }
                 for (g, &r) in jte.iter_mut().zip(now.iter()) {
-                    *g += r * e;
+                    *g = M::mul_add(r, e, *g);
                 }
                 ring[((n % span) * n_out + k) * p..][..p].copy_from_slice(now);
                 filled += 1;

@@ -5,6 +5,7 @@
 use super::structure::Structure;
 use super::ScaledRecord;
 use crate::error::{CoreError, Result};
+use crate::kernels::{self, Level, MulAdd, Unfused};
 use crate::net::{self, Activation, Topology};
 use crate::optim::{LeastSquares, SampleVisitor};
 use rayon::prelude::*;
@@ -69,11 +70,11 @@ fn sum_lanes(s: Lanes) -> f64 {
 /// and reduce once per chunk, and so never make the compiler vectorise a reduction across
 /// entries instead of across samples.
 #[inline(always)]
-fn dot_lanes(a: &Col, b: &Col) -> Lanes {
+fn dot_lanes<M: MulAdd>(a: &Col, b: &Col) -> Lanes {
     let mut s = [0.0; LANES];
     for (ca, cb) in a.chunks_exact(LANES).zip(b.chunks_exact(LANES)) {
         for ((s, x), y) in s.iter_mut().zip(ca).zip(cb) {
-            *s += x * y;
+            *s = M::mul_add(*x, *y, *s);
         }
     }
     s
@@ -81,13 +82,13 @@ fn dot_lanes(a: &Col, b: &Col) -> Lanes {
 
 /// Four [`dot_lanes`] sharing `a`, each summed exactly as `dot_lanes` sums it.
 #[inline(always)]
-fn dot4_lanes(a: &Col, b: [&Col; 4]) -> [Lanes; 4] {
+fn dot4_lanes<M: MulAdd>(a: &Col, b: [&Col; 4]) -> [Lanes; 4] {
     let mut s = [[0.0; LANES]; 4];
     for r in (0..BLOCK).step_by(LANES) {
         let ca = &a[r..r + LANES];
         for (sm, bm) in s.iter_mut().zip(&b) {
             for ((s, x), y) in sm.iter_mut().zip(ca).zip(&bm[r..r + LANES]) {
-                *s += x * y;
+                *s = M::mul_add(*x, *y, *s);
             }
         }
     }
@@ -103,13 +104,13 @@ fn add_lanes(acc: &mut Lanes, s: Lanes) {
 /// where `cols` holds `q` columns of one block. Hand-written rather than a faer call: the
 /// matrices are tiny (a block by 16 or so) and this is called once per block.
 #[inline(always)]
-fn add_gram_upper(cols: &[f64], q: usize, acc: &mut [Lanes]) {
+fn add_gram_upper<M: MulAdd>(cols: &[f64], q: usize, acc: &mut [Lanes]) {
     for i in 0..q {
         let ci = col(cols, i);
         let row = &mut acc[i * q..(i + 1) * q];
         let mut j = i;
         while j + 4 <= q {
-            let s = dot4_lanes(
+            let s = dot4_lanes::<M>(
                 ci,
                 [
                     col(cols, j),
@@ -125,7 +126,7 @@ fn add_gram_upper(cols: &[f64], q: usize, acc: &mut [Lanes]) {
             j += 4;
         }
         for (jj, a) in row.iter_mut().enumerate().skip(j) {
-            add_lanes(a, dot_lanes(ci, col(cols, jj)));
+            add_lanes(a, dot_lanes::<M>(ci, col(cols, jj)));
         }
     }
 }
@@ -446,17 +447,32 @@ impl SeriesParallel {
         }
     }
 
-    /// [`Self::chunk_sse_impl`] compiled for AVX2, four samples per instruction instead of
-    /// SSE2's two, where the CPU has it. The bits are the same either way: Rust never
-    /// fuses or reorders floating-point operations and the kernels fix the summation
-    /// order, so only the vector width differs.
+    /// [`Self::chunk_sse_impl`] as [`kernels::level`] says: compiled for AVX2 with fused
+    /// multiply-adds, for AVX2 unfused, or for the baseline. The two unfused copies give
+    /// the same bits: Rust never fuses or reorders floating-point operations and the
+    /// kernels fix the summation order, so only the vector width differs.
     fn chunk_sse(&self, net: &Net, c: usize, store: Option<&mut [f64]>, ws: &mut Workspace) -> f64 {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2.
-            return unsafe { self.chunk_sse_avx2(net, c, store, ws) };
+        match kernels::level() {
+            // SAFETY: `level` says the CPU has AVX2 and FMA.
+            #[cfg(target_arch = "x86_64")]
+            Level::Fma => unsafe { self.chunk_sse_fma(net, c, store, ws) },
+            // SAFETY: `level` says the CPU has AVX2.
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx2 => unsafe { self.chunk_sse_avx2(net, c, store, ws) },
+            _ => self.chunk_sse_impl::<Unfused>(net, c, store, ws),
         }
-        self.chunk_sse_impl(net, c, store, ws)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn chunk_sse_fma(
+        &self,
+        net: &Net,
+        c: usize,
+        store: Option<&mut [f64]>,
+        ws: &mut Workspace,
+    ) -> f64 {
+        self.chunk_sse_impl::<kernels::Fused>(net, c, store, ws)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -468,11 +484,10 @@ impl SeriesParallel {
         store: Option<&mut [f64]>,
         ws: &mut Workspace,
     ) -> f64 {
-        self.chunk_sse_impl(net, c, store, ws)
+        self.chunk_sse_impl::<Unfused>(net, c, store, ws)
     }
 
-    /// [`Self::chunk_normal_impl`] compiled for AVX2 where the CPU has it, as
-    /// [`Self::chunk_sse`].
+    /// [`Self::chunk_normal_impl`] as [`kernels::level`] says, as [`Self::chunk_sse`].
     fn chunk_normal(
         &self,
         net: &Net,
@@ -480,12 +495,27 @@ impl SeriesParallel {
         cached: Option<&[f64]>,
         ws: &mut Workspace,
     ) -> Vec<f64> {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2.
-            return unsafe { self.chunk_normal_avx2(net, c, cached, ws) };
+        match kernels::level() {
+            // SAFETY: `level` says the CPU has AVX2 and FMA.
+            #[cfg(target_arch = "x86_64")]
+            Level::Fma => unsafe { self.chunk_normal_fma(net, c, cached, ws) },
+            // SAFETY: `level` says the CPU has AVX2.
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx2 => unsafe { self.chunk_normal_avx2(net, c, cached, ws) },
+            _ => self.chunk_normal_impl::<Unfused>(net, c, cached, ws),
         }
-        self.chunk_normal_impl(net, c, cached, ws)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn chunk_normal_fma(
+        &self,
+        net: &Net,
+        c: usize,
+        cached: Option<&[f64]>,
+        ws: &mut Workspace,
+    ) -> Vec<f64> {
+        self.chunk_normal_impl::<kernels::Fused>(net, c, cached, ws)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -497,13 +527,13 @@ impl SeriesParallel {
         cached: Option<&[f64]>,
         ws: &mut Workspace,
     ) -> Vec<f64> {
-        self.chunk_normal_impl(net, c, cached, ws)
+        self.chunk_normal_impl::<Unfused>(net, c, cached, ws)
     }
 
     /// Sum of squared errors over chunk `c`. With `store`, the chunk's slice of the
     /// activation cache, the activations go there.
     #[inline(always)]
-    fn chunk_sse_impl(
+    fn chunk_sse_impl<M: MulAdd>(
         &self,
         net: &Net,
         c: usize,
@@ -521,7 +551,7 @@ impl SeriesParallel {
             self.forward_block(net, r0, acts, &mut ws.scratch.x);
             for k in 0..self.topology.n_outputs() {
                 self.residuals(net, r0, acts, k, &mut ws.y, e);
-                add_lanes(&mut sse, dot_lanes(e, e));
+                add_lanes(&mut sse, dot_lanes::<M>(e, e));
             }
         }
         sum_lanes(sse)
@@ -531,7 +561,7 @@ impl SeriesParallel {
     /// then `J^T e` as the last column and the sum of squared errors in the corner. With
     /// `cached`, the chunk's slice of the activation cache, the forward pass is skipped.
     #[inline(always)]
-    fn chunk_normal_impl(
+    fn chunk_normal_impl<M: MulAdd>(
         &self,
         net: &Net,
         c: usize,
@@ -560,7 +590,7 @@ impl SeriesParallel {
                 let (grad, e) = cols.split_at_mut(p * BLOCK);
                 self.residuals(net, r0, acts, k, y, col_mut(e, 0));
                 self.gradient_block(net, r0, acts, k, y, grad, scratch);
-                add_gram_upper(cols, q, &mut acc);
+                add_gram_upper::<M>(cols, q, &mut acc);
             }
         }
         acc.into_iter().map(sum_lanes).collect()
@@ -722,15 +752,32 @@ mod tests {
     }
 
     #[test]
-    fn vector_width_does_not_change_the_bits() {
+    fn vector_width_does_not_change_the_unfused_bits_and_fma_stays_close() {
         for hidden in [&[4][..], &[3, 2]] {
             let acts = vec![Activation::Tanh; hidden.len() + 1];
             let (p, params) = problem(hidden, &acts, 1);
             let net = p.net(&params);
-            assert_eq!(
-                all_chunks(&p, &net, SeriesParallel::chunk_normal),
-                all_chunks(&p, &net, SeriesParallel::chunk_normal_impl)
-            );
+            let baseline = all_chunks(&p, &net, SeriesParallel::chunk_normal_impl::<Unfused>);
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2.
+                let avx2: ChunkKernel =
+                    |p, n, c, ca, ws| unsafe { p.chunk_normal_avx2(n, c, ca, ws) };
+                assert_eq!(all_chunks(&p, &net, avx2), baseline);
+            }
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("fma") {
+                // SAFETY: the CPU has AVX2 and FMA.
+                let fma: ChunkKernel =
+                    |p, n, c, ca, ws| unsafe { p.chunk_normal_fma(n, c, ca, ws) };
+                for (f, b) in all_chunks(&p, &net, fma)
+                    .iter()
+                    .flatten()
+                    .zip(baseline.iter().flatten())
+                {
+                    assert!((f - b).abs() <= 1e-12 * b.abs().max(1.0), "{f} vs {b}");
+                }
+            }
         }
     }
 

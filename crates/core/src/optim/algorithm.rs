@@ -3,6 +3,7 @@
 use super::problem::LeastSquares;
 use super::StopReason;
 use crate::error::{CoreError, Result};
+use crate::kernels::{self, Level};
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 use serde::{Deserialize, Serialize};
@@ -170,6 +171,21 @@ impl Algorithm {
     }
 }
 
+/// Solves `a x = b` for a symmetric positive definite row-major `p x p` matrix by Cholesky
+/// (faer's under the fused kernels, [`kernels::cholesky_solve`] under the portable ones);
+/// `None` when `a` is not positive definite.
+fn solve_spd(a: &[f64], b: &[f64], p: usize) -> Option<Vec<f64>> {
+    if kernels::level() != Level::Fma {
+        return kernels::cholesky_solve(a, b, p);
+    }
+    let llt = Mat::<f64>::from_fn(p, p, |i, j| a[i * p + j])
+        .llt(Side::Lower)
+        .ok()?;
+    let mut x = Mat::<f64>::from_fn(p, 1, |i, _| b[i]);
+    llt.solve_in_place(&mut x);
+    Some((0..p).map(|i| x[(i, 0)]).collect())
+}
+
 /// An optimiser's state between epochs; `sse`, `jtj` and `jte` belong to the current
 /// parameters.
 pub(super) struct Optimizer {
@@ -270,14 +286,13 @@ impl Optimizer {
                 .collect(),
         };
         loop {
-            let a = Mat::<f64>::from_fn(p, p, |i, j| {
-                self.jtj[i * p + j] + if i == j { self.mu * damping[i] } else { 0.0 }
-            });
-            if let Ok(llt) = a.llt(Side::Lower) {
-                let mut dx = Mat::<f64>::from_fn(p, 1, |i, _| self.jte[i]);
-                llt.solve_in_place(&mut dx);
-                for (i, t) in trial.iter_mut().enumerate() {
-                    *t = params[i] + dx[(i, 0)];
+            let mut a = self.jtj.clone();
+            for (i, d) in damping.iter().enumerate() {
+                a[i * p + i] += self.mu * d;
+            }
+            if let Some(dx) = solve_spd(&a, &self.jte, p) {
+                for ((t, w), d) in trial.iter_mut().zip(params.iter()).zip(&dx) {
+                    *t = w + d;
                 }
                 let sse = problem.sse(&trial);
                 if sse.is_finite() && sse < self.sse {

@@ -173,8 +173,10 @@ pub(super) async fn train(
     let output = app.workspace.path(Area::Models, &r.model)?;
     argv.extend(["-o".into(), path_arg(output), "--quiet".into()]);
     let args = match <crate::Cli as clap::Parser>::try_parse_from(&argv) {
+        // The kernels are the server's, selected when it started.
         Ok(crate::Cli {
             command: crate::Command::Train(args),
+            ..
         }) => args,
         Ok(_) => return Err(ApiError::internal("not a train command")),
         Err(e) => return Err(ApiError::bad(e.render().to_string().trim().to_string())),
