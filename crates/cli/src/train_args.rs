@@ -8,7 +8,9 @@ use std::path::PathBuf;
 use std::str::FromStr;
 use sysid_core::gimbal::{Feature, FitParam, GimbalParams, HybridSettings};
 use sysid_core::narx::{parse_lags, FreeRunStart, TrainMode, TrainSettings};
-use sysid_core::optim::{Algorithm, Damping, GdmSettings, LmSettings, RpropSettings, StopRules};
+use sysid_core::optim::{
+    Algorithm, Damping, GdmSettings, LmSettings, LmStrategy, RpropSettings, StopRules,
+};
 use sysid_core::ssm::{LinearStartKind, NeuralSsSettings};
 use sysid_core::train::Settings;
 use sysid_core::{Activation, CoreError, Model, StructureKind};
@@ -113,6 +115,13 @@ pub enum StartArg {
 pub enum DampingArg {
     Identity,
     Diagonal,
+}
+
+/// `--lm-strategy`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum StrategyArg {
+    Schedule,
+    TrustRegion,
 }
 
 /// `--linear-start`.
@@ -222,6 +231,12 @@ pub struct LmArgs {
     /// any mu I.
     #[arg(long, value_enum)]
     pub lm_damping: Option<DampingArg>,
+    /// LM: how mu moves: schedule (MATLAB trainlm: mu by mu-dec / mu-inc per accepted /
+    /// rejected step) or trust-region (Moré's, as MINPACK: mu from a radius on the scaled
+    /// step, which grows or shrinks with how well the last step was predicted; the mu
+    /// flags are then unused).
+    #[arg(long, value_enum, default_value = "schedule")]
+    pub lm_strategy: StrategyArg,
 }
 
 impl LmArgs {
@@ -235,6 +250,10 @@ impl LmArgs {
             damping: match (self.lm_damping, one_step) {
                 (Some(DampingArg::Identity), _) | (None, true) => Damping::Identity,
                 _ => Damping::Diagonal,
+            },
+            strategy: match self.lm_strategy {
+                StrategyArg::Schedule => LmStrategy::Schedule,
+                StrategyArg::TrustRegion => LmStrategy::TrustRegion,
             },
         }
     }

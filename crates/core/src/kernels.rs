@@ -126,37 +126,72 @@ impl MulAdd for Fused {
     }
 }
 
-/// Cholesky solve of `a x = b` (`a` symmetric positive definite, row-major `p x p`), in
-/// plain loops with a fixed order for the portable variant; `None` when `a` is not
-/// positive definite. Hand-written because faer's picks its kernels by the CPU.
-pub(crate) fn cholesky_solve(a: &[f64], b: &[f64], p: usize) -> Option<Vec<f64>> {
-    // Lower factor, row-major: l[i][j] for j <= i.
-    let mut l = vec![0.0; p * p];
-    for i in 0..p {
-        for j in 0..=i {
-            let (ri, rj) = (&l[i * p..i * p + j], &l[j * p..j * p + j]);
-            let dot = ri.iter().zip(rj).fold(0.0, |s, (x, y)| s + x * y);
-            let v = a[i * p + j] - dot;
-            if i == j {
-                if !(v > 0.0 && v.is_finite()) {
-                    return None;
+/// The Cholesky factor of a symmetric positive definite matrix, for one or more solves:
+/// faer's under the fused kernels, a hand-written one in plain loops with a fixed order
+/// under the portable ones (faer picks its kernels by the CPU).
+pub(crate) enum Cholesky {
+    Faer(faer::linalg::solvers::Llt<f64>),
+    /// The lower factor, row-major `p x p`.
+    Portable(Vec<f64>, usize),
+}
+
+impl Cholesky {
+    /// Factors a row-major `p x p` matrix; `None` when it is not positive definite.
+    pub(crate) fn factor(a: &[f64], p: usize) -> Option<Self> {
+        if level() == Level::Fma {
+            return faer::Mat::<f64>::from_fn(p, p, |i, j| a[i * p + j])
+                .llt(faer::Side::Lower)
+                .ok()
+                .map(Cholesky::Faer);
+        }
+        Self::portable(a, p)
+    }
+
+    /// The hand-written factor, whatever the choice.
+    fn portable(a: &[f64], p: usize) -> Option<Self> {
+        let mut l = vec![0.0; p * p];
+        for i in 0..p {
+            for j in 0..=i {
+                let (ri, rj) = (&l[i * p..i * p + j], &l[j * p..j * p + j]);
+                let dot = ri.iter().zip(rj).fold(0.0, |s, (x, y)| s + x * y);
+                let v = a[i * p + j] - dot;
+                if i == j {
+                    if !(v > 0.0 && v.is_finite()) {
+                        return None;
+                    }
+                    l[i * p + i] = v.sqrt();
+                } else {
+                    l[i * p + j] = v / l[j * p + j];
                 }
-                l[i * p + i] = v.sqrt();
-            } else {
-                l[i * p + j] = v / l[j * p + j];
+            }
+        }
+        Some(Cholesky::Portable(l, p))
+    }
+
+    /// `x` with `a x = b`.
+    pub(crate) fn solve(&self, b: &[f64]) -> Vec<f64> {
+        match self {
+            Cholesky::Faer(llt) => {
+                use faer::linalg::solvers::Solve;
+                let mut x = faer::Mat::<f64>::from_fn(b.len(), 1, |i, _| b[i]);
+                llt.solve_in_place(&mut x);
+                (0..b.len()).map(|i| x[(i, 0)]).collect()
+            }
+            Cholesky::Portable(l, p) => {
+                let p = *p;
+                let mut x = b.to_vec();
+                for i in 0..p {
+                    let dot = (0..i).fold(0.0, |s, k| s + l[i * p + k] * x[k]);
+                    x[i] = (x[i] - dot) / l[i * p + i];
+                }
+                for i in (0..p).rev() {
+                    let dot = (i + 1..p).fold(0.0, |s, k| s + l[k * p + i] * x[k]);
+                    x[i] = (x[i] - dot) / l[i * p + i];
+                }
+                x
             }
         }
     }
-    let mut x = b.to_vec();
-    for i in 0..p {
-        let dot = (0..i).fold(0.0, |s, k| s + l[i * p + k] * x[k]);
-        x[i] = (x[i] - dot) / l[i * p + i];
-    }
-    for i in (0..p).rev() {
-        let dot = (i + 1..p).fold(0.0, |s, k| s + l[k * p + i] * x[k]);
-        x[i] = (x[i] - dot) / l[i * p + i];
-    }
-    Some(x)
 }
 
 #[cfg(test)]
@@ -164,14 +199,19 @@ mod tests {
     use super::*;
 
     #[test]
-    fn cholesky_solve_solves_and_refuses_an_indefinite_matrix() {
+    fn cholesky_solves_and_refuses_an_indefinite_matrix() {
         let a = [4.0, 2.0, 0.6, 2.0, 5.0, 1.0, 0.6, 1.0, 3.0];
         let b = [1.0, -2.0, 0.5];
-        let x = cholesky_solve(&a, &b, 3).unwrap();
-        for i in 0..3 {
-            let ax: f64 = (0..3).map(|k| a[i * 3 + k] * x[k]).sum();
-            assert!((ax - b[i]).abs() < 1e-14, "row {i}: {ax} vs {}", b[i]);
+        // The choice is global; this test only reads it, and both factors must solve.
+        for x in [
+            Cholesky::factor(&a, 3).unwrap().solve(&b),
+            Cholesky::portable(&a, 3).unwrap().solve(&b),
+        ] {
+            for i in 0..3 {
+                let ax: f64 = (0..3).map(|k| a[i * 3 + k] * x[k]).sum();
+                assert!((ax - b[i]).abs() < 1e-14, "row {i}: {ax} vs {}", b[i]);
+            }
         }
-        assert!(cholesky_solve(&[1.0, 2.0, 2.0, 1.0], &[1.0, 1.0], 2).is_none());
+        assert!(Cholesky::factor(&[1.0, 2.0, 2.0, 1.0], 2).is_none());
     }
 }

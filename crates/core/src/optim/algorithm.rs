@@ -3,10 +3,11 @@
 use super::problem::LeastSquares;
 use super::StopReason;
 use crate::error::{CoreError, Result};
-use crate::kernels::{self, Level};
-use faer::linalg::solvers::Solve;
-use faer::{Mat, Side};
+use crate::kernels::Cholesky;
 use serde::{Deserialize, Serialize};
+
+/// MINPACK's default initial radius, as a multiple of the scaled parameters' length.
+const TR_FACTOR: f64 = 100.0;
 
 /// Levenberg-Marquardt settings, with MATLAB `trainlm` defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -19,9 +20,29 @@ pub struct LmSettings {
     pub mu_inc: f64,
     /// The run stops ([`StopReason::MuMax`]) once mu exceeds this.
     pub mu_max: f64,
-    /// The matrix mu multiplies; [`Damping::Identity`] when absent from a file.
+    /// The matrix mu multiplies; [`Damping::Identity`] when absent from a file. Under
+    /// [`LmStrategy::TrustRegion`], the scaling of the step's length.
     #[serde(default)]
     pub damping: Damping,
+    /// How mu moves; [`LmStrategy::Schedule`] when absent from a file.
+    #[serde(default)]
+    pub strategy: LmStrategy,
+}
+
+/// How Levenberg-Marquardt chooses mu from epoch to epoch.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LmStrategy {
+    /// MATLAB `trainlm`: mu divided by `mu_dec` after an accepted step, multiplied by
+    /// `mu_inc` after a rejected one.
+    #[default]
+    Schedule,
+    /// Moré's trust region (MINPACK `lmder`): the step's scaled length is held within a
+    /// radius that grows or shrinks with how well the quadratic model predicted the
+    /// decrease, and mu is the one whose step has that length. `mu`, `mu_dec`, `mu_inc`
+    /// and `mu_max` are not used; the run stops ([`StopReason::MuMax`]) when the radius
+    /// shrinks to rounding without an accepted step.
+    TrustRegion,
 }
 
 /// The matrix that mu multiplies in `(J^T J + mu D) dx = J^T e`.
@@ -46,6 +67,7 @@ impl Default for LmSettings {
             mu_inc: 10.0,
             mu_max: 1e10,
             damping: Damping::Identity,
+            strategy: LmStrategy::Schedule,
         }
     }
 }
@@ -165,25 +187,11 @@ impl Algorithm {
                 Algorithm::Rprop(s) => vec![s.delta0; p],
                 _ => Vec::new(),
             },
+            radius: 0.0,
         };
         opt.evaluate(problem, params);
         opt
     }
-}
-
-/// Solves `a x = b` for a symmetric positive definite row-major `p x p` matrix by Cholesky
-/// (faer's under the fused kernels, [`kernels::cholesky_solve`] under the portable ones);
-/// `None` when `a` is not positive definite.
-fn solve_spd(a: &[f64], b: &[f64], p: usize) -> Option<Vec<f64>> {
-    if kernels::level() != Level::Fma {
-        return kernels::cholesky_solve(a, b, p);
-    }
-    let llt = Mat::<f64>::from_fn(p, p, |i, j| a[i * p + j])
-        .llt(Side::Lower)
-        .ok()?;
-    let mut x = Mat::<f64>::from_fn(p, 1, |i, _| b[i]);
-    llt.solve_in_place(&mut x);
-    Some((0..p).map(|i| x[(i, 0)]).collect())
 }
 
 /// An optimiser's state between epochs; `sse`, `jtj` and `jte` belong to the current
@@ -196,8 +204,10 @@ pub(super) struct Optimizer {
     jte: Vec<f64>,
     /// Previous update (momentum) or previous gradient (Rprop).
     memory: Vec<f64>,
-    /// Rprop step sizes.
+    /// Rprop step sizes; the trust region's scaling `D` (its running maximum).
     steps: Vec<f64>,
+    /// The trust region's radius; 0 before the first step.
+    radius: f64,
 }
 
 impl Optimizer {
@@ -225,6 +235,9 @@ impl Optimizer {
         params: &mut [f64],
     ) -> Result<Option<StopReason>> {
         match self.algorithm {
+            Algorithm::Lm(s) if s.strategy == LmStrategy::TrustRegion => {
+                return Ok(self.trust_region_step(s, problem, params))
+            }
             Algorithm::Lm(s) => return Ok(self.lm_step(s, problem, params)),
             Algorithm::Gdm(s) if s.sequential => {
                 let (lr, mc) = (s.lr, s.momentum);
@@ -290,7 +303,7 @@ impl Optimizer {
             for (i, d) in damping.iter().enumerate() {
                 a[i * p + i] += self.mu * d;
             }
-            if let Some(dx) = solve_spd(&a, &self.jte, p) {
+            if let Some(dx) = Cholesky::factor(&a, p).map(|c| c.solve(&self.jte)) {
                 for ((t, w), d) in trial.iter_mut().zip(params.iter()).zip(&dx) {
                     *t = w + d;
                 }
@@ -307,5 +320,190 @@ impl Optimizer {
                 return Some(StopReason::MuMax);
             }
         }
+    }
+
+    /// Moré's trust-region step (MINPACK `lmder`, on the normal equations): find mu so
+    /// that the step `(J^T J + mu D^2) dx = J^T e` has `|D dx|` within 10 % of the radius
+    /// (Newton on `|D dx(mu)| - radius`, at most 10 factorisations), then compare the
+    /// actual decrease with the quadratic model's. A ratio below 1e-4 rejects the step and
+    /// shrinks the radius; above 0.75 the radius doubles. `D` is the running maximum of
+    /// the Jacobian's column norms ([`Damping::Diagonal`]) or `I` ([`Damping::Identity`]).
+    fn trust_region_step(
+        &mut self,
+        s: LmSettings,
+        problem: &dyn LeastSquares,
+        params: &mut [f64],
+    ) -> Option<StopReason> {
+        let p = params.len();
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        for i in 0..p {
+            let column = match s.damping {
+                Damping::Identity => 1.0,
+                Damping::Diagonal => self.jtj[i * p + i].sqrt(),
+            };
+            let column = if column > 0.0 { column } else { 1.0 };
+            match self.steps.get_mut(i) {
+                Some(d) => *d = d.max(column),
+                None => self.steps.push(column),
+            }
+        }
+        let d = self.steps.clone();
+        let first = self.radius == 0.0;
+        if first {
+            let scaled: Vec<f64> = params.iter().zip(&d).map(|(x, d)| x * d).collect();
+            self.radius = match TR_FACTOR * norm(&scaled) {
+                r if r > 0.0 => r,
+                _ => TR_FACTOR,
+            };
+            self.mu = 0.0;
+        }
+        let mut trial = vec![0.0; p];
+        let fnorm = self.sse.sqrt();
+        loop {
+            let Some((dx, mu)) = self.constrained_step(&d, self.radius) else {
+                return Some(StopReason::MuMax);
+            };
+            self.mu = mu;
+            let dnorm = norm(&dx.iter().zip(&d).map(|(x, d)| x * d).collect::<Vec<_>>());
+            if first {
+                self.radius = self.radius.min(dnorm);
+            }
+            // The model's decrease: |J dx|^2 + 2 mu |D dx|^2 (relative to the SSE).
+            let jdx2: f64 = (0..p)
+                .map(|i| dx[i] * (0..p).map(|j| self.jtj[i * p + j] * dx[j]).sum::<f64>())
+                .sum();
+            let predicted = (jdx2 + 2.0 * mu * dnorm * dnorm) / self.sse;
+            let directional = -(jdx2 + mu * dnorm * dnorm) / self.sse;
+            for ((t, w), x) in trial.iter_mut().zip(params.iter()).zip(&dx) {
+                *t = w + x;
+            }
+            let sse = problem.sse(&trial);
+            let actual = if sse.is_finite() && 0.1 * sse.sqrt() < fnorm {
+                1.0 - sse / self.sse
+            } else {
+                -1.0
+            };
+            let ratio = if predicted > 0.0 {
+                actual / predicted
+            } else {
+                0.0
+            };
+            if ratio <= 0.25 {
+                let mut shrink = if actual >= 0.0 {
+                    0.5
+                } else {
+                    0.5 * directional / (directional + 0.5 * actual)
+                };
+                if 0.1 * sse.sqrt() >= fnorm || !sse.is_finite() || shrink < 0.1 {
+                    shrink = 0.1;
+                }
+                self.radius = shrink * self.radius.min(dnorm / 0.1);
+                // The next search starts from a mu that fits the smaller radius.
+                self.mu = mu / shrink;
+            } else if mu == 0.0 || ratio >= 0.75 {
+                self.radius = dnorm / 0.5;
+                self.mu = 0.5 * mu;
+            }
+            if ratio >= 1e-4 && sse < self.sse {
+                params.copy_from_slice(&trial);
+                self.evaluate(problem, params);
+                return None;
+            }
+            let scaled: f64 = norm(
+                &params
+                    .iter()
+                    .zip(&d)
+                    .map(|(x, d)| x * d)
+                    .collect::<Vec<_>>(),
+            );
+            if self.radius <= f64::EPSILON * scaled
+                || (predicted <= f64::EPSILON && actual.abs() <= f64::EPSILON)
+            {
+                return Some(StopReason::MuMax);
+            }
+        }
+    }
+
+    /// Moré's `lmpar` on the normal equations: the step and its mu for which `|D dx|` lies
+    /// within 10 % of `radius` (or mu = 0 when the Gauss-Newton step is shorter). `None`
+    /// when no factorisation succeeds.
+    fn constrained_step(&self, d: &[f64], radius: f64) -> Option<(Vec<f64>, f64)> {
+        let p = d.len();
+        let g = &self.jte;
+        let solve = |mu: f64| {
+            let mut a = self.jtj.clone();
+            for (i, di) in d.iter().enumerate() {
+                a[i * p + i] += mu * di * di;
+            }
+            Cholesky::factor(&a, p)
+        };
+        let scaled_norm = |x: &[f64]| {
+            x.iter()
+                .zip(d)
+                .map(|(x, d)| (x * d) * (x * d))
+                .sum::<f64>()
+                .sqrt()
+        };
+        // d|D dx|/dmu = -(D^2 dx)^T (A + mu D^2)^-1 (D^2 dx) / |D dx|.
+        let slope = |c: &Cholesky, dx: &[f64], dn: f64| {
+            let w: Vec<f64> = dx.iter().zip(d).map(|(x, d)| x * d * d).collect();
+            let z = c.solve(&w);
+            w.iter().zip(&z).map(|(a, b)| a * b).sum::<f64>() / dn
+        };
+        let mut lower = 0.0;
+        if let Some(c) = solve(0.0) {
+            let dx = c.solve(g);
+            let dn = scaled_norm(&dx);
+            if dn <= 1.1 * radius {
+                return Some((dx, 0.0));
+            }
+            lower = (dn - radius) / slope(&c, &dx, dn);
+        }
+        let gnorm = g
+            .iter()
+            .zip(d)
+            .map(|(g, d)| (g / d) * (g / d))
+            .sum::<f64>()
+            .sqrt();
+        let mut upper = gnorm / radius;
+        if upper == 0.0 {
+            upper = f64::MIN_POSITIVE / radius.min(0.1);
+        }
+        let mut mu = if self.mu > 0.0 {
+            self.mu
+        } else {
+            gnorm / radius
+        };
+        mu = mu.clamp(lower, upper);
+        let mut best = None;
+        for _ in 0..10 {
+            if mu.is_nan() || mu <= 0.0 {
+                mu = (0.001 * upper).max((lower * upper).sqrt());
+            }
+            let Some(c) = solve(mu) else {
+                // Not positive definite at this mu: more damping.
+                lower = mu;
+                mu = (10.0 * mu).min(upper).max(0.001 * upper);
+                continue;
+            };
+            let dx = c.solve(g);
+            let dn = scaled_norm(&dx);
+            let fp = dn - radius;
+            best = Some((dx.clone(), mu));
+            if fp.abs() <= 0.1 * radius {
+                break;
+            }
+            let correction = (fp / radius) * dn * dn / (slope(&c, &dx, dn) * dn);
+            if fp > 0.0 {
+                lower = lower.max(mu);
+            } else {
+                upper = upper.min(mu);
+            }
+            mu = (mu + correction).max(lower);
+            if mu >= upper {
+                mu = 0.5 * (lower + upper);
+            }
+        }
+        best
     }
 }

@@ -8,7 +8,7 @@ pub(crate) mod normal;
 mod problem;
 mod trials;
 
-pub use algorithm::{Algorithm, Damping, GdmSettings, LmSettings, RpropSettings};
+pub use algorithm::{Algorithm, Damping, GdmSettings, LmSettings, LmStrategy, RpropSettings};
 pub use problem::{LeastSquares, SampleVisitor, WeightDecay};
 pub use trials::{
     check_trials, run_trials, Observer, Phase, PhasePlan, Plan, Prior, Progress, Trained,
