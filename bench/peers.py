@@ -139,12 +139,21 @@ def series_parallel(d, ours):
     budget = dict(method="lm", max_nfev=3 * epochs, ftol=1e-15, xtol=1e-15, gtol=1e-15)
     res = least_squares(fun, w0, jac=jac, **budget)
     sp_total = median_time(lambda: least_squares(fun, w0, jac=jac, **budget))
+    # What users feel: our time to reach scipy's final MSE, from the exported long runs
+    # (MSE and elapsed seconds at every epoch) of each LM strategy.
+    target = 2 * res.cost / n
+    reach = {}
+    for strategy in ("schedule", "trust-region"):
+        curve = np.load(d / f"sp_reach_{strategy}.npy")
+        hit = np.nonzero(curve[:, 0] <= target)[0]
+        reach[strategy] = (int(hit[0]), float(curve[hit[0], 1])) if len(hit) else (None, float(curve[-1, 1]))
     return {
         "n": n, "p": net.p,
         "mse_ours": mse_ours[-1], "mse_numpy": history[-1] / n,
         "ours_s": ours["epoch_s"], "numpy_s": np_epoch,
         "scipy_s": sp_total / res.njev, "scipy_njev": res.njev, "scipy_nfev": res.nfev,
         "scipy_mse": 2 * res.cost / n, "epochs": epochs,
+        "scipy_total_s": sp_total, "reach": reach, "reach_epochs": ours["reach_epochs"],
     }
 
 
@@ -224,6 +233,19 @@ def table(sp, fr, threads):
         f"| {ms(sp['scipy_s'])} per J eval | {sp['scipy_s'] / sp['ours_s']:.1f}x "
         f"| {sp['scipy_mse']:.12e} | its own steps: not compared; target >= 30x: "
         f"{'met' if sp['scipy_s'] / sp['ours_s'] >= 30 else 'missed'} |",
+    ]
+    for strategy, (epoch, t) in sp["reach"].items():
+        if epoch is None:
+            lines.append(
+                f"| {sp_name} | gimbal-sysid LM {strategy}: to scipy's final MSE | not reached in "
+                f"{sp['reach_epochs']} epochs ({ms(t)}) | | | target >= 30x: missed |")
+        else:
+            ratio = sp["scipy_total_s"] / t
+            lines.append(
+                f"| {sp_name} | gimbal-sysid LM {strategy}: to scipy's final MSE | {ms(t)} "
+                f"({epoch} epochs) | scipy {ms(sp['scipy_total_s'])}: {ratio:.1f}x "
+                f"| <= {sp['scipy_mse']:.12e} | target >= 30x: {'met' if ratio >= 30 else 'missed'} |")
+    lines += [
         f"| {fr_name} | gimbal-sysid trainlm (diagonal damping), {fr['epochs']} epochs "
         f"| {ms(fr['ours_s'])} | 1 | {fr['mse_ours']:.12e} | |",
         f"| {fr_name} | numpy RTRL, the same trainlm loop | {ms(fr['numpy_s'])} "
@@ -252,7 +274,8 @@ def main():
             subprocess.run(["cargo", "bench", "-p", "sysid-core", "--bench", "perf", "--",
                             "--export", str(d)], cwd=ROOT, check=True)
         ours = json.loads((d / "ours.json").read_text())
-        sp, fr = series_parallel(d, ours["sp"]), free_run(d, ours["fr"])
+        sp = series_parallel(d, {**ours["sp"], "reach_epochs": ours["reach_epochs"]})
+        fr = free_run(d, ours["fr"])
     text, ok = table(sp, fr, ours["threads"])
     print(text)
     write_doc(text)

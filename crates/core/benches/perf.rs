@@ -20,7 +20,7 @@ use sysid_core::kernels::{self, KernelChoice, KernelVariant};
 use sysid_core::narx::{self, TrainSettings};
 use sysid_core::net;
 use sysid_core::optim::{
-    self, Algorithm, Control, Damping, LeastSquares, LmSettings, RunOutcome, StopRules,
+    self, Algorithm, Control, Damping, LeastSquares, LmSettings, LmStrategy, RunOutcome, StopRules,
 };
 use sysid_core::{Dataset, Mode, NeuralModel, StructureKind};
 
@@ -612,11 +612,42 @@ fn export_case(dir: &Path, tag: &str, case: &Case, free_run: bool) -> serde_json
     })
 }
 
+/// Epochs of the long series-parallel runs that `peers.py` reads to time each strategy to
+/// scipy's final MSE.
+const REACH_EPOCHS: usize = 400;
+
+/// Writes `<dir>/sp_reach_<strategy>.npy`: the MSE and the elapsed seconds at every epoch
+/// of a long series-parallel run, for both LM strategies (the second of two runs, so the
+/// first warms the caches).
+fn export_reach(dir: &Path, case: &Case) {
+    let problem = case.series_parallel();
+    for (name, strategy) in [
+        ("schedule", LmStrategy::Schedule),
+        ("trust-region", LmStrategy::TrustRegion),
+    ] {
+        let algorithm = Algorithm::Lm(LmSettings {
+            strategy,
+            ..LmSettings::default()
+        });
+        run(&problem, case, &algorithm, REACH_EPOCHS);
+        let record = run(&problem, case, &algorithm, REACH_EPOCHS).record;
+        let curve: Vec<f64> = record.iter().flat_map(|e| [e.mse, e.time_s]).collect();
+        write_npy(
+            &dir.join(format!("sp_reach_{name}.npy")),
+            &[record.len(), 2],
+            &curve,
+        );
+    }
+}
+
 fn export(dir: &Path) {
     std::fs::create_dir_all(dir).unwrap();
+    let sp = series_parallel_case(&[2], 2, 30_000);
+    export_reach(dir, &sp);
     let ours = serde_json::json!({
         "threads": rayon::current_num_threads(),
-        "sp": export_case(dir, "sp", &series_parallel_case(&[2], 2, 30_000), false),
+        "reach_epochs": REACH_EPOCHS,
+        "sp": export_case(dir, "sp", &sp, false),
         "fr": export_case(dir, "fr", &free_run_case(&[5], 5, 3500), true),
     });
     std::fs::write(dir.join("ours.json"), ours.to_string()).unwrap();
