@@ -369,6 +369,10 @@ pub struct TrainArgs {
     /// the network allows it, else one-step.
     #[arg(long, value_enum)]
     pub start: Option<StartArg>,
+    /// Free-run mode with `--start one-step`: the one-step phase's epoch limit (default:
+    /// --epochs). The one-step fit converges in far fewer epochs than the simulation error.
+    #[arg(long)]
+    pub start_epochs: Option<usize>,
     /// The records start at rest (as the twin's data sets), so each full simulation starts
     /// from the mean of its first max-lag outputs rather than from each noisy sample, which
     /// a lightly damped model would ring with. Use the same flag in eval.
@@ -473,6 +477,7 @@ impl TrainArgs {
         };
         Ok(TrainSettings {
             start,
+            start_epochs: self.start_epochs,
             rest_start: self.rest_start,
             structure,
             input_lags,

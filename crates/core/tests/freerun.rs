@@ -346,3 +346,39 @@ fn near_the_unit_circle_oe_needs_diagonal_damping_and_the_linear_start_only_impr
         trial.mse
     );
 }
+
+#[test]
+fn start_epochs_limits_the_one_step_start_and_is_refused_where_there_is_none() {
+    let u = uniform(1500, 21);
+    let ds = Dataset::siso("start-epochs", 1.0, u.clone(), teacher(&u)).unwrap();
+    let mut s = TrainSettings::thesis(StructureKind::Narx, 3, vec![0, 1, 2], vec![1, 2]);
+    s.mode = TrainMode::FreeRun;
+    s.start = FreeRunStart::OneStep;
+    s.stop.epochs = 6;
+    s.stop.min_grad = 0.0;
+    s.start_epochs = Some(2);
+    let out = narx::fit(&s.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    let epochs: Vec<(&str, usize)> = out.trials[0]
+        .phases
+        .iter()
+        .map(|p| (p.label.as_str(), p.record.len() - 1))
+        .collect();
+    assert_eq!(epochs, [("one-step", 2), ("full", 6)]);
+
+    let refused = |s: &TrainSettings| match s.check(1, 1) {
+        Err(CoreError::InvalidSetting { field, .. }) => field == "start-epochs",
+        _ => false,
+    };
+    let mut zero = s.clone();
+    zero.start_epochs = Some(0);
+    assert!(refused(&zero));
+    let mut one_step = s.clone();
+    one_step.mode = TrainMode::OneStep;
+    assert!(refused(&one_step));
+    let mut linear = s;
+    linear.start = FreeRunStart::Linear;
+    assert!(refused(&linear));
+}

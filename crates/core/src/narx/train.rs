@@ -68,6 +68,11 @@ pub struct TrainSettings {
     /// Free-run mode: where each trial's simulation-error training starts.
     #[serde(default)]
     pub start: FreeRunStart,
+    /// Free-run mode with the one-step start: that phase's epoch limit (`stop.epochs` when
+    /// absent). The one-step fit converges in far fewer epochs than the simulation error,
+    /// and on long records its epochs cost as much.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_epochs: Option<usize>,
     /// Free-run mode: the records start at rest, so each full-record simulation starts from
     /// the mean of its first `max_lag` outputs ([`Dataset::rest_start`]), not from each
     /// noisy sample.
@@ -116,6 +121,7 @@ impl TrainSettings {
             weight_decay: 0.0,
             bayesian: false,
             start: FreeRunStart::OneStep,
+            start_epochs: None,
             rest_start: false,
         }
     }
@@ -176,6 +182,20 @@ impl TrainSettings {
             FreeRunStart::Auto => FreeRunStart::OneStep,
             start => start,
         };
+        if let Some(n) = self.start_epochs {
+            if self.mode != TrainMode::FreeRun || settings.start != FreeRunStart::OneStep {
+                return Err(CoreError::setting(
+                    "start-epochs",
+                    "limits the one-step start of free-run training; give it with --mode free-run --start one-step",
+                ));
+            }
+            if !(1..=100_000_000).contains(&n) {
+                return Err(CoreError::setting(
+                    "start-epochs",
+                    format!("must be between 1 and 1e8, got {n}"),
+                ));
+            }
+        }
         Ok(CheckedSettings {
             settings,
             structure,
@@ -253,7 +273,7 @@ pub fn fit(
         )?),
         _ => None,
     };
-    let phases = problems.phases(linear.is_none());
+    let phases = problems.phases(linear.is_none(), s.start_epochs);
     let (before, embedded) = match linear {
         Some((params, phases)) => (phases, Some(params)),
         None => (Vec::new(), None),
@@ -374,17 +394,21 @@ impl Problems {
 
     /// A trial's phases: the one-step fit (unless a linear start replaces it), then in
     /// free-run mode each horizon and the whole records.
-    fn phases(&self, one_step: bool) -> Vec<PhasePlan<'_>> {
+    fn phases(&self, one_step: bool, start_epochs: Option<usize>) -> Vec<PhasePlan<'_>> {
         let val_free_run = self.val_free_run.as_ref().map(|v| v as &dyn LeastSquares);
         let phase = |label: &str, problem, validation| PhasePlan {
             label: label.into(),
             problem,
             validation,
+            epochs: None,
         };
         let mut phases = Vec::new();
         if one_step {
             let val = self.val_one_step.as_ref().map(|v| v as &dyn LeastSquares);
-            phases.push(phase("one-step", &self.one_step, val));
+            phases.push(PhasePlan {
+                epochs: start_epochs,
+                ..phase("one-step", &self.one_step, val)
+            });
         }
         for (label, p) in &self.staged {
             phases.push(phase(label, p, val_free_run));
@@ -414,6 +438,7 @@ fn fit_linear_oe(
         label: label.into(),
         problem,
         validation: None,
+        epochs: None,
     };
     let plan = Plan {
         before: Vec::new(),

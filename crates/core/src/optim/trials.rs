@@ -184,6 +184,8 @@ pub struct PhasePlan<'a> {
     pub problem: &'a dyn LeastSquares,
     /// Early stopping: its MSE is watched every epoch and the best parameters kept.
     pub validation: Option<&'a dyn LeastSquares>,
+    /// This phase's epoch limit, where it differs from the plan's `stop.epochs`.
+    pub epochs: Option<usize>,
 }
 
 /// What every trial runs: `before` (phases done once, before the trials, and reported in
@@ -301,17 +303,21 @@ fn run_trial(
     for phase in &plan.phases {
         let problem = plan.prior.on(phase.problem);
         let phase_start = Instant::now();
+        let stop = StopRules {
+            epochs: phase.epochs.unwrap_or(plan.stop.epochs),
+            ..plan.stop
+        };
         let out = run_validated(
             &problem,
             phase.validation,
             params,
             &plan.algorithm,
-            &plan.stop,
+            &stop,
             &mut |e| {
                 observe(&Progress {
                     trial,
                     trials,
-                    epochs: plan.stop.epochs,
+                    epochs: stop.epochs,
                     phase: &phase.label,
                     epoch: e,
                 })

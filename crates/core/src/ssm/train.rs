@@ -189,6 +189,7 @@ pub(crate) fn fit_state<M: Trainable>(
     let mut phases: Vec<PhasePlan<'_>> = windows
         .iter()
         .map(|(label, problem)| PhasePlan {
+            epochs: None,
             label: label.clone(),
             problem,
             // Validation judges the whole-record phase only: a window phase is a step on
@@ -197,6 +198,7 @@ pub(crate) fn fit_state<M: Trainable>(
         })
         .collect();
     phases.push(PhasePlan {
+        epochs: None,
         label: schedule.whole.into(),
         problem: &full,
         validation: val.as_ref().map(|v| v as &dyn LeastSquares),
