@@ -42,18 +42,48 @@ unsafe fn fold_avx2(jtj: &mut [f64], rows: &[f64], np: usize, filled: usize) {
     fold_portable(jtj, rows, np, filled)
 }
 
-/// [`fold_rows`] unfused: each entry adds its products row by row in order, vectorised
-/// across the entries of a column, so the vector width does not change the bits.
+/// [`fold_rows`] unfused, hand-written: a block of `FOLD_COLS` columns by `FOLD_ROWS`
+/// entries is summed over the rows in registers, then added to `jtj`. Every entry adds its
+/// products row by row in order and the vectors run across entries, so the vector width
+/// does not change the bits. The few upper-triangle entries of a diagonal block it also
+/// computes are overwritten by [`mirror_lower`].
 #[inline(always)]
 fn fold_portable(jtj: &mut [f64], rows: &[f64], np: usize, filled: usize) {
-    for col in 0..np {
-        let dst = &mut jtj[col * np + col..(col + 1) * np];
-        for r in rows[..np * filled].chunks_exact(np) {
-            let c = r[col];
-            dst.iter_mut().zip(&r[col..]).for_each(|(d, x)| *d += c * x);
+    let rows = &rows[..np * filled];
+    for c0 in (0..np).step_by(FOLD_COLS) {
+        let nc = FOLD_COLS.min(np - c0);
+        for i0 in (c0..np).step_by(FOLD_ROWS) {
+            let mut acc = [[0.0; FOLD_ROWS]; FOLD_COLS];
+            if i0 + FOLD_ROWS <= np && nc == FOLD_COLS {
+                for r in rows.chunks_exact(np) {
+                    let x: &[f64; FOLD_ROWS] =
+                        r[i0..i0 + FOLD_ROWS].try_into().expect("a whole block");
+                    for (acc, &a) in acc.iter_mut().zip(&r[c0..c0 + FOLD_COLS]) {
+                        acc.iter_mut().zip(x).for_each(|(s, x)| *s += a * x);
+                    }
+                }
+            } else {
+                let nr = FOLD_ROWS.min(np - i0);
+                for r in rows.chunks_exact(np) {
+                    for (acc, &a) in acc.iter_mut().zip(&r[c0..c0 + nc]) {
+                        acc.iter_mut()
+                            .zip(&r[i0..i0 + nr])
+                            .for_each(|(s, x)| *s += a * x);
+                    }
+                }
+            }
+            let nr = FOLD_ROWS.min(np - i0);
+            for (c, acc) in acc.iter().enumerate().take(nc) {
+                let dst = &mut jtj[(c0 + c) * np + i0..][..nr];
+                dst.iter_mut().zip(acc).for_each(|(d, s)| *d += s);
+            }
         }
     }
 }
+
+/// The register block of [`fold_portable`]: 4 x 8 sums, 8 AVX2 registers.
+const FOLD_COLS: usize = 4;
+const FOLD_ROWS: usize = 8;
 
 /// Copies the lower triangle of a column-major `np x np` matrix to its upper triangle,
 /// which makes it the row-major symmetric matrix the optimisers take.
@@ -61,6 +91,44 @@ pub(crate) fn mirror_lower(jtj: &mut [f64], np: usize) {
     for col in 0..np {
         for row in col + 1..np {
             jtj[row * np + col] = jtj[col * np + row];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_portable_fold_sums_each_entry_in_row_order_on_any_vector_width() {
+        // Sizes that leave partial register blocks in both directions.
+        let (np, filled) = (13, 37);
+        let rows: Vec<f64> = (0..np * filled)
+            .map(|i| ((i * 7919) % 101) as f64 / 50.0 - 1.0)
+            .collect();
+        let start: Vec<f64> = (0..np * np).map(|i| i as f64 * 0.25).collect();
+        let mut expected = start.clone();
+        for col in 0..np {
+            for row in col..np {
+                let s = rows.chunks_exact(np).fold(0.0, |s, r| s + r[col] * r[row]);
+                expected[col * np + row] += s;
+            }
+        }
+        let lower = |m: &[f64]| -> Vec<f64> {
+            (0..np)
+                .flat_map(|c| (c..np).map(move |r| (c, r)))
+                .map(|(c, r)| m[c * np + r])
+                .collect()
+        };
+        let mut portable = start.clone();
+        fold_portable(&mut portable, &rows, np, filled);
+        assert_eq!(lower(&portable), lower(&expected));
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            let mut avx2 = start;
+            // SAFETY: the CPU has AVX2.
+            unsafe { fold_avx2(&mut avx2, &rows, np, filled) };
+            assert_eq!(lower(&avx2), lower(&expected));
         }
     }
 }
