@@ -474,7 +474,8 @@ impl Optimizer {
         } else {
             gnorm / radius
         };
-        mu = mu.clamp(lower, upper);
+        // Not `clamp`: with rounding the bounds may cross, and a NaN must not panic.
+        mu = mu.max(lower).min(upper);
         let mut best = None;
         for _ in 0..10 {
             if mu.is_nan() || mu <= 0.0 {
