@@ -187,11 +187,31 @@ impl Algorithm {
                 Algorithm::Rprop(s) => vec![s.delta0; p],
                 _ => Vec::new(),
             },
+            scale: Vec::new(),
             radius: 0.0,
         };
         opt.evaluate(problem, params);
         opt
     }
+}
+
+/// The Cholesky factor of `J^T J` (row-major `p x p`) with `damping` added to its
+/// diagonal; `None` when that is not positive definite. Both LM strategies damp through it.
+fn damped(jtj: &[f64], p: usize, damping: impl Iterator<Item = f64>) -> Option<Cholesky> {
+    let mut a = jtj.to_vec();
+    for (i, v) in damping.enumerate() {
+        a[i * p + i] += v;
+    }
+    Cholesky::factor(&a, p)
+}
+
+/// `|D x|` for the diagonal `d`.
+fn scaled_norm(x: &[f64], d: &[f64]) -> f64 {
+    x.iter()
+        .zip(d)
+        .map(|(x, d)| (x * d) * (x * d))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// An optimiser's state between epochs; `sse`, `jtj` and `jte` belong to the current
@@ -204,8 +224,10 @@ pub(super) struct Optimizer {
     jte: Vec<f64>,
     /// Previous update (momentum) or previous gradient (Rprop).
     memory: Vec<f64>,
-    /// Rprop step sizes; the trust region's scaling `D` (its running maximum).
+    /// Rprop step sizes.
     steps: Vec<f64>,
+    /// The trust region's scaling `D` (its running maximum); empty before its first step.
+    scale: Vec<f64>,
     /// The trust region's radius; 0 before the first step.
     radius: f64,
 }
@@ -299,11 +321,9 @@ impl Optimizer {
                 .collect(),
         };
         loop {
-            let mut a = self.jtj.clone();
-            for (i, d) in damping.iter().enumerate() {
-                a[i * p + i] += self.mu * d;
-            }
-            if let Some(dx) = Cholesky::factor(&a, p).map(|c| c.solve(&self.jte)) {
+            if let Some(dx) = damped(&self.jtj, p, damping.iter().map(|d| self.mu * d))
+                .map(|c| c.solve(&self.jte))
+            {
                 for ((t, w), d) in trial.iter_mut().zip(params.iter()).zip(&dx) {
                     *t = w + d;
                 }
@@ -335,23 +355,18 @@ impl Optimizer {
         params: &mut [f64],
     ) -> Option<StopReason> {
         let p = params.len();
-        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        for i in 0..p {
+        self.scale.resize(p, 0.0);
+        for (i, d) in self.scale.iter_mut().enumerate() {
             let column = match s.damping {
                 Damping::Identity => 1.0,
                 Damping::Diagonal => self.jtj[i * p + i].sqrt(),
             };
-            let column = if column > 0.0 { column } else { 1.0 };
-            match self.steps.get_mut(i) {
-                Some(d) => *d = d.max(column),
-                None => self.steps.push(column),
-            }
+            *d = d.max(if column > 0.0 { column } else { 1.0 });
         }
-        let d = self.steps.clone();
+        let d = self.scale.clone();
         let first = self.radius == 0.0;
         if first {
-            let scaled: Vec<f64> = params.iter().zip(&d).map(|(x, d)| x * d).collect();
-            self.radius = match TR_FACTOR * norm(&scaled) {
+            self.radius = match TR_FACTOR * scaled_norm(params, &d) {
                 r if r > 0.0 => r,
                 _ => TR_FACTOR,
             };
@@ -364,7 +379,7 @@ impl Optimizer {
                 return Some(StopReason::MuMax);
             };
             self.mu = mu;
-            let dnorm = norm(&dx.iter().zip(&d).map(|(x, d)| x * d).collect::<Vec<_>>());
+            let dnorm = scaled_norm(&dx, &d);
             if first {
                 self.radius = self.radius.min(dnorm);
             }
@@ -409,14 +424,7 @@ impl Optimizer {
                 self.evaluate(problem, params);
                 return None;
             }
-            let scaled: f64 = norm(
-                &params
-                    .iter()
-                    .zip(&d)
-                    .map(|(x, d)| x * d)
-                    .collect::<Vec<_>>(),
-            );
-            if self.radius <= f64::EPSILON * scaled
+            if self.radius <= f64::EPSILON * scaled_norm(params, &d)
                 || (predicted <= f64::EPSILON && actual.abs() <= f64::EPSILON)
             {
                 return Some(StopReason::MuMax);
@@ -428,22 +436,8 @@ impl Optimizer {
     /// within 10 % of `radius` (or mu = 0 when the Gauss-Newton step is shorter). `None`
     /// when no factorisation succeeds.
     fn constrained_step(&self, d: &[f64], radius: f64) -> Option<(Vec<f64>, f64)> {
-        let p = d.len();
         let g = &self.jte;
-        let solve = |mu: f64| {
-            let mut a = self.jtj.clone();
-            for (i, di) in d.iter().enumerate() {
-                a[i * p + i] += mu * di * di;
-            }
-            Cholesky::factor(&a, p)
-        };
-        let scaled_norm = |x: &[f64]| {
-            x.iter()
-                .zip(d)
-                .map(|(x, d)| (x * d) * (x * d))
-                .sum::<f64>()
-                .sqrt()
-        };
+        let solve = |mu: f64| damped(&self.jtj, d.len(), d.iter().map(|d| mu * d * d));
         // d|D dx|/dmu = -(D^2 dx)^T (A + mu D^2)^-1 (D^2 dx) / |D dx|.
         let slope = |c: &Cholesky, dx: &[f64], dn: f64| {
             let w: Vec<f64> = dx.iter().zip(d).map(|(x, d)| x * d * d).collect();
@@ -453,7 +447,7 @@ impl Optimizer {
         let mut lower = 0.0;
         if let Some(c) = solve(0.0) {
             let dx = c.solve(g);
-            let dn = scaled_norm(&dx);
+            let dn = scaled_norm(&dx, d);
             if dn <= 1.1 * radius {
                 return Some((dx, 0.0));
             }
@@ -488,7 +482,7 @@ impl Optimizer {
                 continue;
             };
             let dx = c.solve(g);
-            let dn = scaled_norm(&dx);
+            let dn = scaled_norm(&dx, d);
             let fp = dn - radius;
             best = Some((dx.clone(), mu));
             if fp.abs() <= 0.1 * radius {
