@@ -126,6 +126,51 @@ impl MulAdd for Fused {
     }
 }
 
+/// A kernel whose body is generic over the multiply-add: [`run`] compiles it once per
+/// [`Level`] (AVX2 with FMA, AVX2, the baseline) and calls the copy the choice and the CPU
+/// allow. `body` must be `#[inline(always)]`, so that it is compiled inside each copy.
+pub(crate) trait Kernel {
+    type Output;
+    fn body<M: MulAdd>(self) -> Self::Output;
+}
+
+/// Runs `kernel` as [`level`] says. The two unfused copies give the same bits: Rust never
+/// fuses or reorders floating-point operations, so only the vector width differs.
+pub(crate) fn run<K: Kernel>(kernel: K) -> K::Output {
+    run_at(level(), kernel)
+}
+
+/// Runs the copy of `kernel` for `level`, or the baseline's where the CPU lacks the
+/// features (which [`level`] never asks for; tests compare the copies through this).
+pub(crate) fn run_at<K: Kernel>(level: Level, kernel: K) -> K::Output {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let avx2 = std::arch::is_x86_feature_detected!("avx2");
+        let fma = std::arch::is_x86_feature_detected!("fma");
+        match level {
+            // SAFETY: the CPU has AVX2 and FMA.
+            Level::Fma if avx2 && fma => return unsafe { run_fma(kernel) },
+            // SAFETY: the CPU has AVX2.
+            Level::Avx2 if avx2 => return unsafe { run_avx2(kernel) },
+            _ => {}
+        }
+    }
+    let _ = level;
+    kernel.body::<Unfused>()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn run_fma<K: Kernel>(kernel: K) -> K::Output {
+    kernel.body::<Fused>()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn run_avx2<K: Kernel>(kernel: K) -> K::Output {
+    kernel.body::<Unfused>()
+}
+
 /// The Cholesky factor of a symmetric positive definite matrix, for one or more solves:
 /// faer's under the fused kernels, a hand-written one in plain loops with a fixed order
 /// under the portable ones (faer picks its kernels by the CPU).

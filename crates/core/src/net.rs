@@ -352,7 +352,9 @@ fn nguyen_widrow(layer: &mut [f64], n_in: usize, n_out: usize, act: Activation, 
 
 /// Forward pass for one sample: writes every layer's outputs into `acts` (length
 /// `n_neurons`, layer after layer); the network output is the last `n_outputs` entries.
-#[inline]
+/// Always inlined, so that inside the kernels' AVX2 copies its activations run on AVX2
+/// vectors too.
+#[inline(always)]
 pub fn forward(topo: &Topology, params: &[f64], x: &[f64], acts: &mut [f64]) {
     for layer in 0..topo.n_layers() {
         let (n_in, n_out) = (topo.sizes[layer], topo.sizes[layer + 1]);
@@ -362,14 +364,13 @@ pub fn forward(topo: &Topology, params: &[f64], x: &[f64], acts: &mut [f64]) {
         let a = topo.act_offsets[layer];
         let (before, here) = acts.split_at_mut(a);
         let input = if layer == 0 { x } else { &before[a - n_in..] };
-        let act = topo.activations[layer];
-        for ((out, row), &b) in here[..n_out]
-            .iter_mut()
-            .zip(weights.chunks_exact(n_in))
-            .zip(biases)
-        {
-            *out = act.apply(b + dot(row, input));
+        let out = &mut here[..n_out];
+        for ((o, row), &b) in out.iter_mut().zip(weights.chunks_exact(n_in)).zip(biases) {
+            *o = b + dot(row, input);
         }
+        // The activation over the whole layer at once vectorises (a tanh per unit is most of
+        // a small network's forward pass); each value is the same as unit by unit.
+        topo.activations[layer].apply_all(out);
     }
 }
 

@@ -533,6 +533,7 @@ impl StateModel for Hybrid {
         }
     }
 
+    #[inline(always)]
     fn step(
         &self,
         setup: &HybridSetup,
@@ -630,6 +631,7 @@ impl StateModel for Hybrid {
         }
     }
 
+    #[inline]
     fn output(
         &self,
         _params: &[f64],

@@ -9,7 +9,7 @@
 use super::structure::Structure;
 use super::ScaledRecord;
 use crate::error::{CoreError, Result};
-use crate::kernels::{self, Level, MulAdd, Unfused};
+use crate::kernels::{self, Kernel, MulAdd};
 use crate::net::{self, Topology};
 use crate::optim::normal::{fold_rows, mirror_lower};
 use crate::optim::LeastSquares;
@@ -96,37 +96,26 @@ impl FreeRun {
     /// multiply-adds under FMA; unfused, they are element-wise, so AVX2 and the baseline
     /// differ only in vector width and give the same bits.
     fn record(&self, params: &[f64], record: &ScaledRecord, normal: bool) -> Option<Normal> {
-        match kernels::level() {
-            // SAFETY: `level` says the CPU has AVX2 and FMA.
-            #[cfg(target_arch = "x86_64")]
-            Level::Fma => unsafe { self.record_fma(params, record, normal) },
-            // SAFETY: `level` says the CPU has AVX2.
-            #[cfg(target_arch = "x86_64")]
-            Level::Avx2 => unsafe { self.record_avx2(params, record, normal) },
-            _ => self.record_impl::<Unfused>(params, record, normal),
+        struct Record<'a> {
+            run: &'a FreeRun,
+            params: &'a [f64],
+            record: &'a ScaledRecord,
+            normal: bool,
         }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn record_fma(
-        &self,
-        params: &[f64],
-        record: &ScaledRecord,
-        normal: bool,
-    ) -> Option<Normal> {
-        self.record_impl::<kernels::Fused>(params, record, normal)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn record_avx2(
-        &self,
-        params: &[f64],
-        record: &ScaledRecord,
-        normal: bool,
-    ) -> Option<Normal> {
-        self.record_impl::<Unfused>(params, record, normal)
+        impl Kernel for Record<'_> {
+            type Output = Option<Normal>;
+            #[inline(always)]
+            fn body<M: MulAdd>(self) -> Option<Normal> {
+                self.run
+                    .record_impl::<M>(self.params, self.record, self.normal)
+            }
+        }
+        kernels::run(Record {
+            run: self,
+            params,
+            record,
+            normal,
+        })
     }
 
     #[inline(always)]

@@ -5,7 +5,7 @@
 use super::structure::Structure;
 use super::ScaledRecord;
 use crate::error::{CoreError, Result};
-use crate::kernels::{self, Level, MulAdd, Unfused};
+use crate::kernels::{self, Kernel, Level, MulAdd};
 use crate::net::{self, Activation, Topology};
 use crate::optim::{LeastSquares, SampleVisitor};
 use rayon::prelude::*;
@@ -452,39 +452,27 @@ impl SeriesParallel {
     /// the same bits: Rust never fuses or reorders floating-point operations and the
     /// kernels fix the summation order, so only the vector width differs.
     fn chunk_sse(&self, net: &Net, c: usize, store: Option<&mut [f64]>, ws: &mut Workspace) -> f64 {
-        match kernels::level() {
-            // SAFETY: `level` says the CPU has AVX2 and FMA.
-            #[cfg(target_arch = "x86_64")]
-            Level::Fma => unsafe { self.chunk_sse_fma(net, c, store, ws) },
-            // SAFETY: `level` says the CPU has AVX2.
-            #[cfg(target_arch = "x86_64")]
-            Level::Avx2 => unsafe { self.chunk_sse_avx2(net, c, store, ws) },
-            _ => self.chunk_sse_impl::<Unfused>(net, c, store, ws),
+        struct ChunkSse<'a> {
+            problem: &'a SeriesParallel,
+            net: &'a Net<'a>,
+            c: usize,
+            store: Option<&'a mut [f64]>,
+            ws: &'a mut Workspace,
         }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn chunk_sse_fma(
-        &self,
-        net: &Net,
-        c: usize,
-        store: Option<&mut [f64]>,
-        ws: &mut Workspace,
-    ) -> f64 {
-        self.chunk_sse_impl::<kernels::Fused>(net, c, store, ws)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn chunk_sse_avx2(
-        &self,
-        net: &Net,
-        c: usize,
-        store: Option<&mut [f64]>,
-        ws: &mut Workspace,
-    ) -> f64 {
-        self.chunk_sse_impl::<Unfused>(net, c, store, ws)
+        impl Kernel for ChunkSse<'_> {
+            type Output = f64;
+            #[inline(always)]
+            fn body<M: MulAdd>(self) -> f64 {
+                (self.problem).chunk_sse_impl::<M>(self.net, self.c, self.store, self.ws)
+            }
+        }
+        kernels::run(ChunkSse {
+            problem: self,
+            net,
+            c,
+            store,
+            ws,
+        })
     }
 
     /// [`Self::chunk_normal_impl`] as [`kernels::level`] says, as [`Self::chunk_sse`].
@@ -495,39 +483,41 @@ impl SeriesParallel {
         cached: Option<&[f64]>,
         ws: &mut Workspace,
     ) -> Vec<f64> {
-        match kernels::level() {
-            // SAFETY: `level` says the CPU has AVX2 and FMA.
-            #[cfg(target_arch = "x86_64")]
-            Level::Fma => unsafe { self.chunk_normal_fma(net, c, cached, ws) },
-            // SAFETY: `level` says the CPU has AVX2.
-            #[cfg(target_arch = "x86_64")]
-            Level::Avx2 => unsafe { self.chunk_normal_avx2(net, c, cached, ws) },
-            _ => self.chunk_normal_impl::<Unfused>(net, c, cached, ws),
+        self.chunk_normal_at(kernels::level(), net, c, cached, ws)
+    }
+
+    fn chunk_normal_at(
+        &self,
+        level: Level,
+        net: &Net,
+        c: usize,
+        cached: Option<&[f64]>,
+        ws: &mut Workspace,
+    ) -> Vec<f64> {
+        struct ChunkNormal<'a> {
+            problem: &'a SeriesParallel,
+            net: &'a Net<'a>,
+            c: usize,
+            cached: Option<&'a [f64]>,
+            ws: &'a mut Workspace,
         }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn chunk_normal_fma(
-        &self,
-        net: &Net,
-        c: usize,
-        cached: Option<&[f64]>,
-        ws: &mut Workspace,
-    ) -> Vec<f64> {
-        self.chunk_normal_impl::<kernels::Fused>(net, c, cached, ws)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn chunk_normal_avx2(
-        &self,
-        net: &Net,
-        c: usize,
-        cached: Option<&[f64]>,
-        ws: &mut Workspace,
-    ) -> Vec<f64> {
-        self.chunk_normal_impl::<Unfused>(net, c, cached, ws)
+        impl Kernel for ChunkNormal<'_> {
+            type Output = Vec<f64>;
+            #[inline(always)]
+            fn body<M: MulAdd>(self) -> Vec<f64> {
+                (self.problem).chunk_normal_impl::<M>(self.net, self.c, self.cached, self.ws)
+            }
+        }
+        kernels::run_at(
+            level,
+            ChunkNormal {
+                problem: self,
+                net,
+                c,
+                cached,
+                ws,
+            },
+        )
     }
 
     /// Sum of squared errors over chunk `c`. With `store`, the chunk's slice of the
@@ -757,19 +747,23 @@ mod tests {
             let acts = vec![Activation::Tanh; hidden.len() + 1];
             let (p, params) = problem(hidden, &acts, 1);
             let net = p.net(&params);
-            let baseline = all_chunks(&p, &net, SeriesParallel::chunk_normal_impl::<Unfused>);
+            let at = |level| -> ChunkKernel {
+                match level {
+                    Level::Fma => |p, n, c, ca, ws| p.chunk_normal_at(Level::Fma, n, c, ca, ws),
+                    Level::Avx2 => |p, n, c, ca, ws| p.chunk_normal_at(Level::Avx2, n, c, ca, ws),
+                    Level::Baseline => {
+                        |p, n, c, ca, ws| p.chunk_normal_at(Level::Baseline, n, c, ca, ws)
+                    }
+                }
+            };
+            let baseline = all_chunks(&p, &net, at(Level::Baseline));
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2.
-                let avx2: ChunkKernel =
-                    |p, n, c, ca, ws| unsafe { p.chunk_normal_avx2(n, c, ca, ws) };
-                assert_eq!(all_chunks(&p, &net, avx2), baseline);
+                assert_eq!(all_chunks(&p, &net, at(Level::Avx2)), baseline);
             }
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("fma") {
-                // SAFETY: the CPU has AVX2 and FMA.
-                let fma: ChunkKernel =
-                    |p, n, c, ca, ws| unsafe { p.chunk_normal_fma(n, c, ca, ws) };
+                let fma = at(Level::Fma);
                 for (f, b) in all_chunks(&p, &net, fma)
                     .iter()
                     .flatten()

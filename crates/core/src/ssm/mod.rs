@@ -15,6 +15,7 @@ pub use neural_ss::{NeuralSs, NeuralSsParts, NeuralSsSpec};
 pub use train::{fit, CheckedNeuralSs, LinearStartKind, NeuralSsSettings};
 
 use crate::dataset::Dataset;
+use crate::kernels::{self, Kernel, MulAdd};
 use crate::optim::normal::{fold_rows, mirror_lower};
 use crate::optim::LeastSquares;
 use rayon::prelude::*;
@@ -191,6 +192,7 @@ pub fn simulate<M: StateModel>(
 /// Simulates `model` over samples `start..end` of `record` without sensitivities, showing
 /// each sample's index and outputs to `visit`; on divergence, the first sample it could not
 /// reach (`start` where the parameters are unphysical).
+#[inline]
 fn run<M: StateModel>(
     model: &M,
     params: &[f64],
@@ -337,8 +339,33 @@ impl<'a, M: StateModel> Simulation<'a, M> {
         }
     }
 
-    /// SSE of one window and, with `normal`, its `J^T J` (full) and `J^T e`.
+    /// SSE of one window and, with `normal`, its `J^T J` (full) and `J^T e`, compiled as
+    /// [`kernels::run`] says: the sensitivity and `J^T e` updates fuse under FMA; the
+    /// simulation itself never does, so its bits are the same in every copy.
     fn window(&self, params: &[f64], w: Window, normal: bool) -> Option<Normal> {
+        struct WindowKernel<'s, 'a, M> {
+            problem: &'s Simulation<'a, M>,
+            params: &'s [f64],
+            window: Window,
+            normal: bool,
+        }
+        impl<M: StateModel> Kernel for WindowKernel<'_, '_, M> {
+            type Output = Option<Normal>;
+            #[inline(always)]
+            fn body<F: MulAdd>(self) -> Option<Normal> {
+                (self.problem).window_impl::<F>(self.params, self.window, self.normal)
+            }
+        }
+        kernels::run(WindowKernel {
+            problem: self,
+            params,
+            window: w,
+            normal,
+        })
+    }
+
+    #[inline(always)]
+    fn window_impl<F: MulAdd>(&self, params: &[f64], w: Window, normal: bool) -> Option<Normal> {
         let m = self.model;
         let (nx, ny, np) = (m.n_states(), m.n_outputs(), m.n_params());
         let record = &self.records[w.record];
@@ -391,12 +418,12 @@ impl<'a, M: StateModel> Simulation<'a, M> {
                 for (i, &h) in hx[k * nx..(k + 1) * nx].iter().enumerate() {
                     if h != 0.0 {
                         for (r, &si) in row.iter_mut().zip(&s[i * np..(i + 1) * np]) {
-                            *r += h * si;
+                            *r = F::mul_add(h, si, *r);
                         }
                     }
                 }
                 for (g, &r) in jte.iter_mut().zip(row.iter()) {
-                    *g += r * e;
+                    *g = F::mul_add(r, e, *g);
                 }
                 filled += 1;
                 if filled == block {
@@ -424,7 +451,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
                 for (j, &a) in fx[i * nx..(i + 1) * nx].iter().enumerate() {
                     if a != 0.0 {
                         for (o, &sj) in out.iter_mut().zip(&s[j * np..(j + 1) * np]) {
-                            *o += a * sj;
+                            *o = F::mul_add(a, sj, *o);
                         }
                     }
                 }

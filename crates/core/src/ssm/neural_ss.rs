@@ -490,6 +490,7 @@ impl StateModel for NeuralSs {
         }
     }
 
+    #[inline]
     fn step(
         &self,
         _setup: &(),
@@ -561,6 +562,7 @@ impl StateModel for NeuralSs {
         }
     }
 
+    #[inline]
     fn output(
         &self,
         params: &[f64],
