@@ -1,6 +1,7 @@
 //! `gimbal-sysid physics identify`: the thesis's classical identification (ch. 5) of the
 //! spring, inertia, damping and torque constant from a step response and a torque-angle test.
 
+use crate::data_args::check_output_path;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use serde_json::json;
@@ -9,8 +10,9 @@ use sysid_core::gimbal::identify::{
     damping_from_decrement, identify_step, spring_from_torque_angle, Motion, SpringFit,
     StepIdentification, StepOptions,
 };
-use sysid_core::gimbal::{GimbalParams, IN_LB};
-use sysid_io::{read_dataset, ColumnSel, IoError, Loaded, ReadOptions};
+use sysid_core::gimbal::{GimbalParams, PhysicsModel, IN_LB};
+use sysid_core::Model;
+use sysid_io::{read_dataset, ColumnSel, IoError, Loaded, ModelFile, ReadOptions};
 
 #[derive(Args, Debug)]
 pub struct PhysicsArgs {
@@ -64,6 +66,13 @@ pub struct IdentifyArgs {
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Also write the identified physics model as a model file, which `eval` and
+    /// `train --structure hybrid --physics FILE` take: Ks and the bias torque from the
+    /// torque-angle test (else the thesis's), J from the period, the viscous damping c less
+    /// the model's back-EMF damping, and K from the steady angle through the model's current
+    /// loop; the electrical and gyro values are the thesis's.
+    #[arg(short, long, value_name = "FILE")]
+    pub output: Option<PathBuf>,
 }
 
 pub fn run(args: &PhysicsArgs) -> Result<()> {
@@ -158,6 +167,17 @@ fn identify(args: &IdentifyArgs) -> Result<()> {
     };
     let id = identify_step(&t, u, motion, &opts)
         .with_context(|| format!("{}: step identification", args.step.display()))?;
+    let identified = match &args.output {
+        Some(path) => {
+            let mut inputs = vec![args.step.as_path()];
+            inputs.extend(args.torque_angle.as_deref());
+            check_output_path(path, &inputs)?;
+            let p = identified_params(&id, fit.as_ref(), args.current_scale)?;
+            ModelFile::new(Model::Physics(PhysicsModel::new(p)?), None).save(path)?;
+            Some((path, p))
+        }
+        None => None,
+    };
     if args.json {
         let object = json!({
             "step_file": args.step,
@@ -171,7 +191,51 @@ fn identify(args: &IdentifyArgs) -> Result<()> {
     } else {
         print_table(&id, fit.as_ref(), &spring_source, &angle_source, &thesis);
     }
+    if let Some((path, p)) = identified {
+        eprintln!(
+            "physics model written to {}: J {} kg m^2, Ks {} N m/rad, c {} N m s/rad (viscous), \
+             K {} N m/A, bias {} N m",
+            path.display(),
+            sig(p.inertia),
+            sig(p.spring),
+            sig(p.damping),
+            sig(p.torque_constant),
+            sig(p.bias_torque)
+        );
+    }
     Ok(())
+}
+
+/// The physics model the identification gives. The step's steady angle measures
+/// `K i = Ks theta`, with the current taken as `volts / Kc`; the model's current loop
+/// carries `volts G / (R + G Kc)`, so K is rescaled to reproduce the same steady angle in
+/// it. The log decrement measures the total damping; the model adds the back-EMF damping
+/// of its current loop itself, so its `damping` is the viscous remainder.
+fn identified_params(
+    id: &StepIdentification,
+    fit: Option<&SpringFit>,
+    current_scale: f64,
+) -> Result<GimbalParams> {
+    let thesis = GimbalParams::thesis_computed();
+    let mut p = GimbalParams {
+        current_scale,
+        spring: id.spring,
+        inertia: id.inertia,
+        bias_torque: fit.map_or(thesis.bias_torque, |f| f.bias),
+        ..thesis
+    };
+    p.torque_constant = id.torque_constant / (current_scale * p.current_gain());
+    let viscous = id.damping.coefficient - p.back_emf_damping();
+    anyhow::ensure!(
+        viscous >= 0.0,
+        "the measured damping {} N m s/rad is below the model's back-EMF damping {} N m s/rad: \
+         no viscous damping is left to write",
+        sig(id.damping.coefficient),
+        sig(p.back_emf_damping())
+    );
+    p.damping = viscous;
+    p.validate().context("the identified parameters")?;
+    Ok(p)
 }
 
 /// The thesis's ch. 5 results in SI, for comparison.

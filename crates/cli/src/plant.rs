@@ -1,11 +1,12 @@
-//! `gimbal-sysid plant simulate | show`: run the digital twin on an input file, or print
-//! its parameters.
+//! `gimbal-sysid plant simulate | show | torque-test`: run the digital twin on an input file,
+//! print its parameters, or run the thesis's static torque-angle test on it.
 
 use crate::data_args::check_output_path;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
-use sysid_core::gimbal::{simulate_moving, Twin, TwinParams, TwinRun};
+use sysid_core::gimbal::{simulate_moving, torque_angle_test, Twin, TwinParams, TwinRun};
+use sysid_core::rng::{gaussian, seeded};
 use sysid_io::{read_dataset, read_plant_file, ColumnSel, ReadOptions};
 
 #[derive(Args, Debug)]
@@ -22,6 +23,59 @@ pub enum PlantCommand {
     /// Print the plant's parameters in SI and thesis units with its natural frequency,
     /// damping ratio and static gain.
     Show(ShowArgs),
+    /// The thesis's static test (Fig. 5.4) on the plant: hanging weights applied one after
+    /// the other at zero input, each angle read once settled. Writes `applied` (the weights'
+    /// torque, N m), `torque` (the pivot's reaction, minus the applied torque, as the thesis
+    /// plotted it and `physics identify --torque-angle` fits it) and `angle` (rad, as read).
+    TorqueTest(TorqueTestArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct TorqueTestArgs {
+    /// The weights' torques (N m), in the order they are applied; a positive torque turns
+    /// the gimbal towards positive angles.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_negative_numbers = true,
+        value_name = "LIST",
+        default_value = "0,0.1,0.2,0.3,0.4,0.3,0.2,0.1,0,-0.1,-0.2,-0.3,-0.4"
+    )]
+    pub torques: Vec<f64>,
+    #[command(flatten)]
+    pub plant: PlantSel,
+    /// Standard deviation (rad) of each angle reading. The default, 2e-4 rad (0.011
+    /// degrees), gives the thesis's R^2 of 0.9997 over the default torques.
+    #[arg(
+        long,
+        value_name = "RAD",
+        default_value_t = 2e-4,
+        allow_negative_numbers = true
+    )]
+    pub angle_noise: f64,
+    /// Seconds each torque is ramped to (raised cosine; slow against the 0.56 s period, so
+    /// the gimbal hardly rings).
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 2.0,
+        allow_negative_numbers = true
+    )]
+    pub ramp: f64,
+    /// Seconds each torque is held; the angle is the mean of the last quarter of the hold.
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 2.0,
+        allow_negative_numbers = true
+    )]
+    pub hold: f64,
+    /// Seed of the reading noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output file: .csv or .xlsx.
+    #[arg(short, long, value_name = "FILE")]
+    pub output: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -88,7 +142,72 @@ pub fn run(args: &PlantArgs) -> Result<()> {
     match &args.command {
         PlantCommand::Simulate(a) => run_simulate(a),
         PlantCommand::Show(a) => run_show(a),
+        PlantCommand::TorqueTest(a) => run_torque_test(a),
     }
+}
+
+fn run_torque_test(a: &TorqueTestArgs) -> Result<()> {
+    check_output_path(&a.output, &[])?;
+    sysid_io::check_table_path(&a.output)?;
+    let params = a.plant.params()?;
+    let g = &params.gimbal;
+    anyhow::ensure!(
+        a.torques.len() >= 3,
+        "--torques: {} torques; a line through torque and angle needs at least 3",
+        a.torques.len()
+    );
+    for &t in &a.torques {
+        anyhow::ensure!(t.is_finite(), "--torques: {t} is not a number");
+        // The weights must not push the gimbal onto its travel stops.
+        let angle = (g.bias_torque + t) / g.spring;
+        if params.stops.enabled {
+            anyhow::ensure!(
+                angle.abs() < 0.9 * params.stops.angle,
+                "--torques: {t} N m deflects the gimbal to {angle:.4} rad, beyond 90 % of its \
+                 stops at {} rad",
+                params.stops.angle
+            );
+        }
+    }
+    anyhow::ensure!(
+        a.angle_noise.is_finite() && a.angle_noise >= 0.0,
+        "--angle-noise: must be a non-negative number of radians, got {}",
+        a.angle_noise
+    );
+    anyhow::ensure!(
+        a.ramp.is_finite() && a.ramp >= 0.0 && a.ramp <= 600.0,
+        "--ramp: must be 0 to 600 s, got {}",
+        a.ramp
+    );
+    anyhow::ensure!(
+        a.hold.is_finite() && a.hold > 0.0 && a.hold <= 600.0,
+        "--hold: must be above 0 and at most 600 s, got {}",
+        a.hold
+    );
+    let fs = params.sample_rate;
+    let settled = torque_angle_test(&params, &a.torques, fs, a.ramp, a.hold)?;
+    let mut rng = seeded(a.seed);
+    let angles: Vec<f64> = settled
+        .iter()
+        .map(|v| v + a.angle_noise * gaussian(&mut rng))
+        .collect();
+    let reaction: Vec<f64> = a.torques.iter().map(|t| -t).collect();
+    sysid_io::write_table(
+        &a.output,
+        &[
+            ("applied", &a.torques),
+            ("torque", &reaction),
+            ("angle", &angles),
+        ],
+    )?;
+    outln!(
+        "{} torques, angle noise {} rad, seed {}, written to {}",
+        a.torques.len(),
+        a.angle_noise,
+        a.seed,
+        a.output.display()
+    );
+    Ok(())
 }
 
 fn run_simulate(a: &SimulateArgs) -> Result<()> {

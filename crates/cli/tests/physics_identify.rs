@@ -213,3 +213,96 @@ fn bad_input_fails_cleanly() {
         &["ta.csv", "angles are all equal"],
     );
 }
+
+/// The twin's own lab tests (issue 20, item 0): the static test by `plant torque-test`, the
+/// step by `datasets`, identified into a physics model file that `eval` takes.
+#[test]
+fn the_twins_torque_and_step_tests_identify_a_physics_model_file() {
+    let dir = TempDir::new().unwrap();
+    let d = dir.path();
+    ok(d, &["datasets", "--out", "sets"]);
+    let out = ok(d, &["plant", "torque-test", "-o", "ta.csv"]);
+    assert!(out.contains("13 torques"), "{out}");
+    let reaction = csv_column(&d.join("ta.csv"), "torque");
+    let applied = csv_column(&d.join("ta.csv"), "applied");
+    assert_eq!(reaction[1], "-0.1");
+    assert_eq!(applied[1], "0.1");
+    ok(
+        d,
+        &[
+            "physics",
+            "identify",
+            "--step",
+            "sets/step.csv",
+            "--torque-angle",
+            "ta.csv",
+            "-o",
+            "physics.json",
+        ],
+    );
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("physics.json")).unwrap()).unwrap();
+    let m = &file["model"];
+    assert_eq!(m["family"], "physics");
+    // The twin's truth: the thesis's computed values, its viscous damping the measured
+    // total less the back-EMF damping of the current loop (K Ke / (R + G Kc)).
+    let back_emf = K * 1.615 / (10.1 + 300.0);
+    close("Ks", num(m, "spring"), KS, 0.02);
+    close("J", num(m, "inertia"), J, 0.02);
+    close("K", num(m, "torque_constant"), K, 0.02);
+    close("bias", num(m, "bias_torque"), -0.53 * IN_LB, 0.05);
+    close("c (viscous)", num(m, "damping"), C - back_emf, 0.3);
+    let eval = ok(
+        d,
+        &[
+            "eval",
+            "--model",
+            "physics.json",
+            "--data",
+            "sets/sine5.csv",
+        ],
+    );
+    let r2: f64 = eval
+        .split("R2 (thesis, squared correlation) ")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no R2 in {eval}"));
+    assert!(r2 > 0.999, "free-run R2 on sine5 {r2}");
+}
+
+#[test]
+fn a_torque_test_refuses_weights_that_reach_the_stops_and_too_few_torques() {
+    let dir = TempDir::new().unwrap();
+    let d = dir.path();
+    fails(
+        d,
+        &[
+            "plant",
+            "torque-test",
+            "--torques",
+            "0,1,2.5",
+            "-o",
+            "ta.csv",
+        ],
+        &["--torques", "2.5 N m", "stops"],
+    );
+    fails(
+        d,
+        &["plant", "torque-test", "--torques", "0,0.1", "-o", "ta.csv"],
+        &["at least 3"],
+    );
+    fails(
+        d,
+        &[
+            "plant",
+            "torque-test",
+            "--angle-noise",
+            "-1",
+            "-o",
+            "ta.csv",
+        ],
+        &["--angle-noise"],
+    );
+    assert!(!d.join("ta.csv").exists());
+}
