@@ -3,6 +3,7 @@
 //! the same on every x86-64 CPU.
 //!
 //! What the choice covers: the one-step and free-run kernels of the NARX family, the
+//! sensitivity and `J^T e` updates of the state models (hybrid, neural state-space), the
 //! normal-equation fold of every family (`J^T J` from blocks of Jacobian rows) and the
 //! Levenberg-Marquardt solve. Under [`KernelChoice::Portable`] these run hand-written loops
 //! that fix every summation order and never fuse (Rust does not contract `a * b + c`), so
