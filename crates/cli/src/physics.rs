@@ -11,7 +11,7 @@ use sysid_core::gimbal::identify::{
     StepIdentification, StepOptions,
 };
 use sysid_core::gimbal::{GimbalParams, PhysicsModel, IN_LB};
-use sysid_core::Model;
+use sysid_core::{CoreError, Model};
 use sysid_io::{read_dataset, ColumnSel, IoError, Loaded, ModelFile, ReadOptions};
 
 #[derive(Args, Debug)]
@@ -167,17 +167,15 @@ fn identify(args: &IdentifyArgs) -> Result<()> {
     };
     let id = identify_step(&t, u, motion, &opts)
         .with_context(|| format!("{}: step identification", args.step.display()))?;
-    let identified = match &args.output {
-        Some(path) => {
-            let mut inputs = vec![args.step.as_path()];
-            inputs.extend(args.torque_angle.as_deref());
-            check_output_path(path, &inputs)?;
-            let p = identified_params(&id, fit.as_ref(), args.current_scale)?;
-            ModelFile::new(Model::Physics(PhysicsModel::new(p)?), None).save(path)?;
-            Some((path, p))
-        }
-        None => None,
-    };
+    // The model file's parameters, and the viscous damping the table reports.
+    let model = id.physics(fit.as_ref());
+    if let Some(path) = &args.output {
+        let mut inputs = vec![args.step.as_path()];
+        inputs.extend(args.torque_angle.as_deref());
+        check_output_path(path, &inputs)?;
+        let p = model.clone().context("the physics model file")?;
+        ModelFile::new(Model::Physics(PhysicsModel::new(p)?), None).save(path)?;
+    }
     if args.json {
         let object = json!({
             "step_file": args.step,
@@ -189,9 +187,16 @@ fn identify(args: &IdentifyArgs) -> Result<()> {
         });
         outln!("{}", serde_json::to_string_pretty(&object)?);
     } else {
-        print_table(&id, fit.as_ref(), &spring_source, &angle_source, &thesis);
+        print_table(
+            &id,
+            fit.as_ref(),
+            &spring_source,
+            &angle_source,
+            &model,
+            &thesis,
+        );
     }
-    if let Some((path, p)) = identified {
+    if let (Some(path), Ok(p)) = (&args.output, &model) {
         eprintln!(
             "physics model written to {}: J {} kg m^2, Ks {} N m/rad, c {} N m s/rad (viscous), \
              K {} N m/A, bias {} N m",
@@ -204,38 +209,6 @@ fn identify(args: &IdentifyArgs) -> Result<()> {
         );
     }
     Ok(())
-}
-
-/// The physics model the identification gives. The step's steady angle measures
-/// `K i = Ks theta`, with the current taken as `volts / Kc`; the model's current loop
-/// carries `volts G / (R + G Kc)`, so K is rescaled to reproduce the same steady angle in
-/// it. The log decrement measures the total damping; the model adds the back-EMF damping
-/// of its current loop itself, so its `damping` is the viscous remainder.
-fn identified_params(
-    id: &StepIdentification,
-    fit: Option<&SpringFit>,
-    current_scale: f64,
-) -> Result<GimbalParams> {
-    let thesis = GimbalParams::thesis_computed();
-    let mut p = GimbalParams {
-        current_scale,
-        spring: id.spring,
-        inertia: id.inertia,
-        bias_torque: fit.map_or(thesis.bias_torque, |f| f.bias),
-        ..thesis
-    };
-    p.torque_constant = id.torque_constant / (current_scale * p.current_gain());
-    let viscous = id.damping.coefficient - p.back_emf_damping();
-    anyhow::ensure!(
-        viscous >= 0.0,
-        "the measured damping {} N m s/rad is below the model's back-EMF damping {} N m s/rad: \
-         no viscous damping is left to write",
-        sig(id.damping.coefficient),
-        sig(p.back_emf_damping())
-    );
-    p.damping = viscous;
-    p.validate().context("the identified parameters")?;
-    Ok(p)
 }
 
 /// The thesis's ch. 5 results in SI, for comparison.
@@ -269,6 +242,7 @@ fn print_table(
     fit: Option<&SpringFit>,
     spring_source: &str,
     angle_source: &str,
+    model: &Result<GimbalParams, CoreError>,
     thesis: &GimbalParams,
 ) {
     outln!(
@@ -369,12 +343,16 @@ fn print_table(
         in_lb("in-lb/A"),
         "14.29 in-lb/A",
     );
-    let back_emf = thesis.back_emf_damping();
+    let viscous = match model {
+        Ok(p) => format!(
+            "c less the model's back-EMF damping ({} N m s/rad), here {} N m s/rad",
+            sig(p.back_emf_damping()),
+            sig(p.damping)
+        ),
+        Err(e) => format!("c less the model's back-EMF damping, but {e}"),
+    };
     outln!(
         "c is the total damping of the ringing (viscous + back-EMF), as the thesis's 0.18747 is; \
-         a plant file's gimbal.damping is the viscous part alone: c less the back-EMF damping \
-         ({} N m s/rad), here {} N m s/rad",
-        sig(back_emf),
-        sig(id.damping.coefficient - back_emf)
+         a plant file's gimbal.damping is the viscous part alone: {viscous}"
     );
 }

@@ -150,39 +150,16 @@ fn run_torque_test(a: &TorqueTestArgs) -> Result<()> {
     check_output_path(&a.output, &[])?;
     sysid_io::check_table_path(&a.output)?;
     let params = a.plant.params()?;
-    let g = &params.gimbal;
+    // The torques, ramp and hold are checked by the test itself.
     anyhow::ensure!(
         a.torques.len() >= 3,
         "--torques: {} torques; a line through torque and angle needs at least 3",
         a.torques.len()
     );
-    for &t in &a.torques {
-        anyhow::ensure!(t.is_finite(), "--torques: {t} is not a number");
-        // The weights must not push the gimbal onto its travel stops.
-        let angle = (g.bias_torque + t) / g.spring;
-        if params.stops.enabled {
-            anyhow::ensure!(
-                angle.abs() < 0.9 * params.stops.angle,
-                "--torques: {t} N m deflects the gimbal to {angle:.4} rad, beyond 90 % of its \
-                 stops at {} rad",
-                params.stops.angle
-            );
-        }
-    }
     anyhow::ensure!(
         a.angle_noise.is_finite() && a.angle_noise >= 0.0,
         "--angle-noise: must be a non-negative number of radians, got {}",
         a.angle_noise
-    );
-    anyhow::ensure!(
-        a.ramp.is_finite() && a.ramp >= 0.0 && a.ramp <= 600.0,
-        "--ramp: must be 0 to 600 s, got {}",
-        a.ramp
-    );
-    anyhow::ensure!(
-        a.hold.is_finite() && a.hold > 0.0 && a.hold <= 600.0,
-        "--hold: must be above 0 and at most 600 s, got {}",
-        a.hold
     );
     let fs = params.sample_rate;
     let settled = torque_angle_test(&params, &a.torques, fs, a.ramp, a.hold)?;

@@ -256,18 +256,15 @@ fn the_twins_torque_and_step_tests_identify_a_physics_model_file() {
         d,
         &[
             "eval",
+            "--json",
             "--model",
             "physics.json",
             "--data",
             "sets/sine5.csv",
         ],
     );
-    let r2: f64 = eval
-        .split("R2 (thesis, squared correlation) ")
-        .nth(1)
-        .and_then(|s| s.split_whitespace().next())
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| panic!("no R2 in {eval}"));
+    let v: serde_json::Value = serde_json::from_str(&eval).expect("one JSON object");
+    let r2 = num(&v, "r2");
     assert!(r2 > 0.999, "free-run R2 on sine5 {r2}");
 }
 

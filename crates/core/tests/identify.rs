@@ -235,3 +235,29 @@ fn an_overdamped_step_shows_no_oscillation() {
         "no oscillation",
     );
 }
+
+#[test]
+fn the_identified_physics_model_keeps_the_measured_steady_angle_and_total_damping() {
+    let (t, u, angle, _) = step_response(J, KS, C);
+    let id = identify_step(&t, &u, Motion::Angle(&angle), &opts()).unwrap();
+    let p = id.physics(None).unwrap();
+    // Through its finite-gain current loop, the model settles at the angle measured.
+    close(
+        "steady angle",
+        VOLTS * p.static_angle_gain(),
+        id.steady_angle,
+        1e-12,
+    );
+    // Its viscous damping plus its own back-EMF damping is the damping measured.
+    close(
+        "total damping",
+        p.damping + p.back_emf_damping(),
+        id.damping.coefficient,
+        1e-12,
+    );
+    assert_eq!((p.spring, p.inertia), (KS, id.inertia));
+    // A measured damping below the model's back-EMF damping leaves no viscous part.
+    let (t, u, angle, _) = step_response(J, KS, 1e-3);
+    let id = identify_step(&t, &u, Motion::Angle(&angle), &opts()).unwrap();
+    is_data_error(id.physics(None), "back-EMF damping");
+}

@@ -133,6 +133,38 @@ pub struct StepIdentification {
     pub torque_constant: f64,
 }
 
+impl StepIdentification {
+    /// The physics model these tests give: Ks and the bias torque from `spring_fit` (else
+    /// Ks as used and the thesis's bias), J from the period, the electrical and gyro values
+    /// the thesis's. The steady angle measured `K i = Ks theta` with `i = volts / Kc`; the
+    /// model's current loop carries `volts G / (R + G Kc)`, so K is rescaled to give the same
+    /// steady angle in it. The log decrement measured the total damping; the model adds the
+    /// back-EMF damping of its current loop itself, so its `damping` is the viscous rest.
+    pub fn physics(&self, spring_fit: Option<&SpringFit>) -> Result<GimbalParams> {
+        let thesis = GimbalParams::thesis_computed();
+        let current_scale = self.step.volts / self.current;
+        let mut p = GimbalParams {
+            current_scale,
+            spring: self.spring,
+            inertia: self.inertia,
+            bias_torque: spring_fit.map_or(thesis.bias_torque, |f| f.bias),
+            ..thesis
+        };
+        p.torque_constant = self.torque_constant / (current_scale * p.current_gain());
+        p.damping = self.damping.coefficient - p.back_emf_damping();
+        if p.damping < 0.0 {
+            return Err(data(format!(
+                "the measured damping {} N m s/rad is below the model's back-EMF damping {} \
+                 N m s/rad: no viscous damping is left",
+                self.damping.coefficient,
+                p.back_emf_damping()
+            )));
+        }
+        p.validate()?;
+        Ok(p)
+    }
+}
+
 fn data(msg: impl Into<String>) -> CoreError {
     CoreError::InvalidData(msg.into())
 }

@@ -908,10 +908,15 @@ pub fn simulate_moving(
     Ok(run)
 }
 
+/// The longest ramp or hold of [`torque_angle_test`] (s): a lab's weight stays on for
+/// seconds, and beyond this a typo is the likely cause.
+const MAX_TORQUE_HOLD: f64 = 600.0;
+
 /// The thesis's static test on the twin: torques (N m) applied one after the other with zero
 /// input voltage, each reached by a raised-cosine ramp of `ramp` s (slow against the 0.56 s
 /// period, so the gimbal hardly rings) and held `hold` s; returns the mean true angle (rad)
-/// over the last quarter of each hold.
+/// over the last quarter of each hold. A torque that would hold the gimbal at 90 % of its
+/// stops or beyond is refused before anything runs.
 pub fn torque_angle_test(
     params: &TwinParams,
     torques: &[f64],
@@ -920,6 +925,34 @@ pub fn torque_angle_test(
     hold: f64,
 ) -> Result<Vec<f64>> {
     let mut twin = Twin::new(params, fs)?;
+    let g = &params.gimbal;
+    for &t in torques {
+        if !t.is_finite() {
+            return Err(CoreError::setting(
+                "torques",
+                format!("{t} is not a number"),
+            ));
+        }
+        let angle = (g.bias_torque + t) / g.spring;
+        if params.stops.enabled && angle.abs() >= 0.9 * params.stops.angle {
+            return Err(CoreError::setting(
+                "torques",
+                format!(
+                    "{t} N m deflects the gimbal to {angle:.4} rad, beyond 90 % of its stops at \
+                     {} rad",
+                    params.stops.angle
+                ),
+            ));
+        }
+    }
+    for (field, v) in [("ramp", ramp), ("hold", hold)] {
+        if !(v.is_finite() && (0.0..=MAX_TORQUE_HOLD).contains(&v)) {
+            return Err(CoreError::setting(
+                field,
+                format!("must be 0 to {MAX_TORQUE_HOLD} s, got {v}"),
+            ));
+        }
+    }
     let (n_ramp, n_hold) = ((ramp * fs).round() as usize, (hold * fs).round() as usize);
     if n_hold < 4 {
         return Err(CoreError::setting(

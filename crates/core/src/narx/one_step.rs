@@ -475,18 +475,9 @@ impl SeriesParallel {
         })
     }
 
-    /// [`Self::chunk_normal_impl`] as [`kernels::level`] says, as [`Self::chunk_sse`].
+    /// [`Self::chunk_normal_impl`] compiled for `level` ([`kernels::level`] in training,
+    /// each level in the tests), as [`Self::chunk_sse`].
     fn chunk_normal(
-        &self,
-        net: &Net,
-        c: usize,
-        cached: Option<&[f64]>,
-        ws: &mut Workspace,
-    ) -> Vec<f64> {
-        self.chunk_normal_at(kernels::level(), net, c, cached, ws)
-    }
-
-    fn chunk_normal_at(
         &self,
         level: Level,
         net: &Net,
@@ -648,7 +639,7 @@ impl LeastSquares for SeriesParallel {
                 || self.workspace(),
                 |ws, c| {
                     let cached = cached.map(|a| &a[c * chunk_len..]);
-                    self.chunk_normal(&net, c, cached, ws)
+                    self.chunk_normal(kernels::level(), &net, c, cached, ws)
                 },
             )
             .collect();
@@ -712,14 +703,12 @@ mod tests {
         (SeriesParallel::new(&s, topo, &records).unwrap(), params)
     }
 
-    type ChunkKernel = fn(&SeriesParallel, &Net, usize, Option<&[f64]>, &mut Workspace) -> Vec<f64>;
-
-    fn all_chunks(p: &SeriesParallel, net: &Net, kernel: ChunkKernel) -> Vec<Vec<f64>> {
+    fn all_chunks(p: &SeriesParallel, net: &Net, level: Level) -> Vec<Vec<f64>> {
         let mut ws = p.workspace();
         // Room for the deep path's activations, which a shallow topology does not make.
         ws.acts.resize(p.topology.n_neurons() * BLOCK, 0.0);
         (0..p.n_chunks())
-            .map(|c| kernel(p, net, c, None, &mut ws))
+            .map(|c| p.chunk_normal(level, net, c, None, &mut ws))
             .collect()
     }
 
@@ -733,8 +722,8 @@ mod tests {
                 assert!(matches!(shallow, Net::Shallow(_)));
                 let deep = Net::Deep(&params);
                 assert_eq!(
-                    all_chunks(&p, &shallow, SeriesParallel::chunk_normal),
-                    all_chunks(&p, &deep, SeriesParallel::chunk_normal),
+                    all_chunks(&p, &shallow, kernels::level()),
+                    all_chunks(&p, &deep, kernels::level()),
                     "{f1:?}/{f2:?}, {n_out} outputs"
                 );
             }
@@ -747,24 +736,14 @@ mod tests {
             let acts = vec![Activation::Tanh; hidden.len() + 1];
             let (p, params) = problem(hidden, &acts, 1);
             let net = p.net(&params);
-            let at = |level| -> ChunkKernel {
-                match level {
-                    Level::Fma => |p, n, c, ca, ws| p.chunk_normal_at(Level::Fma, n, c, ca, ws),
-                    Level::Avx2 => |p, n, c, ca, ws| p.chunk_normal_at(Level::Avx2, n, c, ca, ws),
-                    Level::Baseline => {
-                        |p, n, c, ca, ws| p.chunk_normal_at(Level::Baseline, n, c, ca, ws)
-                    }
-                }
-            };
-            let baseline = all_chunks(&p, &net, at(Level::Baseline));
+            let baseline = all_chunks(&p, &net, Level::Baseline);
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
-                assert_eq!(all_chunks(&p, &net, at(Level::Avx2)), baseline);
+                assert_eq!(all_chunks(&p, &net, Level::Avx2), baseline);
             }
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("fma") {
-                let fma = at(Level::Fma);
-                for (f, b) in all_chunks(&p, &net, fma)
+                for (f, b) in all_chunks(&p, &net, Level::Fma)
                     .iter()
                     .flatten()
                     .zip(baseline.iter().flatten())

@@ -3,7 +3,7 @@
 //! triangular matrix product (faer, fused) or, for the portable kernels, by a hand-written
 //! loop in a fixed order ([`crate::kernels`]).
 
-use crate::kernels::{self, Level};
+use crate::kernels::{self, Kernel, Level, MulAdd};
 use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, MatMut, MatRef, Par};
 
@@ -29,17 +29,33 @@ pub(crate) fn fold_rows(jtj: &mut [f64], rows: &[f64], np: usize, filled: usize)
                 Par::Seq,
             );
         }
-        // SAFETY: `level` says the CPU has AVX2.
-        #[cfg(target_arch = "x86_64")]
-        Level::Avx2 => unsafe { fold_avx2(jtj, rows, np, filled) },
-        _ => fold_portable(jtj, rows, np, filled),
+        level => kernels::run_at(
+            level,
+            PortableFold {
+                jtj,
+                rows,
+                np,
+                filled,
+            },
+        ),
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn fold_avx2(jtj: &mut [f64], rows: &[f64], np: usize, filled: usize) {
-    fold_portable(jtj, rows, np, filled)
+/// [`fold_portable`] as a kernel: compiled for AVX2 or the baseline, and unfused in both
+/// (it ignores the multiply-add it is given), so the two give the same bits.
+struct PortableFold<'a> {
+    jtj: &'a mut [f64],
+    rows: &'a [f64],
+    np: usize,
+    filled: usize,
+}
+
+impl Kernel for PortableFold<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn body<M: MulAdd>(self) {
+        fold_portable(self.jtj, self.rows, self.np, self.filled)
+    }
 }
 
 /// [`fold_rows`] unfused, hand-written: a block of `FOLD_COLS` columns by `FOLD_ROWS`
@@ -120,15 +136,17 @@ mod tests {
                 .map(|(c, r)| m[c * np + r])
                 .collect()
         };
-        let mut portable = start.clone();
-        fold_portable(&mut portable, &rows, np, filled);
-        assert_eq!(lower(&portable), lower(&expected));
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            let mut avx2 = start;
-            // SAFETY: the CPU has AVX2.
-            unsafe { fold_avx2(&mut avx2, &rows, np, filled) };
-            assert_eq!(lower(&avx2), lower(&expected));
+        // Levels the CPU lacks run as the baseline: the assertion then still holds.
+        for level in [Level::Baseline, Level::Avx2] {
+            let mut jtj = start.clone();
+            let fold = PortableFold {
+                jtj: &mut jtj,
+                rows: &rows,
+                np,
+                filled,
+            };
+            kernels::run_at(level, fold);
+            assert_eq!(lower(&jtj), lower(&expected), "{level:?}");
         }
     }
 }
