@@ -5,8 +5,7 @@ use crate::data_args::check_output_path;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
-use sysid_core::gimbal::{simulate_moving, torque_angle_test, Twin, TwinParams, TwinRun};
-use sysid_core::rng::{gaussian, seeded};
+use sysid_core::gimbal::{simulate_moving, TorqueTest, Twin, TwinParams, TwinRun};
 use sysid_io::{read_dataset, read_plant_file, ColumnSel, ReadOptions};
 
 #[derive(Args, Debug)]
@@ -39,7 +38,7 @@ pub struct TorqueTestArgs {
         value_delimiter = ',',
         allow_negative_numbers = true,
         value_name = "LIST",
-        default_value = "0,0.1,0.2,0.3,0.4,0.3,0.2,0.1,0,-0.1,-0.2,-0.3,-0.4"
+        default_values_t = TorqueTest::default().torques
     )]
     pub torques: Vec<f64>,
     #[command(flatten)]
@@ -49,7 +48,7 @@ pub struct TorqueTestArgs {
     #[arg(
         long,
         value_name = "RAD",
-        default_value_t = 2e-4,
+        default_value_t = TorqueTest::default().angle_noise,
         allow_negative_numbers = true
     )]
     pub angle_noise: f64,
@@ -58,7 +57,7 @@ pub struct TorqueTestArgs {
     #[arg(
         long,
         value_name = "S",
-        default_value_t = 2.0,
+        default_value_t = TorqueTest::default().ramp,
         allow_negative_numbers = true
     )]
     pub ramp: f64,
@@ -66,12 +65,12 @@ pub struct TorqueTestArgs {
     #[arg(
         long,
         value_name = "S",
-        default_value_t = 2.0,
+        default_value_t = TorqueTest::default().hold,
         allow_negative_numbers = true
     )]
     pub hold: f64,
     /// Seed of the reading noise.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = TorqueTest::default().seed)]
     pub seed: u64,
     /// Output file: .csv or .xlsx.
     #[arg(short, long, value_name = "FILE")]
@@ -150,31 +149,20 @@ fn run_torque_test(a: &TorqueTestArgs) -> Result<()> {
     check_output_path(&a.output, &[])?;
     sysid_io::check_table_path(&a.output)?;
     let params = a.plant.params()?;
-    // The torques, ramp and hold are checked by the test itself.
-    anyhow::ensure!(
-        a.torques.len() >= 3,
-        "--torques: {} torques; a line through torque and angle needs at least 3",
-        a.torques.len()
-    );
-    anyhow::ensure!(
-        a.angle_noise.is_finite() && a.angle_noise >= 0.0,
-        "--angle-noise: must be a non-negative number of radians, got {}",
-        a.angle_noise
-    );
-    let fs = params.sample_rate;
-    let settled = torque_angle_test(&params, &a.torques, fs, a.ramp, a.hold)?;
-    let mut rng = seeded(a.seed);
-    let angles: Vec<f64> = settled
-        .iter()
-        .map(|v| v + a.angle_noise * gaussian(&mut rng))
-        .collect();
-    let reaction: Vec<f64> = a.torques.iter().map(|t| -t).collect();
+    let test = TorqueTest {
+        torques: a.torques.clone(),
+        ramp: a.ramp,
+        hold: a.hold,
+        angle_noise: a.angle_noise,
+        seed: a.seed,
+    };
+    let r = test.run(&params)?;
     sysid_io::write_table(
         &a.output,
         &[
-            ("applied", &a.torques),
-            ("torque", &reaction),
-            ("angle", &angles),
+            ("applied", &r.applied),
+            ("torque", &r.reaction),
+            ("angle", &r.angles),
         ],
     )?;
     outln!(

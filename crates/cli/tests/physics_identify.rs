@@ -252,6 +252,17 @@ fn the_twins_torque_and_step_tests_identify_a_physics_model_file() {
     close("K", num(m, "torque_constant"), K, 0.02);
     close("bias", num(m, "bias_torque"), -0.53 * IN_LB, 0.05);
     close("c (viscous)", num(m, "damping"), C - back_emf, 0.3);
+    // The core's own lab identification (what the study starts from) is this pipeline.
+    let core = sysid_core::gimbal::identify::lab_physics(&Default::default(), 1).unwrap();
+    for (key, want) in [
+        ("spring", core.spring),
+        ("inertia", core.inertia),
+        ("damping", core.damping),
+        ("torque_constant", core.torque_constant),
+        ("bias_torque", core.bias_torque),
+    ] {
+        close(&format!("core's {key}"), num(m, key), want, 1e-12);
+    }
     let eval = ok(
         d,
         &[

@@ -15,6 +15,7 @@ use sysid_core::control::{
 };
 use sysid_core::freq::FrequencyResponse;
 use sysid_core::gimbal::base_motion::helicopter;
+use sysid_core::gimbal::identify::lab_physics;
 use sysid_core::gimbal::TwinParams;
 use sysid_core::gimbal::{simulate, FitSettings, GimbalParams, HybridSettings, PhysicsModel};
 use sysid_core::narx::{StructureKind, TrainSettings};
@@ -122,8 +123,9 @@ impl control::Regulator for Timed<'_> {
     }
 }
 
-/// The models the study designs on, trained on `train` as each family's CLI defaults do.
-fn models(train: &Dataset, quick: bool) -> Result<Vec<(String, Model)>> {
+/// The models the study designs on, trained on `train` as each family's CLI defaults do,
+/// the physical ones from `start`.
+fn models(train: &Dataset, start: GimbalParams, quick: bool) -> Result<Vec<(String, Model)>> {
     let epochs = |full: usize| if quick { full / 4 } else { full };
     let stop = |full: usize| StopRules {
         epochs: epochs(full),
@@ -155,7 +157,7 @@ fn models(train: &Dataset, quick: bool) -> Result<Vec<(String, Model)>> {
         (
             "grey-box".into(),
             trained(Settings::GreyBox {
-                start: GimbalParams::thesis_hand_tuned(),
+                start,
                 settings: FitSettings::default(),
             })?,
         ),
@@ -163,7 +165,7 @@ fn models(train: &Dataset, quick: bool) -> Result<Vec<(String, Model)>> {
         (
             "hybrid".into(),
             trained(Settings::Hybrid {
-                start: GimbalParams::thesis_hand_tuned(),
+                start,
                 from: None,
                 settings: HybridSettings {
                     stop: stop(30),
@@ -237,7 +239,9 @@ pub fn run(cfg: &ControlStudyConfig, out: &Path, say: &dyn Fn(&str)) -> Result<C
     let train = record(cfg, "train", train_s, SIGNAL_SEEDS.0)?;
     let valid = record(cfg, "validation", valid_s, SIGNAL_SEEDS.1)?;
     say("training the models");
-    let models = models(&train, cfg.quick)?;
+    // The grey-box and hybrid models start from the plant's own lab tests (issue 20).
+    let start = lab_physics(&cfg.twin, cfg.seed).context("the plant's torque and step tests")?;
+    let models = models(&train, start, cfg.quick)?;
     let base = helicopter(cfg.duration_s, FS, cfg.seed)?;
     let mut rows = Vec::new();
     let mut plants = Vec::new();

@@ -26,7 +26,8 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
 use sysid_core::gimbal::datasets::{thesis_sets, FS, NAMES};
-use sysid_core::gimbal::TwinParams;
+use sysid_core::gimbal::identify::lab_physics;
+use sysid_core::gimbal::{GimbalParams, TwinParams};
 use sysid_core::optim::{Control, TrialReport};
 use sysid_core::train::{self, Settings};
 use sysid_core::{CoreError, Dataset, Metrics, Mode, Model, Prediction};
@@ -161,17 +162,25 @@ impl StudyOptions {
 pub fn run(options: &StudyOptions, progress: &dyn StudyProgress) -> Result<Study> {
     let started = Instant::now();
     let (trials, epochs) = options.effort()?;
-    let (sets, source) = match &options.data {
+    let (sets, source, lab_physics) = match &options.data {
         StudyData::Folder(dir) => (
             read_sets(dir)?,
             format!("the data sets in {}", dir.display()),
+            None,
         ),
         StudyData::Plant { params, label } => {
             let sets = thesis_sets(params, options.seed)?
                 .into_iter()
                 .map(|s| Dataset::siso(s.name, FS, s.u, s.run.y))
                 .collect::<sysid_core::Result<Vec<_>>>()?;
-            (sets, format!("{label}, data seed {}", options.seed))
+            // The plant's own lab tests give the physics the models start from.
+            let physics =
+                lab_physics(params, options.seed).context("the plant's torque and step tests")?;
+            (
+                sets,
+                format!("{label}, data seed {}", options.seed),
+                Some(physics),
+            )
         }
     };
     // The data are read (or measured) before the report folder is made: a refused study
@@ -191,6 +200,7 @@ pub fn run(options: &StudyOptions, progress: &dyn StudyProgress) -> Result<Study
     };
     let mut lab = Lab {
         sets: &sets,
+        lab_physics,
         config: &config,
         trained: BTreeMap::new(),
         progress,
@@ -243,7 +253,7 @@ fn read_sets(dir: &std::path::Path) -> Result<Vec<Dataset>> {
 
 /// Index of set `name` in [`NAMES`].
 pub(crate) fn set_index(name: &str) -> usize {
-    NAMES.iter().position(|n| *n == name).unwrap_or(0)
+    sysid_core::gimbal::datasets::set_index(name).unwrap_or(0)
 }
 
 /// One trained trial.
@@ -263,6 +273,9 @@ pub(crate) struct JobKey {
 /// The study's workshop: the data, every trained trial, the front end watching.
 pub(crate) struct Lab<'a> {
     pub sets: &'a [Dataset],
+    /// The physics identified by the plant's torque and step tests (`None` for data read
+    /// from a folder, which has no torque test: the thesis's values stand in).
+    pub lab_physics: Option<GimbalParams>,
     pub config: &'a Config,
     pub trained: BTreeMap<JobKey, Trained>,
     pub progress: &'a dyn StudyProgress,

@@ -321,10 +321,12 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
             format!("{} epochs, {}", t.epochs(), t.stop().describe())
         })
     };
-    let fitted = fit(Settings::GreyBox {
-        start: GimbalParams::thesis_computed(),
-        settings,
-    })?;
+    // The models start from the plant's lab tests where there are any (issue 20): the
+    // twin's linear core is the thesis's parameter set, so the thesis start is handed the
+    // truth. It is trained beside, for comparison.
+    let thesis = GimbalParams::thesis_computed();
+    let start = lab.lab_physics.unwrap_or(thesis);
+    let fitted = fit(Settings::GreyBox { start, settings })?;
     let greybox_fit = summary(&fitted);
     let Model::Physics(greybox) = fitted.model else {
         anyhow::bail!("the grey-box fit gave no physics model");
@@ -346,24 +348,54 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
     let hybrid = fit(Settings::Hybrid {
         start: *greybox.params(),
         from: None,
-        settings: hybrid_settings,
+        settings: hybrid_settings.clone(),
     })?;
     let hybrid_fit = format!(
         "{hidden} tanh units on angle and rate, {}",
         summary(&hybrid)
     );
-    let physics = vec![
+    let mut physics = vec![
         (
             "thesis-computed",
-            Model::Physics(PhysicsModel::new(GimbalParams::thesis_computed())?),
+            Model::Physics(PhysicsModel::new(thesis)?),
         ),
         (
             "hand-tuned",
             Model::Physics(PhysicsModel::new(GimbalParams::thesis_hand_tuned())?),
         ),
+    ];
+    if let Some(identified) = lab.lab_physics {
+        physics.push((
+            "lab-identified",
+            Model::Physics(PhysicsModel::new(identified)?),
+        ));
+    }
+    physics.extend([
         ("grey-box", Model::Physics(greybox)),
         ("hybrid", hybrid.model),
-    ];
+    ]);
+    if lab.lab_physics.is_some() {
+        lab.progress
+            .message("hybrid from the thesis's parameters, for comparison");
+        let from_thesis = fit(Settings::Hybrid {
+            start: thesis,
+            from: None,
+            settings: HybridSettings {
+                greybox_first: true,
+                ..hybrid_settings
+            },
+        })?;
+        physics.push(("hybrid, thesis start", from_thesis.model));
+    }
+    let start_words = if lab.lab_physics.is_some() {
+        "the plant's own lab tests (lab-identified: Ks and the bias from the torque-angle test, \
+         J, c and K from the step set's ringing and steady angle, as `physics identify`; the \
+         twin's linear core is the thesis's parameter set, so the thesis start would be handed \
+         the truth). hybrid, thesis start, is the same training started from thesis-computed, \
+         for comparison only"
+    } else {
+        "thesis-computed (data from a folder have no torque test to identify from)"
+    };
     let mut t = StudyTable::new(
         "traditional",
         "Traditional (physics) model vs neural networks (thesis Table 5.1)",
@@ -372,8 +404,9 @@ fn traditional(lab: &mut Lab) -> Result<(StudyTable, Physics)> {
              and hand-tuned use the thesis's parameters; grey-box is fitted on {GENERALISATION_SET} \
              (J, c, K free; {greybox_fit}); hybrid is the grey-box model with a network torque in \
              its torque balance, trained with J, c, K on the free-run error of {GENERALISATION_SET} \
-             ({hybrid_fit}). The networks are the kept trials trained on {GENERALISATION_SET}. The \
-             thesis's traditional figures are its hand-tuned model on the real gimbal."
+             ({hybrid_fit}). Both start from {start_words}. The networks are the kept trials \
+             trained on {GENERALISATION_SET}. The thesis's traditional figures are its hand-tuned \
+             model on the real gimbal."
         ),
     );
     let mut physics_stems: Vec<String> = physics

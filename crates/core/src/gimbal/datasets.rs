@@ -13,7 +13,7 @@
 
 use super::sim::{simulate, TwinRun};
 use super::twin::TwinParams;
-use crate::error::Result;
+use crate::error::{CoreError, Result};
 use crate::signal::{Chirp, Multisine, RandomSegments, SignalSpec, Sines, SinesMulti, Step};
 use rayon::prelude::*;
 
@@ -68,15 +68,25 @@ pub fn set_seed(seed: u64, k: usize) -> u64 {
 /// All seven sets on the twin `params` at [`FS`], simulated in parallel (each set has its
 /// own seeds, so the result does not depend on the thread count).
 pub fn thesis_sets(params: &TwinParams, seed: u64) -> Result<Vec<ThesisSet>> {
-    NAMES
-        .par_iter()
-        .enumerate()
-        .map(|(k, &name)| {
-            let s = set_seed(seed, k);
-            // Every name of NAMES has a spec.
-            let u = spec(name).map_or(Ok(Vec::new()), |sp| sp.generate(FS, s))?;
-            let run = simulate(params, &u, FS, s.wrapping_add(1))?;
-            Ok(ThesisSet { name, u, run })
-        })
+    (0..NAMES.len())
+        .into_par_iter()
+        .map(|k| thesis_set(params, seed, k))
         .collect()
+}
+
+/// Set `k` of [`NAMES`] on the twin `params` at [`FS`], as [`thesis_sets`] makes it.
+pub fn thesis_set(params: &TwinParams, seed: u64, k: usize) -> Result<ThesisSet> {
+    let name = *NAMES
+        .get(k)
+        .ok_or_else(|| CoreError::setting("set", format!("{k}: there are {} sets", NAMES.len())))?;
+    let s = set_seed(seed, k);
+    // Every name of NAMES has a spec.
+    let u = spec(name).map_or(Ok(Vec::new()), |sp| sp.generate(FS, s))?;
+    let run = simulate(params, &u, FS, s.wrapping_add(1))?;
+    Ok(ThesisSet { name, u, run })
+}
+
+/// Index of set `name` in [`NAMES`].
+pub fn set_index(name: &str) -> Option<usize> {
+    NAMES.iter().position(|n| *n == name)
 }

@@ -6,6 +6,9 @@
 //! Everything is in SI (rad, s, N m, A, V); the thesis worked in in-lb ([`super::IN_LB`]).
 //! The model behind the formulas is `J theta'' + c theta' + Ks theta = K i`.
 
+use super::datasets;
+use super::sim::TorqueTest;
+use super::twin::TwinParams;
 use super::GimbalParams;
 use crate::error::{positive, CoreError, Result};
 use serde::Serialize;
@@ -163,6 +166,26 @@ impl StepIdentification {
         p.validate()?;
         Ok(p)
     }
+}
+
+/// The physics a lab identifies on the plant `params` (issue 20): the default
+/// [`TorqueTest`] for Ks and the bias, then the thesis's 0.5 V step set as `datasets --seed
+/// seed` writes it (its angle) for J, c and K, through [`StepIdentification::physics`]. The
+/// same as `plant torque-test`, then `physics identify --step step.csv --torque-angle ta.csv`.
+/// This, not the plant's own parameters, is where a model of the twin starts: lab values
+/// with the lab's errors.
+pub fn lab_physics(params: &TwinParams, seed: u64) -> Result<GimbalParams> {
+    let readings = TorqueTest::default().run(params)?;
+    let spring = spring_from_torque_angle(&readings.angles, &readings.reaction)?;
+    let k = datasets::set_index("step").ok_or_else(|| data("no step set"))?;
+    let step = datasets::thesis_set(params, seed, k)?;
+    let u = &step.u;
+    let t: Vec<f64> = (0..u.len()).map(|i| i as f64 / datasets::FS).collect();
+    let opts = StepOptions {
+        spring: spring.spring,
+        ..StepOptions::default()
+    };
+    identify_step(&t, u, Motion::Angle(&step.run.angle), &opts)?.physics(Some(&spring))
 }
 
 fn data(msg: impl Into<String>) -> CoreError {

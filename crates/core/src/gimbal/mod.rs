@@ -21,7 +21,7 @@ pub use hybrid_fit::{fit as fit_hybrid, CheckedHybrid, HybridSettings, HybridSta
 pub use linear::PhysicsModel;
 pub use params::{GimbalParams, IN_LB};
 pub use sim::{
-    simulate, simulate_changing, simulate_moving, torque_angle_test, Player, Reading, State, Twin,
-    TwinRun,
+    simulate, simulate_changing, simulate_moving, torque_angle_test, Player, Reading, State,
+    TorqueReadings, TorqueTest, Twin, TwinRun,
 };
 pub use twin::{Adc, Cable, Dahl, Sensor, Stops, StructuralMode, Supply, TwinParams};

@@ -908,6 +908,87 @@ pub fn simulate_moving(
     Ok(run)
 }
 
+/// The thesis's static test (Fig. 5.4) as a lab runs it on the twin: hanging weights
+/// applied one after the other at zero input, each angle read once settled, with reading
+/// noise. The default is `plant torque-test`'s: 0 to 0.4 N m up, down and to -0.4 N m, ramps
+/// and holds of 2 s, readings of 2e-4 rad (0.011 degrees), which gives the thesis's R^2 of
+/// 0.9997.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TorqueTest {
+    /// The weights' torques (N m), in the order they are applied.
+    pub torques: Vec<f64>,
+    /// Seconds each torque is ramped to (raised cosine).
+    pub ramp: f64,
+    /// Seconds each torque is held; the angle is the mean of the last quarter of the hold.
+    pub hold: f64,
+    /// Standard deviation of each angle reading (rad).
+    pub angle_noise: f64,
+    /// Seed of the reading noise.
+    pub seed: u64,
+}
+
+impl Default for TorqueTest {
+    fn default() -> Self {
+        TorqueTest {
+            torques: vec![
+                0.0, 0.1, 0.2, 0.3, 0.4, 0.3, 0.2, 0.1, 0.0, -0.1, -0.2, -0.3, -0.4,
+            ],
+            ramp: 2.0,
+            hold: 2.0,
+            angle_noise: 2e-4,
+            seed: 1,
+        }
+    }
+}
+
+/// What a [`TorqueTest`] reads, one entry per weight.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TorqueReadings {
+    /// The weights' torques (N m).
+    pub applied: Vec<f64>,
+    /// The pivot's reaction, minus the applied torque (N m), as the thesis plotted it and
+    /// [`super::identify::spring_from_torque_angle`] fits it.
+    pub reaction: Vec<f64>,
+    /// The angles as read (rad).
+    pub angles: Vec<f64>,
+}
+
+impl TorqueTest {
+    /// Runs the test on the twin `params` at its sample rate; the limits are
+    /// [`torque_angle_test`]'s, and a line needs at least three weights.
+    pub fn run(&self, params: &TwinParams) -> Result<TorqueReadings> {
+        if self.torques.len() < 3 {
+            return Err(CoreError::setting(
+                "torques",
+                format!(
+                    "{} torques; a line through torque and angle needs at least 3",
+                    self.torques.len()
+                ),
+            ));
+        }
+        if !(self.angle_noise.is_finite() && self.angle_noise >= 0.0) {
+            return Err(CoreError::setting(
+                "angle_noise",
+                format!(
+                    "must be a non-negative number of radians, got {}",
+                    self.angle_noise
+                ),
+            ));
+        }
+        let fs = params.sample_rate;
+        let settled = torque_angle_test(params, &self.torques, fs, self.ramp, self.hold)?;
+        let mut rng = seeded(self.seed);
+        Ok(TorqueReadings {
+            applied: self.torques.clone(),
+            reaction: self.torques.iter().map(|t| -t).collect(),
+            angles: settled
+                .iter()
+                .map(|v| v + self.angle_noise * gaussian(&mut rng))
+                .collect(),
+        })
+    }
+}
+
 /// The longest ramp or hold of [`torque_angle_test`] (s): a lab's weight stays on for
 /// seconds, and beyond this a typo is the likely cause.
 const MAX_TORQUE_HOLD: f64 = 600.0;
