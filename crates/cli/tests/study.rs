@@ -75,7 +75,8 @@ fn best_row(table: &Value) -> String {
         .to_string()
 }
 
-fn check_report(dir: &Path) {
+/// `lab_tests`: the data came from a plant, whose torque and step tests the models start from.
+fn check_report(dir: &Path, lab_tests: bool) {
     let json: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
     assert_eq!(json["format"], "gimbal-sysid-study");
@@ -126,8 +127,15 @@ fn check_report(dir: &Path) {
                 assert_eq!(labels.len(), 8, "{labels:?}");
                 assert!(labels.contains(&"NARX-SP 2/2+2"), "{labels:?}");
             }
-            // The physics models and the three networks trained on random.
-            "simulation" => assert_eq!(labels.len(), 7, "{labels:?}"),
+            // The physics models (from a plant also its lab-identified one and the hybrid
+            // from the thesis start) and the three networks trained on random.
+            "simulation" => {
+                let extra = ["lab-identified", "hybrid, thesis start"];
+                assert_eq!(labels.len(), if lab_tests { 9 } else { 7 }, "{labels:?}");
+                for l in extra {
+                    assert_eq!(labels.contains(&l), lab_tests, "{l} in {labels:?}");
+                }
+            }
             "prediction" => assert_eq!(labels.len(), 3, "{labels:?}"),
             _ => assert_eq!(
                 labels, SETS,
@@ -269,7 +277,7 @@ fn quick_study_reports_every_table_with_the_numbers_of_results_json() {
     let d = TempDir::new().unwrap();
     let out = ok(d.path(), &["study", "--quick", "--out", "rep", "--quiet"]);
     assert!(out.contains("study done in"), "{out}");
-    check_report(&d.path().join("rep"));
+    check_report(&d.path().join("rep"), true);
     // The kept models serve eval on the same twin sets (seed 1, the study's default).
     ok(d.path(), &["datasets", "--out", "sets", "--seed", "1"]);
     for (model, mode) in [
@@ -321,7 +329,7 @@ fn study_on_a_data_folder_reads_the_seven_sets_and_names_what_is_missing() {
             "--quiet",
         ],
     );
-    check_report(&d.path().join("rep"));
+    check_report(&d.path().join("rep"), false);
     fails(
         d.path(),
         &["study", "--quick", "--trials", "0", "--out", "rep2"],
