@@ -11,6 +11,10 @@ work="${1:-$(mktemp -d)}"
 mkdir -p "$work" && cd "$work"
 
 gimbal-sysid datasets --out sets >/dev/null
+# The hybrid starts from the twin's own lab tests, not the thesis's values (its linear core).
+gimbal-sysid plant torque-test -o torque_angle.csv >/dev/null
+gimbal-sysid physics identify --step sets/step.csv --torque-angle torque_angle.csv \
+    -o physics.json >/dev/null
 # The same length as the random set (20000 samples, 8 s), the lowest line two periods long.
 # Two spectra: limited (the default: the resonance lowered to the band's low-frequency
 # level, so the amplifier's unclipped range binds first) and flat (the envelope binds).
@@ -30,7 +34,7 @@ families=(
   "narx-sp|--structure narx-sp --hidden 2 --input-delays 2 --output-delays 2 --epochs 200 --trials 3"
   "narx-oe|--structure narx --hidden none --input-delays 4 --output-delays 4 --mode free-run --rest-start"
   "narx-free|--structure narx --hidden 5 --input-delays 4 --output-delays 4 --mode free-run --rest-start --epochs 50"
-  "hybrid|--structure hybrid --hidden 8 --physics thesis --free j,c,k --epochs 50"
+  "hybrid|--structure hybrid --hidden 8 --physics physics.json --free j,c,k --epochs 50"
 )
 sets=(sine5 sine35 multifreq sines_multi chirp random step)
 # A diverged free run has no fit: eval's JSON says where it diverged (and eval exits 1).

@@ -261,3 +261,59 @@ fn the_identified_physics_model_keeps_the_measured_steady_angle_and_total_dampin
     let id = identify_step(&t, &u, Motion::Angle(&angle), &opts()).unwrap();
     is_data_error(id.physics(None), "back-EMF damping");
 }
+
+/// The twin's own lab tests (issue 20): what a model of the twin starts from is close to the
+/// twin's linear core, not equal to it, and a torque test without a line is refused.
+#[test]
+fn the_twins_lab_tests_identify_its_linear_core_with_the_labs_errors() {
+    use sysid_core::gimbal::identify::lab_physics;
+    use sysid_core::gimbal::{TorqueTest, TwinParams};
+    let twin = TwinParams::default();
+    let truth = twin.gimbal;
+    let lab = lab_physics(&twin, 1).unwrap();
+    let rel = |a: f64, b: f64| (a - b) / b;
+    for (what, got, want, tol) in [
+        ("Ks", lab.spring, truth.spring, 0.02),
+        ("J", lab.inertia, truth.inertia, 0.02),
+        ("K", lab.torque_constant, truth.torque_constant, 0.02),
+        ("bias", lab.bias_torque, truth.bias_torque, 0.05),
+        ("c (viscous)", lab.damping, truth.damping, 0.3),
+    ] {
+        let e = rel(got, want);
+        assert!(e.abs() <= tol, "{what}: {got} against {want} ({e:+.3})");
+        // Lab values with their errors: never the truth itself.
+        assert!(e.abs() > 1e-6, "{what}: {got} is the twin's own value");
+    }
+    // Another noise seed reads other angles, so another spring.
+    let other = TorqueTest {
+        seed: 2,
+        ..TorqueTest::default()
+    };
+    let (a, b) = (
+        TorqueTest::default().run(&twin).unwrap(),
+        other.run(&twin).unwrap(),
+    );
+    assert_eq!(a.applied, b.applied);
+    assert_ne!(a.angles, b.angles);
+    for (test, field) in [
+        (
+            TorqueTest {
+                torques: vec![0.0, 0.1],
+                ..TorqueTest::default()
+            },
+            "torques",
+        ),
+        (
+            TorqueTest {
+                angle_noise: f64::NAN,
+                ..TorqueTest::default()
+            },
+            "angle_noise",
+        ),
+    ] {
+        match test.run(&twin) {
+            Err(CoreError::InvalidSetting { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("{field}: {other:?}"),
+        }
+    }
+}
