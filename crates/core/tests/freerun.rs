@@ -348,6 +348,31 @@ fn near_the_unit_circle_oe_needs_diagonal_damping_and_the_linear_start_only_impr
 }
 
 #[test]
+fn a_weight_decay_keeps_the_linear_start() {
+    // The embedded linear model's near-linear units carry output weights of 1e5; a prior
+    // centred on zero charged them lambda 1e10 and threw the start away (issue 21: the
+    // tanks' network phase began at an MSE of 9.8e3 after a linear fit of 2.2e-2).
+    let ds = resonance(4.0, 22);
+    let mut s = TrainSettings::thesis(StructureKind::Narx, 3, vec![0, 1, 2, 3], vec![1, 2, 3]);
+    s.mode = TrainMode::FreeRun;
+    s.start = FreeRunStart::Linear;
+    s.weight_decay = 1e-3;
+    s.stop.epochs = 5;
+    let out = narx::fit(&s.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
+        Control::Continue
+    })
+    .unwrap();
+    let trial = &out.trials[0];
+    let linear_mse = trial.phases[1].record.last().unwrap().mse;
+    let start_mse = trial.record()[0].mse;
+    assert!(
+        (start_mse - linear_mse).abs() < 1e-3 * linear_mse,
+        "{start_mse:e} vs {linear_mse:e}"
+    );
+    assert!(trial.mse <= start_mse, "{} vs {start_mse:e}", trial.mse);
+}
+
+#[test]
 fn start_epochs_limits_the_one_step_start_and_is_refused_where_there_is_none() {
     let u = uniform(1500, 21);
     let ds = Dataset::siso("start-epochs", 1.0, u.clone(), teacher(&u)).unwrap();

@@ -255,6 +255,18 @@ fn weight_decay_adds_its_prior_to_the_normal_equations_and_shrinks_the_weights()
         assert!((d[i] - (b[i] - 0.3 * w[i])).abs() < 1e-15);
         assert!((c[i * p + i] - (a[i * p + i] + 0.3)).abs() < 1e-12);
     }
+    // Centred on a point, the prior charges the distance from it, and nothing there.
+    let centre: Vec<f64> = w.iter().map(|v| 0.5 * v).collect();
+    let centred = WeightDecay::fixed(&inner, 0.3).centred(&centre);
+    let s2 = centred.normal_equations(&w, &mut c, &mut d);
+    assert!((s2 - s0 - 0.3 * 0.25 * norm2).abs() < 1e-12 * s2);
+    assert!((centred.sse(&w) - s2).abs() < 1e-12 * s2);
+    for i in 0..p {
+        assert!((d[i] - (b[i] - 0.3 * 0.5 * w[i])).abs() < 1e-15);
+        assert!((c[i * p + i] - (a[i * p + i] + 0.3)).abs() < 1e-12);
+    }
+    let at_centre = WeightDecay::fixed(&inner, 0.3).centred(&w);
+    assert_eq!(at_centre.sse(&w), inner.sse(&w));
     let ds = Dataset::siso("decay", 1.0, u, y).unwrap();
     let mut settings = TrainSettings::thesis(StructureKind::NarxSp, 3, vec![0, 1, 2], vec![1, 2]);
     settings.stop.epochs = 50;

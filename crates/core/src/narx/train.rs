@@ -278,6 +278,13 @@ pub fn fit(
         Some((params, phases)) => (phases, Some(params)),
         None => (Vec::new(), None),
     };
+    // The prior of a linear start is centred on the linear model in an otherwise zero
+    // network, so that it pulls towards the linear model, not towards no model.
+    let prior_centre = embedded.as_ref().map(|linear| {
+        let mut centre = vec![0.0; topology.n_params()];
+        topology.embed_linear(linear, &mut centre);
+        centre
+    });
     let plan = Plan {
         before,
         phases,
@@ -288,6 +295,7 @@ pub fn fit(
         } else {
             Prior::Decay(s.weight_decay)
         },
+        prior_centre,
     };
     let starts = (0..s.trials as u64)
         .map(|trial| {
@@ -449,6 +457,7 @@ fn fit_linear_oe(
         algorithm: s.algorithm,
         stop: s.stop,
         prior: Prior::Decay(0.0),
+        prior_centre: None,
     };
     let mut out = run_trials(&plan, vec![(0, vec![0.0; linear.n_params()])], observer)?;
     Ok((out.model, out.trials.remove(0).phases))

@@ -40,6 +40,8 @@ pub trait LeastSquares: Sync {
 /// starts from `gamma = p`.
 pub struct WeightDecay<'a> {
     inner: &'a dyn LeastSquares,
+    /// The point the prior pulls towards; zero when None.
+    centre: Option<&'a [f64]>,
     state: Mutex<Prior>,
 }
 
@@ -64,12 +66,31 @@ impl<'a> WeightDecay<'a> {
     fn with(inner: &'a dyn LeastSquares, lambda: f64, bayesian: bool) -> Self {
         WeightDecay {
             inner,
+            centre: None,
             state: Mutex::new(Prior {
                 lambda,
                 bayesian,
                 gamma: None,
             }),
         }
+    }
+
+    /// Centres the prior on `centre` instead of zero: `lambda |w - centre|^2`. A network
+    /// started from an embedded model is pulled towards that model, not through zero:
+    /// its near-linear units carry output weights of 1e5 that a zero-centred prior would
+    /// charge, and the start would be lost.
+    pub fn centred(mut self, centre: &'a [f64]) -> Self {
+        self.centre = Some(centre);
+        self
+    }
+
+    /// `w - centre`, element by element.
+    fn offsets<'p>(&'p self, params: &'p [f64]) -> impl Iterator<Item = f64> + 'p {
+        let centre = self.centre.unwrap_or_default();
+        params
+            .iter()
+            .enumerate()
+            .map(move |(i, w)| w - centre.get(i).copied().unwrap_or(0.0))
     }
 
     fn prior(&self) -> std::sync::MutexGuard<'_, Prior> {
@@ -107,13 +128,13 @@ impl LeastSquares for WeightDecay<'_> {
     }
 
     fn sse(&self, params: &[f64]) -> f64 {
-        self.inner.sse(params) + self.lambda() * params.iter().map(|w| w * w).sum::<f64>()
+        self.inner.sse(params) + self.lambda() * self.offsets(params).map(|d| d * d).sum::<f64>()
     }
 
     fn normal_equations(&self, params: &[f64], jtj: &mut [f64], jte: &mut [f64]) -> f64 {
         let p = params.len();
         let sse = self.inner.normal_equations(params, jtj, jte);
-        let norm2: f64 = params.iter().map(|w| w * w).sum();
+        let norm2: f64 = self.offsets(params).map(|d| d * d).sum();
         let mut prior = self.prior();
         if prior.bayesian && sse.is_finite() {
             let n = self.inner.n_residuals() as f64;
@@ -134,9 +155,9 @@ impl LeastSquares for WeightDecay<'_> {
             }
         }
         let lambda = prior.lambda;
-        for (i, w) in params.iter().enumerate() {
+        for (i, d) in self.offsets(params).enumerate() {
             jtj[i * p + i] += lambda;
-            jte[i] -= lambda * w;
+            jte[i] -= lambda * d;
         }
         sse + lambda * norm2
     }

@@ -168,10 +168,14 @@ pub enum Prior {
 }
 
 impl Prior {
-    fn on<'a>(self, problem: &'a dyn LeastSquares) -> WeightDecay<'a> {
-        match self {
+    fn on<'a>(self, problem: &'a dyn LeastSquares, centre: Option<&'a [f64]>) -> WeightDecay<'a> {
+        let prior = match self {
             Prior::Decay(lambda) => WeightDecay::fixed(problem, lambda),
             Prior::Bayesian => WeightDecay::bayesian(problem),
+        };
+        match centre {
+            Some(c) => prior.centred(c),
+            None => prior,
         }
     }
 }
@@ -201,6 +205,9 @@ pub struct Plan<'a> {
     pub stop: StopRules,
     /// The regularisation of every phase.
     pub prior: Prior,
+    /// Where the prior is centred (an embedded start, the same for every trial); zero
+    /// when None.
+    pub prior_centre: Option<Vec<f64>>,
 }
 
 /// A trained model and every trial's account: what each family's `fit` returns, and what
@@ -301,7 +308,7 @@ fn run_trial(
     let mut phases = plan.before.clone();
     let mut effective_params = None;
     for phase in &plan.phases {
-        let problem = plan.prior.on(phase.problem);
+        let problem = plan.prior.on(phase.problem, plan.prior_centre.as_deref());
         let phase_start = Instant::now();
         let stop = StopRules {
             epochs: phase.epochs.unwrap_or(plan.stop.epochs),

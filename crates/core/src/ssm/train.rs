@@ -209,6 +209,7 @@ pub(crate) fn fit_state<M: Trainable>(
         algorithm: Algorithm::Lm(*schedule.lm),
         stop: *schedule.stop,
         prior: Prior::Decay(schedule.weight_decay),
+        prior_centre: None,
     };
     let out = run_trials(&plan, starts, observer)?;
     Ok(Trained {
