@@ -11,7 +11,10 @@
 //! [`KernelChoice::Native`] on a CPU with AVX2 and FMA they fuse, and the fold and the solve
 //! are faer's, which picks its SIMD kernels at run time. In both, results do not depend on
 //! the number of threads. Left out: the subspace start of the neural state-space model and
-//! the stability checks, which are faer's decompositions under either choice.
+//! the stability checks, which are faer's decompositions under either choice. faer is built
+//! without its AVX-512 kernels (pulp's `x86-v3` only), so its run-time choice is AVX2+FMA on
+//! every CPU that has both: [`KernelVariant::Avx2Fma`] names faer's kernels too, and an
+//! AVX-512 CPU gives the same bits as an AVX2 one.
 //!
 //! ```
 //! use sysid_core::kernels::{self, KernelChoice, KernelVariant};
