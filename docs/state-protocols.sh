@@ -3,6 +3,8 @@
 # beside the grey-box physics model, the best free-run NARX of issue 4 and the one-step
 # NARX-SP run free. Run from the repository root:
 #   bash docs/state-protocols.sh [OUT_DIR]
+# (4 min on 2 cores; docs/reproduce.sh --slow compares the output with docs/state-models.md;
+# wall times go to stderr)
 # Every seed is fixed. The physical models start from the twin's own lab tests (the torque
 # test and the step set, identified by `physics identify`), not from the thesis's values,
 # which are the twin's linear core; the hybrid from the thesis start is shown beside, for
@@ -53,7 +55,8 @@ for proto in a b; do
   for m in hybrid hybrid_thesis hybrid_c_held greybox; do
     log="$OUT/$proto-$m.log"
     params=$(grep -h "^physical parameters" "$log" || awk '/^(J|c|K) /{printf "%s%s %s", sep, $1, $3; sep=", "}' "$log")
-    printf -- "- %s: %s; %s\n" "$proto-$m" "${params#physical parameters: }" "$(tail -1 "$log")"
+    printf -- "- %s: %s\n" "$proto-$m" "${params#physical parameters: }"
+    echo "$proto-$m: $(tail -1 "$log")" >&2
   done
 done
 
