@@ -3,7 +3,7 @@
 # five disjoint seed triples (--trials 3 --seed 1, 4, 7, 10, 13; --trials 10: 1, 11, 21, 31,
 # 41) and scored once on the test data; each cell is the median [lowest, highest] over the five.
 # Prints the Markdown of one section to stdout (docs/reproduce.sh compares it with the doc).
-# Silverbox (minutes per command): seed 1 only, the rows the doc cites.
+# Silverbox (minutes per command): the rows the doc cites, the best over seeds 1 to 5.
 #   bash docs/real-data.sh tanks|ced|silverbox [WORKDIR]
 # Needs the release binary ($G, built if missing) and python3; the data in ../shared/data.
 set -euo pipefail
@@ -132,22 +132,29 @@ EOF
 }
 
 silverbox() {
-  local train="train --data \$DATA/silverbox.csv --fs 610.35 --range 40650:105712 --structure narx --mode free-run --seed 1 --time-limit 600"
-  echo "| model | name | arrow full (mV) | arrow no-extrap. (mV) | multisine (mV) |"
-  echo "|---|---|---|---|---|"
-  while IFS='|' read -r name label args; do
-    local cells=() range volts
-    "$G" ${train//\$DATA/$data} $args --quiet -o "$work/$name.json" >/dev/null 2>&1
-    for range in 100:40575 100:32100 105712:127400; do
-      volts=$(rmse "$work/$name.json" --data "$data/silverbox.csv" --fs 610.35 --range "$range" --init 50)
-      cells+=("$(python3 -c "print('%.3f' % (1000 * $volts))")")
+  local train="train --data \$DATA/silverbox.csv --fs 610.35 --range 40650:105712 --structure narx --mode free-run --time-limit 600"
+  echo "| model | name | seeds | arrow full (mV) | arrow no-extrap. (mV) | multisine (mV) |"
+  echo "|---|---|---|---|---|---|"
+  while IFS='|' read -r name label seeds args; do
+    local range s volts
+    local -a full=() inside=() multisine=()
+    for s in $seeds; do
+      "$G" ${train//\$DATA/$data} $args --seed "$s" --quiet -o "$work/$name.$s.json" >/dev/null 2>&1
+      for range in 100:40575 100:32100 105712:127400; do
+        volts=$(rmse "$work/$name.$s.json" --data "$data/silverbox.csv" --fs 610.35 --range "$range" --init 50)
+        case $range in
+          100:40575) full+=("$(python3 -c "print(1000 * $volts)")") ;;
+          100:32100) inside+=("$(python3 -c "print(1000 * $volts)")") ;;
+          *) multisine+=("$(python3 -c "print(1000 * $volts)")") ;;
+        esac
+      done
     done
-    echo "| $label | \`$name\` | ${cells[0]} | ${cells[1]} | ${cells[2]} |"
-    commands+=("gimbal-sysid $train $args --quiet -o $name.json")
+    echo "| $label | \`$name\` | ${seeds// /, } | $(summary 3 "${full[@]}") | $(summary 3 "${inside[@]}") | $(summary 3 "${multisine[@]}") |"
+    commands+=("gimbal-sysid $train $args --seed S --quiet -o $name.json")
   done <<'EOF'
-sb_lin|linear OE, 4/4 delays|--hidden none --input-delays 4 --output-delays 4
-sb_n10d4os_e150|NARX 10 tanh, 4/4, one-step start, 150 epochs|--hidden 10 --input-delays 4 --output-delays 4 --start one-step --epochs 150
-sb_n10d4os_e500|NARX 10 tanh, 4/4, one-step start, 500 epochs|--hidden 10 --input-delays 4 --output-delays 4 --start one-step --epochs 500
+sb_lin|linear OE, 4/4 delays|1|--hidden none --input-delays 4 --output-delays 4
+sb_n10d4os_e150|NARX 10 tanh, 4/4, one-step start, 150 epochs|1 2 3 4 5|--hidden 10 --input-delays 4 --output-delays 4 --start one-step --epochs 150
+sb_n10d4os_e500|NARX 10 tanh, 4/4, one-step start, 500 epochs|1|--hidden 10 --input-delays 4 --output-delays 4 --start one-step --epochs 500
 EOF
   commands+=("# RMSE in V: arrow full 100:40575, no extrapolation 100:32100, multisine 105712:127400")
   commands+=("gimbal-sysid eval --model sb_n10d4os_e150.json --data \$DATA/silverbox.csv --fs 610.35 --range 100:40575 --init 50 --mode free-run --json")

@@ -80,7 +80,8 @@ impl DataArgs {
         self.load_part(path, self.range.as_deref(), "--range")
     }
 
-    fn load_part(&self, path: &Path, range: Option<&str>, flag: &str) -> Result<Record> {
+    /// `path` read with these column flags and `range` (given by `flag`), its notes printed.
+    pub fn load_part(&self, path: &Path, range: Option<&str>, flag: &str) -> Result<Record> {
         let (record, notes) = self.read_part(path, range, flag)?;
         for note in &notes {
             eprintln!("note: {}: {note}", path.display());

@@ -31,6 +31,7 @@ mod physics_fit;
 mod plant;
 mod plot;
 mod progress;
+mod select;
 mod serve;
 mod signal;
 mod study;
@@ -81,6 +82,9 @@ pub(crate) enum Command {
     Train(Box<train_args::TrainArgs>),
     /// Evaluate a saved model on data: one-step, k-step or free-run metrics.
     Eval(eval::EvalArgs),
+    /// Choose among training configurations on validation data only, over several seeds
+    /// (median and spread), then score the test record once, for the chosen one.
+    Select(Box<select::SelectArgs>),
     /// The traditional physics model: classical identification (thesis ch. 5) and grey-box fit.
     Physics(physics::PhysicsArgs),
     /// The gimbal's digital twin: simulate it on an input file, or show its parameters.
@@ -123,6 +127,7 @@ fn main() -> ExitCode {
         Command::Signal(a) => signal::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Eval(a) => eval::run(&a),
+        Command::Select(a) => select::run(&a),
         Command::Physics(a) => physics::run(&a),
         Command::Plant(a) => plant::run(&a),
         Command::Datasets(a) => datasets::run(&a),

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use sysid_core::narx::TrainMode;
 use sysid_core::optim::{Control, Phase, Progress, StopReason, TrialReport};
 use sysid_core::stability;
-use sysid_core::train::{self, Settings};
+use sysid_core::train::{self, Outcome, Settings};
 use sysid_core::{Dataset, Model};
 use sysid_io::ModelFile;
 
@@ -42,6 +42,13 @@ pub fn run_watched(args: &TrainArgs, watch: &mut dyn Watch) -> Result<()> {
     inputs.extend(args.validation.as_deref().map(Path::new));
     inputs.extend(args.state.from.as_deref());
     check_output_path(&args.output, &inputs)?;
+    let (records, outcome) = fit(args, watch)?;
+    report(args, &records, outcome)
+}
+
+/// The training records of `args` and the model trained on them, as `train` trains it;
+/// nothing printed or written.
+pub fn fit(args: &TrainArgs, watch: &mut dyn Watch) -> Result<(Vec<Record>, Outcome)> {
     let settings = args.settings()?;
     let records = args.data.load()?;
     let validation = args.load_validation()?;
@@ -59,20 +66,29 @@ pub fn run_watched(args: &TrainArgs, watch: &mut dyn Watch) -> Result<()> {
             Cow::Borrowed(&r.dataset)
         }
     }
-    let data: Vec<Cow<Dataset>> = records.iter().map(|r| prepare(r, at_rest, init)).collect();
-    let val: Vec<Cow<Dataset>> = validation
-        .iter()
-        .map(|r| prepare(r, at_rest, init))
-        .collect();
-    let (data_refs, val_refs): (Vec<&Dataset>, Vec<&Dataset>) = (
-        data.iter().map(|d| d.as_ref()).collect(),
-        val.iter().map(|d| d.as_ref()).collect(),
-    );
-    let outcome = train::fit(&checked, &data_refs, &val_refs, &mut |p| watch.observe(p));
+    let outcome = {
+        let data: Vec<Cow<Dataset>> = records.iter().map(|r| prepare(r, at_rest, init)).collect();
+        let val: Vec<Cow<Dataset>> = validation
+            .iter()
+            .map(|r| prepare(r, at_rest, init))
+            .collect();
+        let data_refs: Vec<&Dataset> = data.iter().map(|d| d.as_ref()).collect();
+        let val_refs: Vec<&Dataset> = val.iter().map(|d| d.as_ref()).collect();
+        train::fit(&checked, &data_refs, &val_refs, &mut |p| watch.observe(p))
+    };
     watch.finish();
-    let outcome = outcome?;
+    Ok((records, outcome?))
+}
+
+/// What `train` prints after the fit, and the model file it writes.
+fn report(args: &TrainArgs, records: &[Record], outcome: Outcome) -> Result<()> {
+    let init = args.init;
+    let first = &records[0].dataset;
+    let checked = args
+        .settings()?
+        .check(first.n_inputs(), first.n_outputs())?;
     let n_params = n_params(&outcome.model);
-    let samples = data_refs.iter().map(|d| d.len()).sum::<usize>();
+    let samples = records.iter().map(|r| r.dataset.len()).sum::<usize>();
     if samples < 10 * n_params {
         eprintln!(
             "note: {samples} samples for {n_params} parameters, fewer than 10 a parameter: the model may fit the noise; check it on other data"
@@ -121,7 +137,7 @@ pub fn run_watched(args: &TrainArgs, watch: &mut dyn Watch) -> Result<()> {
         init,
         rest_start: args.rest_start,
     };
-    for r in &records {
+    for r in records {
         let ds = start.prepare(model, &r.dataset);
         let what = format!("training data {}", r.path.display());
         match model.evaluate(&ds, mode, init) {

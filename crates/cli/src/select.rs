@@ -1,0 +1,311 @@
+//! `gimbal-sysid select`: choose among training configurations on validation data only,
+//! over several seeds, and score the test record once, for the chosen one.
+
+use crate::data_args::{check_output_path, DataArgs, Record, StartArgs};
+use crate::train::{self, Watch};
+use crate::train_args::TrainArgs;
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Args, Parser};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+use sysid_core::optim::{Control, Progress};
+use sysid_core::train::Outcome;
+use sysid_core::{Mode, Model};
+use sysid_io::ModelFile;
+
+#[derive(Args, Debug)]
+pub struct SelectArgs {
+    /// The training data, as `train` reads it; `--range` selects the part trained on.
+    #[command(flatten)]
+    pub data: DataArgs,
+    /// A configuration to compare, as NAME=FLAGS: the flags of `train` without the data,
+    /// seed, output and start flags, which `select` gives (e.g. `narx3=--structure narx
+    /// --hidden 3 --mode free-run`). Give it once per configuration.
+    #[arg(long = "config", required = true, value_name = "NAME=FLAGS")]
+    pub configs: Vec<String>,
+    /// The validation data that decides: a sample range START:END of the first --data file
+    /// (outside --range), or a file read with the same column flags. Every model is scored
+    /// on it free-run.
+    #[arg(long, required = true, value_name = "FILE|START:END")]
+    pub holdout: String,
+    /// Seeds: each configuration is trained once from each (with --trials N, from seeds
+    /// S to S+N-1; keep the seeds N apart for disjoint trials). At least 3.
+    #[arg(long, value_delimiter = ',', default_value = "1,4,7,10,13")]
+    pub seeds: Vec<u64>,
+    /// The test record, scored once, after the choice, with the chosen configuration's
+    /// models only (read with the same column flags).
+    #[arg(long, value_name = "FILE")]
+    pub test: Option<PathBuf>,
+    /// Samples of the test record to use, START:END.
+    #[arg(long, value_name = "START:END", requires = "test")]
+    pub test_range: Option<String>,
+    /// How every model starts on the validation and test data (and trains: --init is the
+    /// neural state-space encoder's window, --rest-start the records' start at rest).
+    #[command(flatten)]
+    pub start: StartArgs,
+    /// Writes the chosen configuration's model with the lowest validation error.
+    #[arg(short, long, value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// Print the result as JSON instead of tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One configuration's trainings.
+#[derive(Serialize)]
+struct Candidate {
+    name: String,
+    flags: String,
+    /// Free-run validation RMSE per seed (None: the free run diverged).
+    validation: Vec<Option<f64>>,
+    median: f64,
+    #[serde(skip)]
+    outcomes: Vec<Outcome>,
+    #[serde(skip)]
+    args: TrainArgs,
+}
+
+#[derive(Serialize)]
+struct Selection<'a> {
+    seeds: &'a [u64],
+    candidates: &'a [Candidate],
+    chosen: &'a str,
+    /// Free-run test RMSE of the chosen configuration per seed, if a test record was given.
+    test: Option<Vec<Option<f64>>>,
+}
+
+/// `train`'s flags, parsed on their own.
+#[derive(Parser)]
+#[command(no_binary_name = true)]
+struct ConfigFlags {
+    #[command(flatten)]
+    train: TrainArgs,
+}
+
+pub fn run(args: &SelectArgs) -> Result<()> {
+    if args.seeds.len() < 3 {
+        bail!("--seeds: give at least 3 seeds, so that a median means something");
+    }
+    if let Some(out) = &args.output {
+        check_output_path(
+            out,
+            &args
+                .data
+                .data
+                .iter()
+                .map(|p| p.as_path())
+                .collect::<Vec<_>>(),
+        )?;
+    }
+    let holdout = args.data.load_validation(&args.holdout)?;
+    let test = args
+        .test
+        .as_deref()
+        .map(|t| {
+            args.data
+                .load_part(t, args.test_range.as_deref(), "--test-range")
+        })
+        .transpose()?;
+    let mut candidates = args
+        .configs
+        .iter()
+        .map(|c| candidate(args, c))
+        .collect::<Result<Vec<_>>>()?;
+    for c in &mut candidates {
+        for &seed in &args.seeds {
+            c.args.seed = seed;
+            let started = Instant::now();
+            let (_, outcome) = train::fit(&c.args, &mut Silent)
+                .with_context(|| format!("--config {}, seed {seed}", c.name))?;
+            let rmse = score(&outcome.model, &holdout, &args.start);
+            eprintln!(
+                "select: {} seed {seed}: validation RMSE {} ({:.2} s)",
+                c.name,
+                shown(rmse),
+                started.elapsed().as_secs_f64()
+            );
+            c.validation.push(rmse);
+            c.outcomes.push(outcome);
+        }
+        c.median = median(&c.validation);
+    }
+    // The lowest median validation error, the first of equals.
+    let chosen = (0..candidates.len())
+        .min_by(|&a, &b| candidates[a].median.total_cmp(&candidates[b].median))
+        .expect("at least one configuration");
+    let best = &candidates[chosen];
+    if best.median.is_infinite() {
+        bail!("every configuration diverged on the validation data in most seeds");
+    }
+    let test_rmse = test.as_ref().map(|t| {
+        best.outcomes
+            .iter()
+            .map(|o| score(&o.model, t, &args.start))
+            .collect::<Vec<_>>()
+    });
+    if let Some(out) = &args.output {
+        let validation = |i: usize| best.validation[i].unwrap_or(f64::INFINITY);
+        let kept = (0..best.outcomes.len())
+            .min_by(|&a, &b| validation(a).total_cmp(&validation(b)))
+            .expect("at least 3 seeds");
+        let outcome = &best.outcomes[kept];
+        ModelFile::new(outcome.model.clone(), Some(outcome.provenance.clone())).save(out)?;
+    }
+    let selection = Selection {
+        seeds: &args.seeds,
+        candidates: &candidates,
+        chosen: &best.name,
+        test: test_rmse,
+    };
+    if args.json {
+        outln!("{}", serde_json::to_string_pretty(&selection)?);
+    } else {
+        print_tables(&selection, test.as_ref(), &holdout);
+    }
+    if let Some(out) = &args.output {
+        let written = format!(
+            "model written to {} ({}, its lowest-validation seed)",
+            out.display(),
+            best.name
+        );
+        // The JSON stays the whole of stdout.
+        if args.json {
+            eprintln!("{written}");
+        } else {
+            outln!("{written}");
+        }
+    }
+    Ok(())
+}
+
+/// The flags of `--config NAME=FLAGS`, with the data, start and seed flags of `select`.
+fn candidate(args: &SelectArgs, text: &str) -> Result<Candidate> {
+    let (name, flags) = text
+        .split_once('=')
+        .filter(|(n, _)| !n.trim().is_empty())
+        .ok_or_else(|| anyhow!("--config {text}: give NAME=FLAGS, e.g. `narx3=--hidden 3`"))?;
+    let words = shlex::split(flags)
+        .ok_or_else(|| anyhow!("--config {name}: unbalanced quotes in `{flags}`"))?;
+    let owned: Vec<String> = DataArgs::augment_args(clap::Command::new("data"))
+        .get_arguments()
+        .filter_map(|a| a.get_long().map(str::to_string))
+        .chain(["seed", "output", "init", "rest-start", "validation"].map(String::from))
+        .collect();
+    if let Some(w) = words.iter().find(|w| {
+        let flag = w.split('=').next().unwrap_or(w);
+        *w == "-o"
+            || flag
+                .strip_prefix("--")
+                .is_some_and(|f| owned.iter().any(|o| o == f))
+    }) {
+        bail!("--config {name}: `{w}` is given to select itself, once for every configuration");
+    }
+    let mut line = vec![
+        "--data".to_string(),
+        args.data.data[0].display().to_string(),
+    ];
+    line.extend(words);
+    line.extend(["-o".to_string(), "unused.json".to_string()]);
+    let mut train = ConfigFlags::try_parse_from(&line)
+        .map_err(|e| anyhow!("--config {name}: {}", e.render().to_string().trim()))?
+        .train;
+    train.data = args.data.clone();
+    train.init = args.start.init;
+    train.rest_start = args.start.rest_start;
+    train.quiet = true;
+    Ok(Candidate {
+        name: name.trim().to_string(),
+        flags: flags.trim().to_string(),
+        validation: Vec::new(),
+        median: f64::NAN,
+        outcomes: Vec::new(),
+        args: train,
+    })
+}
+
+/// Free-run RMSE of `model` on `record` (over all outputs), None where the run diverged.
+fn score(model: &Model, record: &Record, start: &StartArgs) -> Option<f64> {
+    let ds = start.prepare(model, &record.dataset);
+    let metrics = model.evaluate(&ds, Mode::FreeRun, start.init).ok()?;
+    let mse = metrics.iter().map(|m| m.mse).sum::<f64>() / metrics.len() as f64;
+    mse.is_finite().then(|| mse.sqrt())
+}
+
+/// The median, a diverged run counting as infinitely bad.
+fn median(values: &[Option<f64>]) -> f64 {
+    let mut v: Vec<f64> = values.iter().map(|x| x.unwrap_or(f64::INFINITY)).collect();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+fn shown(v: Option<f64>) -> String {
+    v.map_or("diverged".to_string(), |x| format!("{x:.4e}"))
+}
+
+fn spread(values: &[Option<f64>]) -> String {
+    let finite: Vec<f64> = values.iter().flatten().copied().collect();
+    let lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let diverged = values.len() - finite.len();
+    format!(
+        "{} [{}, {}]{}",
+        if median(values).is_finite() {
+            format!("{:.4e}", median(values))
+        } else {
+            "diverged".to_string()
+        },
+        shown(lo.is_finite().then_some(lo)),
+        shown(hi.is_finite().then_some(hi)),
+        if diverged > 0 {
+            format!(", {diverged} diverged")
+        } else {
+            String::new()
+        }
+    )
+}
+
+fn print_tables(s: &Selection, test: Option<&Record>, holdout: &Record) {
+    let seeds: Vec<String> = s.seeds.iter().map(u64::to_string).collect();
+    outln!(
+        "validation: free-run RMSE on {}, seeds {}",
+        holdout.path.display(),
+        seeds.join(", ")
+    );
+    outln!("");
+    outln!("| configuration | flags | median [lowest, highest] | chosen |");
+    outln!("| --- | --- | --- | --- |");
+    for c in s.candidates {
+        outln!(
+            "| {} | `{}` | {} | {} |",
+            c.name,
+            c.flags,
+            spread(&c.validation),
+            if c.name == s.chosen { "yes" } else { "" }
+        );
+    }
+    if let (Some(t), Some(record)) = (&s.test, test) {
+        outln!("");
+        outln!(
+            "test, scored once after the choice: {} free-run RMSE on {}: {}",
+            s.chosen,
+            record.path.display(),
+            spread(t)
+        );
+    }
+}
+
+/// Training without a progress bar: select reports one line per training.
+struct Silent;
+
+impl Watch for Silent {
+    fn observe(&mut self, _: &Progress) -> Control {
+        Control::Continue
+    }
+    fn finish(&mut self) {}
+}

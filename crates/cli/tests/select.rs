@@ -1,0 +1,189 @@
+//! `select` end to end: configurations compared on a hold-out tail over seeds, the chosen
+//! one scored once on a test record, its model written; bad configurations refused.
+
+mod common;
+
+use common::*;
+use serde_json::Value;
+use tempfile::TempDir;
+
+fn rmse_of(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::INFINITY)
+}
+
+fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn the_choice_is_the_lowest_median_on_validation_and_the_test_is_scored_for_it_alone() {
+    let dir = TempDir::new().unwrap();
+    write_record(dir.path(), "train.csv", 1200, 1);
+    write_record(dir.path(), "test.csv", 600, 2);
+    let out = ok(
+        dir.path(),
+        &[
+            "select",
+            "--data",
+            "train.csv",
+            "--range",
+            "0:900",
+            "--holdout",
+            "900:1200",
+            "--seeds",
+            "1,2,3",
+            "--config",
+            "linear=--structure narx --mode free-run --hidden none --input-delays 2 --output-delays 2",
+            "--config",
+            "network=--structure narx --mode free-run --hidden 4 --input-delays 2 --output-delays 2 --epochs 30",
+            "--test",
+            "test.csv",
+            "--json",
+            "-o",
+            "chosen.json",
+        ],
+    );
+    let json: Value = serde_json::from_str(&out).unwrap();
+    let candidates = json["candidates"].as_array().unwrap();
+    assert_eq!(candidates.len(), 2);
+    let medians: Vec<f64> = candidates
+        .iter()
+        .map(|c| {
+            let v: Vec<f64> = c["validation"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(rmse_of)
+                .collect();
+            assert_eq!(v.len(), 3);
+            let m = median(&v);
+            assert!((rmse_of(&c["median"]) - m).abs() <= 1e-15 * m, "{c}");
+            m
+        })
+        .collect();
+    eprintln!(
+        "validation medians: linear {:.4e}, network {:.4e}",
+        medians[0], medians[1]
+    );
+    // The test system is nonlinear: the network wins on the held-out tail.
+    assert!(medians[1] < medians[0], "{medians:?}");
+    assert_eq!(json["chosen"], "network");
+    let test: Vec<f64> = json["test"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(rmse_of)
+        .collect();
+    assert_eq!(test.len(), 3);
+    assert!(test.iter().all(|t| t.is_finite() && *t > 0.0), "{test:?}");
+
+    // The model written is the chosen configuration's lowest-validation seed, and eval
+    // scores it on the test record as select did.
+    let validation: Vec<f64> = candidates[1]["validation"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(rmse_of)
+        .collect();
+    let kept = (0..3)
+        .min_by(|&a, &b| validation[a].total_cmp(&validation[b]))
+        .unwrap();
+    let eval = ok(
+        dir.path(),
+        &[
+            "eval",
+            "--model",
+            "chosen.json",
+            "--data",
+            "test.csv",
+            "--mode",
+            "free-run",
+            "--json",
+        ],
+    );
+    let eval: Value = serde_json::from_str(&eval).unwrap();
+    let rmse = rmse_of(&eval["rmse"]);
+    assert!(
+        (rmse - test[kept]).abs() <= 1e-12 * rmse,
+        "{rmse} vs {}",
+        test[kept]
+    );
+
+    // The tables say the same.
+    let text = ok(
+        dir.path(),
+        &[
+            "select",
+            "--data",
+            "train.csv",
+            "--range",
+            "0:900",
+            "--holdout",
+            "900:1200",
+            "--seeds",
+            "1,2,3",
+            "--config",
+            "linear=--structure narx --mode free-run --hidden none --input-delays 2 --output-delays 2",
+        ],
+    );
+    assert!(text.contains("| linear |"), "{text}");
+    assert!(text.contains("| yes |"), "{text}");
+    assert!(!text.contains("test, scored once"), "{text}");
+}
+
+#[test]
+fn bad_configurations_are_refused_with_their_name() {
+    let dir = TempDir::new().unwrap();
+    write_record(dir.path(), "train.csv", 400, 1);
+    let base = [
+        "select",
+        "--data",
+        "train.csv",
+        "--range",
+        "0:300",
+        "--holdout",
+        "300:400",
+    ];
+    let with = |extra: &[&'static str]| {
+        let mut a = base.to_vec();
+        a.extend_from_slice(extra);
+        a
+    };
+    fails(
+        dir.path(),
+        &with(&["--config", "a=--hidden 3 --data other.csv"]),
+        &["--config a", "--data", "select itself"],
+    );
+    fails(
+        dir.path(),
+        &with(&["--config", "a=--seed 4"]),
+        &["--config a", "--seed"],
+    );
+    fails(
+        dir.path(),
+        &with(&["--config", "no-flags"]),
+        &["NAME=FLAGS"],
+    );
+    fails(
+        dir.path(),
+        &with(&["--config", "a=--hidden 3 --no-such-flag"]),
+        &["--config a", "--no-such-flag"],
+    );
+    fails(
+        dir.path(),
+        &with(&["--config", "a=--hidden 3 'unbalanced"]),
+        &["--config a", "quotes"],
+    );
+    fails(
+        dir.path(),
+        &with(&["--config", "a=--hidden 3", "--seeds", "1,2"]),
+        &["--seeds", "at least 3"],
+    );
+    fails(
+        dir.path(),
+        &with(&["--config", "a=--hidden 0"]),
+        &["--config a, seed 1"],
+    );
+}
