@@ -37,14 +37,21 @@ pub struct SelectArgs {
     /// models only (read with the same column flags).
     #[arg(long, value_name = "FILE")]
     pub test: Option<PathBuf>,
-    /// Samples of the test record to use, START:END.
+    /// Samples of the test record to score, START:END; give it once per test (Silverbox:
+    /// the arrow and the multisine). Default: the whole record.
     #[arg(long, value_name = "START:END", requires = "test")]
-    pub test_range: Option<String>,
+    pub test_range: Vec<String>,
     /// How every model starts on the validation and test data (and trains: --init is the
     /// neural state-space encoder's window, --rest-start the records' start at rest).
     #[command(flatten)]
     pub start: StartArgs,
-    /// Writes the chosen configuration's model with the lowest validation error.
+    /// After the choice, train the chosen configuration again from every seed on this
+    /// range of the --data files (e.g. the training part and the hold-out together), and
+    /// test those models instead. The choice itself is made as without it.
+    #[arg(long, value_name = "START:END")]
+    pub refit: Option<String>,
+    /// Writes the chosen configuration's model with the lowest validation error (with
+    /// --refit: the refitted model from that seed).
     #[arg(short, long, value_name = "FILE")]
     pub output: Option<PathBuf>,
     /// Print the result as JSON instead of tables.
@@ -71,8 +78,18 @@ struct Selection<'a> {
     seeds: &'a [u64],
     candidates: &'a [Candidate],
     chosen: &'a str,
-    /// Free-run test RMSE of the chosen configuration per seed, if a test record was given.
-    test: Option<Vec<Option<f64>>>,
+    /// The range the chosen configuration was trained on again before the test, if any.
+    refit: Option<&'a str>,
+    /// Free-run test RMSE of the chosen configuration per seed, for each test range (none
+    /// without a test record).
+    test: Vec<TestScore>,
+}
+
+#[derive(Serialize)]
+struct TestScore {
+    /// The test range, START:END (None: the whole record).
+    range: Option<String>,
+    rmse: Vec<Option<f64>>,
 }
 
 /// `train`'s flags, parsed on their own.
@@ -99,14 +116,18 @@ pub fn run(args: &SelectArgs) -> Result<()> {
         )?;
     }
     let holdout = args.data.load_validation(&args.holdout)?;
-    let test = args
-        .test
-        .as_deref()
-        .map(|t| {
-            args.data
-                .load_part(t, args.test_range.as_deref(), "--test-range")
-        })
-        .transpose()?;
+    let ranges: Vec<Option<&str>> = match args.test_range.as_slice() {
+        [] => vec![None],
+        r => r.iter().map(|r| Some(r.as_str())).collect(),
+    };
+    // Read (and so checked) before any training, scored only after the choice.
+    let tests = match &args.test {
+        Some(t) => ranges
+            .iter()
+            .map(|r| Ok((*r, args.data.load_part(t, *r, "--test-range")?)))
+            .collect::<Result<Vec<_>>>()?,
+        None => Vec::new(),
+    };
     let mut candidates = args
         .configs
         .iter()
@@ -138,30 +159,57 @@ pub fn run(args: &SelectArgs) -> Result<()> {
     if best.median.is_infinite() {
         bail!("every configuration diverged on the validation data in most seeds");
     }
-    let test_rmse = test.as_ref().map(|t| {
-        best.outcomes
-            .iter()
-            .map(|o| score(&o.model, t, &args.start))
-            .collect::<Vec<_>>()
-    });
+    let refitted = match &args.refit {
+        Some(range) => {
+            let mut again = best.args.clone();
+            again.data.range = Some(range.clone());
+            args.seeds
+                .iter()
+                .map(|&seed| {
+                    again.seed = seed;
+                    let (_, outcome) = train::fit(&again, &mut Silent)
+                        .with_context(|| format!("--refit {range}, seed {seed}"))?;
+                    eprintln!("select: {} refitted on {range}, seed {seed}", best.name);
+                    Ok(outcome)
+                })
+                .collect::<Result<Vec<_>>>()?
+        }
+        None => Vec::new(),
+    };
+    let tested = if args.refit.is_some() {
+        &refitted
+    } else {
+        &best.outcomes
+    };
+    let test_rmse: Vec<TestScore> = tests
+        .iter()
+        .map(|(range, record)| TestScore {
+            range: range.map(str::to_string),
+            rmse: tested
+                .iter()
+                .map(|o| score(&o.model, record, &args.start))
+                .collect(),
+        })
+        .collect();
     if let Some(out) = &args.output {
         let validation = |i: usize| best.validation[i].unwrap_or(f64::INFINITY);
         let kept = (0..best.outcomes.len())
             .min_by(|&a, &b| validation(a).total_cmp(&validation(b)))
             .expect("at least 3 seeds");
-        let outcome = &best.outcomes[kept];
+        let outcome = &tested[kept];
         ModelFile::new(outcome.model.clone(), Some(outcome.provenance.clone())).save(out)?;
     }
     let selection = Selection {
         seeds: &args.seeds,
         candidates: &candidates,
         chosen: &best.name,
+        refit: args.refit.as_deref(),
         test: test_rmse,
     };
     if args.json {
         outln!("{}", serde_json::to_string_pretty(&selection)?);
     } else {
-        print_tables(&selection, test.as_ref(), &holdout);
+        print_tables(&selection, args.test.as_deref(), &holdout);
     }
     if let Some(out) = &args.output {
         let written = format!(
@@ -270,7 +318,7 @@ fn spread(values: &[Option<f64>]) -> String {
     )
 }
 
-fn print_tables(s: &Selection, test: Option<&Record>, holdout: &Record) {
+fn print_tables(s: &Selection, test: Option<&std::path::Path>, holdout: &Record) {
     let seeds: Vec<String> = s.seeds.iter().map(u64::to_string).collect();
     outln!(
         "validation: free-run RMSE on {}, seeds {}",
@@ -289,14 +337,23 @@ fn print_tables(s: &Selection, test: Option<&Record>, holdout: &Record) {
             if c.name == s.chosen { "yes" } else { "" }
         );
     }
-    if let (Some(t), Some(record)) = (&s.test, test) {
+    if let Some(path) = test {
         outln!("");
         outln!(
-            "test, scored once after the choice: {} free-run RMSE on {}: {}",
-            s.chosen,
-            record.path.display(),
-            spread(t)
+            "test, scored once after the choice ({}, free-run RMSE):",
+            s.chosen
         );
+        for t in &s.test {
+            outln!(
+                "- {}{}: {}",
+                path.display(),
+                t.range
+                    .as_deref()
+                    .map(|r| format!(" {r}"))
+                    .unwrap_or_default(),
+                spread(&t.rmse)
+            );
+        }
     }
 }
 

@@ -178,7 +178,7 @@ impl FromStr for Layers {
 }
 
 /// When to stop, for every family (MATLAB names).
-#[derive(Args, Debug)]
+#[derive(Args, Debug, Clone)]
 pub struct StopArgs {
     /// Maximum number of epochs (in free-run mode and for state models: for each phase).
     #[arg(long, default_value_t = 200, allow_negative_numbers = true)]
@@ -211,7 +211,7 @@ impl StopArgs {
 }
 
 /// Levenberg-Marquardt's settings.
-#[derive(Args, Debug)]
+#[derive(Args, Debug, Clone)]
 pub struct LmArgs {
     /// LM: initial mu.
     #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
@@ -260,7 +260,7 @@ impl LmArgs {
 }
 
 /// The flags only the state models read.
-#[derive(Args, Debug)]
+#[derive(Args, Debug, Clone)]
 pub struct StateArgs {
     /// hybrid: starting physical parameters, `thesis` (computed from the thesis's lab tests),
     /// `hand-tuned`, or a physics (or hybrid) model file, e.g. from `physics fit`.
@@ -316,7 +316,7 @@ impl FromStr for FreeParam {
     }
 }
 
-#[derive(Args, Debug)]
+#[derive(Args, Debug, Clone)]
 pub struct TrainArgs {
     #[command(flatten)]
     pub data: DataArgs,

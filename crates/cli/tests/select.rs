@@ -11,6 +11,31 @@ fn rmse_of(v: &Value) -> f64 {
     v.as_f64().unwrap_or(f64::INFINITY)
 }
 
+/// The linear configuration the comparisons share.
+const LINEAR: &str =
+    "linear=--structure narx --mode free-run --hidden none --input-delays 2 --output-delays 2";
+const NETWORK: &str = "network=--structure narx --mode free-run --hidden 4 --input-delays 2 --output-delays 2 --epochs 30";
+
+/// `select` on train.csv (trained on 0:900, validated on 900:1200, seeds 1-3) with the
+/// linear configuration and `extra`.
+fn select(dir: &std::path::Path, extra: &[&str]) -> String {
+    let mut args = vec![
+        "select",
+        "--data",
+        "train.csv",
+        "--range",
+        "0:900",
+        "--holdout",
+        "900:1200",
+        "--seeds",
+        "1,2,3",
+        "--config",
+        LINEAR,
+    ];
+    args.extend_from_slice(extra);
+    ok(dir, &args)
+}
+
 fn median(values: &[f64]) -> f64 {
     let mut v = values.to_vec();
     v.sort_by(f64::total_cmp);
@@ -22,22 +47,11 @@ fn the_choice_is_the_lowest_median_on_validation_and_the_test_is_scored_for_it_a
     let dir = TempDir::new().unwrap();
     write_record(dir.path(), "train.csv", 1200, 1);
     write_record(dir.path(), "test.csv", 600, 2);
-    let out = ok(
+    let out = select(
         dir.path(),
         &[
-            "select",
-            "--data",
-            "train.csv",
-            "--range",
-            "0:900",
-            "--holdout",
-            "900:1200",
-            "--seeds",
-            "1,2,3",
             "--config",
-            "linear=--structure narx --mode free-run --hidden none --input-delays 2 --output-delays 2",
-            "--config",
-            "network=--structure narx --mode free-run --hidden 4 --input-delays 2 --output-delays 2 --epochs 30",
+            NETWORK,
             "--test",
             "test.csv",
             "--json",
@@ -70,7 +84,10 @@ fn the_choice_is_the_lowest_median_on_validation_and_the_test_is_scored_for_it_a
     // The test system is nonlinear: the network wins on the held-out tail.
     assert!(medians[1] < medians[0], "{medians:?}");
     assert_eq!(json["chosen"], "network");
-    let test: Vec<f64> = json["test"]
+    let tests = json["test"].as_array().unwrap();
+    assert_eq!(tests.len(), 1);
+    assert!(tests[0]["range"].is_null());
+    let test: Vec<f64> = tests[0]["rmse"]
         .as_array()
         .unwrap()
         .iter()
@@ -111,26 +128,76 @@ fn the_choice_is_the_lowest_median_on_validation_and_the_test_is_scored_for_it_a
         test[kept]
     );
 
-    // The tables say the same.
-    let text = ok(
+    // Refitted on the training part and the hold-out together: the same choice, other
+    // models for the test, and the file is the refitted one from the same seed.
+    let refit = select(
         dir.path(),
         &[
-            "select",
-            "--data",
-            "train.csv",
-            "--range",
-            "0:900",
-            "--holdout",
-            "900:1200",
-            "--seeds",
-            "1,2,3",
             "--config",
-            "linear=--structure narx --mode free-run --hidden none --input-delays 2 --output-delays 2",
+            NETWORK,
+            "--test",
+            "test.csv",
+            "--refit",
+            "0:1200",
+            "--json",
+            "-o",
+            "refit.json",
         ],
     );
+    let refit: Value = serde_json::from_str(&refit).unwrap();
+    assert_eq!(refit["chosen"], "network");
+    assert_eq!(refit["refit"], "0:1200");
+    assert_eq!(refit["candidates"], json["candidates"]);
+    let refit_test: Vec<f64> = refit["test"][0]["rmse"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(rmse_of)
+        .collect();
+    assert_ne!(refit_test, test);
+    let eval = ok(
+        dir.path(),
+        &[
+            "eval",
+            "--model",
+            "refit.json",
+            "--data",
+            "test.csv",
+            "--mode",
+            "free-run",
+            "--json",
+        ],
+    );
+    let rmse = rmse_of(&serde_json::from_str::<Value>(&eval).unwrap()["rmse"]);
+    assert!((rmse - refit_test[kept]).abs() <= 1e-12 * rmse);
+
+    // The tables say the same.
+    let text = select(dir.path(), &[]);
     assert!(text.contains("| linear |"), "{text}");
     assert!(text.contains("| yes |"), "{text}");
     assert!(!text.contains("test, scored once"), "{text}");
+
+    // Several test ranges: each scored, in the order given.
+    let ranges = select(
+        dir.path(),
+        &[
+            "--test",
+            "test.csv",
+            "--test-range",
+            "0:300",
+            "--test-range",
+            "300:600",
+            "--json",
+        ],
+    );
+    let ranges: Value = serde_json::from_str(&ranges).unwrap();
+    let scored: Vec<&str> = ranges["test"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["range"].as_str().unwrap())
+        .collect();
+    assert_eq!(scored, ["0:300", "300:600"]);
 }
 
 #[test]
