@@ -13,6 +13,8 @@ G=${G:-$root/target/release/gimbal-sysid}
 [ -x "$G" ] || (cd "$root" && cargo build --release -q -p gimbal-sysid)
 G=$(realpath "$G")
 data=${DATA:-$root/../shared/data}
+# Exit 3 (docs/reproduce.sh: skipped) where the benchmark data are not beside the checkout.
+[ -d "$data" ] || { echo "no benchmark data at $data (set DATA)" >&2; exit 3; }
 work=${2:-$(mktemp -d)}
 mkdir -p "$work"
 export RAYON_NUM_THREADS=1

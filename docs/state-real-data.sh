@@ -11,6 +11,8 @@ section=${1:?usage: state-real-data.sh benchmarks|silverbox [OUT_DIR]}
 G=${G:-target/release/gimbal-sysid}
 [ -x "$G" ] || cargo build --release
 D=${D:-../shared/data}
+# Exit 3 (docs/reproduce.sh: skipped) where the benchmark data are not beside the checkout.
+[ -d "$D" ] || { echo "no benchmark data at $D (set D)" >&2; exit 3; }
 OUT=${2:-state-real-data}
 mkdir -p "$OUT"
 rmse() { # model scale args... -> RMSE (times scale) or "diverged"
