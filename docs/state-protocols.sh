@@ -28,7 +28,10 @@ R2_DIGITS=5
 . "$(dirname "$0")/protocol-table.sh"
 run() { # name log args... (wall time into the log)
   local name=$1; shift
-  /usr/bin/time -f "%e s wall" "$G" "$@" --output "$OUT/$name.json" > "$OUT/$name.log" 2>&1
+  local started=$EPOCHREALTIME
+  "$G" "$@" --output "$OUT/$name.json" > "$OUT/$name.log" 2>&1
+  awk -v a="$started" -v b="$EPOCHREALTIME" 'BEGIN { printf "%.2f s wall\n", b - a }' \
+    >> "$OUT/$name.log"
 }
 for proto in a b; do
   case $proto in

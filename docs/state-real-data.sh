@@ -22,9 +22,10 @@ rmse() { # model scale args... -> RMSE (times scale) or "diverged"
 }
 train() { # name args...
   local name=$1; shift
-  /usr/bin/time -f "%e" -o "$OUT/$name.time" "$G" train --structure neural-ss "$@" \
-    -o "$OUT/$name.json" --quiet > "$OUT/$name.log" 2>&1
-  echo "$name: train $(cat "$OUT/$name.time") s" >&2
+  local started=$EPOCHREALTIME
+  "$G" train --structure neural-ss "$@" -o "$OUT/$name.json" --quiet > "$OUT/$name.log" 2>&1
+  awk -v a="$started" -v b="$EPOCHREALTIME" -v n="$name" \
+    'BEGIN { printf "%s: train %.2f s\n", n, b - a }' >&2
 }
 median() { # values... -> "median [lowest, highest]" (diverged runs count as infinite)
   python3 -c "
