@@ -128,6 +128,8 @@ pub fn run(args: &SelectArgs) -> Result<()> {
             .collect::<Result<Vec<_>>>()?,
         None => Vec::new(),
     };
+    // Loaded once: every configuration and seed trains on the same records.
+    let records = args.data.load()?;
     let mut candidates = args
         .configs
         .iter()
@@ -137,8 +139,9 @@ pub fn run(args: &SelectArgs) -> Result<()> {
         for &seed in &args.seeds {
             c.args.seed = seed;
             let started = Instant::now();
-            let (_, outcome) = train::fit(&c.args, &mut Silent)
-                .with_context(|| format!("--config {}, seed {seed}", c.name))?;
+            let outcome = train::fit(&c.args, &records, None, &mut Silent)
+                .with_context(|| format!("--config {}, seed {seed}", c.name))?
+                .outcome;
             let rmse = score(&outcome.model, &holdout, &args.start);
             eprintln!(
                 "select: {} seed {seed}: validation RMSE {} ({:.2} s)",
@@ -163,12 +166,14 @@ pub fn run(args: &SelectArgs) -> Result<()> {
         Some(range) => {
             let mut again = best.args.clone();
             again.data.range = Some(range.clone());
+            let records = again.data.load()?;
             args.seeds
                 .iter()
                 .map(|&seed| {
                     again.seed = seed;
-                    let (_, outcome) = train::fit(&again, &mut Silent)
-                        .with_context(|| format!("--refit {range}, seed {seed}"))?;
+                    let outcome = train::fit(&again, &records, None, &mut Silent)
+                        .with_context(|| format!("--refit {range}, seed {seed}"))?
+                        .outcome;
                     eprintln!("select: {} refitted on {range}, seed {seed}", best.name);
                     Ok(outcome)
                 })
@@ -301,13 +306,10 @@ fn spread(values: &[Option<f64>]) -> String {
     let lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let diverged = values.len() - finite.len();
+    let middle = median(values);
     format!(
         "{} [{}, {}]{}",
-        if median(values).is_finite() {
-            format!("{:.4e}", median(values))
-        } else {
-            "diverged".to_string()
-        },
+        shown(middle.is_finite().then_some(middle)),
         shown(lo.is_finite().then_some(lo)),
         shown(hi.is_finite().then_some(hi)),
         if diverged > 0 {

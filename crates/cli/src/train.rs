@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use sysid_core::narx::TrainMode;
 use sysid_core::optim::{Control, Phase, Progress, StopReason, TrialReport};
 use sysid_core::stability;
-use sysid_core::train::{self, Outcome, Settings};
+use sysid_core::train::{self, Checked, Outcome, Settings};
 use sysid_core::{Dataset, Model};
 use sysid_io::ModelFile;
 
@@ -42,16 +42,27 @@ pub fn run_watched(args: &TrainArgs, watch: &mut dyn Watch) -> Result<()> {
     inputs.extend(args.validation.as_deref().map(Path::new));
     inputs.extend(args.state.from.as_deref());
     check_output_path(&args.output, &inputs)?;
-    let (records, outcome) = fit(args, watch)?;
-    report(args, &records, outcome)
-}
-
-/// The training records of `args` and the model trained on them, as `train` trains it;
-/// nothing printed or written.
-pub fn fit(args: &TrainArgs, watch: &mut dyn Watch) -> Result<(Vec<Record>, Outcome)> {
-    let settings = args.settings()?;
     let records = args.data.load()?;
     let validation = args.load_validation()?;
+    let fitted = fit(args, &records, validation.as_ref(), watch)?;
+    report(args, &records, fitted)
+}
+
+/// A training as `train` runs it: its checked settings and the outcome.
+pub struct Fitted {
+    pub checked: Checked,
+    pub outcome: Outcome,
+}
+
+/// Trains on `records` (loaded from `args.data`) as `train` does, with early stopping on
+/// `validation`; nothing printed or written.
+pub fn fit(
+    args: &TrainArgs,
+    records: &[Record],
+    validation: Option<&Record>,
+    watch: &mut dyn Watch,
+) -> Result<Fitted> {
+    let settings = args.settings()?;
     let first = &records[0].dataset;
     let checked = settings.check(first.n_inputs(), first.n_outputs())?;
     // State models see their records as eval will: at rest over the initialisation window
@@ -66,27 +77,27 @@ pub fn fit(args: &TrainArgs, watch: &mut dyn Watch) -> Result<(Vec<Record>, Outc
             Cow::Borrowed(&r.dataset)
         }
     }
-    let outcome = {
-        let data: Vec<Cow<Dataset>> = records.iter().map(|r| prepare(r, at_rest, init)).collect();
-        let val: Vec<Cow<Dataset>> = validation
-            .iter()
-            .map(|r| prepare(r, at_rest, init))
-            .collect();
-        let data_refs: Vec<&Dataset> = data.iter().map(|d| d.as_ref()).collect();
-        let val_refs: Vec<&Dataset> = val.iter().map(|d| d.as_ref()).collect();
-        train::fit(&checked, &data_refs, &val_refs, &mut |p| watch.observe(p))
-    };
+    let data: Vec<Cow<Dataset>> = records.iter().map(|r| prepare(r, at_rest, init)).collect();
+    let val: Vec<Cow<Dataset>> = validation
+        .iter()
+        .map(|r| prepare(r, at_rest, init))
+        .collect();
+    let (data_refs, val_refs): (Vec<&Dataset>, Vec<&Dataset>) = (
+        data.iter().map(|d| d.as_ref()).collect(),
+        val.iter().map(|d| d.as_ref()).collect(),
+    );
+    let outcome = train::fit(&checked, &data_refs, &val_refs, &mut |p| watch.observe(p));
     watch.finish();
-    Ok((records, outcome?))
+    Ok(Fitted {
+        checked,
+        outcome: outcome?,
+    })
 }
 
-/// What `train` prints after the fit, and the model file it writes.
-fn report(args: &TrainArgs, records: &[Record], outcome: Outcome) -> Result<()> {
+/// What `train` prints after the fit on `records`, and the model file it writes.
+fn report(args: &TrainArgs, records: &[Record], fitted: Fitted) -> Result<()> {
+    let Fitted { checked, outcome } = fitted;
     let init = args.init;
-    let first = &records[0].dataset;
-    let checked = args
-        .settings()?
-        .check(first.n_inputs(), first.n_outputs())?;
     let n_params = n_params(&outcome.model);
     let samples = records.iter().map(|r| r.dataset.len()).sum::<usize>();
     if samples < 10 * n_params {

@@ -11,6 +11,22 @@ fn rmse_of(v: &Value) -> f64 {
     v.as_f64().unwrap_or(f64::INFINITY)
 }
 
+/// A JSON array of RMSEs (null: diverged, as infinity).
+fn rmses(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(rmse_of).collect()
+}
+
+/// `eval`'s free-run RMSE of `model` on test.csv.
+fn eval_rmse(dir: &std::path::Path, model: &str) -> f64 {
+    let out = ok(
+        dir,
+        &[
+            "eval", "--model", model, "--data", "test.csv", "--mode", "free-run", "--json",
+        ],
+    );
+    rmse_of(&serde_json::from_str::<Value>(&out).unwrap()["rmse"])
+}
+
 /// The linear configuration the comparisons share.
 const LINEAR: &str =
     "linear=--structure narx --mode free-run --hidden none --input-delays 2 --output-delays 2";
@@ -65,12 +81,7 @@ fn the_choice_is_the_lowest_median_on_validation_and_the_test_is_scored_for_it_a
     let medians: Vec<f64> = candidates
         .iter()
         .map(|c| {
-            let v: Vec<f64> = c["validation"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(rmse_of)
-                .collect();
+            let v: Vec<f64> = rmses(&c["validation"]);
             assert_eq!(v.len(), 3);
             let m = median(&v);
             assert!((rmse_of(&c["median"]) - m).abs() <= 1e-15 * m, "{c}");
@@ -87,41 +98,17 @@ fn the_choice_is_the_lowest_median_on_validation_and_the_test_is_scored_for_it_a
     let tests = json["test"].as_array().unwrap();
     assert_eq!(tests.len(), 1);
     assert!(tests[0]["range"].is_null());
-    let test: Vec<f64> = tests[0]["rmse"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(rmse_of)
-        .collect();
+    let test: Vec<f64> = rmses(&tests[0]["rmse"]);
     assert_eq!(test.len(), 3);
     assert!(test.iter().all(|t| t.is_finite() && *t > 0.0), "{test:?}");
 
     // The model written is the chosen configuration's lowest-validation seed, and eval
     // scores it on the test record as select did.
-    let validation: Vec<f64> = candidates[1]["validation"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(rmse_of)
-        .collect();
+    let validation: Vec<f64> = rmses(&candidates[1]["validation"]);
     let kept = (0..3)
         .min_by(|&a, &b| validation[a].total_cmp(&validation[b]))
         .unwrap();
-    let eval = ok(
-        dir.path(),
-        &[
-            "eval",
-            "--model",
-            "chosen.json",
-            "--data",
-            "test.csv",
-            "--mode",
-            "free-run",
-            "--json",
-        ],
-    );
-    let eval: Value = serde_json::from_str(&eval).unwrap();
-    let rmse = rmse_of(&eval["rmse"]);
+    let rmse = eval_rmse(dir.path(), "chosen.json");
     assert!(
         (rmse - test[kept]).abs() <= 1e-12 * rmse,
         "{rmse} vs {}",
@@ -148,27 +135,9 @@ fn the_choice_is_the_lowest_median_on_validation_and_the_test_is_scored_for_it_a
     assert_eq!(refit["chosen"], "network");
     assert_eq!(refit["refit"], "0:1200");
     assert_eq!(refit["candidates"], json["candidates"]);
-    let refit_test: Vec<f64> = refit["test"][0]["rmse"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(rmse_of)
-        .collect();
+    let refit_test: Vec<f64> = rmses(&refit["test"][0]["rmse"]);
     assert_ne!(refit_test, test);
-    let eval = ok(
-        dir.path(),
-        &[
-            "eval",
-            "--model",
-            "refit.json",
-            "--data",
-            "test.csv",
-            "--mode",
-            "free-run",
-            "--json",
-        ],
-    );
-    let rmse = rmse_of(&serde_json::from_str::<Value>(&eval).unwrap()["rmse"]);
+    let rmse = eval_rmse(dir.path(), "refit.json");
     assert!((rmse - refit_test[kept]).abs() <= 1e-12 * rmse);
 
     // The tables say the same.

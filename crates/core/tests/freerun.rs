@@ -326,7 +326,14 @@ fn near_the_unit_circle_oe_needs_diagonal_damping_and_the_linear_start_only_impr
         damping: Damping::Diagonal,
         ..LmSettings::default()
     });
-    let out = narx::fit(&s.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
+    let (start_mse, end_mse) = starts_at_the_linear_fit(&s, &ds);
+    eprintln!("network from the linear start: {start_mse:e} -> {end_mse:e}");
+}
+
+/// Trains `s` (a linear start) on `ds` and checks that the network starts at the OE fit
+/// and that LM accepts only descents; returns the network phase's first and final MSE.
+fn starts_at_the_linear_fit(s: &TrainSettings, ds: &Dataset) -> (f64, f64) {
+    let out = narx::fit(&s.check(1, 1).unwrap(), &[ds], &[], &mut |_| {
         Control::Continue
     })
     .unwrap();
@@ -335,16 +342,12 @@ fn near_the_unit_circle_oe_needs_diagonal_damping_and_the_linear_start_only_impr
     assert_eq!(labels, ["linear one-step", "linear free-run", "full"]);
     let linear_mse = trial.phases[1].record.last().unwrap().mse;
     let start_mse = trial.record()[0].mse;
-    // The embedded network starts at the OE fit, and LM accepts only descents.
     assert!(
         (start_mse - linear_mse).abs() < 1e-3 * linear_mse,
         "{start_mse:e} vs {linear_mse:e}"
     );
     assert!(trial.mse <= start_mse, "{} vs {start_mse:e}", trial.mse);
-    eprintln!(
-        "network from the linear start: {start_mse:e} -> {:e}",
-        trial.mse
-    );
+    (start_mse, trial.mse)
 }
 
 #[test]
@@ -358,18 +361,7 @@ fn a_weight_decay_keeps_the_linear_start() {
     s.start = FreeRunStart::Linear;
     s.weight_decay = 1e-3;
     s.stop.epochs = 5;
-    let out = narx::fit(&s.check(1, 1).unwrap(), &[&ds], &[], &mut |_| {
-        Control::Continue
-    })
-    .unwrap();
-    let trial = &out.trials[0];
-    let linear_mse = trial.phases[1].record.last().unwrap().mse;
-    let start_mse = trial.record()[0].mse;
-    assert!(
-        (start_mse - linear_mse).abs() < 1e-3 * linear_mse,
-        "{start_mse:e} vs {linear_mse:e}"
-    );
-    assert!(trial.mse <= start_mse, "{} vs {start_mse:e}", trial.mse);
+    starts_at_the_linear_fit(&s, &ds);
 }
 
 #[test]
