@@ -178,6 +178,7 @@ fn n_params(model: &Model) -> usize {
         Model::Neural(m) => m.params().len(),
         Model::Hybrid(m) => m.params().len(),
         Model::NeuralSs(m) => m.params().len(),
+        Model::Equations(m) => m.params().len(),
         Model::Physics(_) => 0,
     }
 }

@@ -429,6 +429,9 @@ pub fn start_params(flag: &str, text: &str) -> Result<GimbalParams> {
             Model::Neural(_) | Model::NeuralSs(_) => {
                 bail!("{flag} {path}: a neural model file has no physical parameters")
             }
+            Model::Equations(_) => {
+                bail!("{flag} {path}: a model from equations has its own parameters, not the built-in gimbal's; give its equations with --equations")
+            }
         },
     })
 }

@@ -26,6 +26,7 @@ fn family(s: &Settings) -> &'static str {
         Settings::GreyBox { .. } => "grey-box",
         Settings::Hybrid { .. } => "hybrid",
         Settings::NeuralSs(_) => "neural-ss",
+        Settings::Equations { .. } => "equations",
     }
 }
 

@@ -16,7 +16,9 @@
 pub mod adapt;
 pub mod control;
 pub mod dataset;
+pub mod equations;
 pub mod error;
+pub mod expm;
 pub mod freq;
 pub mod gimbal;
 pub mod kernels;

@@ -2,6 +2,7 @@
 //! ([`Model::predict`], [`Model::evaluate`]), so the CLI and studies treat them alike.
 
 use crate::dataset::Dataset;
+use crate::equations::EquationModel;
 use crate::error::Result;
 use crate::gimbal::{Hybrid, PhysicsModel};
 use crate::metrics::Metrics;
@@ -22,6 +23,8 @@ pub enum Model {
     Hybrid(Hybrid),
     /// A neural state-space model with an encoder of its initial state.
     NeuralSs(NeuralSs),
+    /// A model from equations, optionally with a network term.
+    Equations(EquationModel),
 }
 
 impl Model {
@@ -33,6 +36,7 @@ impl Model {
             Model::Physics(m) => m.predict(ds, init),
             Model::Hybrid(m) => m.predict(ds, init),
             Model::NeuralSs(m) => m.predict(ds, mode, init),
+            Model::Equations(m) => m.predict(ds, init),
         }
     }
 
@@ -48,7 +52,7 @@ impl Model {
         match self {
             Model::Neural(m) => init.max(m.structure().max_lag()),
             Model::NeuralSs(m) => init.max(m.history_len()),
-            Model::Physics(_) | Model::Hybrid(_) => init,
+            Model::Physics(_) | Model::Hybrid(_) | Model::Equations(_) => init,
         }
     }
 
@@ -76,13 +80,17 @@ impl Model {
             }
             Model::Hybrid(m) => m.recursion_moduli(ds, stride),
             Model::NeuralSs(m) => m.recursion_moduli(ds, init, stride),
+            Model::Equations(m) => m.recursion_moduli(ds, stride),
         }))
     }
 
-    /// Whether the model starts from rest and simulates at every horizon (an output-error
-    /// model: the physics and hybrid models).
+    /// Whether the model starts from its own start state and simulates at every horizon (an
+    /// output-error model: the physics, hybrid and equation models).
     pub fn starts_at_rest(&self) -> bool {
-        matches!(self, Model::Physics(_) | Model::Hybrid(_))
+        matches!(
+            self,
+            Model::Physics(_) | Model::Hybrid(_) | Model::Equations(_)
+        )
     }
 
     /// The mode the model is meant to run in: narx, physics and state models simulate, the
@@ -90,7 +98,9 @@ impl Model {
     pub fn default_mode(&self) -> Mode {
         match self {
             Model::Neural(m) => m.default_mode(),
-            Model::Physics(_) | Model::Hybrid(_) | Model::NeuralSs(_) => Mode::FreeRun,
+            Model::Physics(_) | Model::Hybrid(_) | Model::NeuralSs(_) | Model::Equations(_) => {
+                Mode::FreeRun
+            }
         }
     }
 }

@@ -23,6 +23,7 @@
 //! ```
 
 use crate::dataset::{DataRef, Dataset};
+use crate::equations::{self, CheckedEquations, EquationSettings, Equations};
 use crate::error::{CoreError, Result};
 use crate::gimbal::greybox::{self, CheckedGreyBox, FitSettings};
 use crate::gimbal::{fit_hybrid, CheckedHybrid, GimbalParams, Hybrid, HybridSettings, HybridStart};
@@ -59,6 +60,13 @@ pub enum Settings {
     },
     /// The neural state-space model.
     NeuralSs(NeuralSsSettings),
+    /// A model from equations: its free parameters, and a network where it has a term.
+    Equations {
+        /// The equations, their parameter values the start.
+        equations: Equations,
+        /// How to fit them.
+        settings: EquationSettings,
+    },
 }
 
 impl Settings {
@@ -92,6 +100,19 @@ impl Settings {
                 Family::Hybrid(settings.check(start)?)
             }
             Settings::NeuralSs(s) => Family::NeuralSs(s.check(n_inputs, n_outputs)?),
+            Settings::Equations {
+                equations,
+                settings,
+            } => {
+                let (ni, no) = (equations.inputs.len(), equations.outputs.len());
+                if (n_inputs, n_outputs) != (ni, no) {
+                    return Err(CoreError::InvalidData(format!(
+                        "the data have {n_inputs} input(s) and {n_outputs} output(s); the equations `{}` have {ni} and {no}",
+                        equations.name
+                    )));
+                }
+                Family::Equations(settings.check(equations)?)
+            }
         };
         // NARX settings resolve an automatic choice (the free-run start): keep what ran.
         let settings = match &family {
@@ -102,11 +123,13 @@ impl Settings {
     }
 
     /// The unit of the training MSE the trials report: scaled outputs for the networks,
-    /// (rad/s)^2 for the gimbal's physics and hybrid models.
+    /// (rad/s)^2 for the gimbal's physics and hybrid models, the outputs' own units squared
+    /// for equations.
     pub fn mse_unit(&self) -> &'static str {
         match self {
             Settings::Narx(_) | Settings::NeuralSs(_) => "scaled",
             Settings::GreyBox { .. } | Settings::Hybrid { .. } => "(rad/s)^2",
+            Settings::Equations { .. } => "output units^2",
         }
     }
 }
@@ -124,6 +147,7 @@ enum Family {
     GreyBox(CheckedGreyBox),
     Hybrid(CheckedHybrid),
     NeuralSs(CheckedNeuralSs),
+    Equations(CheckedEquations),
 }
 
 impl Checked {
@@ -197,6 +221,10 @@ pub fn fit(
         Family::GreyBox(c) => wrap(greybox::fit(c, data, validation, observer)?, Model::Physics),
         Family::Hybrid(c) => wrap(fit_hybrid(c, data, validation, observer)?, Model::Hybrid),
         Family::NeuralSs(c) => wrap(ssm::fit(c, data, validation, observer)?, Model::NeuralSs),
+        Family::Equations(c) => wrap(
+            equations::fit(c, data, validation, observer)?,
+            Model::Equations,
+        ),
     };
     let refs = |sets: &[&Dataset]| sets.iter().map(|d| DataRef::of(d)).collect();
     Ok(Outcome {

@@ -2,6 +2,9 @@
 //! phase and can cancel, one outcome with one provenance record out.
 
 use std::collections::BTreeSet;
+use sysid_core::equations::{
+    EquationSettings, Equations, NetworkTerm, Output, Parameter, Quantity, State,
+};
 use sysid_core::gimbal::{FitSettings, GimbalParams, HybridSettings, PhysicsModel};
 use sysid_core::narx::{StructureKind, TrainMode, TrainSettings};
 use sysid_core::optim::{Control, StopReason, StopRules};
@@ -25,6 +28,47 @@ fn gimbal_record() -> Dataset {
     let rest = Dataset::siso("square", FS, u.clone(), vec![0.0; u.len()]).unwrap();
     let y = truth.predict(&rest, 0).unwrap().outputs.remove(0);
     Dataset::siso("square", FS, u, y).unwrap()
+}
+
+/// A first-order lag with a network term: the smallest model from equations.
+fn lag() -> Equations {
+    let param = |name: &str, value: f64| Parameter {
+        name: name.into(),
+        unit: String::new(),
+        value,
+        min: Some(0.0),
+        max: None,
+        free: true,
+    };
+    Equations {
+        format: None,
+        format_version: None,
+        name: "lag".into(),
+        description: String::new(),
+        substeps: 1,
+        inputs: vec![Quantity {
+            name: "u".into(),
+            unit: "V".into(),
+        }],
+        parameters: vec![param("gain", 0.5), param("tau", 0.1)],
+        states: vec![State {
+            name: "x".into(),
+            unit: "rad/s".into(),
+            derivative: "(gain*u - x)/tau + q".into(),
+            start: "0".into(),
+        }],
+        outputs: vec![Output {
+            name: "y".into(),
+            unit: "rad/s".into(),
+            equation: "x".into(),
+        }],
+        network: Some(NetworkTerm {
+            name: "q".into(),
+            unit: "rad/s^2".into(),
+            features: vec!["x".into()],
+            scale: 1.0,
+        }),
+    }
 }
 
 /// One settings of each family, a few epochs each, two trials where the family has them.
@@ -76,6 +120,18 @@ fn every_family() -> Vec<(&'static str, Settings)> {
                 ..NeuralSsSettings::default()
             }),
         ),
+        (
+            "equations",
+            Settings::Equations {
+                equations: lag(),
+                settings: EquationSettings {
+                    hidden: vec![3],
+                    stop: quick,
+                    trials: 2,
+                    ..EquationSettings::default()
+                },
+            },
+        ),
     ]
 }
 
@@ -125,6 +181,7 @@ fn every_family_trains_through_the_one_door() {
             Model::Physics(_) => "grey-box",
             Model::Hybrid(_) => "hybrid",
             Model::NeuralSs(_) => "neural-ss",
+            Model::Equations(_) => "equations",
         };
         assert_eq!(model_family, family);
     }

@@ -273,6 +273,14 @@ pub enum IoError {
         /// What is wrong.
         reason: String,
     },
+    /// An equations file that is not valid TOML or not the equations layout.
+    #[error("{}: {reason}", file.display())]
+    EquationsFile {
+        /// The file at fault.
+        file: PathBuf,
+        /// What is wrong, with the line where the TOML reader knows it.
+        reason: String,
+    },
     /// Two columns with one name, so that a choice by name would take both.
     #[error("{}: {reason}", file.display())]
     ColumnClash {

@@ -9,6 +9,7 @@
 mod atomic;
 mod c_export;
 mod delimited;
+mod equations_file;
 mod error;
 mod excel;
 mod mat;
@@ -20,6 +21,9 @@ mod units;
 
 pub use atomic::{atomic_write, sha256_file};
 pub use c_export::{c_files, write_c, COptions, F32Bound, Precision};
+pub use equations_file::{
+    parse_equations, read_equations, template, EQUATIONS_FORMAT, EQUATIONS_VERSION, TEMPLATES,
+};
 pub use error::{IoError, Place, RowKind};
 pub use model_file::{ModelFile, FORMAT, FORMAT_VERSION};
 pub use plant_file::{

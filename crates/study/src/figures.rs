@@ -268,7 +268,7 @@ impl ModelResponse {
     pub fn of(model: &Model, started: &Dataset, init: usize) -> sysid_core::Result<Self> {
         Ok(match model {
             Model::Physics(m) => ModelResponse::Exact(*m.params()),
-            Model::Neural(_) | Model::Hybrid(_) | Model::NeuralSs(_) => {
+            Model::Neural(_) | Model::Hybrid(_) | Model::NeuralSs(_) | Model::Equations(_) => {
                 ModelResponse::Simulated(model.predict(started, Mode::FreeRun, init)?)
             }
         })

@@ -236,6 +236,7 @@ fn family(model: &Model) -> &'static str {
         Model::Physics(_) => "physics",
         Model::Hybrid(_) => "hybrid",
         Model::NeuralSs(_) => "neural-ss",
+        Model::Equations(_) => "equations",
     }
 }
 

@@ -616,6 +616,7 @@ impl ModelMpc {
                     "predictive control needs a state model (hybrid, physics or neural state-space); a NARX network's state is its past samples, which an estimator cannot correct",
                 ))
             }
+            Model::Equations(_) => return Err(crate::control::plant::equations_not_yet()),
         })
     }
 

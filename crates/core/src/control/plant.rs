@@ -69,6 +69,7 @@ impl Plant {
             Model::Physics(m) => hybrid(&Hybrid::physics_only(*m.params(), Vec::new())?),
             Model::Hybrid(h) => hybrid(h),
             Model::Neural(m) => narx_plant(m, fs),
+            Model::Equations(_) => Err(equations_not_yet()),
             Model::NeuralSs(m) => {
                 if m.n_inputs() != 1 || m.n_outputs() != 1 {
                     return Err(one_in_one_out());
@@ -437,4 +438,13 @@ impl DesignPlant for FrequencyData {
     fn closed_loop_radius(&self, _controller: &Controller) -> Option<f64> {
         None
     }
+}
+
+/// Control design from a model from equations needs its equilibrium under a chosen input,
+/// which the equations do not name yet.
+pub(crate) fn equations_not_yet() -> CoreError {
+    CoreError::setting(
+        "model",
+        "control design does not take a model from equations yet: fit the built-in physics or hybrid model for it",
+    )
 }

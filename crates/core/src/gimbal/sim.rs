@@ -18,9 +18,9 @@
 //! smooth within each one and RK4 keeps its fourth order wherever the enabled
 //! nonlinearities are smooth.
 
-use super::linear::expm;
 use super::twin::{Sensor, TwinParams, EXACT_RATE, FALLBACK_FINER, FALLBACK_LEAVES};
 use crate::error::{CoreError, Result};
+use crate::expm::expm;
 use crate::rng::{gaussian, seeded, Rng};
 use faer::Mat;
 use serde::{Deserialize, Serialize};

@@ -323,7 +323,7 @@ static void product(const double *a, const double *b, int n, double *c) {{
         }}
 }}
 
-/* linear::expm_rows: scaling and squaring with 20 Taylor terms, 7 x 7. */
+/* expm::expm_rows: scaling and squaring with 20 Taylor terms, 7 x 7. */
 static void expm(const double *m, double *e) {{
     double scaled[49], term[49], next[49], norm = 0.0, acc, scale, inv;
     int i, k, squarings = 0;
@@ -366,7 +366,7 @@ static void product_sum(const double *a, const double *b, const double *c, const
         }}
 }}
 
-/* linear::expm_derivatives: the derivatives of exp(m) along each dms[i]. */
+/* expm::expm_derivatives: the derivatives of exp(m) along each dms[i]. */
 static void expm_derivatives(const double *m, double dms[NC][49], double de[NC][49]) {{
     double ms[49], dss[NC][49], term[49], dterm[NC][49], sum[49], next[49];
     double norm = 0.0, widest, col, scale, inv;

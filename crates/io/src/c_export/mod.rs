@@ -68,7 +68,7 @@ impl F32Bound {
     pub fn of(model: &Model) -> F32Bound {
         let (one_step, free_run) = match model {
             Model::Neural(_) => (2e-6, 3e-5),
-            Model::Physics(_) | Model::Hybrid(_) => (3e-5, 3e-5),
+            Model::Physics(_) | Model::Hybrid(_) | Model::Equations(_) => (3e-5, 3e-5),
             Model::NeuralSs(_) => (1e-4, 1.5e-4),
         };
         F32Bound { one_step, free_run }
@@ -115,6 +115,11 @@ pub fn c_files(model: &Model, opts: &COptions) -> Result<(String, String), IoErr
         Model::Physics(m) => g.physics(m.params(), opts),
         Model::Hybrid(h) => g.hybrid(h, opts)?,
         Model::NeuralSs(m) => g.neural_ss(m, opts),
+        Model::Equations(_) => {
+            return Err(IoError::Export(
+                "a model from equations does not export to C yet: its equations would need a C translation of exmex's language".into(),
+            ))
+        }
     }
     if let Some(a) = &opts.adapt {
         a.check().map_err(|e| IoError::Export(e.to_string()))?;

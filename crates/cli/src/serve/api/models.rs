@@ -35,6 +35,7 @@ pub(super) fn family(m: &sysid_core::Model) -> String {
         sysid_core::Model::Physics(_) => "physics".into(),
         sysid_core::Model::Hybrid(_) => "hybrid".into(),
         sysid_core::Model::NeuralSs(_) => "neural-ss".into(),
+        sysid_core::Model::Equations(_) => "equations".into(),
     }
 }
 
