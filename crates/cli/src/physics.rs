@@ -25,8 +25,12 @@ pub enum PhysicsCommand {
     /// Identify Ks, J, c and K from a voltage step response as the thesis did (ch. 5).
     Identify(IdentifyArgs),
     /// Fit physical parameters (J, c, K, ...) by Levenberg-Marquardt on the simulation error
-    /// and write a physics model file that `eval` accepts.
+    /// and write a physics model file that `eval` accepts; with --equations, the free
+    /// parameters of a model written as equations.
     Fit(crate::physics_fit::FitArgs),
+    /// List the shipped equations templates, or write one (to stdout, or -o FILE) to start a
+    /// model of your own from.
+    Template(crate::physics_fit::TemplateArgs),
 }
 
 #[derive(Args, Debug)]
@@ -79,6 +83,7 @@ pub fn run(args: &PhysicsArgs) -> Result<()> {
     match &args.command {
         PhysicsCommand::Identify(a) => identify(a),
         PhysicsCommand::Fit(a) => crate::physics_fit::run(a),
+        PhysicsCommand::Template(a) => crate::physics_fit::template(a),
     }
 }
 

@@ -167,6 +167,16 @@ fn report(args: &TrainArgs, records: &[Record], fitted: Fitted) -> Result<()> {
             p.torque_constant
         );
     }
+    if let Model::Equations(m) = model {
+        let eq = m.equations();
+        let free: Vec<String> = eq
+            .parameters
+            .iter()
+            .filter(|p| p.free)
+            .map(|p| format!("{} {:.6e} {}", p.name, p.value, p.unit))
+            .collect();
+        outln!("fitted parameters of `{}`: {}", eq.name, free.join(", "));
+    }
     ModelFile::new(outcome.model, Some(outcome.provenance)).save(&args.output)?;
     outln!("model written to {}", args.output.display());
     Ok(())

@@ -6,6 +6,7 @@ use anyhow::{bail, ensure, Result};
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 use std::str::FromStr;
+use sysid_core::equations::EquationSettings;
 use sysid_core::gimbal::{Feature, FitParam, GimbalParams, HybridSettings};
 use sysid_core::narx::{parse_lags, FreeRunStart, TrainMode, TrainSettings};
 use sysid_core::optim::{
@@ -284,6 +285,13 @@ pub struct StateArgs {
     /// the free parameters by the grey-box fit.
     #[arg(long)]
     pub no_greybox: bool,
+    /// hybrid: the physics from a model written as equations (a TOML file, or a shipped
+    /// template as template:NAME; see `physics template`) instead of the built-in gimbal
+    /// model. The network enters at the file's `[network]` term and sees its features; the
+    /// parameters marked `free` are trained; --physics, --free and --features are the
+    /// file's own. `--hidden none` fits the equations alone.
+    #[arg(long, value_name = "FILE|template:NAME", conflicts_with = "from")]
+    pub equations: Option<PathBuf>,
     /// neural-ss: number of states.
     #[arg(long, default_value_t = 3)]
     pub states: usize,
@@ -519,6 +527,22 @@ impl TrainArgs {
         );
         let hidden = self.hidden.clone().map_or(vec![8], |l| l.0);
         let state = &self.state;
+        if let (Structure::Hybrid, Some(path)) = (self.structure, &state.equations) {
+            return Ok(Settings::Equations {
+                equations: sysid_io::read_equations(path)?,
+                settings: EquationSettings {
+                    hidden,
+                    greybox_first: !state.no_greybox,
+                    lm: self.lm.settings(false),
+                    stop: self.stop.rules(),
+                    weight_decay: self.weight_decay(),
+                    horizons: self.horizons.clone(),
+                    trials: self.trials,
+                    seed: self.seed,
+                    init: self.init,
+                },
+            });
+        }
         Ok(match self.structure {
             Structure::Hybrid => {
                 let settings = HybridSettings {
