@@ -14,7 +14,7 @@ use sysid_core::ssm::{simulate, SimRecord, Simulation};
 use sysid_core::Dataset;
 
 /// A Duffing oscillator with a network force; `k3` makes it nonlinear (Runge-Kutta), and
-/// the start values read parameters.
+/// the start values read parameters and the measured output.
 const DUFFING: &str = r#"
 name = "duffing"
 substeps = 3
@@ -49,7 +49,7 @@ start = "x_0"
 [[state]]
 name = "v"
 derivative = "g*u - d*v - k*x - CUBIC + F"
-start = "0.5*x_0^2"
+start = "0.5*x_0^2 + 0.1*y"
 [[output]]
 name = "y"
 equation = "x + 0.1*v"
@@ -243,6 +243,9 @@ fn the_fit_recovers_the_parameters_of_a_nonlinear_model() {
     let mut truth = duffing(true);
     truth.network = None;
     truth.states[1].derivative = "g*u - d*v - k*x - k3*x^3".into();
+    // A start that reads the measured output would differ between the blank record and
+    // the data.
+    truth.states[1].start = "0.5*x_0^2".into();
     let fs = 50.0;
     let true_model = EquationModel::physics_only(truth.clone()).unwrap();
     let u = input(fs, 30.0, 9);
@@ -286,9 +289,9 @@ fn bad_equations_are_refused_with_the_field_named() {
             "does not parse",
         ),
         (
-            "start = \"0.5*x_0^2\"",
+            "start = \"0.5*x_0^2 + 0.1*y\"",
             "start = \"v\"",
-            "reads parameters only",
+            "the record's first sample",
         ),
         (
             "equation = \"x + 0.1*v\"",

@@ -1,8 +1,10 @@
 //! From text to expressions: names checked, every expression parsed once and differentiated
 //! symbolically with respect to every name it reads.
 //!
-//! Every name has a slot in one vector of variables, `[states, inputs, T, parameters]`
-//! (`T` only with a network term); an expression reads its own variables from their slots.
+//! Every name has a slot in one vector of variables,
+//! `[states, inputs, T, parameters, measured outputs]` (`T` only with a network term; the
+//! measured outputs only in start values); an expression reads its own variables from their
+//! slots.
 
 use super::Equations;
 use crate::error::{CoreError, Result};
@@ -69,11 +71,14 @@ pub(crate) struct Compiled {
     pub(crate) n_inputs: usize,
     /// Whether slot `n_states + n_inputs` is the network term.
     pub(crate) has_term: bool,
+    /// Number of parameters.
+    pub(crate) n_params: usize,
     /// `dx/dt`, one per state.
     pub(crate) derivatives: Vec<Term>,
     /// `y`, one per output (states and parameters only).
     pub(crate) outputs: Vec<Term>,
-    /// `x(0)`, one per state (parameters only).
+    /// `x(0)`, one per state (parameters, and the record's inputs and measured outputs at
+    /// its first sample).
     pub(crate) starts: Vec<Term>,
     /// Where the derivatives are affine in the states, inputs and `T`: per state, per slot of
     /// those it reads, the coefficient (which reads parameters only) with its derivatives.
@@ -92,6 +97,11 @@ impl Compiled {
     pub(crate) fn dynamic(&self) -> usize {
         self.first_param()
     }
+
+    /// Slot of the first measured output (start values only).
+    pub(crate) fn first_output(&self) -> usize {
+        self.first_param() + self.n_params
+    }
 }
 
 /// What a name may be used for in an expression.
@@ -103,6 +113,17 @@ enum Scope {
     Output,
     /// Parameters only.
     Start,
+}
+
+/// What a declared name is, for messages.
+fn kind_name(kind: &str) -> &'static str {
+    match kind {
+        "state" => "state",
+        "input" => "input",
+        "network" => "network term",
+        "parameter" => "parameter",
+        _ => "output",
+    }
 }
 
 fn bad(field: String, reason: impl Into<String>) -> CoreError {
@@ -155,14 +176,7 @@ pub(crate) fn compile(eq: &Equations) -> Result<Compiled> {
                 format!("`{name}` is already declared as a {first}"),
             ));
         }
-        names.push((
-            name.to_string(),
-            if kind == "parameter" {
-                "parameter"
-            } else {
-                "quantity"
-            },
-        ));
+        names.push((name.to_string(), kind_name(kind)));
         Ok(())
     };
     for s in &eq.states {
@@ -198,8 +212,12 @@ pub(crate) fn compile(eq: &Equations) -> Result<Compiled> {
             ));
         }
     }
+    for o in &eq.outputs {
+        declare("output", &o.name)?;
+    }
     let (nx, nu) = (eq.states.len(), eq.inputs.len());
     let has_term = eq.network.is_some();
+    let first_output = nx + nu + usize::from(has_term) + eq.parameters.len();
     let first_param = nx + nu + usize::from(has_term);
     let slot_of = |name: &str| names.iter().position(|(n, _)| n == name);
     let parse = |field: String, text: &str, scope: Scope| -> Result<Term> {
@@ -217,15 +235,17 @@ pub(crate) fn compile(eq: &Equations) -> Result<Compiled> {
             let Some(slot) = slot_of(name) else {
                 return Err(bad(field, format!("`{name}` is not declared")));
             };
+            let parameter = (first_param..first_output).contains(&slot);
             let allowed = match scope {
-                Scope::Derivative => true,
-                Scope::Output => slot < nx || slot >= first_param,
-                Scope::Start => slot >= first_param,
+                Scope::Derivative => slot < first_output,
+                Scope::Output => slot < nx || parameter,
+                Scope::Start => parameter || slot >= first_output || (nx..nx + nu).contains(&slot),
             };
             if !allowed {
                 let what = match scope {
+                    Scope::Derivative => "a derivative reads states, inputs, parameters and the network term; the measured outputs only start the states",
                     Scope::Output => "an output reads states and parameters only",
-                    _ => "a start value reads parameters only",
+                    Scope::Start => "a start value reads parameters, and the inputs and measured outputs at the record's first sample",
                 };
                 return Err(bad(field, format!("`{name}`: {what}")));
             }
@@ -350,6 +370,7 @@ pub(crate) fn compile(eq: &Equations) -> Result<Compiled> {
         n_states: nx,
         n_inputs: nu,
         has_term,
+        n_params: eq.parameters.len(),
         derivatives,
         outputs,
         starts,

@@ -220,25 +220,28 @@ impl EquationModel {
 
     /// Every parameter's value at the trained vector `params`; `None` outside the bounds.
     fn values(&self, params: &[f64]) -> Option<Vec<f64>> {
-        let mut values: Vec<f64> = self
-            .spec
-            .equations
-            .parameters
-            .iter()
-            .map(|p| p.value)
-            .collect();
+        let mut values = vec![0.0; self.spec.equations.parameters.len()];
+        self.fill_values(params, &mut values).then_some(values)
+    }
+
+    /// [`EquationModel::values`] into `out`; false outside the bounds.
+    fn fill_values(&self, params: &[f64], out: &mut [f64]) -> bool {
+        let parameters = &self.spec.equations.parameters;
+        for (o, p) in out.iter_mut().zip(parameters) {
+            *o = p.value;
+        }
         for (&i, &t) in self.free.iter().zip(params) {
-            let p = &self.spec.equations.parameters[i];
-            values[i] = if p.is_log() {
+            let p = &parameters[i];
+            out[i] = if p.is_log() {
                 p.value * t.exp()
             } else {
                 p.value + t
             };
-            if !p.admits(values[i]) {
-                return None;
+            if !p.admits(out[i]) {
+                return false;
             }
         }
-        Some(values)
+        true
     }
 
     /// Number of inputs, outputs and the record's channel names, checked against `ds`.
@@ -295,11 +298,13 @@ impl EquationModel {
         ssm::recursion_moduli(self, &self.spec.params, &record, (0, ds.len()), stride)
     }
 
-    /// The start state at the base values (the network's anchor is read there).
+    /// The start state at the base values with zero inputs and outputs (the network's
+    /// anchor is read there).
     pub(crate) fn base_start(&self) -> Vec<f64> {
         let c = &self.compiled;
         let mut vars = vec![0.0; c.first_param()];
         vars.extend(self.spec.equations.parameters.iter().map(|p| p.value));
+        vars.resize(c.first_output() + c.outputs.len(), 0.0);
         c.starts.iter().map(|t| t.value.eval(&vars)).collect()
     }
 
@@ -314,7 +319,10 @@ impl EquationModel {
     /// Column of the trained vector a parameter slot's derivative goes to, if free.
     #[inline]
     fn param_col(&self, slot: usize) -> Option<usize> {
-        self.free_col[slot - self.compiled.first_param()]
+        self.free_col
+            .get(slot - self.compiled.first_param())
+            .copied()
+            .flatten()
     }
 
     /// `f` at `vars` into `rates`, and with `jac` its Jacobian (`nx x m`, row-major) with
@@ -523,25 +531,25 @@ impl EquationModel {
     ) {
         let c = &self.compiled;
         let (nx, nu, dynamic) = (c.n_states, c.n_inputs, c.dynamic());
-        let nf = c.features.len();
-        let n_net = params.len() - self.n_free();
-        let mut vars = setup.vars.clone();
+        let m = dynamic + self.n_free();
+        let sens = if jac.is_some() { 1 } else { 0 };
+        let (nf, n_net) = (c.features.len(), params.len() - self.n_free());
+        let ([vars, d, dz, dw], inner) =
+            scratch.take_nested([setup.vars.len(), sens * nx * m, sens * nf, sens * n_net]);
+        vars.copy_from_slice(&setup.vars);
         vars[..nx].copy_from_slice(x);
         vars[nx..nx + nu].copy_from_slice(u);
         let Some((fx, fp, fu)) = jac else {
             if c.has_term {
-                vars[nx + nu] = self.term(setup, params, x, u, None, scratch);
+                vars[nx + nu] = self.term(setup, params, x, u, None, inner);
             }
-            self.propagate(setup, &mut vars, next, None, scratch);
+            self.propagate(setup, vars, next, None, inner);
             return;
         };
-        let (mut dz, mut dw) = (vec![0.0; nf], vec![0.0; n_net]);
         if c.has_term {
-            vars[nx + nu] = self.term(setup, params, x, u, Some((&mut dz, &mut dw)), scratch);
+            vars[nx + nu] = self.term(setup, params, x, u, Some((&mut *dz, &mut *dw)), inner);
         }
-        let m = dynamic + self.n_free();
-        let mut d = vec![0.0; nx * m];
-        self.propagate(setup, &mut vars, next, Some(&mut d), scratch);
+        self.propagate(setup, vars, next, Some(&mut *d), inner);
         let np = params.len();
         for i in 0..nx {
             let row = &d[i * m..(i + 1) * m];
@@ -554,10 +562,10 @@ impl EquationModel {
             }
             // Through the held term: d next / dT times dT/d(x, u, w).
             let g = row[nx + nu];
-            for (o, &w) in out[self.n_free()..].iter_mut().zip(&dw) {
+            for (o, &w) in out[self.n_free()..].iter_mut().zip(dw.iter()) {
                 *o = g * w;
             }
-            for (&slot, &dzf) in c.features.iter().zip(&dz) {
+            for (&slot, &dzf) in c.features.iter().zip(dz.iter()) {
                 if slot < nx {
                     fx[i * nx + slot] += g * dzf;
                 } else {
@@ -603,6 +611,7 @@ impl StateModel for EquationModel {
             .collect();
         let mut vars = vec![0.0; c.first_param()];
         vars.extend(&values);
+        vars.resize(c.first_output() + c.outputs.len(), 0.0);
         let ts = 1.0 / fs;
         let mut setup = EquationSetup {
             vars,
@@ -640,15 +649,24 @@ impl StateModel for EquationModel {
         &self,
         setup: &EquationSetup,
         params: &[f64],
-        _u: &[Vec<f64>],
-        _y: &[Vec<f64>],
-        _start: usize,
+        u: &[Vec<f64>],
+        y: &[Vec<f64>],
+        start: usize,
         x0: &mut [f64],
         dx0: Option<&mut [f64]>,
     ) {
-        let starts = &self.compiled.starts;
+        let c = &self.compiled;
+        let starts = &c.starts;
+        // The record's inputs and measured outputs at its first sample.
+        let mut vars = setup.vars.clone();
+        for (k, ch) in u.iter().enumerate() {
+            vars[c.n_states + k] = ch.get(start).copied().unwrap_or(0.0);
+        }
+        for (k, ch) in y.iter().enumerate() {
+            vars[c.first_output() + k] = ch.get(start).copied().unwrap_or(0.0);
+        }
         for (x, t) in x0.iter_mut().zip(starts) {
-            *x = t.value.eval(&setup.vars);
+            *x = t.value.eval(&vars);
         }
         if let Some(d) = dx0 {
             let np = params.len();
@@ -657,7 +675,7 @@ impl StateModel for EquationModel {
             let mut row = vec![0.0; dynamic + self.n_free()];
             for (i, t) in starts.iter().enumerate() {
                 row.fill(0.0);
-                self.jacobian_row(setup, t, &setup.vars, &mut row);
+                self.jacobian_row(setup, t, &vars, &mut row);
                 d[i * np..i * np + self.n_free()].copy_from_slice(&row[dynamic..]);
             }
         }
@@ -676,8 +694,8 @@ impl StateModel for EquationModel {
         match jac {
             None => self.sample(setup, params, x, u, next, None, scratch),
             Some((fx, fp)) => {
-                let mut fu = vec![0.0; self.n_states() * self.n_inputs()];
-                self.sample(setup, params, x, u, next, Some((fx, fp, &mut fu)), scratch);
+                let ([fu], inner) = scratch.take_nested([self.n_states() * self.n_inputs()]);
+                self.sample(setup, params, x, u, next, Some((fx, fp, fu)), inner);
             }
         }
     }
@@ -714,25 +732,20 @@ impl StateModel for EquationModel {
         x: &[f64],
         y: &mut [f64],
         jac: Option<(&mut [f64], &mut [f64])>,
-        _scratch: &mut Scratch,
+        scratch: &mut Scratch,
     ) {
         // The output reads the parameters' values: recomputed here, since `output` has no
-        // setup (cheap next to a step).
+        // setup (cheap next to a step). Outside the bounds they are NaN, as is the output.
         let c = &self.compiled;
         let nx = c.n_states;
-        let values = self.values(params).unwrap_or_else(|| {
-            self.spec
-                .equations
-                .parameters
-                .iter()
-                .map(|_| f64::NAN)
-                .collect()
-        });
-        let mut vars = vec![0.0; c.first_param()];
+        let [vars] = scratch.take([c.first_output() + c.outputs.len()]);
         vars[..nx].copy_from_slice(x);
-        vars.extend(&values);
+        if !self.fill_values(params, &mut vars[c.first_param()..c.first_output()]) {
+            vars.fill(f64::NAN);
+        }
+        let vars = &*vars;
         for (v, t) in y.iter_mut().zip(&c.outputs) {
-            *v = t.value.eval(&vars);
+            *v = t.value.eval(vars);
         }
         let Some((hx, hp)) = jac else {
             return;
@@ -744,16 +757,16 @@ impl StateModel for EquationModel {
         for (k, t) in c.outputs.iter().enumerate() {
             for (slot, d) in &t.partials {
                 if *slot < nx {
-                    hx[k * nx + slot] = d.eval(&vars);
+                    hx[k * nx + slot] = d.eval(vars);
                 } else if *slot >= dynamic {
                     if let Some(col) = self.param_col(*slot) {
                         let i = self.free[col];
                         let chain = if self.spec.equations.parameters[i].is_log() {
-                            values[i]
+                            vars[c.first_param() + i]
                         } else {
                             1.0
                         };
-                        hp[k * np + col] = d.eval(&vars) * chain;
+                        hp[k * np + col] = d.eval(vars) * chain;
                     }
                 }
             }

@@ -35,22 +35,38 @@ type Normal = (f64, Vec<f64>, Vec<f64>);
 #[derive(Debug, Default)]
 pub struct Scratch {
     bufs: Vec<Vec<f64>>,
+    /// Buffers for what a caller holding some of `bufs` calls ([`Scratch::take_nested`]).
+    inner: Option<Box<Scratch>>,
 }
 
 impl Scratch {
     /// `N` zeroed buffers of the given lengths.
     pub(crate) fn take<const N: usize>(&mut self, lens: [usize; N]) -> [&mut [f64]; N] {
-        if self.bufs.len() < N {
-            self.bufs.resize_with(N, Vec::new);
-        }
-        let mut bufs = self.bufs.iter_mut();
-        std::array::from_fn(|i| {
-            let v = bufs.next().expect("as many buffers as asked for");
-            v.clear();
-            v.resize(lens[i], 0.0);
-            &mut v[..]
-        })
+        zeroed(&mut self.bufs, lens)
     }
+
+    /// `N` zeroed buffers, and a scratch of their own for the functions called with them.
+    pub(crate) fn take_nested<const N: usize>(
+        &mut self,
+        lens: [usize; N],
+    ) -> ([&mut [f64]; N], &mut Scratch) {
+        let inner = self.inner.get_or_insert_with(Box::default);
+        (zeroed(&mut self.bufs, lens), inner)
+    }
+}
+
+/// The first `N` of `bufs` (made if missing), zeroed to the given lengths.
+fn zeroed<const N: usize>(bufs: &mut Vec<Vec<f64>>, lens: [usize; N]) -> [&mut [f64]; N] {
+    if bufs.len() < N {
+        bufs.resize_with(N, Vec::new);
+    }
+    let mut bufs = bufs.iter_mut();
+    std::array::from_fn(|i| {
+        let v = bufs.next().expect("as many buffers as asked for");
+        v.clear();
+        v.resize(lens[i], 0.0);
+        &mut v[..]
+    })
 }
 
 /// The dynamics and output of a state model, with their derivatives.
