@@ -18,6 +18,8 @@ work=${2:-$(mktemp -d)}
 mkdir -p "$work"
 export RAYON_NUM_THREADS=1
 narx="--structure narx --mode free-run --time-limit 600"
+# The tanks template (Torricelli outflow, overflow), alone or with a network flow term.
+tanks="--structure hybrid --equations template:cascaded-tanks --epochs 200"
 
 # select TITLE SCALE UNIT DIGITS SELECT_ARGS... -> the validation table and the test line.
 select_table() {
@@ -72,7 +74,10 @@ tanks() {
     --config "h3d3=$narx --hidden 3 --input-delays 3 --output-delays 3 --trials 3" \
     --config "h3d3r=$narx --hidden 3 --input-delays 3 --output-delays 3 --regularization decay:1e-3 --trials 3" \
     --config "h3d3r2=$narx --hidden 3 --input-delays 3 --output-delays 3 --regularization decay:1e-2 --trials 3" \
-    --config "h3d3rH=$narx --hidden 3 --input-delays 3 --output-delays 3 --regularization decay:1e-3 --horizons 50,200 --trials 3"
+    --config "h3d3rH=$narx --hidden 3 --input-delays 3 --output-delays 3 --regularization decay:1e-3 --horizons 50,200 --trials 3" \
+    --config "tanks=$tanks --hidden none" \
+    --config "tanks_h2=$tanks --hidden 2 --trials 3" \
+    --config "tanks_h3=$tanks --hidden 3 --trials 3"
 }
 
 ced() {
