@@ -187,11 +187,22 @@ fn a_hybrid_of_equations_and_a_network_trains_and_evaluates() {
     };
     assert!(m.spec().network.is_some());
     assert!(rmse(dir.path(), "h.json", data).is_finite());
-    // The C export does not take it (yet), and says so.
+    // The C export takes it (tested bit for bit in sysid-io's C export tests), in f64.
+    ok(dir.path(), &["export", "--model", "h.json", "--out", "c"]);
+    let source = std::fs::read_to_string(dir.path().join("c/h.c")).unwrap();
+    assert!(source.contains("static void rates("), "{source}");
     fails(
         dir.path(),
-        &["export", "--model", "h.json", "--out", "c"],
-        &["equations", "does not export to C yet"],
+        &[
+            "export",
+            "--model",
+            "h.json",
+            "--out",
+            "c32",
+            "--precision",
+            "f32",
+        ],
+        &["f64 only"],
     );
 }
 

@@ -502,3 +502,83 @@ fn bad_export_settings_are_refused_in_words() {
     assert!(e.contains("1e39") && e.contains("range of float"), "{e}");
     assert!(c_files(&huge, &opts(Precision::F64)).is_ok());
 }
+
+/// A nonlinear lag with a network term, stepped by Runge-Kutta, started from the measured
+/// output.
+const LAG: &str = r#"format = "gimbal-sysid-equations"
+format_version = 1
+name = "lag"
+substeps = 2
+[[input]]
+name = "u"
+[[parameter]]
+name = "g"
+value = 2.0
+free = true
+[[parameter]]
+name = "tau"
+value = 0.01
+min = 0
+free = true
+[[parameter]]
+name = "a"
+value = 3.0
+free = true
+[[state]]
+name = "x"
+derivative = "(g*u - x - a*x^3 + q)/tau - 0.1*sin(x)^2 + tanh x/tau"
+start = "rate + 0.5*u"
+[[output]]
+name = "rate"
+equation = "x - 0.01*x^2"
+[network]
+name = "q"
+features = ["x", "u"]
+"#;
+
+#[test]
+fn models_from_equations_give_the_rust_numbers_bit_for_bit() {
+    let (ds, _) = models();
+    let part = ds.slice(0..5000).unwrap();
+    let gimbal = sysid_io::template("gimbal").unwrap();
+    let lag = sysid_io::parse_equations(LAG, Path::new("lag.toml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    // The gimbal template is affine (the exact discretisation) and starts at rest; the lag
+    // is stepped by Runge-Kutta and starts from the window's first sample.
+    for (prefix, equations, window) in [("eq_gimbal", gimbal, 0), ("eq_lag", lag, 1)] {
+        let settings = Settings::Equations {
+            equations,
+            settings: sysid_core::equations::EquationSettings {
+                hidden: vec![3],
+                stop: StopRules {
+                    epochs: 2,
+                    ..StopRules::default()
+                },
+                ..Default::default()
+            },
+        };
+        let model = fit(&settings.check(1, 1).unwrap(), &[&part], &[], &mut |_| {
+            Control::Continue
+        })
+        .unwrap()
+        .model;
+        let (c_free, c_one) = run_c(dir.path(), prefix, &model, Precision::F64, ds);
+        let free = model
+            .predict(ds, Mode::FreeRun, 0)
+            .unwrap()
+            .outputs
+            .remove(0);
+        for (what, c) in [("free run", c_free), ("one step", c_one)] {
+            assert_bits(&format!("{prefix} {what}"), &c, &free[window..]);
+        }
+        let opts = COptions {
+            adapt: None,
+            prefix: prefix.into(),
+            sample_rate: FS,
+            provenance: Vec::new(),
+            precision: Precision::F32,
+        };
+        let e = c_files(&model, &opts).unwrap_err().to_string();
+        assert!(e.contains("f64 only"), "{e}");
+    }
+}

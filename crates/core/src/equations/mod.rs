@@ -21,7 +21,7 @@ mod fit;
 mod model;
 
 pub use fit::{fit, CheckedEquations, EquationSettings};
-pub use model::{EquationModel, EquationModelSpec, NetworkPart};
+pub use model::{Discretised, EquationModel, EquationModelSpec, NetworkPart};
 
 use serde::{Deserialize, Serialize};
 

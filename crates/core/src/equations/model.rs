@@ -69,6 +69,20 @@ impl From<EquationModel> for EquationModelSpec {
     }
 }
 
+/// An [`EquationModel`] at one sample rate ([`EquationModel::discretised`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Discretised {
+    /// Every parameter's value, in file order.
+    pub values: Vec<f64>,
+    /// Where the equations are affine: `Phi` (`nx x nx`) and `Gamma` (`nx x (nu + 2)`,
+    /// columns `[u, T, 1]`), row-major: `x+ = Phi x + Gamma [u, T, 1]`.
+    pub zoh: Option<(Vec<f64>, Vec<f64>)>,
+    /// The network's output at its anchor, which the term is measured from.
+    pub anchor: f64,
+    /// The network's weights.
+    pub weights: Vec<f64>,
+}
+
 /// What one parameter vector gives at one sample rate.
 pub struct EquationSetup {
     /// The variable vector with the parameters' values filled in.
@@ -205,6 +219,21 @@ impl EquationModel {
             p.value = v;
         }
         eq
+    }
+
+    /// The model as it steps at `fs`, for runtimes outside this crate (the C export):
+    /// the parameters' values, the exact discretisation `(Phi, Gamma)` (`Gamma`'s columns
+    /// `[u, T, 1]`) where the equations are affine, and the network term's anchor output.
+    /// `None` where the trained parameters leave their bounds.
+    pub fn discretised(&self, fs: f64) -> Option<Discretised> {
+        let setup = self.setup(&self.spec.params, fs, false)?;
+        let c = &self.compiled;
+        Some(Discretised {
+            values: setup.vars[c.first_param()..c.first_output()].to_vec(),
+            zoh: setup.zoh.map(|z| (z.phi, z.gamma)),
+            anchor: setup.anchor,
+            weights: self.spec.params[self.n_free()..].to_vec(),
+        })
     }
 
     /// The same model with its present values as the base (the trained offsets zero).

@@ -14,6 +14,8 @@
 //! double-precision unit; its outputs keep their family's [`F32Bound`].
 
 mod adapt;
+mod equations;
+mod expr;
 mod gimbal;
 mod narx;
 mod net;
@@ -115,11 +117,7 @@ pub fn c_files(model: &Model, opts: &COptions) -> Result<(String, String), IoErr
         Model::Physics(m) => g.physics(m.params(), opts),
         Model::Hybrid(h) => g.hybrid(h, opts)?,
         Model::NeuralSs(m) => g.neural_ss(m, opts),
-        Model::Equations(_) => {
-            return Err(IoError::Export(
-                "a model from equations does not export to C yet: its equations would need a C translation of exmex's language".into(),
-            ))
-        }
+        Model::Equations(m) => g.equations(m, opts)?,
     }
     if let Some(a) = &opts.adapt {
         a.check().map_err(|e| IoError::Export(e.to_string()))?;
