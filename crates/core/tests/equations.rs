@@ -272,7 +272,17 @@ fn the_fit_recovers_the_parameters_of_a_nonlinear_model() {
 
 #[test]
 fn bad_equations_are_refused_with_the_field_named() {
-    let cases: [(&str, &str, &str); 8] = [
+    let cases: [(&str, &str, &str); 10] = [
+        (
+            "g*u - d*v - k*x - k3*x^3 + F",
+            "g*u - d*v - 1e3*x + F",
+            "take no exponent",
+        ),
+        (
+            "g*u - d*v - k*x - k3*x^3 + F",
+            "g*u - d*v - k*x + -x^3 + F",
+            "write -(x^2)",
+        ),
         (
             "g*u - d*v - k*x - k3*x^3 + F",
             "g*u - d*v - kk*x + F",

@@ -115,6 +115,62 @@ enum Scope {
     Start,
 }
 
+/// Where exmex would read `text` otherwise than its writer most likely meant, the advice:
+/// a number with an exponent (exmex has none: `1e-3` is `1`, `e`, `-3`), and a unary minus
+/// before a power (exmex binds it tighter: `-x^2` is `(-x)^2`).
+fn pitfall(text: &str) -> Option<&'static str> {
+    let chars: Vec<char> = text.chars().filter(|c| !c.is_whitespace()).collect();
+    let word = |c: char| c.is_alphanumeric() || c == '_' || c == '.';
+    for (i, &c) in chars.iter().enumerate() {
+        let before = i.checked_sub(1).map(|k| chars[k]);
+        // A number starts at a digit not inside a word; `2e3`, `1.5E-3` have an exponent.
+        if c.is_ascii_digit() && !before.is_some_and(word) {
+            let mut k = i;
+            while k < chars.len() && (chars[k].is_ascii_digit() || chars[k] == '.') {
+                k += 1;
+            }
+            if k + 1 < chars.len()
+                && (chars[k] == 'e' || chars[k] == 'E')
+                && (chars[k + 1].is_ascii_digit() || chars[k + 1] == '-' || chars[k + 1] == '+')
+            {
+                return Some(
+                    "numbers in equations take no exponent (exmex reads `1e-3` as 1, e, -3): write 0.001, or make the number a parameter",
+                );
+            }
+        }
+        // A unary minus: at the start, or after an operator or an opening bracket.
+        let unary = c == '-' && before.is_none_or(|b| "+-*/^(,".contains(b));
+        if unary {
+            // Its operand: a name or number, or a bracketed group, then `^`?
+            let mut k = i + 1;
+            if chars.get(k) == Some(&'(') {
+                let mut depth = 0;
+                while k < chars.len() {
+                    match chars[k] {
+                        '(' => depth += 1,
+                        ')' => depth -= 1,
+                        _ => {}
+                    }
+                    k += 1;
+                    if depth == 0 {
+                        break;
+                    }
+                }
+            } else {
+                while k < chars.len() && word(chars[k]) {
+                    k += 1;
+                }
+            }
+            if chars.get(k) == Some(&'^') {
+                return Some(
+                    "exmex binds a unary minus tighter than `^` (`-x^2` is (-x)^2): write -(x^2), or (-x)^2 if that is meant",
+                );
+            }
+        }
+    }
+    None
+}
+
 /// What a declared name is, for messages.
 fn kind_name(kind: &str) -> &'static str {
     match kind {
@@ -221,6 +277,9 @@ pub(crate) fn compile(eq: &Equations) -> Result<Compiled> {
     let first_param = nx + nu + usize::from(has_term);
     let slot_of = |name: &str| names.iter().position(|(n, _)| n == name);
     let parse = |field: String, text: &str, scope: Scope| -> Result<Term> {
+        if let Some(why) = pitfall(text) {
+            return Err(bad(field, format!("`{text}`: {why}")));
+        }
         let flat = FlatEx::<f64>::parse(text).map_err(|e| {
             // exmex appends its operator tables to some messages; the first clause says it.
             let msg = e.to_string();
