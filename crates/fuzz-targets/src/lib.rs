@@ -13,21 +13,23 @@ use std::path::Path;
 use sysid_core::signal::{parse_segments, FlagValue, SignalSpec};
 use sysid_core::{Dataset, Mode, Model};
 use sysid_io::{
-    parse_plant, plant_toml, read_delimited_from, read_mat_from, read_spreadsheet_from, shown,
-    ColumnSel, FsSource, IoError, Loaded, ModelFile, ReadOptions, FORMAT_VERSION,
+    parse_equations, parse_plant, plant_toml, read_delimited_from, read_mat_from,
+    read_spreadsheet_from, shown, ColumnSel, FsSource, IoError, Loaded, ModelFile, ReadOptions,
+    FORMAT_VERSION,
 };
 
 /// A target's body: it feeds the bytes to the library and checks what it returns.
 pub type Body = fn(&[u8]);
 
 /// Every target, by the name of its corpus folder (`fuzz/corpus/NAME`), with its body.
-pub const TARGETS: [(&str, Body); 6] = [
+pub const TARGETS: [(&str, Body); 7] = [
     ("delimited", delimited),
     ("xlsx", xlsx),
     ("mat", mat),
     ("model_file", model_file),
     ("plant_file", plant_file),
     ("signal_spec", signal_spec),
+    ("equations_file", equations_file),
 ];
 
 /// The reading options each table is read with: the defaults (columns by name or position,
@@ -186,6 +188,49 @@ pub fn plant_file(data: &[u8]) {
         .unwrap_or_else(|e| panic!("a written plant file parses: {e}\n{written}"));
     assert_eq!(again, params, "written and parsed again:\n{written}");
     assert_eq!(shown(&params).len(), sysid_io::KEYS.len());
+}
+
+/// An equations file: [`parse_equations`] refuses it or gives equations that compile into a
+/// model (it checks that itself), which simulates a short record with every input at 0.5,
+/// without panicking, to an output as long as the record where it does not diverge; and its
+/// C export returns code or an error.
+pub fn equations_file(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    let Ok(equations) = parse_equations(text, Path::new("fuzz.toml")) else {
+        return;
+    };
+    let model = sysid_core::equations::EquationModel::physics_only(equations)
+        .unwrap_or_else(|e| panic!("parsed equations compile: {e}"));
+    let (nu, ny) = (
+        model.spec().equations.inputs.len(),
+        model.spec().equations.outputs.len(),
+    );
+    let n = 20;
+    let channel = |name: String, v: f64| sysid_core::Channel::new(name, "", vec![v; n]);
+    let record = Dataset::new(
+        "fuzz",
+        100.0,
+        (0..nu).map(|k| channel(format!("u{k}"), 0.5)).collect(),
+        (0..ny).map(|k| channel(format!("y{k}"), 0.1)).collect(),
+    );
+    if let Ok(record) = record {
+        if let Ok(p) = model.predict(&record, 0) {
+            assert!(p.outputs.iter().all(|y| y.len() == n));
+        }
+    }
+    let model = Model::Equations(model);
+    let _ = sysid_io::c_files(
+        &model,
+        &sysid_io::COptions {
+            adapt: None,
+            prefix: "fuzz".into(),
+            sample_rate: 100.0,
+            provenance: Vec::new(),
+            precision: sysid_io::Precision::F64,
+        },
+    );
 }
 
 /// Most work (samples times sine components) a signal is generated with; longer signals are
