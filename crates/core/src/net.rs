@@ -442,6 +442,21 @@ pub fn output_gradient(
     }
 }
 
+/// The first output at `x` and, with `gradient`, its derivatives with respect to every
+/// parameter (empty without): the value a residual term is anchored at.
+pub fn output_at(topo: &Topology, params: &[f64], x: &[f64], gradient: bool) -> (f64, Vec<f64>) {
+    let mut acts = vec![0.0; topo.n_neurons()];
+    forward(topo, params, x, &mut acts);
+    let value = acts[topo.n_neurons() - topo.n_outputs()];
+    if !gradient {
+        return (value, Vec::new());
+    }
+    let mut delta = vec![0.0; topo.n_neurons()];
+    let mut row = vec![0.0; topo.n_params()];
+    output_gradient(topo, params, x, &acts, 0, &mut delta, &mut row);
+    (value, row)
+}
+
 /// Derivatives of the output whose deltas [`output_gradient`] just left in `delta` with
 /// respect to the network inputs: `dx_i = sum_j W1[j][i] delta1[j]`. Free-run training needs
 /// them to carry sensitivities through the fed-back outputs.

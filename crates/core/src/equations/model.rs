@@ -301,23 +301,7 @@ impl EquationModel {
     /// and are not scored.
     pub fn predict(&self, ds: &Dataset, init: usize) -> Result<Prediction> {
         self.check_record(ds, init)?;
-        let simulated = ssm::simulate(self, &self.spec.params, &SimRecord::of(ds), 0, ds.len());
-        let (mut outputs, diverged) = match simulated {
-            Ok(y) => (y, None),
-            Err(d) => (d.outputs, Some(d.sample)),
-        };
-        for (y, measured) in outputs.iter_mut().zip(ds.outputs()) {
-            let n = init.min(y.len());
-            y[..n].copy_from_slice(&measured.data[..n]);
-        }
-        let prediction = Prediction {
-            outputs,
-            first: init,
-        };
-        match diverged {
-            Some(sample) => Err(prediction.diverged_at(sample)),
-            None => Ok(prediction),
-        }
+        ssm::predict_whole(self, &self.spec.params, ds, init)
     }
 
     /// The spectral radius of the state Jacobian along the simulation over `ds`, at every
@@ -654,22 +638,14 @@ impl StateModel for EquationModel {
             setup.zoh = Some(self.zoh(&setup, rows, ts, sensitivities)?);
         }
         if let Some(n) = &self.spec.network {
-            let topo = &n.topology;
-            let weights = &params[self.n_free()..];
             let z: Vec<f64> = n
                 .anchor
                 .iter()
                 .zip(&n.feature_scaling)
                 .map(|(&v, s)| s.apply(v))
                 .collect();
-            let mut acts = vec![0.0; topo.n_neurons()];
-            net::forward(topo, weights, &z, &mut acts);
-            setup.anchor = acts[topo.n_neurons() - 1];
-            if sensitivities {
-                let mut delta = vec![0.0; topo.n_neurons()];
-                setup.d_anchor = vec![0.0; topo.n_params()];
-                net::output_gradient(topo, weights, &z, &acts, 0, &mut delta, &mut setup.d_anchor);
-            }
+            (setup.anchor, setup.d_anchor) =
+                net::output_at(&n.topology, &params[self.n_free()..], &z, sensitivities);
         }
         Some(setup)
     }

@@ -380,22 +380,7 @@ impl Hybrid {
     /// scored, as for the physics model.
     pub fn predict(&self, ds: &Dataset, init: usize) -> Result<Prediction> {
         check_gimbal_record(ds, init)?;
-        let simulated = ssm::simulate(self, &self.spec.params, &SimRecord::of(ds), 0, ds.len());
-        let (mut outputs, diverged) = match simulated {
-            Ok(y) => (y, None),
-            Err(d) => (d.outputs, Some(d.sample)),
-        };
-        let y = &mut outputs[0];
-        let measured = init.min(y.len());
-        y[..measured].copy_from_slice(&ds.outputs()[0].data[..measured]);
-        let prediction = Prediction {
-            outputs,
-            first: init,
-        };
-        match diverged {
-            Some(sample) => Err(prediction.diverged_at(sample)),
-            None => Ok(prediction),
-        }
+        ssm::predict_whole(self, &self.spec.params, ds, init)
     }
 
     /// The spectral radius of the state Jacobian along the simulation from rest over `ds`,
@@ -496,17 +481,10 @@ impl StateModel for Hybrid {
             Discrete::new(&unit, fs)
         };
         setup.torque = std::array::from_fn(|k| unit_model.gamma[k * 2 + 1]);
-        let weights = &params[self.n_free()..];
         let mut z = vec![0.0; self.spec.features.len()];
         self.features(&rest, 0.0, &mut z);
-        let mut acts = vec![0.0; topo.n_neurons()];
-        net::forward(topo, weights, &z, &mut acts);
-        setup.anchor = acts[topo.n_neurons() - 1];
-        if sensitivities {
-            let mut delta = vec![0.0; topo.n_neurons()];
-            setup.d_anchor = vec![0.0; topo.n_params()];
-            net::output_gradient(topo, weights, &z, &acts, 0, &mut delta, &mut setup.d_anchor);
-        }
+        (setup.anchor, setup.d_anchor) =
+            net::output_at(topo, &params[self.n_free()..], &z, sensitivities);
         Some(setup)
     }
 

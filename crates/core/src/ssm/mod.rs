@@ -205,6 +205,33 @@ pub fn simulate<M: StateModel>(
     }
 }
 
+/// The free run of a model that starts from its own start state, over the whole of `ds`:
+/// the first `init` samples take the measured values (they are not scored); a divergence is
+/// the error that carries the outputs up to it.
+pub(crate) fn predict_whole<M: StateModel>(
+    model: &M,
+    params: &[f64],
+    ds: &Dataset,
+    init: usize,
+) -> crate::error::Result<crate::prediction::Prediction> {
+    let (mut outputs, diverged) = match simulate(model, params, &SimRecord::of(ds), 0, ds.len()) {
+        Ok(y) => (y, None),
+        Err(d) => (d.outputs, Some(d.sample)),
+    };
+    for (y, measured) in outputs.iter_mut().zip(ds.outputs()) {
+        let n = init.min(y.len());
+        y[..n].copy_from_slice(&measured.data[..n]);
+    }
+    let prediction = crate::prediction::Prediction {
+        outputs,
+        first: init,
+    };
+    match diverged {
+        Some(sample) => Err(prediction.diverged_at(sample)),
+        None => Ok(prediction),
+    }
+}
+
 /// Simulates `model` over samples `start..end` of `record` without sensitivities, showing
 /// each sample's index and outputs to `visit`; on divergence, the first sample it could not
 /// reach (`start` where the parameters are unphysical).
