@@ -110,7 +110,18 @@ pub fn run(args: &FitArgs) -> Result<()> {
     );
     print_params(&start, &fitted_params);
     let before = Model::Physics(PhysicsModel::new(start)?);
-    for r in &records {
+    save_fit(args, &records, before, outcome)
+}
+
+/// The free-run figures of the start and the fitted model on every record; the fitted model
+/// written to `--output`.
+fn save_fit(
+    args: &FitArgs,
+    records: &[crate::data_args::Record],
+    before: Model,
+    outcome: train::Outcome,
+) -> Result<()> {
+    for r in records {
         for (model, what) in [(&before, "start"), (&outcome.model, "fitted")] {
             let m = model.evaluate(&r.dataset, Mode::FreeRun, args.init)?;
             print_metrics(
@@ -122,7 +133,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
         }
     }
     ModelFile::new(outcome.model, Some(outcome.provenance)).save(&args.output)?;
-    outln!("physics model written to {}", args.output.display());
+    outln!("model written to {}", args.output.display());
     Ok(())
 }
 
@@ -202,20 +213,7 @@ fn fit_equations(args: &FitArgs, path: &Path) -> Result<()> {
     let before = Model::Equations(sysid_core::equations::EquationModel::physics_only(
         equations,
     )?);
-    for r in &records {
-        for (model, what) in [(&before, "start"), (&outcome.model, "fitted")] {
-            let m = model.evaluate(&r.dataset, Mode::FreeRun, args.init)?;
-            print_metrics(
-                &format!("{} ({what} parameters)", r.path.display()),
-                Mode::FreeRun,
-                &r.dataset,
-                &m,
-            );
-        }
-    }
-    ModelFile::new(outcome.model, Some(outcome.provenance)).save(&args.output)?;
-    outln!("model written to {}", args.output.display());
-    Ok(())
+    save_fit(args, &records, before, outcome)
 }
 
 #[derive(Args, Debug)]
