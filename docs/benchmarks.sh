@@ -4,10 +4,10 @@
 # from five seeds (median and spread); the chosen configuration is trained again on the
 # whole training record (--refit) and the test data are scored once, at the end. Prints the Markdown of one section (docs/reproduce.sh
 # compares it with the doc):
-#   bash docs/benchmarks.sh tanks|ced|silverbox [WORKDIR]
-# tanks and ced take seconds; silverbox about 5 minutes on 2 cores.
+#   bash docs/benchmarks.sh tanks|tanks-folds|ced|silverbox [WORKDIR]
+# tanks and ced take a minute; tanks-folds about 4 minutes, silverbox about 5 on 2 cores.
 set -euo pipefail
-section=${1:?usage: benchmarks.sh tanks|ced|silverbox [WORKDIR]}
+section=${1:?usage: benchmarks.sh tanks|tanks-folds|ced|silverbox [WORKDIR]}
 root=$(cd "$(dirname "$0")/.." && pwd)
 G=${G:-$root/target/release/gimbal-sysid}
 [ -x "$G" ] || (cd "$root" && cargo build --release -q -p gimbal-sysid)
@@ -80,6 +80,19 @@ tanks() {
     --config "tanks_h3=$tanks --hidden 3 --trials 3"
 }
 
+# The same choice with every block of the estimation record left out in turn (--folds 4)
+# instead of its tail: the best NARX configuration of the tail's table and the template's.
+tanks_folds() {
+  select_table "Cascaded Tanks: each quarter of est left out in turn, tested on val" \
+    1 V 3 \
+    --data "$data/cascaded_tanks_est.csv" --fs 0.25 --range 0:1024 --folds 4 --init 5 \
+    --test "$data/cascaded_tanks_val.csv" --refit 0:1024 \
+    --config "h3d3rH=$narx --hidden 3 --input-delays 3 --output-delays 3 --regularization decay:1e-3 --horizons 50,200 --trials 3" \
+    --config "tanks=$tanks --hidden none" \
+    --config "tanks_h2=$tanks --hidden 2 --trials 3" \
+    --config "tanks_h3=$tanks --hidden 3 --trials 3"
+}
+
 ced() {
   local k
   for k in 1 2; do
@@ -109,7 +122,8 @@ silverbox() {
 
 case "$section" in
   tanks) tanks ;;
+  tanks-folds) tanks_folds ;;
   ced) ced ;;
   silverbox) silverbox ;;
-  *) echo "benchmarks.sh: unknown section '$section' (tanks, ced or silverbox)" >&2; exit 2 ;;
+  *) echo "benchmarks.sh: unknown section '$section' (tanks, tanks-folds, ced or silverbox)" >&2; exit 2 ;;
 esac

@@ -42,6 +42,7 @@ pub struct DataArgs {
 
 /// One loaded record and the file it came from (its part and hash are in the data set's
 /// source).
+#[derive(Clone)]
 pub struct Record {
     pub path: PathBuf,
     pub dataset: Dataset,

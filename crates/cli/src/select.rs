@@ -27,8 +27,21 @@ pub struct SelectArgs {
     /// The validation data that decides: a sample range START:END of the first --data file
     /// (outside --range), or a file read with the same column flags. Every model is scored
     /// on it free-run.
-    #[arg(long, required = true, value_name = "FILE|START:END")]
-    pub holdout: String,
+    #[arg(
+        long,
+        value_name = "FILE|START:END",
+        required_unless_present = "folds",
+        conflicts_with = "folds"
+    )]
+    pub holdout: Option<String>,
+    /// Instead of one hold-out, leave one block out: the first --data record (its --range)
+    /// is cut into K consecutive blocks, and each configuration and seed is trained K
+    /// times, each time on the record without one block (the parts before and after it as
+    /// records of their own) and scored free-run on that block. Its validation error is the
+    /// root mean square over the K blocks. Needs --refit (the models tested are trained
+    /// once more on the whole).
+    #[arg(long, value_name = "K", requires = "refit", value_parser = clap::value_parser!(u64).range(2..=20))]
+    pub folds: Option<u64>,
     /// Seeds: each configuration is trained once from each (with --trials N, from seeds
     /// S to S+N-1; keep the seeds N apart for disjoint trials). At least 3.
     #[arg(long, value_delimiter = ',', default_value = "1,4,7,10,13")]
@@ -115,7 +128,10 @@ pub fn run(args: &SelectArgs) -> Result<()> {
                 .collect::<Vec<_>>(),
         )?;
     }
-    let holdout = args.data.load_validation(&args.holdout)?;
+    let holdout = match &args.holdout {
+        Some(h) => Validation::Holdout(args.data.load_validation(h)?),
+        None => Validation::Folds(args.folds.unwrap_or(2) as usize),
+    };
     let ranges: Vec<Option<&str>> = match args.test_range.as_slice() {
         [] => vec![None],
         r => r.iter().map(|r| Some(r.as_str())).collect(),
@@ -139,10 +155,27 @@ pub fn run(args: &SelectArgs) -> Result<()> {
         for &seed in &args.seeds {
             c.args.seed = seed;
             let started = Instant::now();
-            let outcome = train::fit(&c.args, &records, None, &mut Silent)
-                .with_context(|| format!("--config {}, seed {seed}", c.name))?
-                .outcome;
-            let rmse = score(&outcome.model, &holdout, &args.start);
+            let fit = |records: &[Record]| {
+                train::fit(&c.args, records, None, &mut Silent)
+                    .with_context(|| format!("--config {}, seed {seed}", c.name))
+                    .map(|f| f.outcome)
+            };
+            let (rmse, outcome) = match &holdout {
+                Validation::Holdout(h) => {
+                    let outcome = fit(&records)?;
+                    (score(&outcome.model, h, &args.start), Some(outcome))
+                }
+                Validation::Folds(k) => {
+                    let mut squares = Some(0.0);
+                    for fold in 0..*k {
+                        let (rest, block) = leave_out(&records, fold, *k)?;
+                        let model = fit(&rest)?.model;
+                        let rmse = score(&model, &block, &args.start);
+                        squares = squares.zip(rmse).map(|(s, r)| s + r * r);
+                    }
+                    (squares.map(|s| (s / *k as f64).sqrt()), None)
+                }
+            };
             eprintln!(
                 "select: {} seed {seed}: validation RMSE {} ({:.2} s)",
                 c.name,
@@ -150,7 +183,7 @@ pub fn run(args: &SelectArgs) -> Result<()> {
                 started.elapsed().as_secs_f64()
             );
             c.validation.push(rmse);
-            c.outcomes.push(outcome);
+            c.outcomes.extend(outcome);
         }
         c.median = median(&c.validation);
     }
@@ -277,6 +310,42 @@ fn candidate(args: &SelectArgs, text: &str) -> Result<Candidate> {
     })
 }
 
+/// What decides: one hold-out record, or blocks of the training record left out in turn.
+enum Validation {
+    Holdout(Record),
+    Folds(usize),
+}
+
+/// The training records without block `fold` of `k` of the first one (the parts before and
+/// after it, each a record; a part too short to train on is dropped), and that block.
+fn leave_out(records: &[Record], fold: usize, k: usize) -> Result<(Vec<Record>, Record)> {
+    let first = &records[0];
+    let n = first.dataset.len();
+    if n < 4 * k {
+        bail!(
+            "--folds {k}: {} has {n} samples, too few for {k} blocks",
+            first.path.display()
+        );
+    }
+    let (a, b) = (fold * n / k, (fold + 1) * n / k);
+    let part = |range: std::ops::Range<usize>| -> Result<Record> {
+        Ok(Record {
+            path: first.path.clone(),
+            dataset: first.dataset.slice(range)?,
+        })
+    };
+    // Shorter than a block's tenth, a part is mostly a model's start, not data to fit.
+    let enough = n / k / 10 + 1;
+    let mut rest = Vec::new();
+    for range in [0..a, b..n] {
+        if range.len() >= enough {
+            rest.push(part(range)?);
+        }
+    }
+    rest.extend(records[1..].iter().cloned());
+    Ok((rest, part(a..b)?))
+}
+
 /// Free-run RMSE of `model` on `record` (over all outputs), None where the run diverged.
 fn score(model: &Model, record: &Record, start: &StartArgs) -> Option<f64> {
     let ds = start.prepare(model, &record.dataset);
@@ -320,11 +389,16 @@ fn spread(values: &[Option<f64>]) -> String {
     )
 }
 
-fn print_tables(s: &Selection, test: Option<&std::path::Path>, holdout: &Record) {
+fn print_tables(s: &Selection, test: Option<&std::path::Path>, holdout: &Validation) {
     let seeds: Vec<String> = s.seeds.iter().map(u64::to_string).collect();
+    let on = match holdout {
+        Validation::Holdout(h) => h.path.display().to_string(),
+        Validation::Folds(k) => {
+            format!("each of {k} blocks left out of the training record in turn (root mean square)")
+        }
+    };
     outln!(
-        "validation: free-run RMSE on {}, seeds {}",
-        holdout.path.display(),
+        "validation: free-run RMSE on {on}, seeds {}",
         seeds.join(", ")
     );
     outln!("");

@@ -223,3 +223,104 @@ fn bad_configurations_are_refused_with_their_name() {
         &["--config a, seed 1"],
     );
 }
+
+#[test]
+fn folds_leave_each_block_out_in_turn_and_need_a_refit() {
+    let dir = TempDir::new().unwrap();
+    write_record(dir.path(), "train.csv", 1200, 1);
+    write_record(dir.path(), "test.csv", 600, 2);
+    let args = |extra: &[&'static str]| {
+        let mut a = vec![
+            "select",
+            "--data",
+            "train.csv",
+            "--folds",
+            "3",
+            "--seeds",
+            "1,2,3",
+            "--config",
+            LINEAR,
+            "--config",
+            NETWORK,
+            "--test",
+            "test.csv",
+        ];
+        a.extend_from_slice(extra);
+        a
+    };
+    let out = ok(dir.path(), &args(&["--refit", "0:1200", "--json"]));
+    let json: Value = serde_json::from_str(&out).unwrap();
+    let candidates = json["candidates"].as_array().unwrap();
+    // The linear model has no seed: every seed's score is the same root mean square of the
+    // three blocks' free-run errors, each from a model that did not see its block.
+    let linear = rmses(&candidates[0]["validation"]);
+    assert!(
+        linear
+            .iter()
+            .all(|v| v.is_finite() && (v - linear[0]).abs() <= 1e-12 * v),
+        "{linear:?}"
+    );
+    let chosen = json["chosen"].as_str().unwrap();
+    let best = candidates
+        .iter()
+        .min_by(|a, b| rmse_of(&a["median"]).total_cmp(&rmse_of(&b["median"])))
+        .unwrap();
+    assert_eq!(best["name"].as_str().unwrap(), chosen);
+    assert_eq!(rmses(&json["test"][0]["rmse"]).len(), 3);
+    // The linear model's first and last blocks by hand (trained on 400:1200 and on 0:800,
+    // scored on 0:400 and 800:1200): with the middle block's, their squares make up three
+    // times the square of the score.
+    let block = |train: &str, test: &str| {
+        ok(
+            dir.path(),
+            &[
+                "train",
+                "--data",
+                "train.csv",
+                "--range",
+                train,
+                "--structure",
+                "narx",
+                "--mode",
+                "free-run",
+                "--hidden",
+                "none",
+                "--input-delays",
+                "2",
+                "--output-delays",
+                "2",
+                "--quiet",
+                "-o",
+                "b.json",
+            ],
+        );
+        let out = ok(
+            dir.path(),
+            &[
+                "eval",
+                "--model",
+                "b.json",
+                "--data",
+                "train.csv",
+                "--range",
+                test,
+                "--mode",
+                "free-run",
+                "--json",
+            ],
+        );
+        rmse_of(&serde_json::from_str::<Value>(&out).unwrap()["rmse"])
+    };
+    let (first, last) = (block("400:1200", "0:400"), block("0:800", "800:1200"));
+    let middle = 3.0 * linear[0] * linear[0] - first * first - last * last;
+    assert!(
+        middle > 0.0 && middle < 3.0 * linear[0] * linear[0],
+        "{first} {last} {linear:?}"
+    );
+    fails(dir.path(), &args(&[]), &["--refit"]);
+    fails(
+        dir.path(),
+        &args(&["--refit", "0:1200", "--holdout", "900:1200"]),
+        &["--holdout"],
+    );
+}
