@@ -43,7 +43,7 @@ pub struct SelectArgs {
     #[arg(long, value_name = "K", requires = "refit", value_parser = clap::value_parser!(u64).range(2..=20))]
     pub folds: Option<u64>,
     /// Seeds: each configuration is trained once from each (with --trials N, from seeds
-    /// S to S+N-1; keep the seeds N apart for disjoint trials). At least 3.
+    /// S to S+N-1; keep the seeds N apart for disjoint trials). At least 5.
     #[arg(long, value_delimiter = ',', default_value = "1,4,7,10,13")]
     pub seeds: Vec<u64>,
     /// The test record, scored once, after the choice, with the chosen configuration's
@@ -114,8 +114,8 @@ struct ConfigFlags {
 }
 
 pub fn run(args: &SelectArgs) -> Result<()> {
-    if args.seeds.len() < 3 {
-        bail!("--seeds: give at least 3 seeds, so that a median means something");
+    if args.seeds.len() < 5 {
+        bail!("--seeds: give at least 5 seeds, so that a median and a spread mean something");
     }
     if let Some(out) = &args.output {
         check_output_path(
@@ -233,7 +233,7 @@ pub fn run(args: &SelectArgs) -> Result<()> {
         let validation = |i: usize| best.validation[i].unwrap_or(f64::INFINITY);
         let kept = (0..best.outcomes.len())
             .min_by(|&a, &b| validation(a).total_cmp(&validation(b)))
-            .expect("at least 3 seeds");
+            .expect("at least 5 seeds");
         let outcome = &tested[kept];
         ModelFile::new(outcome.model.clone(), Some(outcome.provenance.clone())).save(out)?;
     }

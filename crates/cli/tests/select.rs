@@ -32,7 +32,7 @@ const LINEAR: &str =
     "linear=--structure narx --mode free-run --hidden none --input-delays 2 --output-delays 2";
 const NETWORK: &str = "network=--structure narx --mode free-run --hidden 4 --input-delays 2 --output-delays 2 --epochs 30";
 
-/// `select` on train.csv (trained on 0:900, validated on 900:1200, seeds 1-3) with the
+/// `select` on train.csv (trained on 0:900, validated on 900:1200, seeds 1-5) with the
 /// linear configuration and `extra`.
 fn select(dir: &std::path::Path, extra: &[&str]) -> String {
     let mut args = vec![
@@ -44,7 +44,7 @@ fn select(dir: &std::path::Path, extra: &[&str]) -> String {
         "--holdout",
         "900:1200",
         "--seeds",
-        "1,2,3",
+        "1,2,3,4,5",
         "--config",
         LINEAR,
     ];
@@ -82,7 +82,7 @@ fn the_choice_is_the_lowest_median_on_validation_and_the_test_is_scored_for_it_a
         .iter()
         .map(|c| {
             let v: Vec<f64> = rmses(&c["validation"]);
-            assert_eq!(v.len(), 3);
+            assert_eq!(v.len(), 5);
             let m = median(&v);
             assert!((rmse_of(&c["median"]) - m).abs() <= 1e-15 * m, "{c}");
             m
@@ -99,13 +99,13 @@ fn the_choice_is_the_lowest_median_on_validation_and_the_test_is_scored_for_it_a
     assert_eq!(tests.len(), 1);
     assert!(tests[0]["range"].is_null());
     let test: Vec<f64> = rmses(&tests[0]["rmse"]);
-    assert_eq!(test.len(), 3);
+    assert_eq!(test.len(), 5);
     assert!(test.iter().all(|t| t.is_finite() && *t > 0.0), "{test:?}");
 
     // The model written is the chosen configuration's lowest-validation seed, and eval
     // scores it on the test record as select did.
     let validation: Vec<f64> = rmses(&candidates[1]["validation"]);
-    let kept = (0..3)
+    let kept = (0..5)
         .min_by(|&a, &b| validation[a].total_cmp(&validation[b]))
         .unwrap();
     let rmse = eval_rmse(dir.path(), "chosen.json");
@@ -214,8 +214,8 @@ fn bad_configurations_are_refused_with_their_name() {
     );
     fails(
         dir.path(),
-        &with(&["--config", "a=--hidden 3", "--seeds", "1,2"]),
-        &["--seeds", "at least 3"],
+        &with(&["--config", "a=--hidden 3", "--seeds", "1,2,3,4"]),
+        &["--seeds", "at least 5"],
     );
     fails(
         dir.path(),
@@ -237,7 +237,7 @@ fn folds_leave_each_block_out_in_turn_and_need_a_refit() {
             "--folds",
             "3",
             "--seeds",
-            "1,2,3",
+            "1,2,3,4,5",
             "--config",
             LINEAR,
             "--config",
@@ -266,7 +266,7 @@ fn folds_leave_each_block_out_in_turn_and_need_a_refit() {
         .min_by(|a, b| rmse_of(&a["median"]).total_cmp(&rmse_of(&b["median"])))
         .unwrap();
     assert_eq!(best["name"].as_str().unwrap(), chosen);
-    assert_eq!(rmses(&json["test"][0]["rmse"]).len(), 3);
+    assert_eq!(rmses(&json["test"][0]["rmse"]).len(), 5);
     // The linear model's first and last blocks by hand (trained on 400:1200 and on 0:800,
     // scored on 0:400 and 800:1200): with the middle block's, their squares make up three
     // times the square of the score.
