@@ -20,6 +20,8 @@ export RAYON_NUM_THREADS=1
 narx="--structure narx --mode free-run --time-limit 600"
 # The tanks template (Torricelli outflow, overflow), alone or with a network flow term.
 tanks="--structure hybrid --equations template:cascaded-tanks --epochs 200"
+# The coupled-drives template (motor lag, belt resonance, sign-blind counter).
+drives="--structure hybrid --equations template:coupled-drives --epochs 200"
 
 # select TITLE SCALE UNIT DIGITS SELECT_ARGS... -> the validation table and the test line.
 select_table() {
@@ -104,7 +106,11 @@ ced() {
       --config "h2d4=$narx --hidden 2 --input-delays 4 --output-delays 4 --trials 3" \
       --config "h3d4=$narx --hidden 3 --input-delays 4 --output-delays 4 --trials 3" \
       --config "h3d3=$narx --hidden 3 --input-delays 3 --output-delays 3 --trials 3" \
-      --config "h3d4r=$narx --hidden 3 --input-delays 4 --output-delays 4 --regularization decay:1e-2 --trials 3"
+      --config "h3d4r=$narx --hidden 3 --input-delays 4 --output-delays 4 --regularization decay:1e-2 --trials 3" \
+      --config "drives=$drives --hidden none" \
+      --config "drives_h2=$drives --hidden 2 --trials 3" \
+      --config "drives_h3=$drives --hidden 3 --trials 3" \
+      --config "drives_h3r=$drives --hidden 3 --trials 3 --regularization decay:1e-2"
     echo
   done
 }

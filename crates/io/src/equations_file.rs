@@ -47,6 +47,11 @@ pub const TEMPLATES: &[(&str, &str, &str)] = &[
         include_str!("../templates/cascaded-tanks.toml"),
     ),
     (
+        "coupled-drives",
+        "coupled electric drives: motor lag, belt resonance, a sign-blind speed counter",
+        include_str!("../templates/coupled-drives.toml"),
+    ),
+    (
         "duffing",
         "a Duffing oscillator (a mass on a cubic spring, as the Silverbox circuit)",
         include_str!("../templates/duffing.toml"),

@@ -142,6 +142,7 @@ fn every_template_loads_and_simulates() {
         let model = EquationModel::physics_only(eq.clone()).unwrap();
         let fs = match *name {
             "cascaded-tanks" => 0.25,
+            "coupled-drives" => 50.0,
             "duffing" => 610.35,
             _ => 1000.0,
         };
