@@ -124,3 +124,52 @@ fn trust_region_with_scaled_steps_solves_browns_badly_scaled_function() {
     );
     assert!(epochs <= 30, "{epochs} epochs");
 }
+
+/// `e = x - 3` whose Jacobian is not finite beyond x = 2.5 (as a stiff simulation's
+/// sensitivities overflow while its states stay bounded).
+struct OverflowingJacobian;
+
+impl LeastSquares for OverflowingJacobian {
+    fn n_params(&self) -> usize {
+        1
+    }
+    fn n_residuals(&self) -> usize {
+        1
+    }
+    fn sse(&self, x: &[f64]) -> f64 {
+        (x[0] - 3.0) * (x[0] - 3.0)
+    }
+    fn normal_equations(&self, x: &[f64], jtj: &mut [f64], jte: &mut [f64]) -> f64 {
+        if x[0] > 2.5 {
+            jtj[0] = f64::INFINITY;
+            jte[0] = f64::NAN;
+            return f64::INFINITY;
+        }
+        jtj[0] = 1.0;
+        jte[0] = 3.0 - x[0];
+        self.sse(x)
+    }
+}
+
+#[test]
+fn levenberg_marquardt_refuses_a_point_whose_jacobian_is_not_finite() {
+    let rules = StopRules {
+        epochs: 50,
+        min_grad: 0.0,
+        ..StopRules::default()
+    };
+    let algorithm = Algorithm::Lm(LmSettings::default());
+    let out = optim::run(
+        &OverflowingJacobian,
+        vec![0.0],
+        &algorithm,
+        &rules,
+        &mut |_| Control::Continue,
+    )
+    .unwrap();
+    // The full step lands on 3, where the Jacobian overflows: refused, mu grows, and the
+    // shorter steps close in on 2.5 from below instead of stopping at once.
+    assert_ne!(out.stop, optim::StopReason::NonFinite);
+    let x = out.params[0];
+    assert!(x <= 2.5 && x > 2.4, "{x}");
+}

@@ -329,10 +329,23 @@ impl Optimizer {
                 }
                 let sse = problem.sse(&trial);
                 if sse.is_finite() && sse < self.sse {
+                    // A point whose error is finite but whose Jacobian is not (a stiff
+                    // simulation's sensitivities overflow before its states do) cannot be
+                    // stepped from: refuse it as a step that raised the error.
+                    let kept = (
+                        params.to_vec(),
+                        self.jtj.clone(),
+                        self.jte.clone(),
+                        self.sse,
+                    );
                     params.copy_from_slice(&trial);
-                    self.mu = (self.mu * s.mu_dec).max(1e-20);
                     self.evaluate(problem, params);
-                    return None;
+                    if self.sse.is_finite() {
+                        self.mu = (self.mu * s.mu_dec).max(1e-20);
+                        return None;
+                    }
+                    params.copy_from_slice(&kept.0);
+                    (self.jtj, self.jte, self.sse) = (kept.1, kept.2, kept.3);
                 }
             }
             self.mu *= s.mu_inc;
