@@ -233,12 +233,7 @@ pub fn template(args: &TemplateArgs) -> Result<()> {
         outln!("write one with `gimbal-sysid physics template NAME -o FILE`, or use it as --equations template:NAME");
         return Ok(());
     };
-    sysid_io::template(name)?;
-    let text = TEMPLATES
-        .iter()
-        .find(|t| t.0 == name)
-        .map(|t| t.2)
-        .context("a template that loads is listed")?;
+    let text = sysid_io::template_text(name)?;
     match &args.output {
         Some(path) => {
             sysid_io::atomic_write(path, |w| w.write_all(text.as_bytes()))?;

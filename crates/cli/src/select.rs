@@ -128,9 +128,11 @@ pub fn run(args: &SelectArgs) -> Result<()> {
                 .collect::<Vec<_>>(),
         )?;
     }
-    let holdout = match &args.holdout {
-        Some(h) => Validation::Holdout(args.data.load_validation(h)?),
-        None => Validation::Folds(args.folds.unwrap_or(2) as usize),
+    // clap takes exactly one of --holdout and --folds.
+    let holdout = match (&args.holdout, args.folds) {
+        (_, Some(k)) => Validation::Folds(k as usize),
+        (Some(h), None) => Validation::Holdout(args.data.load_validation(h)?),
+        (None, None) => bail!("give --holdout or --folds"),
     };
     let ranges: Vec<Option<&str>> = match args.test_range.as_slice() {
         [] => vec![None],

@@ -194,6 +194,7 @@ impl StateModel for NarxState {
 
     fn output(
         &self,
+        _: &Self::Setup,
         _: &[f64],
         x: &[f64],
         y: &mut [f64],

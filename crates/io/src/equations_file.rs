@@ -69,18 +69,22 @@ pub fn read_equations(path: &Path) -> Result<Equations, IoError> {
 
 /// A shipped template by name.
 pub fn template(name: &str) -> Result<Equations, IoError> {
-    let (_, _, text) =
-        TEMPLATES
-            .iter()
-            .find(|t| t.0 == name)
-            .ok_or_else(|| IoError::EquationsFile {
-                file: format!("template:{name}").into(),
-                reason: format!(
-                    "no such template; there are {}",
-                    TEMPLATES.iter().map(|t| t.0).collect::<Vec<_>>().join(", ")
-                ),
-            })?;
-    parse_equations(text, Path::new(&format!("template:{name}")))
+    parse_equations(template_text(name)?, Path::new(&format!("template:{name}")))
+}
+
+/// A shipped template's file text by name.
+pub fn template_text(name: &str) -> Result<&'static str, IoError> {
+    TEMPLATES
+        .iter()
+        .find(|t| t.0 == name)
+        .map(|t| t.2)
+        .ok_or_else(|| IoError::EquationsFile {
+            file: format!("template:{name}").into(),
+            reason: format!(
+                "no such template; there are {}",
+                TEMPLATES.iter().map(|t| t.0).collect::<Vec<_>>().join(", ")
+            ),
+        })
 }
 
 /// Parses equations-file text (`file` names it in errors) and checks the equations: every

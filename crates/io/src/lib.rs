@@ -22,7 +22,8 @@ mod units;
 pub use atomic::{atomic_write, sha256_file};
 pub use c_export::{c_files, write_c, COptions, F32Bound, Precision};
 pub use equations_file::{
-    parse_equations, read_equations, template, EQUATIONS_FORMAT, EQUATIONS_VERSION, TEMPLATES,
+    parse_equations, read_equations, template, template_text, EQUATIONS_FORMAT, EQUATIONS_VERSION,
+    TEMPLATES,
 };
 pub use error::{IoError, Place, RowKind};
 pub use model_file::{ModelFile, FORMAT, FORMAT_VERSION};

@@ -170,7 +170,8 @@ impl<M: StateModel> Learned<M> {
     /// The rate (rad/s) at state `x`; with `hx`, also its derivative (rad/s per state unit).
     fn rate(&self, x: &[f64], hx: Option<(&mut [f64], &mut [f64])>, scratch: &mut Scratch) -> f64 {
         let mut y = [0.0];
-        self.model.output(&self.params, x, &mut y, hx, scratch);
+        self.model
+            .output(&self.setup, &self.params, x, &mut y, hx, scratch);
         self.sy.invert(y[0])
     }
 

@@ -179,7 +179,14 @@ fn state_plant<M: StateModel>(
     );
     m.input_jacobian(setup, params, x, &[u], &mut b, &mut scratch);
     let (mut y, mut c, mut hp) = ([0.0], vec![0.0; nx], vec![0.0; np]);
-    m.output(params, x, &mut y, Some((&mut c, &mut hp)), &mut scratch);
+    m.output(
+        setup,
+        params,
+        x,
+        &mut y,
+        Some((&mut c, &mut hp)),
+        &mut scratch,
+    );
     b.iter_mut().for_each(|v| *v *= in_gain);
     c.iter_mut().for_each(|v| *v *= out_unit);
     Plant {

@@ -88,14 +88,10 @@ pub(crate) struct Compiled {
 }
 
 impl Compiled {
-    /// Slot of the first parameter.
+    /// Slot of the first parameter; the slots before it are the states, inputs and `T`,
+    /// what a sample's step moves (the Jacobians' first columns).
     pub(crate) fn first_param(&self) -> usize {
         self.n_states + self.n_inputs + usize::from(self.has_term)
-    }
-
-    /// Slots of the states, inputs and `T`: what a sample's step moves.
-    pub(crate) fn dynamic(&self) -> usize {
-        self.first_param()
     }
 
     /// Slot of the first measured output (start values only).
@@ -111,7 +107,7 @@ enum Scope {
     Derivative,
     /// States and parameters.
     Output,
-    /// Parameters only.
+    /// Parameters, and the record's inputs and measured outputs at its first sample.
     Start,
 }
 

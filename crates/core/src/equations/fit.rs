@@ -13,7 +13,7 @@ use crate::ssm::train::{
     check_decay, check_horizons, default_lm, default_stop, fit_state, hidden_activations,
     residual_network, Schedule, Trainable,
 };
-use crate::ssm::{Scratch, SimRecord, StateModel};
+use crate::ssm::{run, SimRecord, StateModel};
 use serde::{Deserialize, Serialize};
 
 /// How to fit a model from equations.
@@ -223,33 +223,22 @@ fn anchor(physics: &EquationModel) -> Vec<f64> {
 /// Min-max ranges of the features along the equations' own simulation of the records (up
 /// to a divergence), the anchor included.
 fn feature_ranges(physics: &EquationModel, records: &[SimRecord]) -> Vec<MinMax> {
-    let params = physics.params();
     let mut seen: Vec<Vec<f64>> = anchor(physics).into_iter().map(|v| vec![v]).collect();
-    let (nx, nu) = (physics.n_states(), physics.n_inputs());
     let mut z = vec![0.0; seen.len()];
-    let mut scratch = Scratch::default();
+    let mut u = vec![0.0; physics.n_inputs()];
     for r in records {
-        let Some(setup) = physics.setup(params, r.fs, false) else {
-            continue;
-        };
-        let mut x = vec![0.0; nx];
-        let mut next = vec![0.0; nx];
-        let mut u = vec![0.0; nu];
-        physics.initial(&setup, params, &r.u, &r.y, 0, &mut x, None);
-        for n in 0..r.u[0].len() {
-            for (k, ch) in r.u.iter().enumerate() {
-                u[k] = ch[n];
+        // A divergence ends the record's contribution: what came before it counts.
+        let _ = run(physics, physics.params(), r, 0, r.u[0].len(), |n, x, _| {
+            for (uk, ch) in u.iter_mut().zip(&r.u) {
+                *uk = ch[n];
             }
-            physics.feature_values(&x, &u, &mut z);
-            if z.iter().any(|v| !v.is_finite()) {
-                break;
+            physics.feature_values(x, &u, &mut z);
+            if z.iter().all(|v| v.is_finite()) {
+                for (s, v) in seen.iter_mut().zip(&z) {
+                    s.push(*v);
+                }
             }
-            for (s, v) in seen.iter_mut().zip(&z) {
-                s.push(*v);
-            }
-            physics.step(&setup, params, &x, &u, &mut next, None, &mut scratch);
-            std::mem::swap(&mut x, &mut next);
-        }
+        });
     }
     seen.iter().map(MinMax::fit).collect()
 }

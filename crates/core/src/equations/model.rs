@@ -5,7 +5,7 @@ use super::compile::{compile, Compiled, Term};
 use super::Equations;
 use crate::dataset::Dataset;
 use crate::error::{CoreError, Result};
-use crate::expm::expm_derivatives;
+use crate::expm::{expm_derivatives, expm_rows};
 use crate::net::{self, Topology};
 use crate::prediction::Prediction;
 use crate::scaling::MinMax;
@@ -249,28 +249,20 @@ impl EquationModel {
 
     /// Every parameter's value at the trained vector `params`; `None` outside the bounds.
     fn values(&self, params: &[f64]) -> Option<Vec<f64>> {
-        let mut values = vec![0.0; self.spec.equations.parameters.len()];
-        self.fill_values(params, &mut values).then_some(values)
-    }
-
-    /// [`EquationModel::values`] into `out`; false outside the bounds.
-    fn fill_values(&self, params: &[f64], out: &mut [f64]) -> bool {
         let parameters = &self.spec.equations.parameters;
-        for (o, p) in out.iter_mut().zip(parameters) {
-            *o = p.value;
-        }
+        let mut values: Vec<f64> = parameters.iter().map(|p| p.value).collect();
         for (&i, &t) in self.free.iter().zip(params) {
             let p = &parameters[i];
-            out[i] = if p.is_log() {
+            values[i] = if p.is_log() {
                 p.value * t.exp()
             } else {
                 p.value + t
             };
-            if !p.admits(out[i]) {
-                return false;
+            if !p.admits(values[i]) {
+                return None;
             }
         }
-        true
+        Some(values)
     }
 
     /// Number of inputs, outputs and the record's channel names, checked against `ds`.
@@ -314,11 +306,39 @@ impl EquationModel {
     /// The start state at the base values with zero inputs and outputs (the network's
     /// anchor is read there).
     pub(crate) fn base_start(&self) -> Vec<f64> {
+        let values: Vec<f64> = self
+            .spec
+            .equations
+            .parameters
+            .iter()
+            .map(|p| p.value)
+            .collect();
+        let vars = self.variables(&values);
+        self.compiled
+            .starts
+            .iter()
+            .map(|t| t.value.eval(&vars))
+            .collect()
+    }
+
+    /// The variable vector with the parameters' `values` and every state, input, term and
+    /// measured output zero.
+    fn variables(&self, values: &[f64]) -> Vec<f64> {
         let c = &self.compiled;
-        let mut vars = vec![0.0; c.first_param()];
-        vars.extend(self.spec.equations.parameters.iter().map(|p| p.value));
-        vars.resize(c.first_output() + c.outputs.len(), 0.0);
-        c.starts.iter().map(|t| t.value.eval(&vars)).collect()
+        let mut vars = vec![0.0; c.first_output() + c.outputs.len()];
+        vars[c.first_param()..c.first_output()].copy_from_slice(values);
+        vars
+    }
+
+    /// Whether a start value reads the record (an input or a measured output at its first
+    /// sample), so that a runtime must start the model from data.
+    pub fn starts_from_data(&self) -> bool {
+        let c = &self.compiled;
+        let data =
+            |s: usize| (c.n_states..c.n_states + c.n_inputs).contains(&s) || s >= c.first_output();
+        c.starts
+            .iter()
+            .any(|t| t.partials.iter().any(|(s, _)| data(*s)))
     }
 
     /// The values the network's features read at state `x` and inputs `u`.
@@ -356,7 +376,7 @@ impl EquationModel {
             return;
         };
         jac.fill(0.0);
-        let m = c.dynamic() + self.n_free();
+        let m = c.first_param() + self.n_free();
         for (i, d) in c.derivatives.iter().enumerate() {
             self.jacobian_row(setup, d, vars, &mut jac[i * m..(i + 1) * m]);
         }
@@ -365,7 +385,7 @@ impl EquationModel {
     /// One term's derivatives at `vars` into `row` (`[x, u, T, free parameters]`).
     #[inline]
     fn jacobian_row(&self, setup: &EquationSetup, term: &Term, vars: &[f64], row: &mut [f64]) {
-        let dynamic = self.compiled.dynamic();
+        let dynamic = self.compiled.first_param();
         for (slot, d) in &term.partials {
             if *slot < dynamic {
                 row[*slot] = d.eval(vars);
@@ -386,7 +406,7 @@ impl EquationModel {
         scratch: &mut Scratch,
     ) {
         let c = &self.compiled;
-        let (nx, nu, dynamic) = (c.n_states, c.n_inputs, c.dynamic());
+        let (nx, nu, dynamic) = (c.n_states, c.n_inputs, c.first_param());
         let m = dynamic + self.n_free();
         if let Some(z) = &setup.zoh {
             // Gamma's columns: inputs, T, the constant 1 (T's column is zero without a term).
@@ -543,7 +563,7 @@ impl EquationModel {
         scratch: &mut Scratch,
     ) {
         let c = &self.compiled;
-        let (nx, nu, dynamic) = (c.n_states, c.n_inputs, c.dynamic());
+        let (nx, nu, dynamic) = (c.n_states, c.n_inputs, c.first_param());
         let m = dynamic + self.n_free();
         let sens = if jac.is_some() { 1 } else { 0 };
         let (nf, n_net) = (c.features.len(), params.len() - self.n_free());
@@ -622,12 +642,9 @@ impl StateModel for EquationModel {
                 }
             })
             .collect();
-        let mut vars = vec![0.0; c.first_param()];
-        vars.extend(&values);
-        vars.resize(c.first_output() + c.outputs.len(), 0.0);
         let ts = 1.0 / fs;
         let mut setup = EquationSetup {
-            vars,
+            vars: self.variables(&values),
             chain,
             h: ts / self.spec.equations.substeps as f64,
             zoh: None,
@@ -676,7 +693,7 @@ impl StateModel for EquationModel {
         if let Some(d) = dx0 {
             let np = params.len();
             d.fill(0.0);
-            let dynamic = self.compiled.dynamic();
+            let dynamic = self.compiled.first_param();
             let mut row = vec![0.0; dynamic + self.n_free()];
             for (i, t) in starts.iter().enumerate() {
                 row.fill(0.0);
@@ -733,21 +750,18 @@ impl StateModel for EquationModel {
 
     fn output(
         &self,
+        setup: &EquationSetup,
         params: &[f64],
         x: &[f64],
         y: &mut [f64],
         jac: Option<(&mut [f64], &mut [f64])>,
         scratch: &mut Scratch,
     ) {
-        // The output reads the parameters' values: recomputed here, since `output` has no
-        // setup (cheap next to a step). Outside the bounds they are NaN, as is the output.
         let c = &self.compiled;
         let nx = c.n_states;
-        let [vars] = scratch.take([c.first_output() + c.outputs.len()]);
+        let [vars] = scratch.take([setup.vars.len()]);
+        vars.copy_from_slice(&setup.vars);
         vars[..nx].copy_from_slice(x);
-        if !self.fill_values(params, &mut vars[c.first_param()..c.first_output()]) {
-            vars.fill(f64::NAN);
-        }
         let vars = &*vars;
         for (v, t) in y.iter_mut().zip(&c.outputs) {
             *v = t.value.eval(vars);
@@ -756,22 +770,16 @@ impl StateModel for EquationModel {
             return;
         };
         let np = params.len();
-        let dynamic = c.dynamic();
+        let first_param = c.first_param();
         hx.fill(0.0);
         hp.fill(0.0);
         for (k, t) in c.outputs.iter().enumerate() {
             for (slot, d) in &t.partials {
                 if *slot < nx {
                     hx[k * nx + slot] = d.eval(vars);
-                } else if *slot >= dynamic {
+                } else if *slot >= first_param {
                     if let Some(col) = self.param_col(*slot) {
-                        let i = self.free[col];
-                        let chain = if self.spec.equations.parameters[i].is_log() {
-                            vars[c.first_param() + i]
-                        } else {
-                            1.0
-                        };
-                        hp[k * np + col] = d.eval(vars) * chain;
+                        hp[k * np + col] = d.eval(vars) * setup.chain[col];
                     }
                 }
             }
@@ -810,7 +818,7 @@ impl EquationModel {
             let f = &c.derivatives[i];
             m[i * n + nx + nu + 1] = f.value.eval(vars) * ts;
             for (s, d) in f.partials.iter().filter(|_| sensitivities) {
-                if *s >= c.dynamic() {
+                if *s >= c.first_param() {
                     if let Some(j) = self.param_col(*s) {
                         dms[j][i * n + nx + nu + 1] = d.eval(vars) * setup.chain[j] * ts;
                     }
@@ -820,8 +828,12 @@ impl EquationModel {
         if m.iter().any(|v| !v.is_finite()) {
             return None;
         }
-        let mut all = expm_derivatives(&m, &dms, n);
-        let e = crate::expm::expm_rows(&m, n);
+        let e = expm_rows(&m, n);
+        let mut all = if sensitivities {
+            expm_derivatives(&m, &dms, n)
+        } else {
+            Vec::new()
+        };
         let split = |e: &[f64]| {
             let mut phi = vec![0.0; nx * nx];
             let mut gamma = vec![0.0; nx * nd];

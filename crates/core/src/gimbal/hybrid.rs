@@ -612,6 +612,7 @@ impl StateModel for Hybrid {
     #[inline]
     fn output(
         &self,
+        _setup: &HybridSetup,
         _params: &[f64],
         x: &[f64],
         y: &mut [f64],

@@ -182,6 +182,8 @@ impl Algorithm {
             sse: 0.0,
             jtj: vec![0.0; p * p],
             jte: vec![0.0; p],
+            spare_jtj: Vec::new(),
+            spare_jte: Vec::new(),
             memory: vec![0.0; p],
             steps: match self {
                 Algorithm::Rprop(s) => vec![s.delta0; p],
@@ -222,6 +224,10 @@ pub(super) struct Optimizer {
     sse: f64,
     jtj: Vec<f64>,
     jte: Vec<f64>,
+    /// Where LM evaluates an accepted step's normal equations before they replace `jtj`
+    /// and `jte`; empty before the first.
+    spare_jtj: Vec<f64>,
+    spare_jte: Vec<f64>,
     /// Previous update (momentum) or previous gradient (Rprop).
     memory: Vec<f64>,
     /// Rprop step sizes.
@@ -331,21 +337,20 @@ impl Optimizer {
                 if sse.is_finite() && sse < self.sse {
                     // A point whose error is finite but whose Jacobian is not (a stiff
                     // simulation's sensitivities overflow before its states do) cannot be
-                    // stepped from: refuse it as a step that raised the error.
-                    let kept = (
-                        params.to_vec(),
-                        self.jtj.clone(),
-                        self.jte.clone(),
-                        self.sse,
-                    );
-                    params.copy_from_slice(&trial);
-                    self.evaluate(problem, params);
-                    if self.sse.is_finite() {
+                    // stepped from: refuse it as a step that raised the error. Its normal
+                    // equations go to spare buffers, kept only where they are finite.
+                    self.spare_jtj.resize(p * p, 0.0);
+                    self.spare_jte.resize(p, 0.0);
+                    let sse =
+                        problem.normal_equations(&trial, &mut self.spare_jtj, &mut self.spare_jte);
+                    if sse.is_finite() {
+                        std::mem::swap(&mut self.jtj, &mut self.spare_jtj);
+                        std::mem::swap(&mut self.jte, &mut self.spare_jte);
+                        self.sse = sse;
+                        params.copy_from_slice(&trial);
                         self.mu = (self.mu * s.mu_dec).max(1e-20);
                         return None;
                     }
-                    params.copy_from_slice(&kept.0);
-                    (self.jtj, self.jte, self.sse) = (kept.1, kept.2, kept.3);
                 }
             }
             self.mu *= s.mu_inc;

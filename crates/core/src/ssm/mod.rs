@@ -127,6 +127,7 @@ pub trait StateModel: Sync {
     /// `y = h(x)`; with `jac`, also `h_x` (`ny x nx`) and `h_p` (`ny x np`), row-major.
     fn output(
         &self,
+        setup: &Self::Setup,
         params: &[f64],
         x: &[f64],
         y: &mut [f64],
@@ -192,7 +193,7 @@ pub fn simulate<M: StateModel>(
     end: usize,
 ) -> std::result::Result<Vec<Vec<f64>>, Diverged> {
     let mut out = vec![Vec::with_capacity(end - start); model.n_outputs()];
-    match run(model, params, record, start, end, |_, y| {
+    match run(model, params, record, start, end, |_, _, y| {
         for (ch, v) in out.iter_mut().zip(y) {
             ch.push(*v);
         }
@@ -233,16 +234,16 @@ pub(crate) fn predict_whole<M: StateModel>(
 }
 
 /// Simulates `model` over samples `start..end` of `record` without sensitivities, showing
-/// each sample's index and outputs to `visit`; on divergence, the first sample it could not
-/// reach (`start` where the parameters are unphysical).
+/// each sample's index, state and outputs to `visit`; on divergence, the first sample it
+/// could not reach (`start` where the parameters are unphysical).
 #[inline]
-fn run<M: StateModel>(
+pub(crate) fn run<M: StateModel>(
     model: &M,
     params: &[f64],
     record: &SimRecord,
     start: usize,
     end: usize,
-    mut visit: impl FnMut(usize, &[f64]),
+    mut visit: impl FnMut(usize, &[f64], &[f64]),
 ) -> std::result::Result<(), usize> {
     let setup = model.setup(params, record.fs, false).ok_or(start)?;
     let mut x = vec![0.0; model.n_states()];
@@ -252,8 +253,8 @@ fn run<M: StateModel>(
     let mut scratch = Scratch::default();
     model.initial(&setup, params, &record.u, &record.y, start, &mut x, None);
     for n in start..end {
-        model.output(params, &x, &mut y, None, &mut scratch);
-        visit(n, &y);
+        model.output(&setup, params, &x, &mut y, None, &mut scratch);
+        visit(n, &x, &y);
         gather(&record.u, n, &mut u);
         model.step(&setup, params, &x, &u, &mut next, None, &mut scratch);
         if !bounded(&next) {
@@ -288,7 +289,7 @@ pub(crate) fn recursion_moduli<M: StateModel>(
     let mut moduli = Vec::with_capacity((end - start) / stride + 1);
     model.initial(&setup, params, &record.u, &record.y, start, &mut x, None);
     for n in start..end {
-        model.output(params, &x, &mut y, None, &mut scratch);
+        model.output(&setup, params, &x, &mut y, None, &mut scratch);
         gather(&record.u, n, &mut u);
         let linearise = (n - start) % stride == 0;
         let jac = linearise.then_some((&mut fx[..], &mut fp[..]));
@@ -414,7 +415,7 @@ impl<'a, M: StateModel> Simulation<'a, M> {
         let record = &self.records[w.record];
         if !normal {
             let mut sse = 0.0;
-            run(m, params, record, w.start, w.end, |n, y| {
+            run(m, params, record, w.start, w.end, |n, _, y| {
                 if n >= w.score {
                     for (k, v) in y.iter().enumerate() {
                         let e = record.y[k][n] - v;
@@ -452,7 +453,14 @@ impl<'a, M: StateModel> Simulation<'a, M> {
             Some(&mut s),
         );
         for n in w.start..w.end {
-            m.output(params, &x, &mut y, Some((&mut hx, &mut hp)), &mut scratch);
+            m.output(
+                &setup,
+                params,
+                &x,
+                &mut y,
+                Some((&mut hx, &mut hp)),
+                &mut scratch,
+            );
             for k in (0..ny).filter(|_| n >= w.score) {
                 let e = record.y[k][n] - y[k];
                 sse += e * e;

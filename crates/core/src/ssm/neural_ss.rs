@@ -565,6 +565,7 @@ impl StateModel for NeuralSs {
     #[inline]
     fn output(
         &self,
+        _setup: &(),
         params: &[f64],
         x: &[f64],
         y: &mut [f64],

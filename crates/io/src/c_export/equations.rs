@@ -44,13 +44,7 @@ impl Gen {
         let translate = |what: &str, text: &str| {
             to_c(text, &lookup, &num).map_err(|e| IoError::Export(format!("{what}: {e}")))
         };
-        let reads_data = eq.states.iter().any(|s| {
-            eq.inputs
-                .iter()
-                .map(|i| &i.name)
-                .chain(eq.outputs.iter().map(|o| &o.name))
-                .any(|n| contains_name(&s.start, n))
-        });
+        let reads_data = m.starts_from_data();
         let window = usize::from(reads_data);
         let (p, up) = (self.p.clone(), self.p.to_ascii_uppercase());
         let t = r.t();
@@ -214,14 +208,4 @@ void {p}_predict({p}_state *s, const {t} *u, const {t} *y_measured, {t} *y) {{
         self.source.push_str(&c);
         Ok(())
     }
-}
-
-/// Whether `text` reads the name `name` (as a whole word).
-fn contains_name(text: &str, name: &str) -> bool {
-    text.match_indices(name).any(|(i, _)| {
-        let before = text[..i].chars().next_back();
-        let after = text[i + name.len()..].chars().next();
-        let word = |c: Option<char>| c.is_some_and(|c| c.is_alphanumeric() || c == '_');
-        !word(before) && !word(after)
-    })
 }
